@@ -5,6 +5,11 @@ env (random actions, every live UAV counts as one agent-step), the batched task
 (:class:`~uav_timewindow_env.BatchedEnv`: core, observations and rewards) at several batch
 sizes with every slot reset when its scenario ends, and MPE2's ``simple_spread_v3`` with
 continuous actions when ``mpe2`` is installed (the ``bench`` extra).
+
+``bench rl`` measures PPO training agent-steps per second through our SB3 adapter next to
+SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO with 0 and
+2 remote env runners next to our adapter, with RLlib's fixed start-up cost
+(:func:`bench_rllib`).
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["bench_env"]
+__all__ = ["bench_env", "bench_rl", "bench_rllib"]
 
 
 def _pettingzoo_rate(make_env, seconds: float, seed: int) -> float:
@@ -110,12 +115,14 @@ def format_env_report(rates: dict[str, Any]) -> str:
 
 
 def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
-             batch_size: int = 2048, seed: int = 0) -> dict[str, float | None]:
+             batch_size: int = 2048, seed: int = 0,
+             supersuit: bool = True) -> dict[str, float | None]:
     """PPO training agent-steps/s through our adapter and through SuperSuit +
     ``black_death_v3``, same env, same PPO settings (``n_envs`` scenarios of 4 UAVs each,
     ``torch.set_num_threads(1)``), measured one after the other in this process.
 
-    :returns: ``{"ours": rate, "supersuit": rate or None when not installed}``.
+    :returns: ``{"ours": rate, "supersuit": rate or None when not installed or not
+        asked for}``.
     """
     import torch
     from stable_baselines3 import PPO
@@ -133,6 +140,9 @@ def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
         return model.num_timesteps / (time.perf_counter() - start)
 
     rates: dict[str, float | None] = {"ours": rate(UAVVecEnv(n_envs, seed=seed), seed=seed)}
+    if not supersuit:
+        rates["supersuit"] = None
+        return rates
     try:
         from .supersuit_route import make_supersuit_vec_env
 
@@ -142,3 +152,48 @@ def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
     else:
         rates["supersuit"] = rate(venv)  # unseeded: the route cannot be seeded
     return rates
+
+
+def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
+                batch_size: int = 2048, seed: int = 0,
+                ray_address: str | None = None) -> dict[int, dict[str, float]]:
+    """RLlib PPO training agent-steps/s on the PettingZoo env
+    (:class:`agents.rllib_env.RLlibUAVEnv`, one shared policy) for each number of remote
+    env runners in ``runners``, one after the other in this process, with the settings of
+    :func:`bench_rl` where RLlib has them (minibatch ``batch_size``, 5 epochs, the default
+    ``(128, 128)`` MLP, ``torch.set_num_threads(1)``) and 4,096 env steps per iteration.
+
+    :returns: per runner count ``{"rate": agent-steps/s over the training iterations,
+        "startup": seconds to build the algorithm (its env runners included),
+        "ray_init": seconds to start or join Ray (the first entry only; 0 after)}``.
+    """
+    import ray
+    import torch
+
+    from .rllib_ppo import RLlibTrainConfig, _agent_steps, require_rllib, start_ray
+
+    require_rllib()
+    torch.set_num_threads(1)
+    results: dict[int, dict[str, float]] = {}
+    start = time.perf_counter()
+    started = start_ray(ray_address, max([2, *runners]))
+    ray_init = time.perf_counter() - start
+    try:
+        for n in runners:
+            config = RLlibTrainConfig(train_batch_size=4096, batch_size=batch_size,
+                                      n_epochs=5, seed=seed, num_env_runners=n)
+            t0 = time.perf_counter()
+            algo = config.algorithm_config().build_algo()
+            startup = time.perf_counter() - t0
+            steps = 0
+            t0 = time.perf_counter()
+            while steps < total_steps:
+                steps += _agent_steps(algo.train())
+            rate = steps / (time.perf_counter() - t0)
+            algo.stop()
+            results[n] = {"rate": rate, "startup": startup, "ray_init": ray_init}
+            ray_init = 0.0
+    finally:
+        if started:
+            ray.shutdown()
+    return results

@@ -36,15 +36,17 @@ def _positive_float(text: str) -> float:
 
 
 def _batch_sizes(text: str) -> tuple[int, ...]:
-    try:
-        sizes = tuple(int(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated integers, got {text!r}"
-        ) from None
+    sizes = _int_tuple(text)
     if not sizes or min(sizes) < 1:
         raise argparse.ArgumentTypeError(f"batch sizes must be >= 1, got {text!r}")
     return sizes
+
+
+def _runner_counts(text: str) -> tuple[int, ...]:
+    counts = _int_tuple(text)
+    if not counts or min(counts) < 0:
+        raise argparse.ArgumentTypeError(f"env runner counts must be >= 0, got {text!r}")
+    return counts
 
 
 def _positive_int(text: str) -> int:
@@ -80,28 +82,53 @@ def _agent_specs(text: str) -> tuple[str, ...]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _add_train_flags(parser: argparse.ArgumentParser) -> None:
-    """One flag per :class:`agents.ppo.TrainConfig` field, its help from the docstring."""
-    import dataclasses
+def _config_helps(cls) -> dict[str, str]:
     import re
 
-    from .ppo import TrainConfig
+    doc = cls.__doc__ or ""
+    found = re.findall(r":param (\w+): ([^:]+?)(?=\n\s*:param|\n\s*$|$)", doc, re.S)
+    return {name: " ".join(text.split()) for name, text in found}
 
-    doc = TrainConfig.__doc__ or ""
-    helps = dict(re.findall(r":param (\w+): ([^:]+?)(?=\n\s*:param|\n\s*$|$)", doc, re.S))
-    for f in dataclasses.fields(TrainConfig):
-        flag = "--" + f.name.replace("_", "-")
-        text = " ".join(helps.get(f.name, "").split())
-        if isinstance(f.default, bool):
-            parser.add_argument(flag, type=_bool, default=f.default, metavar="BOOL",
-                                help=f"{text} (default {f.default})")
-        elif isinstance(f.default, tuple):
-            parser.add_argument(flag, type=_int_tuple, default=f.default, metavar="N,N",
-                                help=f"{text} (default {','.join(map(str, f.default))})")
+
+def _add_train_flags(parser: argparse.ArgumentParser) -> None:
+    """One flag per field of :class:`agents.ppo.TrainConfig` (``--engine sb3``) and of
+    :class:`agents.rllib_ppo.RLlibTrainConfig` (``--engine rllib``), the help from their
+    docstrings. A field both have, with the same default, is one shared flag; a flag of one
+    engine only is left out of the namespace unless given (so :func:`_train` can refuse it
+    for the other engine)."""
+    import dataclasses
+
+    from .ppo import TrainConfig
+    from .rllib_ppo import RLlibTrainConfig
+
+    engines = {"sb3": TrainConfig, "rllib": RLlibTrainConfig}
+    seen: dict[str, tuple[object, list[str], str]] = {}
+    for engine, cls in engines.items():
+        helps = _config_helps(cls)
+        for f in dataclasses.fields(cls):
+            if f.name in seen and seen[f.name][0] == f.default:
+                seen[f.name][1].append(engine)
+            else:
+                seen[f.name] = (f.default, [engine], helps.get(f.name, ""))
+    for name, (default, owners, text) in seen.items():
+        flag = "--" + name.replace("_", "-")
+        only = "" if len(owners) == len(engines) else f"{owners[0]} only; "
+        kwargs: dict = {"help": f"{text} ({only}default {_show(default)})"}
+        if only:
+            kwargs["default"] = argparse.SUPPRESS
         else:
-            kind = type(f.default)
-            parser.add_argument(flag, type=_non_negative_int if kind is int else kind,
-                                default=f.default, help=f"{text} (default {f.default})")
+            kwargs["default"] = default
+        if isinstance(default, bool):
+            parser.add_argument(flag, type=_bool, metavar="BOOL", **kwargs)
+        elif isinstance(default, tuple):
+            parser.add_argument(flag, type=_int_tuple, metavar="N,N", **kwargs)
+        else:
+            kind = type(default)
+            parser.add_argument(flag, type=_non_negative_int if kind is int else kind, **kwargs)
+
+
+def _show(default: object) -> str:
+    return ",".join(map(str, default)) if isinstance(default, tuple) else str(default)
 
 
 def _bool(text: str) -> bool:
@@ -159,8 +186,13 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output folder")
     rep.add_argument("--no-figures", action="store_true", help="tables only")
 
-    tr = sub.add_parser("train", help="train shared-policy PPO (Stable-Baselines3) on the env")
+    tr = sub.add_parser("train", help="train shared-policy PPO (SB3 or RLlib) on the env")
+    tr.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
+                    help="sb3: Stable-Baselines3 on the batched core; rllib: RLlib PPO on the"
+                         " PettingZoo env (the rllib extra)")
     _add_train_flags(tr)
+    tr.add_argument("--ray-address", default=None,
+                    help="rllib only: an existing Ray cluster (default: start a local instance)")
     tr.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output folder")
     tr.add_argument("--resume", action="store_true",
                     help="continue the run in --out from its last checkpoint")
@@ -169,7 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("evaluate", help="every agent on the same held-out scenarios")
     ev.add_argument("--agents", type=_agent_specs,
                     default=("straight", "random", "gwo", "wpa", "pso", "afsa", "ga"),
-                    help="comma-separated: straight, random, gwo, wpa, pso, afsa, ga, ppo=DIR")
+                    help="comma-separated: straight, random, gwo, wpa, pso, afsa, ga, ppo=DIR,"
+                         " rllib=DIR")
     ev.add_argument("--episodes", type=_positive_int, default=100)
     ev.add_argument("--seed", type=_non_negative_int, default=2024,
                     help="seed of the held-out scenarios")
@@ -213,9 +246,16 @@ def build_parser() -> argparse.ArgumentParser:
     benv.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement")
     benv.add_argument("--batch-sizes", type=_batch_sizes, default=(1, 64, 1024))
     benv.add_argument("--seed", type=_non_negative_int, default=0)
-    brl = bench_sub.add_parser("rl", help="PPO agent-steps/s: our adapter vs SuperSuit")
+    brl = bench_sub.add_parser("rl", help="PPO agent-steps/s: our adapter vs SuperSuit or RLlib")
     brl.add_argument("--steps", type=_positive_int, default=32_768, help="PPO timesteps")
     brl.add_argument("--n-envs", type=_positive_int, default=16, help="scenarios")
+    brl.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
+                     help="sb3: our adapter next to SuperSuit; rllib: RLlib PPO with"
+                          " --env-runners next to our adapter (the rllib extra)")
+    brl.add_argument("--env-runners", type=_runner_counts, default=(0, 2),
+                     help="rllib: comma-separated remote env runner counts")
+    brl.add_argument("--ray-address", default=None,
+                     help="rllib: an existing Ray cluster (default: start a local instance)")
     brl.add_argument("--seed", type=_non_negative_int, default=0)
     bopt = bench_sub.add_parser(
         "optimizers", help="our five optimisers next to pyswarms, niapy and pymoo"
@@ -278,16 +318,40 @@ def _report(out: Path, table: str, written, results: str, n_records: int) -> int
 def _train(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from .ppo import TrainConfig, train
+    from .ppo import TrainConfig
+    from .rllib_ppo import RLlibTrainConfig
 
+    cls = RLlibTrainConfig if args.engine == "rllib" else TrainConfig
+    other = TrainConfig if args.engine == "rllib" else RLlibTrainConfig
+    names = {f.name for f in dataclasses.fields(cls)}
+    foreign = sorted(f.name for f in dataclasses.fields(other)
+                     if f.name not in names and hasattr(args, f.name))
+    if args.ray_address is not None and args.engine != "rllib":
+        foreign.append("ray_address")
+    if foreign:
+        flags = ", ".join("--" + n.replace("_", "-") for n in foreign)
+        print(f"uav-tw train: error: {flags}: not a setting of --engine {args.engine}",
+              file=sys.stderr)
+        return 2
     try:
-        config = TrainConfig(**{f.name: getattr(args, f.name)
-                                for f in dataclasses.fields(TrainConfig)})
-        out = train(config, args.out, resume=args.resume, progress=not args.no_progress)
-    except (ValueError, FileExistsError, FileNotFoundError) as exc:
+        config = cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)
+                        if hasattr(args, f.name)})
+        if args.engine == "rllib":
+            from .rllib_ppo import train_rllib
+
+            out = train_rllib(config, args.out, resume=args.resume,
+                              progress=not args.no_progress, ray_address=args.ray_address)
+            names_out = ("config.json", "checkpoint", "checkpoints", "progress.csv")
+        else:
+            from .ppo import train
+
+            out = train(config, args.out, resume=args.resume, progress=not args.no_progress)
+            names_out = ("config.json", "model.zip", "vecnormalize.pkl", "best", "checkpoints",
+                         "tb")
+    except (ValueError, FileExistsError, FileNotFoundError, ImportError) as exc:
         print(f"uav-tw train: error: {exc}", file=sys.stderr)
         return 2
-    for name in ("config.json", "model.zip", "vecnormalize.pkl", "best", "checkpoints", "tb"):
+    for name in names_out:
         if (out / name).exists():
             print(f"wrote {(out / name).resolve()}")
     return 0
@@ -335,7 +399,29 @@ def _plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_rllib(args: argparse.Namespace) -> int:
+    from .bench import bench_rl, bench_rllib
+
+    try:
+        results = bench_rllib(args.steps, args.env_runners, seed=args.seed,
+                              ray_address=args.ray_address)
+    except ImportError as exc:
+        print(f"uav-tw bench rl: error: {exc}", file=sys.stderr)
+        return 2
+    ours = bench_rl(args.steps, args.n_envs, seed=args.seed, supersuit=False)["ours"]
+    print("| route | PPO agent-steps/s | start-up (s) |\n|---|---:|---:|")
+    print(f"| SB3 through our UAVVecEnv adapter ({args.n_envs} scenarios) | {ours:,.0f} | |")
+    for n, r in results.items():
+        extra = f" (+ {r['ray_init']:.1f} s Ray start)" if r["ray_init"] else ""
+        print(f"| RLlib, {n} env runner(s) | {r['rate']:,.0f} | {r['startup']:.1f}{extra} |")
+    for n, r in results.items():
+        print(f"adapter / RLlib with {n} env runner(s) = {ours / r['rate']:.1f}x")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
+    if args.target == "rl" and args.engine == "rllib":
+        return _bench_rllib(args)
     if args.target == "rl":
         from .bench import bench_rl
 

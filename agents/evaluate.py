@@ -6,8 +6,9 @@ and windows for everyone) in the PettingZoo env, acting deterministically (the r
 agent is seeded per episode). Results are appended one JSON line per (episode, agent) to
 ``DIR/episodes.jsonl`` as they finish and resume like ``uav-tw reproduce``
 (:mod:`baselines.experiment`). Agent specs: ``straight``, ``random``, an optimiser name
-(``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a :class:`~agents.planner_agent.PlannerAgent`)
-and ``ppo=DIR`` (a :class:`~agents.ppo.PPOAgent` trained into ``DIR``).
+(``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a :class:`~agents.planner_agent.PlannerAgent`),
+``ppo=DIR`` (a :class:`~agents.ppo.PPOAgent` trained into ``DIR``) and ``rllib=DIR`` (an
+:class:`~agents.rllib_ppo.RLlibAgent` trained with ``uav-tw train --engine rllib``).
 
 Per episode: ``success`` (every UAV arrives, none fails, no separation violation),
 failures (crashed, collided or out of the box), separation violation (any pair closer
@@ -60,7 +61,8 @@ def held_out_scenarios(preset: str, seed: int, episodes: Sequence[int]) -> list:
 def check_agent_spec(spec: str) -> str:
     """Validate one ``--agents`` entry; returns it.
 
-    :raises ValueError: unknown name, or ``ppo=DIR`` whose folder holds no trained model.
+    :raises ValueError: unknown name, or ``ppo=DIR`` / ``rllib=DIR`` whose folder holds no
+        trained model.
     """
     if spec in BUILTIN or spec in OPTIMIZERS:
         return spec
@@ -70,10 +72,22 @@ def check_agent_spec(spec: str) -> str:
             if not (path / name).is_file():
                 raise ValueError(f"agent {spec!r}: {path / name} not found")
         return spec
+    if spec.startswith("rllib="):
+        from .rllib_ppo import is_rllib_run
+
+        if not is_rllib_run(spec[6:]):
+            raise ValueError(f"agent {spec!r}: no RLlib checkpoint in {spec[6:]}"
+                             " (train one with uav-tw train --engine rllib)")
+        return spec
     raise ValueError(
         f"unknown agent {spec!r}; choose from {', '.join(BUILTIN + tuple(OPTIMIZERS))}"
-        " or ppo=DIR"
+        ", ppo=DIR or rllib=DIR"
     )
+
+
+def agent_label(spec: str) -> str:
+    """The short name of an agent spec in figures: ``ppo=DIR`` -> ``ppo``."""
+    return spec.split("=", 1)[0]
 
 
 def make_agent(spec: str, planner_options: dict[str, Any]):
@@ -88,6 +102,10 @@ def make_agent(spec: str, planner_options: dict[str, Any]):
         from .planner_agent import PlannerAgent
 
         return PlannerAgent(spec, **planner_options)
+    if spec.startswith("rllib="):
+        from .rllib_ppo import RLlibAgent
+
+        return RLlibAgent.load(spec[6:])
     from .ppo import PPOAgent
 
     return PPOAgent.load(spec[4:])
@@ -311,7 +329,7 @@ def _figures(records, agents, config, out: Path) -> dict[str, Path]:
     err = [[r["flight_time_error"] for r in records if r["agent"] == x
             and r["flight_time_error"] is not None] for x in agents]
     length = [[r["path_length"] for r in records if r["agent"] == x] for x in agents]
-    labels = [x if not x.startswith("ppo=") else "ppo" for x in agents]
+    labels = [agent_label(x) for x in agents]
     a.boxplot([e if e else [np.nan] for e in err], tick_labels=labels)
     a.set_title("flight-time error of the arrived UAVs")
     a.set_ylabel("seconds")

@@ -6,7 +6,8 @@ reward normalisation; the statistics are saved with the model and loaded by
 :class:`PPOAgent`). :func:`train` reads a :class:`TrainConfig` (the ``uav-tw train`` flags
 are its fields) and writes into ``out``:
 
-- ``config.json``, ``model.zip`` and ``vecnormalize.pkl`` (the final policy);
+- ``config.json`` (``{"engine": "sb3", **config}``), ``model.zip`` and ``vecnormalize.pkl``
+  (the final policy);
 - ``checkpoints/ppo_<steps>_steps.zip`` with ``checkpoints/ppo_vecnormalize_<steps>_steps.pkl``
   every ``checkpoint_every`` steps (``resume=True`` continues from the last one);
 - ``best/model.zip`` and ``best/vecnormalize.pkl``: the policy that did best on the
@@ -21,19 +22,20 @@ idle slots of UAVs that have already ended (see :mod:`agents.sb3_vec_env`).
 
 from __future__ import annotations
 
-import json
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .ppo_settings import PPOSettings
+
 __all__ = ["PPOAgent", "TrainConfig", "evaluate_policy_episodes", "train"]
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(PPOSettings):
     """Everything that defines a training run (the ``uav-tw train`` flags).
 
     :param preset: scenario preset the training scenarios are drawn from.
@@ -78,41 +80,9 @@ class TrainConfig:
     torch_threads: int = 1
 
     def __post_init__(self) -> None:
-        from uav_timewindow_env.scenario import PRESETS
-
-        if self.preset not in PRESETS:
-            raise ValueError(f"preset must be one of {PRESETS}, got {self.preset!r}")
-        for f in fields(self):  # the int fields (annotations are strings here)
-            v = getattr(self, f.name)
-            if f.type == "int" and (isinstance(v, bool) or not isinstance(v, int)):
-                raise ValueError(f"{f.name} must be an integer, got {v!r}")
-        for name in ("total_steps", "n_scenarios", "n_steps", "batch_size", "n_epochs",
-                     "eval_every", "eval_episodes", "checkpoint_every", "torch_threads"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
-        for name in ("learning_rate", "clip_range"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("gamma", "gae_lambda"):
-            if not 0 < getattr(self, name) <= 1:
-                raise ValueError(f"{name} must be in (0, 1], got {getattr(self, name)!r}")
-        if self.ent_coef < 0:
-            raise ValueError(f"ent_coef must be >= 0, got {self.ent_coef!r}")
-        if not self.net_arch or any(int(h) < 1 for h in self.net_arch):
-            raise ValueError(f"net_arch must be positive layer sizes, got {self.net_arch!r}")
-        if self.seed < 0 or self.eval_seed < 0:
-            raise ValueError(f"seeds must be >= 0, got {self.seed!r}, {self.eval_seed!r}")
-
-    def to_json(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["net_arch"] = list(self.net_arch)
-        return d
-
-    @classmethod
-    def from_json(cls, d: dict[str, Any]) -> TrainConfig:
-        d = dict(d)
-        d["net_arch"] = tuple(d["net_arch"])
-        return cls(**d)
+        self._validate(("total_steps", "n_scenarios", "n_steps", "batch_size", "n_epochs",
+                        "eval_every", "eval_episodes", "checkpoint_every", "torch_threads"),
+                       ("seed", "eval_seed"))
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -304,26 +274,12 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
 
     out = Path(out)
     torch.set_num_threads(config.torch_threads)
-    cfg_path = out / "config.json"
+    config.check_run_folder(out, resume, "sb3", "model.zip")
     if resume:
-        if not cfg_path.is_file():
-            raise FileNotFoundError(f"--resume {out}: no config.json there (nothing to resume)")
-        stored = TrainConfig.from_json(json.loads(cfg_path.read_text()))
-        if replace(stored, total_steps=config.total_steps) != config:
-            diff = {k: (v, config.to_json()[k]) for k, v in stored.to_json().items()
-                    if config.to_json()[k] != v}
-            raise ValueError(f"--resume {out}: the stored config differs (stored, given): {diff}")
         last = _last_checkpoint(out)
         if last is None:
             raise FileNotFoundError(f"--resume {out}: no checkpoint in {out / 'checkpoints'}")
-        cfg_path.write_text(json.dumps(config.to_json(), indent=2) + "\n")
-    else:
-        if cfg_path.exists() or (out / "model.zip").exists():
-            raise FileExistsError(
-                f"{out} already holds a training run; use --resume or another --out"
-            )
-        out.mkdir(parents=True, exist_ok=True)
-        cfg_path.write_text(json.dumps(config.to_json(), indent=2) + "\n")
+    config.write_config(out, "sb3")
     raw = UAVVecEnv(config.n_scenarios, config=config.preset, seed=config.seed)
     if resume:
         model_path, stats_path, done_steps = last

@@ -95,3 +95,44 @@ def test_incompatible_model_is_refused(trained):
 def test_train_config_validation(field, value, message):
     with pytest.raises(ValueError, match=message):
         TrainConfig(**{field: value})
+
+
+def test_train_flags_of_the_other_engine_are_refused(tmp_path, capsys):
+    out = tmp_path / "x"
+    assert main(["train", "--engine", "sb3", "--num-env-runners", "2", "--out", str(out)]) == 2
+    assert "--num-env-runners: not a setting of --engine sb3" in capsys.readouterr().err
+    assert main(["train", "--engine", "rllib", "--n-scenarios", "2", "--eval-every", "5",
+                 "--out", str(out)]) == 2
+    assert "--eval-every, --n-scenarios: not a setting of --engine rllib" in (
+        capsys.readouterr().err)
+    assert main(["train", "--ray-address", "auto", "--out", str(out)]) == 2
+    assert "--ray-address: not a setting of --engine sb3" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_shared_train_flags_mean_the_same_for_both_engines():
+    """A flag both engines take has one default: the two configs agree on it."""
+    import dataclasses
+
+    from agents.rllib_ppo import RLlibTrainConfig
+
+    sb3 = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+    rllib = {f.name: f.default for f in dataclasses.fields(RLlibTrainConfig)}
+    shared = set(sb3) & set(rllib)
+    assert {"preset", "total_steps", "batch_size", "n_epochs", "learning_rate", "gamma",
+            "seed", "net_arch", "checkpoint_every"} <= shared
+    assert {k: sb3[k] for k in shared} == {k: rllib[k] for k in shared}
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [("num_env_runners", -1, "num_env_runners must be >= 0"),
+     ("train_batch_size", 0, "train_batch_size must be >= 1"),
+     ("gamma", 0.0, r"gamma must be in \(0, 1\]"), ("seed", 1.5, "seed must be an integer"),
+     ("preset", "x", "preset must be one of")],
+)
+def test_rllib_train_config_validation(field, value, message):
+    from agents.rllib_ppo import RLlibTrainConfig
+
+    with pytest.raises(ValueError, match=message):
+        RLlibTrainConfig(**{field: value})

@@ -1,0 +1,93 @@
+"""What the two PPO trainers' configs share (:class:`agents.ppo.TrainConfig` for SB3,
+:class:`agents.rllib_ppo.RLlibTrainConfig` for RLlib): validation of the common fields
+and the JSON form stored in ``config.json``."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, fields, replace
+from pathlib import Path
+from typing import Any
+
+__all__ = ["PPOSettings"]
+
+
+class PPOSettings:
+    """Mixin for a frozen dataclass of PPO settings with at least the fields ``preset``,
+    ``learning_rate``, ``gamma``, ``gae_lambda``, ``clip_range``, ``ent_coef`` and
+    ``net_arch``. Subclasses call :meth:`_validate` from ``__post_init__``."""
+
+    def _validate(self, at_least_one: tuple[str, ...], non_negative: tuple[str, ...]) -> None:
+        """Raise ``ValueError`` naming the first bad field: the preset, integer fields
+        that are not integers, ``at_least_one`` fields below 1, ``non_negative`` fields
+        below 0, and the PPO hyperparameters' ranges."""
+        from uav_timewindow_env.scenario import PRESETS
+
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {PRESETS}, got {self.preset!r}")
+        for f in fields(self):  # the int fields (annotations are strings here)
+            v = getattr(self, f.name)
+            if f.type == "int" and (isinstance(v, bool) or not isinstance(v, int)):
+                raise ValueError(f"{f.name} must be an integer, got {v!r}")
+        for name in at_least_one:
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        for name in non_negative:
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in ("learning_rate", "clip_range"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("gamma", "gae_lambda"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ValueError(f"{name} must be in (0, 1], got {getattr(self, name)!r}")
+        if not self.ent_coef >= 0:
+            raise ValueError(f"ent_coef must be >= 0, got {self.ent_coef!r}")
+        if not self.net_arch or any(int(h) < 1 for h in self.net_arch):
+            raise ValueError(f"net_arch must be positive layer sizes, got {self.net_arch!r}")
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["net_arch"] = list(self.net_arch)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]):
+        """The config stored by :meth:`to_json` (an ``"engine"`` key is ignored)."""
+        d = {k: v for k, v in d.items() if k != "engine"}
+        d["net_arch"] = tuple(d["net_arch"])
+        return cls(**d)
+
+    def check_run_folder(self, out: Path, resume: bool, engine: str, final: str) -> None:
+        """Check that ``out`` can take this run: a new run needs a folder with no
+        ``config.json`` and no final ``final`` output; ``resume`` needs the
+        ``config.json`` of a run of the same ``engine`` whose config equals this one but
+        for ``total_steps`` (which may grow, to train longer).
+
+        :raises FileExistsError: a new run into a folder that holds one.
+        :raises FileNotFoundError: ``resume`` with no ``config.json``.
+        :raises ValueError: ``resume`` with another engine or another config.
+        """
+        cfg_path = out / "config.json"
+        if not resume:
+            if cfg_path.exists() or (out / final).exists():
+                raise FileExistsError(
+                    f"{out} already holds a training run; use --resume or another --out"
+                )
+            return
+        if not cfg_path.is_file():
+            raise FileNotFoundError(f"--resume {out}: no config.json there (nothing to resume)")
+        stored_json = json.loads(cfg_path.read_text())
+        if stored_json.get("engine", "sb3") != engine:
+            raise ValueError(f"--resume {out}: that run was not trained with --engine {engine}")
+        stored = type(self).from_json(stored_json)
+        if replace(stored, total_steps=self.total_steps) != self:
+            given = self.to_json()
+            diff = {k: (v, given[k]) for k, v in stored.to_json().items() if given[k] != v}
+            raise ValueError(f"--resume {out}: the stored config differs (stored, given): {diff}")
+
+    def write_config(self, out: Path, engine: str) -> None:
+        """Write ``out/config.json``: ``{"engine": engine, **to_json()}``."""
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.json").write_text(
+            json.dumps({"engine": engine, **self.to_json()}, indent=2) + "\n")

@@ -1,0 +1,75 @@
+"""The PettingZoo env as an RLlib ``MultiAgentEnv`` (``uav-tw train --engine rllib``).
+
+:class:`RLlibUAVEnv` is RLlib's own ``ParallelPettingZooEnv`` around
+:func:`uav_timewindow_env.parallel_env`, with one fix: the episode's end.
+
+**The ``__all__`` edge.** Ray's wrapper (checked on Ray 2.60 and 2.61) sets
+``terminateds["__all__"] = all(terminateds.values())`` and
+``truncateds["__all__"] = all(truncateds.values())`` over the agents of that step's dicts
+only. When the last UAVs end in the same step, some terminated (arrived or crashed) and
+some truncated (``max_steps``), both are ``False``: a loop that follows the
+``MultiAgentEnv`` contract (step until ``__all__``) steps once more with no agent left, and
+our env rightly refuses a step after the episode ended. (RLlib's own new-API-stack
+sampler happens to recover: its ``MultiAgentEpisode`` also ends an episode whose agents
+are all done, calling it terminated; 2.61 calls it truncated when no agent terminated.)
+Here the episode is over exactly when the PettingZoo env has no agent left
+(``not env.agents``); it then counts as truncated if any agent of the last step was
+truncated (a time limit ended it, so its state has a value to bootstrap), else as
+terminated. While agents remain, both ``__all__`` are ``False``. Each agent's own flags
+are the env's, unchanged.
+
+Ray is imported here, so import this module only where RLlib is installed
+(``pip install 'uav-timewindow[rllib]'``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+
+__all__ = ["ENV_NAME", "RLlibUAVEnv", "episode_end", "register"]
+
+ENV_NAME = "uav_timewindow_v0"
+
+
+def episode_end(agents_left: int, truncateds: dict[str, bool]) -> tuple[bool, bool]:
+    """``(terminated, truncated)`` of the whole episode after a step: ended when no agent
+    is left; truncated if any agent of that step was truncated, else terminated."""
+    if agents_left:
+        return False, False
+    truncated = any(v for k, v in truncateds.items() if k != "__all__")
+    return not truncated, truncated
+
+
+class RLlibUAVEnv(ParallelPettingZooEnv):
+    """``ParallelPettingZooEnv`` over our env with the episode end fixed (module docstring).
+
+    :param config: RLlib's ``env_config``: ``{"preset": name}`` plus any keyword of
+        :func:`uav_timewindow_env.parallel_env`.
+    """
+
+    def __init__(self, config: dict[str, Any] | None = None) -> None:
+        from uav_timewindow_env import parallel_env
+
+        kwargs = dict(config or {})
+        preset = kwargs.pop("preset", "paper")
+        super().__init__(parallel_env(config=preset, **kwargs))
+
+    def step(self, action_dict):
+        obs, rewards, terminateds, truncateds, infos = self.par_env.step(action_dict)
+        terminateds["__all__"], truncateds["__all__"] = episode_end(
+            len(self.par_env.agents), truncateds)
+        return obs, rewards, terminateds, truncateds, infos
+
+
+def _create(env_config: dict[str, Any]) -> RLlibUAVEnv:
+    return RLlibUAVEnv(dict(env_config))
+
+
+def register() -> str:
+    """Register the env with Ray Tune's registry under :data:`ENV_NAME`; returns the name."""
+    from ray.tune.registry import register_env
+
+    register_env(ENV_NAME, _create)
+    return ENV_NAME

@@ -1,0 +1,332 @@
+"""Multi-agent PPO with RLlib on the PettingZoo env, and the agent that flies its policy.
+
+``uav-tw train --engine rllib`` runs RLlib's PPO (new API stack: ``RLModule`` and
+``Learner``) on :class:`agents.rllib_env.RLlibUAVEnv`, RLlib's ``ParallelPettingZooEnv``
+around our env: **one shared policy** (module id ``"shared"``) acts for every UAV, as in
+the SB3 trainer. ``num_env_runners`` remote env runners sample in parallel (0: the driver
+samples itself); the learner runs in the driver. Ray is started locally unless an address
+is given (``--ray-address``: an existing cluster).
+
+:func:`train_rllib` writes into ``out``:
+
+- ``config.json``: ``{"engine": "rllib", **config}``;
+- ``checkpoints/steps_<agent-steps>/``: a full RLlib algorithm checkpoint every
+  ``checkpoint_every`` agent-steps (``resume=True`` restores the last one);
+- ``checkpoint/``: the final algorithm checkpoint; the policy :class:`RLlibAgent` loads is
+  its ``learner_group/learner/rl_module/shared``;
+- ``progress.csv``: one row per training iteration (agent-steps, env-steps, mean episode
+  return, agent-steps/s), written as it goes.
+
+Decisions, where the SB3 trainer differs: no observation or reward normalisation (the
+observations are already scaled to about [-1, 1]; RLlib's ``MeanStdFilter`` would be a
+connector state to carry into :class:`RLlibAgent`), and no held-out evaluation during
+training (use ``uav-tw evaluate --agents rllib=DIR``). ``train_batch_size`` counts env
+steps (RLlib's ``train_batch_size_per_learner``), each serving every UAV still flying;
+``total_steps`` and ``checkpoint_every`` count agent-steps, as SB3 does. Runs are seeded
+(``config.debugging(seed=...)``), but RLlib does not promise bit-identical results with
+remote env runners.
+
+Ray, RLlib and torch are imported inside the functions: ``pip install
+'uav-timewindow[rllib]'``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .ppo_settings import PPOSettings
+
+__all__ = [
+    "MODULE_ID",
+    "RLlibAgent",
+    "RLlibTrainConfig",
+    "is_rllib_run",
+    "require_rllib",
+    "start_ray",
+    "train_rllib",
+]
+
+MODULE_ID = "shared"
+_MODULE_PATH = ("learner_group", "learner", "rl_module", MODULE_ID)
+
+
+@dataclass(frozen=True)
+class RLlibTrainConfig(PPOSettings):
+    """Everything that defines an RLlib training run (``uav-tw train --engine rllib``).
+
+    :param preset: scenario preset the training scenarios are drawn from.
+    :param total_steps: agent-steps to train for (at least; whole iterations are run).
+    :param train_batch_size: env steps sampled per training iteration.
+    :param batch_size: minibatch size of the PPO update (agent-steps).
+    :param n_epochs: passes over each iteration's batch.
+    :param learning_rate: Adam step size.
+    :param gamma: discount factor.
+    :param gae_lambda: GAE lambda.
+    :param clip_range: PPO clipping.
+    :param ent_coef: entropy bonus.
+    :param net_arch: hidden layer sizes of the policy and value MLPs.
+    :param seed: seeds RLlib (the env runners' envs, the module, the sampling).
+    :param num_env_runners: remote env runners (0 = the driver samples).
+    :param checkpoint_every: agent-steps between checkpoints.
+    :param torch_threads: ``torch.set_num_threads`` in the driver (the learner).
+    """
+
+    preset: str = "paper"
+    total_steps: int = 1_000_000
+    train_batch_size: int = 4000
+    batch_size: int = 2048
+    n_epochs: int = 5
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    net_arch: tuple[int, ...] = (128, 128)
+    seed: int = 0
+    num_env_runners: int = 0
+    checkpoint_every: int = 200_000
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        self._validate(("total_steps", "train_batch_size", "batch_size", "n_epochs",
+                        "checkpoint_every", "torch_threads"), ("num_env_runners", "seed"))
+
+    def algorithm_config(self):
+        """The RLlib ``PPOConfig`` this run trains with."""
+        from ray.rllib.algorithms.ppo import PPOConfig
+        from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
+        from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+
+        from .rllib_env import register
+
+        module = RLModuleSpec(model_config={"fcnet_hiddens": [int(h) for h in self.net_arch],
+                                            "fcnet_activation": "tanh"})
+        return (
+            PPOConfig()
+            .environment(register(), env_config={"preset": self.preset})
+            .framework("torch")
+            .multi_agent(policies={MODULE_ID}, policy_mapping_fn=_shared_policy)
+            .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={MODULE_ID: module}))
+            .env_runners(num_env_runners=self.num_env_runners)
+            .training(train_batch_size_per_learner=self.train_batch_size,
+                      minibatch_size=self.batch_size, num_epochs=self.n_epochs,
+                      lr=self.learning_rate, gamma=self.gamma, lambda_=self.gae_lambda,
+                      clip_param=self.clip_range, entropy_coeff=self.ent_coef)
+            .debugging(seed=self.seed, log_level="ERROR")
+        )
+
+
+def require_rllib() -> None:
+    """:raises ImportError: RLlib (or torch) is missing, naming the extra to install."""
+    try:
+        import ray.rllib  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(
+            f"the RLlib engine needs ray[rllib] and torch ({exc}):"
+            " pip install 'uav-timewindow[rllib]'"
+        ) from exc
+
+
+def _shared_policy(agent_id, episode=None, **kwargs) -> str:
+    return MODULE_ID
+
+
+def is_rllib_run(path: str | Path) -> bool:
+    """Whether ``path`` is an RLlib training folder or an RLlib algorithm checkpoint."""
+    return _module_dir(Path(path)) is not None
+
+
+def _module_dir(path: Path) -> Path | None:
+    for root in (path / "checkpoint", path):
+        module = root.joinpath(*_MODULE_PATH)
+        if (root / "rllib_checkpoint.json").is_file() and module.is_dir():
+            return module
+    return None
+
+
+# --------------------------------------------------------------------------- the agent
+
+
+class RLlibAgent:
+    """A policy trained with :func:`train_rllib` flying every live UAV; deterministic
+    actions (the mean of the Gaussian, clipped to the action box). Use :meth:`load`."""
+
+    def __init__(self, module) -> None:
+        self.module = module
+        self.obs_size = int(module.observation_space.shape[0])
+
+    @classmethod
+    def load(cls, path: str | Path) -> RLlibAgent:
+        """Load the shared policy of a training ``--out`` folder (its ``checkpoint/``) or of
+        one algorithm checkpoint folder.
+
+        :raises FileNotFoundError: ``path`` holds no RLlib checkpoint with a ``shared``
+            module.
+        """
+        module_dir = _module_dir(Path(path))
+        if module_dir is None:
+            raise FileNotFoundError(
+                f"{path}: no RLlib checkpoint with a {MODULE_ID!r} module"
+                " (expected DIR/checkpoint/rllib_checkpoint.json from uav-tw train --engine"
+                " rllib)"
+            )
+        require_rllib()
+        from ray.rllib.core.rl_module.rl_module import RLModule
+
+        return cls(RLModule.from_checkpoint(module_dir))
+
+    def _check_size(self, size: int) -> None:
+        if size != self.obs_size:
+            raise ValueError(
+                f"this policy was trained on observations of size {self.obs_size}, the env"
+                f" gives {size} (another graph or preset?)"
+            )
+
+    def act_array(self, obs: np.ndarray) -> np.ndarray:
+        """``(n, O)`` observations -> ``(n, 3)`` deterministic actions."""
+        import torch
+
+        self._check_size(obs.shape[-1])
+        with torch.no_grad():
+            out = self.module.forward_inference({"obs": torch.as_tensor(obs,
+                                                                         dtype=torch.float32)})
+            dist = self.module.get_inference_action_dist_cls().from_logits(
+                out["action_dist_inputs"])
+            actions = dist.to_deterministic().sample().numpy()
+        return np.clip(actions, -1.0, 1.0).astype(np.float32)
+
+    def reset(self, env: Any, seed: int | None = None) -> None:
+        self._check_size(env.observation_space(env.possible_agents[0]).shape[0])
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if not observations:
+            return {}
+        names = list(observations)
+        actions = self.act_array(np.stack([observations[a] for a in names]))
+        return {a: actions[i] for i, a in enumerate(names)}
+
+
+# --------------------------------------------------------------------------- training
+
+
+def _agent_steps(result: dict[str, Any]) -> int:
+    """Agent-steps sampled in one iteration (RLlib reports them per agent id)."""
+    sampled = result.get("env_runners", {}).get("num_agent_steps_sampled", {})
+    if isinstance(sampled, dict):
+        return int(sum(float(v) for v in sampled.values()))
+    return int(sampled)
+
+
+def _last_checkpoint(out: Path) -> tuple[Path, int] | None:
+    found = []
+    for p in (out / "checkpoints").glob("steps_*"):
+        try:
+            steps = int(p.name.split("_")[1])
+        except (IndexError, ValueError):
+            continue
+        if (p / "rllib_checkpoint.json").is_file() and (p / "progress.json").is_file():
+            found.append((steps, p))
+    if not found:
+        return None
+    steps, path = max(found)
+    return path, steps
+
+
+def _save(algo, path: Path, progress: dict[str, int]) -> None:
+    """Write a checkpoint to ``path`` through a temporary folder, so that a kill leaves
+    either the old checkpoint or the new one, never half of one."""
+    tmp = path.with_name(path.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    algo.save_to_path(str(tmp.resolve()))
+    (tmp / "progress.json").write_text(json.dumps(progress) + "\n")
+    shutil.rmtree(path, ignore_errors=True)
+    tmp.rename(path)
+
+
+def start_ray(address: str | None, num_cpus: int) -> bool:
+    """Start (``address`` None: a local instance with ``num_cpus``) or join Ray unless it is
+    running; returns whether this call started it."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    ray.init(address=address, num_cpus=None if address else num_cpus,
+             include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    return True
+
+
+def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = False,
+                progress: bool = True, ray_address: str | None = None) -> Path:
+    """Train (or, with ``resume``, continue) RLlib PPO into ``out``; returns ``out``.
+
+    :raises FileExistsError: ``out`` already holds a run and ``resume`` is not set.
+    :raises FileNotFoundError: ``resume`` on a folder with no checkpoint.
+    :raises ValueError: ``resume`` with a config that differs from the stored one in
+        anything but ``total_steps``.
+    :raises ImportError: RLlib is not installed.
+    """
+    require_rllib()
+    import ray
+    import torch
+
+    out = Path(out)
+    config.check_run_folder(out, resume, "rllib", "checkpoint")
+    if resume:
+        last = _last_checkpoint(out)
+        if last is None:
+            raise FileNotFoundError(f"--resume {out}: no checkpoint in {out / 'checkpoints'}")
+    config.write_config(out, "rllib")
+
+    torch.set_num_threads(config.torch_threads)
+    started = start_ray(ray_address, max(os.cpu_count() or 1, config.num_env_runners))
+    try:
+        algo = config.algorithm_config().build_algo()
+        state = {"agent_steps": 0, "env_steps": 0, "iterations": 0}
+        if resume:
+            path, _ = last
+            algo.restore_from_path(str(path.resolve()))
+            state = json.loads((path / "progress.json").read_text())
+        log_path = out / "progress.csv"
+        new_log = not log_path.exists()
+        with log_path.open("a", newline="") as log:
+            writer = csv.writer(log)
+            if new_log:
+                writer.writerow(["iteration", "agent_steps", "env_steps",
+                                 "episode_return_mean", "agent_steps_per_s"])
+            while state["agent_steps"] < config.total_steps:
+                start = time.perf_counter()
+                result = algo.train()
+                steps = _agent_steps(result)
+                rate = steps / max(time.perf_counter() - start, 1e-9)
+                before = state["agent_steps"]
+                state["agent_steps"] += steps
+                state["env_steps"] += int(result["env_runners"].get("num_env_steps_sampled", 0))
+                state["iterations"] += 1
+                ret = result["env_runners"].get("episode_return_mean", float("nan"))
+                writer.writerow([state["iterations"], state["agent_steps"], state["env_steps"],
+                                 f"{float(ret):.6g}", f"{rate:.1f}"])
+                log.flush()
+                if progress:
+                    print(f"iteration {state['iterations']}: {state['agent_steps']:,}/"
+                          f"{config.total_steps:,} agent-steps, episode return {float(ret):.3g},"
+                          f" {rate:,.0f} agent-steps/s", file=sys.stderr)
+                every = config.checkpoint_every
+                if state["agent_steps"] // every > before // every:
+                    _save(algo, out / "checkpoints" / f"steps_{state['agent_steps']}", state)
+        _save(algo, out / "checkpoint", state)
+        algo.stop()
+    finally:
+        if started:
+            ray.shutdown()
+    return out

@@ -1,0 +1,172 @@
+"""RLlib: the env wrapper's episode end, ``uav-tw train --engine rllib`` and ``RLlibAgent``.
+
+Marked ``rllib``: they need ``ray[rllib]``, which pins ``gymnasium==1.2.2``, so CI runs them
+in a second venv (``.venv-rllib``, see ``.ci/run``).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.rllib
+pytest.importorskip("ray.rllib")
+pytest.importorskip("torch")
+
+import ray  # noqa: E402
+
+from agents.cli import main  # noqa: E402
+from agents.rllib_env import RLlibUAVEnv, episode_end  # noqa: E402
+from agents.rllib_ppo import RLlibAgent, RLlibTrainConfig, train_rllib  # noqa: E402
+from uav_timewindow_env import parallel_env  # noqa: E402
+
+TINY = ["--engine", "rllib", "--total-steps", "600", "--train-batch-size", "200",
+        "--batch-size", "128", "--n-epochs", "1", "--net-arch", "16,16",
+        "--checkpoint-every", "300", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_episode_end_rule():
+    assert episode_end(2, {"uav_0": True}) == (False, False)
+    assert episode_end(0, {"uav_0": False, "uav_1": False}) == (True, False)
+    assert episode_end(0, {"uav_0": False, "uav_1": True}) == (False, True)
+    assert episode_end(0, {"uav_0": True, "__all__": False}) == (False, True)
+    assert episode_end(0, {"__all__": True}) == (True, False)
+
+
+def _dive(env, seed):
+    """uav_0 dives at full speed into the ground or out of the box, the others fly level
+    and slowly; returns (steps, terminateds, truncateds) of uav_0's last step."""
+    obs, _ = env.reset(seed=seed)
+    steps = 0
+    while True:
+        actions = {a: np.array([0, -1, 1] if a == "uav_0" else [0, 0, -1], np.float32)
+                   for a in obs}
+        obs, _, terminateds, truncateds, _ = env.step(actions)
+        steps += 1
+        if terminateds.get("uav_0") or truncateds.get("uav_0"):
+            return steps, terminateds, truncateds
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_mixed_last_step_ends_the_episode(seed):
+    """uav_0 ends (terminated) in the very step the others hit max_steps (truncated): the
+    step's own flags are mixed, so Ray's rule (all of that step's terminateds, all of its
+    truncateds) would say neither; ours ends the episode as truncated, and a loop that
+    follows the MultiAgentEnv contract (step until ``__all__``) stops right there."""
+    k, _, _ = _dive(parallel_env(config="paper"), seed)
+    env = RLlibUAVEnv({"preset": "paper", "max_steps": k})
+    steps, terminateds, truncateds = _dive(env, seed)
+    assert steps == k and not env.par_env.agents
+    own_t = {a: v for a, v in terminateds.items() if a != "__all__"}
+    own_tr = {a: v for a, v in truncateds.items() if a != "__all__"}
+    assert own_t["uav_0"] and not own_tr["uav_0"]
+    assert not all(own_t.values()) and not all(own_tr.values())  # the edge
+    assert truncateds["__all__"] is True and terminateds["__all__"] is False
+    with pytest.raises(RuntimeError):
+        env.step({})  # the empty step RLlib would have made is refused by our env
+
+
+def test_episode_goes_on_while_agents_fly():
+    env = RLlibUAVEnv({"preset": "paper"})
+    obs, _ = env.reset(seed=1)
+    actions = {a: np.zeros(3, np.float32) for a in obs}
+    _, _, terminateds, truncateds, _ = env.step(actions)
+    assert env.par_env.agents
+    assert terminateds["__all__"] is False and truncateds["__all__"] is False
+
+
+def test_rllib_samples_short_episodes_with_mixed_ends(local_ray):
+    """RLlib's own sampler and learner over episodes cut at 5 steps (mixed last steps
+    are common there) complete a training iteration."""
+    config = RLlibTrainConfig(train_batch_size=200, batch_size=100, n_epochs=1,
+                              net_arch=(8,)).algorithm_config()
+    config.environment(env_config={"preset": "paper", "max_steps": 5})
+    algo = config.build_algo()
+    try:
+        result = algo.train()
+    finally:
+        algo.stop()
+    assert result["env_runners"]["num_episodes"] >= 10
+
+
+def test_train_writes_checkpoint_resume_and_evaluate_loads_it(tmp_path, local_ray, capsys):
+    out = tmp_path / "rl"
+    assert main(["train", *TINY, "--out", str(out)]) == 0
+    stored = json.loads((out / "config.json").read_text())
+    assert stored["engine"] == "rllib" and stored["total_steps"] == 600
+    assert (out / "checkpoint" / "rllib_checkpoint.json").is_file()
+    rows = (out / "progress.csv").read_text().splitlines()
+    assert rows[0].startswith("iteration,agent_steps") and len(rows) >= 2
+    done = int(rows[-1].split(",")[1])
+    assert done >= 600
+    assert list((out / "checkpoints").glob("steps_*"))
+
+    # a second run into the same folder is refused, --resume continues
+    assert main(["train", *TINY, "--out", str(out)]) == 2
+    assert "already holds" in capsys.readouterr().err
+    more = [x if x != "600" else str(done + 200) for x in TINY]
+    assert main(["train", *more, "--out", str(out), "--resume"]) == 0
+    rows2 = (out / "progress.csv").read_text().splitlines()
+    assert len(rows2) > len(rows) and int(rows2[len(rows)].split(",")[0]) == len(rows)
+    assert int(rows2[-1].split(",")[1]) >= done + 200
+
+    agent = RLlibAgent.load(out)
+    env = parallel_env(config="paper")
+    obs, _ = env.reset(seed=0)
+    agent.reset(env)
+    a1, a2 = agent.act(obs), agent.act(obs)
+    for name in obs:
+        assert a1[name].shape == (3,) and a1[name].dtype == np.float32
+        assert np.all(np.abs(a1[name]) <= 1) and np.array_equal(a1[name], a2[name])
+
+    ev = tmp_path / "ev"
+    assert main(["evaluate", "--agents", f"straight,rllib={out}", "--episodes", "2",
+                 "--workers", "1", "--out", str(ev), "--no-figures"]) == 0
+    table = (ev / "comparison.md").read_text()
+    assert f"rllib={out}" in table or "rllib" in table
+    records = [json.loads(x) for x in (ev / "episodes.jsonl").read_text().splitlines()]
+    assert sorted({r["agent"] for r in records}) == sorted(["straight", f"rllib={out}"])
+
+
+def test_resume_refuses_other_config_and_empty_folder(tmp_path, local_ray):
+    with pytest.raises(FileNotFoundError, match="nothing to resume"):
+        train_rllib(RLlibTrainConfig(), tmp_path / "empty", resume=True)
+    out = tmp_path / "rl"
+    out.mkdir()
+    (out / "config.json").write_text(json.dumps({"engine": "rllib",
+                                                 **RLlibTrainConfig().to_json()}))
+    with pytest.raises(ValueError, match="differs"):
+        train_rllib(RLlibTrainConfig(seed=5), out, resume=True)
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        train_rllib(RLlibTrainConfig(), out, resume=True)
+    sb3 = tmp_path / "sb3"
+    sb3.mkdir()
+    (sb3 / "config.json").write_text(json.dumps(RLlibTrainConfig().to_json()))  # no engine
+    with pytest.raises(ValueError, match="not trained with --engine rllib"):
+        train_rllib(RLlibTrainConfig(), sb3, resume=True)
+
+
+def test_agent_refuses_wrong_observation_size(tmp_path, local_ray):
+    out = tmp_path / "rl"
+    assert main(["train", *TINY, "--total-steps", "1", "--out", str(out)]) == 0
+    agent = RLlibAgent.load(out)
+    with pytest.raises(ValueError, match="observations of size"):
+        agent.reset(parallel_env(config="paper", graph="complete"))
+    with pytest.raises(FileNotFoundError, match="no RLlib checkpoint"):
+        RLlibAgent.load(tmp_path)
+
+
+def test_bench_rl_rllib_prints_both_engines(capsys):
+    assert main(["bench", "rl", "--engine", "rllib", "--steps", "300", "--n-envs", "2",
+                 "--env-runners", "0"]) == 0
+    text = capsys.readouterr().out
+    assert "SB3 through our UAVVecEnv adapter" in text and "RLlib, 0 env runner(s)" in text
