@@ -28,6 +28,17 @@ vector stacks all UAVs' vectors in UAV order. A UAV flies its path at one consta
   ``sum max(0, d_safe - |p_i(t) - p_j(t)|)`` over the other UAVs ``j`` (their paths and
   speeds given), pairs near their own slots exempt as in the env.
 
+**Computation** (for speed; every term equals the plain computation above, bit for bit:
+the same floating-point operations run for every sample that can contribute).
+Terrain: each sample is first compared with an upper bound on the ground (per cell of a
+50 x 50 grid over the box, see ``_GroundBound``); one that clears the bound by ``H_min``
+contributes exactly 0 and skips the terrain model. Separation: the time grid is cut into
+blocks of 5 samples, each tested at its middle sample against every other UAV; a block
+where the two are farther apart than ``d_safe`` plus what both can move in 2 samples (plus
+1e-6) has no sample closer than ``d_safe`` and is skipped; the other blocks are sampled
+and their deficits summed in the plain order. The other UAVs' sampled flights are cached
+per path and speed (:meth:`PathProblem.traffic`).
+
 **Penalty scheme** (one, the same for every algorithm): ``cost = fitness + sum_c w_c *
 violation_c`` with the static weights of :class:`PenaltyWeights` (default 100 for every
 term: one unit of any violation outweighs any detour a feasible path needs inside the
@@ -52,6 +63,11 @@ __all__ = [
     "Traffic",
     "path_positions",
 ]
+
+#: Samples per block of the separation term's coarse test (odd).
+_BLOCK = 5
+#: Sampled flights a problem keeps (:meth:`PathProblem.traffic`).
+_FLIGHT_CACHE = 64
 
 CONSTRAINT_TERMS = ("terrain", "turn", "climb", "radius", "bounds", "window", "separation")
 
@@ -123,16 +139,19 @@ def path_positions(points: np.ndarray, speed: np.ndarray, times: np.ndarray) -> 
 class Traffic:
     """Other UAVs flying fixed paths at fixed speeds, sampled at the problem's time grid.
 
-    :param times: ``(K,)`` sample times up to the latest arrival.
+    :param times: ``(K,)`` sample times up to the latest arrival (``k * time_step``).
     :param positions: ``(J, K, 3)`` where each is at those times.
     :param ends: ``(J,)`` their arrival times.
     :param goals: ``(J, 3)`` their slots.
+    :param step_move: ``(J,)`` the largest distance each moves between two consecutive
+        samples (bounds how fast a distance to it can shrink; see :meth:`PathProblem.evaluate`).
     """
 
     times: np.ndarray
     positions: np.ndarray
     ends: np.ndarray
     goals: np.ndarray
+    step_move: np.ndarray
 
 
 class PathProblem:
@@ -174,6 +193,8 @@ class PathProblem:
         )
         self._fractions = np.arange(1, self.samples + 1) / self.samples
         self.time_step = scenario.dt / 2.0
+        self._ground_bound = _GroundBound(scenario.terrain, scenario.lower, scenario.upper)
+        self._flights: dict[tuple[bytes, float], tuple[np.ndarray, float]] = {}
 
     # ------------------------------------------------------------------ encoding
     def decode(self, uav: int, x: np.ndarray) -> np.ndarray:
@@ -183,9 +204,11 @@ class PathProblem:
             raise ValueError(f"decision vectors must have {self.dim} entries, got {x.shape}")
         n = x.shape[0]
         s = self.scenario
-        start = np.broadcast_to(s.starts[uav], (n, 1, 3))
-        goal = np.broadcast_to(s.goals[uav], (n, 1, 3))
-        return np.concatenate([start, x.reshape(n, self.n_waypoints, 3), goal], axis=1)
+        pts = np.empty((n, self.n_waypoints + 2, 3))
+        pts[:, 0] = s.starts[uav]
+        pts[:, 1:-1] = x.reshape(n, self.n_waypoints, 3)
+        pts[:, -1] = s.goals[uav]
+        return pts
 
     def straight_line(self, uav: int) -> np.ndarray:
         """The decision vector of evenly spaced waypoints on the straight start-slot line."""
@@ -214,16 +237,12 @@ class PathProblem:
         n = pts.shape[0]
         s = self.scenario
         lim = s.limits
-        seg = np.diff(pts, axis=1)  # (N, S, 3)
+        seg = pts[:, 1:] - pts[:, :-1]  # (N, S, 3)
         seg_len = np.sqrt((seg * seg).sum(-1))
         mile = seg_len.sum(-1)
         horiz = np.sqrt(seg[..., 0] ** 2 + seg[..., 1] ** 2)  # (N, S)
 
-        samples = pts[:, :-1, None, :] + self._fractions[None, None, :, None] * seg[:, :, None, :]
-        samples = samples.reshape(n, -1, 3)
-        ground = s.terrain.height(samples[..., 0], samples[..., 1])
-        terrain = np.maximum(lim.min_height - (samples[..., 2] - ground), 0.0).sum(-1)
-        terrain /= self.samples
+        terrain = self._terrain(pts, seg)
 
         a, b = seg[:, :-1, :2], seg[:, 1:, :2]
         la, lb = horiz[:, :-1], horiz[:, 1:]
@@ -243,8 +262,9 @@ class PathProblem:
 
         if speed is None:
             speed = self.on_time_speed(uav, mile)
-        speed = np.broadcast_to(np.asarray(speed, dtype=np.float64), (n,))
-        separation = self._separation(uav, pts, speed, mile, others)
+        speed = np.asarray(speed, dtype=np.float64)
+        speed = np.full(n, speed) if speed.ndim == 0 else np.broadcast_to(speed, (n,))
+        separation = self._separation(uav, pts, seg, seg_len, speed, mile, others)
 
         fitness = self._fitness_rate * mile
         w = self.penalties
@@ -315,54 +335,174 @@ class PathProblem:
         return np.clip(to_sphere / (0.5 * (lo + hi)), lim.v_min, lim.v_max)
 
     def traffic(self, others: Sequence[tuple[np.ndarray, float]]) -> Traffic:
-        """The other UAVs, sampled once, for many :meth:`evaluate` calls against them."""
+        """The other UAVs, sampled once, for many :meth:`evaluate` calls against them.
+
+        Each ``(path, speed)`` is sampled once per problem and kept (a small cache keyed by
+        the path's bytes and the speed), so rebuilding the traffic every generation from
+        mostly unchanged paths only samples the paths that changed.
+        """
         pts = [np.asarray(p, dtype=np.float64) for p, _ in others]
         speeds = np.array([float(v) for _, v in others], dtype=np.float64)
         ends = np.array([_length(p) for p in pts]) / speeds if pts else np.zeros(0)
         t_end = float(ends.max()) if pts else 0.0
         times = np.arange(0.0, t_end + self.time_step, self.time_step)
-        positions = (
-            np.stack([path_positions(p[None], np.array([v]), times)[0]
-                      for p, v in zip(pts, speeds, strict=True)])
-            if pts else np.zeros((0, times.size, 3))
-        )
+        positions = np.empty((len(pts), times.size, 3))
+        step_move = np.zeros(len(pts))
+        for j, (p, v, e) in enumerate(zip(pts, speeds, ends, strict=True)):
+            flight, step_move[j] = self._flight(p, v, e)
+            m = min(times.size, flight.shape[0])
+            positions[j, :m] = flight[:m]
+            positions[j, m:] = flight[-1]  # arrived: every later sample is this one
         goals = np.stack([p[-1] for p in pts]) if pts else np.zeros((0, 3))
-        return Traffic(times=times, positions=positions, ends=ends, goals=goals)
+        return Traffic(times=times, positions=positions, ends=ends, goals=goals,
+                       step_move=step_move)
 
-    def _separation(self, uav, pts, speed, mile, others) -> np.ndarray:
+    def _flight(self, points: np.ndarray, speed: float, end: float) -> tuple[np.ndarray, float]:
+        """``path_positions`` of one path at ``k * time_step`` until one sample after its
+        arrival's sample (from there on every sample is the same point), and the largest
+        move between consecutive samples; cached."""
+        key = (points.tobytes(), float(speed))
+        hit = self._flights.get(key)
+        if hit is not None:
+            return hit
+        n = np.arange(0.0, end + self.time_step, self.time_step).size + 1
+        times = np.arange(n) * self.time_step  # the same values as any longer grid's
+        flight = path_positions(points[None], np.array([speed]), times)[0]
+        step = np.diff(flight, axis=0)
+        hit = (flight, float(np.sqrt((step * step).sum(-1)).max()))
+        if len(self._flights) >= _FLIGHT_CACHE:
+            del self._flights[next(iter(self._flights))]  # the oldest
+        self._flights[key] = hit
+        return hit
+
+    def _terrain(self, pts: np.ndarray, seg: np.ndarray) -> np.ndarray:
+        """Eq 6 term: samples far enough above a bound on the ground skip the terrain."""
+        n = pts.shape[0]
+        lim = self.scenario.limits
+        # (3, N, S, m): coordinate-major, each segment's samples in order
+        samples = np.ascontiguousarray(seg.transpose(2, 0, 1))[..., None] * self._fractions
+        samples += np.ascontiguousarray(pts[:, :-1].transpose(2, 0, 1))[..., None]
+        sx, sy, sz = samples.reshape(3, n, -1)
+        # exactly 0 where z - ground >= min_height surely holds; the rest exactly as Eq 6
+        need = ~(sz - self._ground_bound(sx, sy) >= lim.min_height)
+        viol = np.zeros(sz.shape)
+        if need.any():
+            ground = self.scenario.terrain.height(sx[need], sy[need])
+            viol[need] = np.maximum(lim.min_height - (sz[need] - ground), 0.0)
+        terrain = viol.sum(-1)
+        terrain /= self.samples
+        return terrain
+
+    def _separation(self, uav, pts, seg, seg_len, speed, mile, others) -> np.ndarray:
         n = pts.shape[0]
         traffic = others if isinstance(others, Traffic) else self.traffic(others)
-        if traffic.ends.size == 0:
+        n_j = traffic.ends.size
+        if n_j == 0:
             return np.zeros(n)
         scen = self.scenario
         t_own = mile / speed
         their_end = traffic.ends
+        times = traffic.times
         # separation only counts while both fly: no need to sample past either end
-        k = int(np.searchsorted(traffic.times, float(t_own.max()), side="right"))
-        times = traffic.times[:k]
-        theirs = traffic.positions[:, :k]
-        own = path_positions(pts, speed, times)  # (N, K, 3)
+        k = int(np.searchsorted(times, float(t_own.max()), side="right"))
         safe = scen.limits.safe_distance
-        dx = own[:, None, :, 0] - theirs[None, :, :, 0]  # (N, J, K)
+        cum = np.cumsum(seg_len, axis=1) - seg_len  # as path_positions
+        div = np.maximum(seg_len, 1e-300)
+
+        # Coarse test, exact as a filter: blocks of B samples, tested at their middle
+        # sample r. Within h = B // 2 samples of r, UAV n moves at most h * v_n * dt_s and
+        # UAV j at most h * step_move_j, so a block whose middle is farther apart than
+        # safe + both (plus 1e-6 for rounding) has no sample closer than safe.
+        bsz, h = _BLOCK, _BLOCK // 2
+        nb = -(-k // bsz)
+        first = np.arange(nb) * bsz
+        rep = np.minimum(first + h, k - 1)
+        frac = speed[:, None, None] * times[rep][None, None, :] - cum[:, :, None]
+        frac /= div[:, :, None]
+        np.clip(frac, 0.0, 1.0, out=frac)  # (N, S, nb)
+        own = pts[:, 0, :, None] + np.swapaxes(seg, 1, 2) @ frac  # (N, 3, nb)
+        theirs = np.ascontiguousarray(np.swapaxes(traffic.positions[:, rep, :], 1, 2))
+        dx = own[:, None, 0, :] - theirs[None, :, 0, :]  # (N, J, nb)
         d2 = dx * dx
-        dx = own[:, None, :, 1] - theirs[None, :, :, 1]
+        dx = own[:, None, 1, :] - theirs[None, :, 1, :]
         d2 += dx * dx
-        dx = own[:, None, :, 2] - theirs[None, :, :, 2]
+        dx = own[:, None, 2, :] - theirs[None, :, 2, :]
         d2 += dx * dx
-        close = d2 < safe * safe
+        reach = safe + h * (speed[:, None] * self.time_step + traffic.step_move[None, :]) + 1e-6
+        live = (times[first][None, :] <= their_end[:, None])[None]  # (1, J, nb)
+        live = live & (times[first][None, :] <= t_own[:, None])[:, None, :]
+        near = ((d2 < (reach * reach)[:, :, None]) & live).any(1)  # (N, nb)
+        m_n, m_b = np.nonzero(near)
+        if m_n.size == 0:
+            return np.zeros(n)
+
+        # Exact: every sample of the blocks that passed, computed as path_positions does
+        kk = m_b[:, None] * bsz + np.arange(bsz)  # (M, B)
+        inside = kk < k
+        kc = np.minimum(kk, k - 1)
+        s = speed[m_n][:, None] * times[kc]
+        frac = (s[:, :, None] - cum[m_n][:, None, :]) / div[m_n][:, None, :]
+        np.clip(frac, 0.0, 1.0, out=frac)
+        own = pts[m_n, :1, :] + frac @ seg[m_n]  # (M, B, 3)
+        theirs = traffic.positions[:, kc]  # (J, M, B, 3)
+        dx = own[None, :, :, 0] - theirs[..., 0]  # (J, M, B)
+        d2 = dx * dx
+        dx = own[None, :, :, 1] - theirs[..., 1]
+        d2 += dx * dx
+        dx = own[None, :, :, 2] - theirs[..., 2]
+        d2 += dx * dx
+        close = (d2 < safe * safe) & inside[None]
         if not close.any():
             return np.zeros(n)
-        # only the few close samples need the flying test and the square root
-        c_n, c_j, c_k = np.nonzero(close)
+        c_j, c_m, c_b = np.nonzero(close)
+        c_n, c_k = m_n[c_m], kk[c_m, c_b]
         ok = (times[c_k] <= t_own[c_n]) & (times[c_k] <= their_end[c_j])
         waive = scen.separation_waiver_radius
         if waive > 0:
             goals = traffic.goals
-            near_own = ((own[c_n, c_k] - scen.goals[uav]) ** 2).sum(-1) <= waive**2
-            near_j = ((theirs[c_j, c_k] - goals[c_j]) ** 2).sum(-1) <= waive**2
+            near_own = ((own[c_m, c_b] - scen.goals[uav]) ** 2).sum(-1) <= waive**2
+            near_j = ((traffic.positions[c_j, c_k] - goals[c_j]) ** 2).sum(-1) <= waive**2
             ok &= ~(near_own & near_j)
-        deficit = np.where(ok, safe - np.sqrt(d2[c_n, c_j, c_k]), 0.0)
-        return np.bincount(c_n, weights=deficit, minlength=n)
+        deficit = safe - np.sqrt(d2[c_j[ok], c_m[ok], c_b[ok]])
+        c_n, c_j, c_k = c_n[ok], c_j[ok], c_k[ok]
+        # sum each candidate's deficits in (j, k) order, as one pass over (N, J, K) would
+        order = np.argsort((c_n * n_j + c_j) * (nb * bsz) + c_k, kind="stable")
+        return np.bincount(c_n[order], weights=deficit[order], minlength=n)
+
+
+class _GroundBound:
+    """An upper bound on the terrain height: the box's xy split into cells, each bounded
+    by the sum of every peak's height at its nearest point of the cell (slightly
+    enlarged), plus 1e-6; ``+inf`` outside the box."""
+
+    def __init__(self, terrain, lower: np.ndarray, upper: np.ndarray, cells: int = 50) -> None:
+        self.lo = np.asarray(lower[:2], dtype=np.float64)
+        self.scale = cells / (np.asarray(upper[:2], dtype=np.float64) - self.lo)
+        self.cells = cells
+        edges = [lo + (hi - lo) * np.arange(cells + 1) / cells
+                 for lo, hi in zip(self.lo, upper[:2], strict=True)]
+        pk = terrain.peaks
+        bound = np.full((cells + 2, cells + 2), np.inf)
+        gaps = []
+        for axis, e in enumerate(edges):
+            a = e[:-1, None] - 1e-6 * (1.0 + abs(e[:-1, None]))
+            b = e[1:, None] + 1e-6 * (1.0 + abs(e[1:, None]))
+            c = pk[None, :, axis]
+            gap = np.maximum(np.maximum(a - c, c - b), 0.0) / pk[None, :, 3 + axis]
+            gaps.append(gap * gap)  # (cells, P)
+        inner = np.exp(-(gaps[0][:, None, :] + gaps[1][None, :, :])) * pk[None, None, :, 2]
+        top = terrain.base_height + inner.sum(-1)
+        bound[1:-1, 1:-1] = top + 1e-6 * (1.0 + np.abs(top))
+        self.bound = bound.reshape(-1)
+
+    def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        # cell 0 and cells + 1 lie outside the box (fmax/fmin also send NaN there)
+        top = self.cells + 1
+        ix = np.fmin(np.fmax((x - self.lo[0]) * self.scale[0] + 1.0, 0.0), top).astype(np.intp)
+        iy = np.fmin(np.fmax((y - self.lo[1]) * self.scale[1] + 1.0, 0.0), top).astype(np.intp)
+        ix *= top + 1
+        ix += iy
+        return self.bound[ix]
 
 
 def _length(points: np.ndarray) -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -160,3 +161,57 @@ def test_on_time_speed_reaches_the_arrival_sphere_at_the_window_centre():
     # 40 long, arrival recorded 2 before the slot: 38 in 20 s
     np.testing.assert_allclose(p.on_time_speed(0, np.array([40.0, 200.0, 10.0])),
                                [1.9, 3.0, 1.0])  # the last two clipped to the limits
+
+
+def _plain_terrain_and_separation(p: PathProblem, uav, x, speed, others):
+    """The plain (unpruned) computation of the terrain and separation terms."""
+    scen = p.scenario
+    pts = p.decode(uav, x)
+    n = pts.shape[0]
+    seg = np.diff(pts, axis=1)
+    samples = pts[:, :-1, None, :] + p._fractions[None, None, :, None] * seg[:, :, None, :]
+    samples = samples.reshape(n, -1, 3)
+    ground = scen.terrain.height(samples[..., 0], samples[..., 1])
+    terrain = np.maximum(scen.limits.min_height - (samples[..., 2] - ground), 0.0).sum(-1)
+    terrain /= p.samples
+    mile = np.sqrt((seg * seg).sum(-1)).sum(-1)
+    tr = p.traffic(others)
+    t_own = mile / speed
+    k = int(np.searchsorted(tr.times, float(t_own.max()), side="right"))
+    times, theirs = tr.times[:k], tr.positions[:, :k]
+    own = path_positions(pts, speed, times)
+    d2 = ((own[:, None] - theirs[None]) ** 2).sum(-1)
+    safe = scen.limits.safe_distance
+    ok = (times <= t_own[:, None])[:, None, :] & (times <= tr.ends[:, None])[None]
+    waive = scen.separation_waiver_radius
+    if waive > 0:
+        near_own = ((own - scen.goals[uav]) ** 2).sum(-1) <= waive**2
+        near_j = ((theirs - tr.goals[:, None]) ** 2).sum(-1) <= waive**2
+        ok &= ~(near_own[:, None] & near_j[None])
+    sep = (np.maximum(safe - np.sqrt(d2), 0.0) * ok).sum((1, 2))
+    return terrain, sep
+
+
+@pytest.mark.parametrize("waiver", [0.0, 6.0])
+def test_pruned_terrain_and_separation_match_the_plain_computation(waiver):
+    rng = np.random.default_rng(3)
+    s = make_config("paper").sample(rng)
+    s = dataclasses.replace(s, separation_waiver_radius=waiver)
+    p = PathProblem(s)
+    checked = 0
+    for trial in range(8):
+        scale = (1.0, 4.0, 15.0, 40.0)[trial % 4]
+        others = []
+        for j in range(1, 4):
+            b = p.straight_line(j)
+            xj = np.clip(b + rng.normal(0, scale, b.shape), p.lower, p.upper)
+            others.append((p.decode(j, xj[None])[0], float(rng.uniform(1.0, 3.0))))
+        b = p.straight_line(0)
+        x = np.clip(b + rng.normal(0, scale, (60, b.size)), p.lower, p.upper)
+        speed = rng.uniform(1.0, 3.0, 60)
+        c = p.evaluate(0, x, speed, others)
+        terrain, sep = _plain_terrain_and_separation(p, 0, x, speed, others)
+        np.testing.assert_allclose(c.terrain, terrain, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c.separation, sep, rtol=1e-12, atol=1e-12)
+        checked += int((sep > 0).sum()) + int((terrain > 0).sum())
+    assert checked > 0  # the draws do exercise both terms

@@ -11,16 +11,25 @@ import json
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.rllib
-pytest.importorskip("ray.rllib")
-pytest.importorskip("torch")
+try:
+    import ray
+    import ray.rllib
+    import torch  # noqa: F401
+except ImportError:
+    HAVE_RLLIB = False
+else:
+    HAVE_RLLIB = True
 
-import ray  # noqa: E402
+# deselected with -m "not rllib" (the first CI venv); skipped with a reason elsewhere
+pytestmark = [pytest.mark.rllib, pytest.mark.skipif(
+    not HAVE_RLLIB, reason="needs ray[rllib] and torch: pip install 'uav-timewindow[rllib]'")]
 
 from agents.cli import main  # noqa: E402
-from agents.rllib_env import RLlibUAVEnv, episode_end  # noqa: E402
-from agents.rllib_ppo import RLlibAgent, RLlibTrainConfig, train_rllib  # noqa: E402
 from uav_timewindow_env import parallel_env  # noqa: E402
+
+if HAVE_RLLIB:
+    from agents.rllib_env import RLlibUAVEnv, episode_end
+    from agents.rllib_ppo import RLlibAgent, RLlibTrainConfig, train_rllib
 
 TINY = ["--engine", "rllib", "--total-steps", "600", "--train-batch-size", "200",
         "--batch-size", "128", "--n-epochs", "1", "--net-arch", "16,16",
