@@ -1,4 +1,5 @@
-"""Real-coded genetic algorithm: tournament selection, SBX, polynomial mutation, elitism."""
+"""Real-coded genetic algorithm: tournament selection, SBX, polynomial mutation, elitism
+(parents and offspring compete for survival, or a generational step with elites)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ __all__ = ["GA"]
 
 
 class GA(Optimizer):
-    r"""Real-coded genetic algorithm (generational, with elitism).
+    r"""Real-coded genetic algorithm with elitist survival.
 
     References: K. Deb, R. B. Agrawal, "Simulated binary crossover for continuous search
     space", Complex Systems 9 (1995) 115-148 (SBX); K. Deb, M. Goyal, "A combined genetic
@@ -22,10 +23,10 @@ class GA(Optimizer):
 
     Every iteration after the first:
 
-    1. elitism: the best ``n_elite`` individuals survive unchanged;
-    2. selection: ``2 * ceil(m / 2)`` parents, ``m = pop_size - n_elite``, by tournaments of
-       ``tournament_size`` individuals drawn uniformly with replacement (lowest cost wins);
-    3. SBX crossover of consecutive parents, with probability ``p_c`` per pair and, within
+    1. selection: ``2 * ceil(m / 2)`` parents by tournaments of ``tournament_size``
+       individuals drawn uniformly with replacement (lowest cost wins), ``m`` the number
+       of offspring (below);
+    2. SBX crossover of consecutive parents, with probability ``p_c`` per pair and, within
        a crossed pair, probability 1/2 per variable (variables equal within ``1e-14`` are not
        crossed). With ``y1 <= y2`` the parents' values, ``u ~ U[0, 1)`` and
        ``eta = eta_c``, the bounded form: for the child towards the lower bound
@@ -34,16 +35,28 @@ class GA(Optimizer):
        ``beta_q = (u alpha)^(1/(eta+1))`` if ``u <= 1/alpha`` else
        ``(1 / (2 - u alpha))^(1/(eta+1))``; children ``0.5 (y1 + y2) -/+ beta_q (y2 - y1)``,
        swapped between the two children with probability 1/2;
-    4. polynomial mutation, probability ``p_m`` per variable, ``eta = eta_m``,
+    3. polynomial mutation, probability ``p_m`` per variable, ``eta = eta_m``,
        ``delta1 = (y - lower)/(upper - lower)``, ``delta2 = (upper - y)/(upper - lower)``,
        ``u ~ U[0, 1)``: ``delta_q = (2u + (1-2u)(1-delta1)^(eta+1))^(1/(eta+1)) - 1`` if
        ``u < 1/2`` else ``1 - (2(1-u) + 2(u-1/2)(1-delta2)^(eta+1))^(1/(eta+1))``,
        ``y += delta_q (upper - lower)``;
-    5. the first ``m`` children (clipped to the box) are evaluated and, with the elites,
-       form the next population. ``pop_size - n_elite`` evaluations per iteration.
+    4. the first ``m`` children, clipped to the box, are evaluated (``m`` evaluations), then
+       survival:
+
+       - ``survival="plus"`` (default): ``m = pop_size``; parents and offspring together,
+         the ``pop_size`` best survive (``(mu + lambda)``, as in NSGA-II's and pymoo's
+         single-objective GA; ties keep the older individual);
+       - ``survival="generational"``: ``m = pop_size - n_elite``; the best ``n_elite``
+         parents survive unchanged next to the ``m`` children.
+
+    Decision: ``plus`` is the default because at equal evaluations it is the stronger
+    elitism (on the 30-D shifted Rastrigin of ``uav-tw bench optimizers`` the generational
+    form with 2 elites trailed pymoo's GA by a factor 2.7); pymoo's removal of duplicate
+    offspring is not done.
 
     Parameters (defaults): ``eta_c=15``, ``p_c=0.9``, ``eta_m=20``, ``p_m=None`` (``1/D``),
-    ``n_elite=2``, ``tournament_size=2``. ``pop_size`` must exceed ``n_elite`` and be >= 2.
+    ``tournament_size=2``, ``survival="plus"``, ``n_elite=2`` (generational only, where
+    ``pop_size`` must exceed it). ``pop_size >= 2``.
     """
 
     name: ClassVar[str] = "ga"
@@ -55,6 +68,7 @@ class GA(Optimizer):
         "p_m": None,
         "n_elite": 2,
         "tournament_size": 2,
+        "survival": "plus",
     }
 
     def _setup(self) -> None:
@@ -64,27 +78,59 @@ class GA(Optimizer):
         if self.params["p_m"] is None:
             self.params["p_m"] = 1.0 / self.dim
         self.p_m = self._param_number("p_m", low=0.0, high=1.0)
+        survival = self.params["survival"]
+        if survival not in ("plus", "generational"):
+            raise ValueError(f"survival must be 'plus' or 'generational', got {survival!r}")
+        self.plus = survival == "plus"
         self.n_elite = self._param_int("n_elite", low=0)
-        if self.n_elite >= self.pop_size:
+        if not self.plus and self.n_elite >= self.pop_size:
             raise ValueError(f"n_elite must be < pop_size = {self.pop_size}, got "
                              f"{self.params['n_elite']!r}")
         self.tournament_size = self._param_int("tournament_size", low=1)
 
     def _iterate(self) -> Batches:
         n = self.pop_size
-        m = n - self.n_elite
+        m = n if self.plus else n - self.n_elite
         pairs = (m + 1) // 2
         rng = self.rng
-        elite = np.argsort(self.f, kind="stable")[: self.n_elite]
-        entrants = rng.integers(0, n, size=(2 * pairs, self.tournament_size))
+        # tournaments from shuffled copies of the population: everyone enters equally often
+        need = 2 * pairs * self.tournament_size
+        perms = rng.permuted(np.tile(np.arange(n), (-(-need // n), 1)), axis=1)
+        entrants = perms.reshape(-1)[:need].reshape(2 * pairs, self.tournament_size)
         winners = entrants[np.arange(2 * pairs), np.argmin(self.f[entrants], axis=1)]
         p1, p2 = self.X[winners[0::2]], self.X[winners[1::2]]
         c1, c2 = self._sbx(p1, p2)
         children = np.concatenate([c1, c2], axis=0)[:m]
         children = self._clip(self._mutate(children))
+        if self.plus:
+            children = self._distinct(children, (np.concatenate([p1, p2])[:m],
+                                                 np.concatenate([p2, p1])[:m]))
         f = yield children
-        self.X = np.concatenate([self.X[elite], children], axis=0)
-        self.f = np.concatenate([self.f[elite], f])
+        if self.plus:
+            pool_x = np.concatenate([self.X, children], axis=0)
+            pool_f = np.concatenate([self.f, f])
+            keep = np.argsort(pool_f, kind="stable")[:n]
+            self.X, self.f = pool_x[keep], pool_f[keep]
+        else:
+            elite = np.argsort(self.f, kind="stable")[: self.n_elite]
+            self.X = np.concatenate([self.X[elite], children], axis=0)
+            self.f = np.concatenate([self.f[elite], f])
+
+    def _distinct(self, children: np.ndarray, parents: tuple[np.ndarray, np.ndarray],
+                  tries: int = 3) -> np.ndarray:
+        """A child equal to either of its parents (no crossover and no mutation took
+        effect) gets one variable, chosen at random, mutated (polynomial mutation,
+        forced), up to ``tries`` rounds, so that evaluations are not spent on copies of the
+        population (the common case of pymoo's duplicate elimination)."""
+        for _ in range(tries):
+            dup = np.flatnonzero((children == parents[0]).all(1)
+                                 | (children == parents[1]).all(1))
+            if dup.size == 0:
+                break
+            one = np.zeros((dup.size, self.dim), dtype=bool)
+            one[np.arange(dup.size), self.rng.integers(0, self.dim, dup.size)] = True
+            children[dup] = self._clip(self._mutate(children[dup], force=one))
+        return children
 
     def _sbx(self, p1: np.ndarray, p2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rng = self.rng
@@ -92,14 +138,16 @@ class GA(Optimizer):
         eta1 = self.eta_c + 1.0
         cross_pair = rng.random(k) < self.p_c
         cross_var = rng.random((k, d)) < 0.5
-        u = rng.random((k, d))
-        swap = rng.random((k, d)) < 0.5
-        y1 = np.minimum(p1, p2)
-        y2 = np.maximum(p1, p2)
-        diff = y2 - y1
-        do = cross_pair[:, None] & cross_var & (diff > 1e-14)
-        diff = np.where(do, diff, 1.0)  # avoid 0-division where nothing happens
-        lo, hi = self.lower, self.upper
+        u_all = rng.random((k, d))
+        swap_all = rng.random((k, d)) < 0.5
+        y1_all = np.minimum(p1, p2)
+        y2_all = np.maximum(p1, p2)
+        diff_all = y2_all - y1_all
+        do = cross_pair[:, None] & cross_var & (diff_all > 1e-14)
+        rows, cols = np.nonzero(do)  # only the crossed variables are computed
+        u, swap = u_all[rows, cols], swap_all[rows, cols]
+        y1, y2, diff = y1_all[rows, cols], y2_all[rows, cols], diff_all[rows, cols]
+        lo, hi = self.lower[cols], self.upper[cols]
 
         def beta_q(beta: np.ndarray) -> np.ndarray:
             alpha = 2.0 - beta ** (-eta1)
@@ -108,26 +156,29 @@ class GA(Optimizer):
             return inner ** (1.0 / eta1)
 
         mid = 0.5 * (y1 + y2)
-        ch_lo = mid - 0.5 * beta_q(1.0 + 2.0 * (y1 - lo) / diff) * diff
-        ch_hi = mid + 0.5 * beta_q(1.0 + 2.0 * (hi - y2) / diff) * diff
-        ch_lo = np.clip(ch_lo, lo, hi)
-        ch_hi = np.clip(ch_hi, lo, hi)
-        a = np.where(swap, ch_hi, ch_lo)
-        b = np.where(swap, ch_lo, ch_hi)
-        return np.where(do, a, p1), np.where(do, b, p2)
+        ch_lo = np.clip(mid - 0.5 * beta_q(1.0 + 2.0 * (y1 - lo) / diff) * diff, lo, hi)
+        ch_hi = np.clip(mid + 0.5 * beta_q(1.0 + 2.0 * (hi - y2) / diff) * diff, lo, hi)
+        c1, c2 = p1.copy(), p2.copy()
+        c1[rows, cols] = np.where(swap, ch_hi, ch_lo)
+        c2[rows, cols] = np.where(swap, ch_lo, ch_hi)
+        return c1, c2
 
-    def _mutate(self, y: np.ndarray) -> np.ndarray:
+    def _mutate(self, y: np.ndarray, force: np.ndarray | None = None) -> np.ndarray:
         rng = self.rng
         eta1 = self.eta_m + 1.0
-        mutate = rng.random(y.shape) < self.p_m
-        u = rng.random(y.shape)
-        lo, hi = self.lower, self.upper
+        mutate = rng.random(y.shape) < self.p_m if force is None else force
+        u = rng.random(y.shape)[mutate]
+        rows, cols = np.nonzero(mutate)
+        lo, hi = self.lower[cols], self.upper[cols]
         span = hi - lo
-        d1 = (y - lo) / span
-        d2 = (hi - y) / span
+        v = y[rows, cols]
+        d1 = (v - lo) / span
+        d2 = (hi - v) / span
         low_val = 2.0 * u + (1.0 - 2.0 * u) * (1.0 - d1) ** eta1
         high_val = 2.0 * (1.0 - u) + 2.0 * (u - 0.5) * (1.0 - d2) ** eta1
         dq = np.where(u < 0.5,
                       np.maximum(low_val, 0.0) ** (1.0 / eta1) - 1.0,
                       1.0 - np.maximum(high_val, 0.0) ** (1.0 / eta1))
-        return np.where(mutate, y + dq * span, y)
+        out = y.copy()
+        out[rows, cols] = v + dq * span
+        return out

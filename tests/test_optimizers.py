@@ -151,7 +151,7 @@ def test_max_iters(alg: str) -> None:
     assert res.n_iters == 7 and res.history.shape == (7,)
     assert res.message == "max_iters"
     assert res.n_evals == rec.n_evals
-    per_iter = {"gwo": 30, "pso": 30, "ga": 28}  # GA: pop_size - n_elite offspring
+    per_iter = {"gwo": 30, "pso": 30, "ga": 30}  # GA: pop_size offspring ("plus")
     if alg in per_iter:
         assert res.n_evals == 30 + 6 * per_iter[alg]
     else:  # several batches per iteration
@@ -196,6 +196,35 @@ def test_generator_seed_equals_int_seed(alg: str) -> None:
     b = minimize(sphere, LO, HI, algorithm=alg, pop_size=12, max_iters=5,
                  seed=np.random.default_rng(7))
     assert same(a.x, b.x) and same(a.history, b.history)
+
+
+def test_ga_survival_modes() -> None:
+    """``plus``: parents and offspring compete, so the population's sorted costs never get
+    worse; ``generational``: pop_size - n_elite offspring
+    and the elites kept."""
+    from baselines.ga import GA
+
+    ga = GA(LO, HI, pop_size=20, max_iters=30, seed=4)
+    ga.step(sphere)
+    for _ in range(29):
+        before = np.sort(ga.f)
+        ga.step(sphere)
+        assert np.all(np.sort(ga.f) <= before)
+    rec = Recorder(sphere)
+    res = minimize(rec, LO, HI, algorithm="ga", pop_size=30, max_iters=7, seed=2,
+                   survival="generational", n_elite=3)
+    assert res.n_evals == 30 + 6 * 27
+
+
+def test_ga_children_do_not_copy_their_parents() -> None:
+    from baselines.ga import GA
+
+    ga = GA(LO, HI, pop_size=40, max_iters=5, seed=1, p_c=0.0, p_m=0.0)  # copies only
+    ga.step(sphere)
+    gen = ga._iterate()
+    children = next(gen)
+    parents = {tuple(r) for r in ga.X}
+    assert not any(tuple(r) in parents for r in children)
 
 
 def test_no_global_random_state() -> None:
@@ -416,7 +445,8 @@ INVALID = [
     (dict(algorithm="pso", variant="ring"), r"variant.*'ring'"),
     (dict(algorithm="pso", vmax=-1.0), r"vmax.*-1\.0"),
     (dict(algorithm="ga", p_c=1.5), r"p_c.*1\.5"),
-    (dict(algorithm="ga", n_elite=100), r"n_elite.*100"),
+    (dict(algorithm="ga", survival="generational", n_elite=100), r"n_elite.*100"),
+    (dict(algorithm="ga", survival="comma"), r"survival must be 'plus' or 'generational'"),
     (dict(algorithm="ga", eta_m=-1), r"eta_m.*-1"),
     (dict(algorithm="wpa", step_factor=0), r"step_factor.*0"),
     (dict(algorithm="wpa", h="4"), r"h must be an integer.*'4'"),
