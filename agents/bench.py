@@ -186,11 +186,13 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
             algo = config.algorithm_config().build_algo()
             startup = time.perf_counter() - t0
             steps = 0
-            t0 = time.perf_counter()
-            while steps < total_steps:
-                steps += _agent_steps(algo.train())
-            rate = steps / (time.perf_counter() - t0)
-            algo.stop()
+            try:
+                t0 = time.perf_counter()
+                while steps < total_steps:
+                    steps += _agent_steps(algo.train())
+                rate = steps / (time.perf_counter() - t0)
+            finally:
+                algo.stop()
             results[n] = {"rate": rate, "startup": startup, "ray_init": ray_init}
             ray_init = 0.0
     finally:

@@ -266,6 +266,48 @@ def start_ray(address: str | None, num_cpus: int) -> bool:
     return True
 
 
+_LOG_HEADER = ["iteration", "agent_steps", "env_steps", "episode_return_mean",
+               "agent_steps_per_s"]
+
+
+def _train_loop(algo, config: RLlibTrainConfig, out: Path, state: dict[str, int],
+                progress: bool) -> None:
+    """Train until ``total_steps`` agent-steps, logging each iteration to
+    ``progress.csv`` and checkpointing every ``checkpoint_every`` agent-steps. Rows of
+    iterations after the restored checkpoint (done before a kill, lost with it) are
+    dropped first, so the log never counts an iteration twice."""
+    log_path = out / "progress.csv"
+    rows = []
+    if log_path.exists():
+        with log_path.open(newline="") as f:
+            rows = [r for r in list(csv.reader(f))[1:]
+                    if r and int(r[0]) <= state["iterations"]]
+    with log_path.open("w", newline="") as log:
+        writer = csv.writer(log)
+        writer.writerows([_LOG_HEADER, *rows])
+        log.flush()
+        while state["agent_steps"] < config.total_steps:
+            start = time.perf_counter()
+            result = algo.train()
+            steps = _agent_steps(result)
+            rate = steps / max(time.perf_counter() - start, 1e-9)
+            before = state["agent_steps"]
+            state["agent_steps"] += steps
+            state["env_steps"] += int(result["env_runners"].get("num_env_steps_sampled", 0))
+            state["iterations"] += 1
+            ret = float(result["env_runners"].get("episode_return_mean", float("nan")))
+            writer.writerow([state["iterations"], state["agent_steps"], state["env_steps"],
+                             f"{ret:.6g}", f"{rate:.1f}"])
+            log.flush()
+            if progress:
+                print(f"iteration {state['iterations']}: {state['agent_steps']:,}/"
+                      f"{config.total_steps:,} agent-steps, episode return {ret:.3g},"
+                      f" {rate:,.0f} agent-steps/s", file=sys.stderr)
+            every = config.checkpoint_every
+            if state["agent_steps"] // every > before // every:
+                _save(algo, out / "checkpoints" / f"steps_{state['agent_steps']}", state)
+
+
 def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = False,
                 progress: bool = True, ray_address: str | None = None) -> Path:
     """Train (or, with ``resume``, continue) RLlib PPO into ``out``; returns ``out``.
@@ -292,40 +334,16 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
     started = start_ray(ray_address, max(os.cpu_count() or 1, config.num_env_runners))
     try:
         algo = config.algorithm_config().build_algo()
-        state = {"agent_steps": 0, "env_steps": 0, "iterations": 0}
-        if resume:
-            path, _ = last
-            algo.restore_from_path(str(path.resolve()))
-            state = json.loads((path / "progress.json").read_text())
-        log_path = out / "progress.csv"
-        new_log = not log_path.exists()
-        with log_path.open("a", newline="") as log:
-            writer = csv.writer(log)
-            if new_log:
-                writer.writerow(["iteration", "agent_steps", "env_steps",
-                                 "episode_return_mean", "agent_steps_per_s"])
-            while state["agent_steps"] < config.total_steps:
-                start = time.perf_counter()
-                result = algo.train()
-                steps = _agent_steps(result)
-                rate = steps / max(time.perf_counter() - start, 1e-9)
-                before = state["agent_steps"]
-                state["agent_steps"] += steps
-                state["env_steps"] += int(result["env_runners"].get("num_env_steps_sampled", 0))
-                state["iterations"] += 1
-                ret = result["env_runners"].get("episode_return_mean", float("nan"))
-                writer.writerow([state["iterations"], state["agent_steps"], state["env_steps"],
-                                 f"{float(ret):.6g}", f"{rate:.1f}"])
-                log.flush()
-                if progress:
-                    print(f"iteration {state['iterations']}: {state['agent_steps']:,}/"
-                          f"{config.total_steps:,} agent-steps, episode return {float(ret):.3g},"
-                          f" {rate:,.0f} agent-steps/s", file=sys.stderr)
-                every = config.checkpoint_every
-                if state["agent_steps"] // every > before // every:
-                    _save(algo, out / "checkpoints" / f"steps_{state['agent_steps']}", state)
-        _save(algo, out / "checkpoint", state)
-        algo.stop()
+        try:
+            state = {"agent_steps": 0, "env_steps": 0, "iterations": 0}
+            if resume:
+                path, _ = last
+                algo.restore_from_path(str(path.resolve()))
+                state = json.loads((path / "progress.json").read_text())
+            _train_loop(algo, config, out, state, progress)
+            _save(algo, out / "checkpoint", state)
+        finally:
+            algo.stop()
     finally:
         if started:
             ray.shutdown()

@@ -7,6 +7,7 @@ in a second venv (``.venv-rllib``, see ``.ci/run``).
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -122,10 +123,19 @@ def test_train_writes_checkpoint_resume_and_evaluate_loads_it(tmp_path, local_ra
     # a second run into the same folder is refused, --resume continues
     assert main(["train", *TINY, "--out", str(out)]) == 2
     assert "already holds" in capsys.readouterr().err
+    # a kill after the last checkpoint loses the iterations since: drop the newest
+    # checkpoint, so --resume restarts from an older one and must not log them twice
+    ckpts = sorted((out / "checkpoints").glob("steps_*"), key=lambda p: int(p.name[6:]))
+    assert len(ckpts) >= 2
+    shutil.rmtree(ckpts[-1])
+    restored = json.loads((ckpts[-2] / "progress.json").read_text())
     more = [x if x != "600" else str(done + 200) for x in TINY]
     assert main(["train", *more, "--out", str(out), "--resume"]) == 0
     rows2 = (out / "progress.csv").read_text().splitlines()
-    assert len(rows2) > len(rows) and int(rows2[len(rows)].split(",")[0]) == len(rows)
+    iters = [int(r.split(",")[0]) for r in rows2[1:]]
+    assert iters == list(range(1, len(iters) + 1))
+    assert len(iters) > restored["iterations"]
+    assert rows2[1:restored["iterations"] + 1] == rows[1:restored["iterations"] + 1]
     assert int(rows2[-1].split(",")[1]) >= done + 200
 
     agent = RLlibAgent.load(out)
