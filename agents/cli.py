@@ -2,8 +2,9 @@
 
 Subcommands: ``reproduce`` (the paper's Table 3 and Figures 3-6), ``plan`` (one scenario,
 one algorithm, its paths and curves), ``render`` (fly one episode with the straight-line
-agent and write a GIF), ``train`` (PPO), ``evaluate`` (every agent on the same held-out
-scenarios) and ``bench env|optimizers``. Every command that writes files prints where.
+agent and write a GIF), ``train`` (PPO with SB3 or, ``--engine rllib``, RLlib),
+``evaluate`` (every agent on the same held-out scenarios) and ``bench
+env|rl|optimizers``. Every command that writes files prints where.
 """
 
 from __future__ import annotations
@@ -93,9 +94,9 @@ def _config_helps(cls) -> dict[str, str]:
 def _add_train_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per field of :class:`agents.ppo.TrainConfig` (``--engine sb3``) and of
     :class:`agents.rllib_ppo.RLlibTrainConfig` (``--engine rllib``), the help from their
-    docstrings. A field both have, with the same default, is one shared flag; a flag of one
-    engine only is left out of the namespace unless given (so :func:`_train` can refuse it
-    for the other engine)."""
+    docstrings. A field both have (they must agree on its default) is one shared flag; a
+    flag of one engine only is left out of the namespace unless given (so :func:`_train`
+    can refuse it for the other engine)."""
     import dataclasses
 
     from .ppo import TrainConfig
@@ -106,7 +107,9 @@ def _add_train_flags(parser: argparse.ArgumentParser) -> None:
     for engine, cls in engines.items():
         helps = _config_helps(cls)
         for f in dataclasses.fields(cls):
-            if f.name in seen and seen[f.name][0] == f.default:
+            if f.name in seen:
+                if seen[f.name][0] != f.default:  # one flag cannot have two defaults
+                    raise RuntimeError(f"train configs disagree on the default of {f.name}")
                 seen[f.name][1].append(engine)
             else:
                 seen[f.name] = (f.default, [engine], helps.get(f.name, ""))
