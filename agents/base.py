@@ -6,7 +6,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Agent"]
+__all__ = ["Agent", "PolicyAgent"]
 
 
 @runtime_checkable
@@ -21,3 +21,32 @@ class Agent(Protocol):
     def reset(self, env: Any, seed: int | None = None) -> None: ...
 
     def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]: ...
+
+
+class PolicyAgent:
+    """Base of a trained policy that acts for every live UAV at once: subclasses set
+    :attr:`obs_size` (the observation size the policy was trained on) and implement
+    :meth:`act_array` (``(n, O)`` observations -> ``(n, 3)`` actions)."""
+
+    obs_size: int
+
+    def check_size(self, size: int) -> None:
+        """:raises ValueError: ``size`` is not the policy's observation size."""
+        if size != self.obs_size:
+            raise ValueError(
+                f"this policy was trained on observations of size {self.obs_size}, the env"
+                f" gives {size} (another graph or preset?)"
+            )
+
+    def act_array(self, obs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def reset(self, env: Any, seed: int | None = None) -> None:
+        self.check_size(env.observation_space(env.possible_agents[0]).shape[0])
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if not observations:
+            return {}
+        names = list(observations)
+        actions = self.act_array(np.stack([observations[a] for a in names]))
+        return {a: actions[i].astype(np.float32) for i, a in enumerate(names)}

@@ -170,7 +170,9 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     import ray
     import torch
 
-    from .rllib_ppo import RLlibTrainConfig, _agent_steps, require_rllib, start_ray
+    from baselines.ray_backend import start_ray
+
+    from .rllib_ppo import RLlibTrainConfig, _agent_steps, require_rllib
 
     require_rllib()
     torch.set_num_threads(1)

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from .base import PolicyAgent
 from .ppo_settings import PPOSettings
 
 __all__ = ["PPOAgent", "TrainConfig", "evaluate_policy_episodes", "train"]
@@ -110,7 +111,7 @@ def evaluate_policy_episodes(agent: Any, preset: str, scenarios) -> dict[str, fl
 # --------------------------------------------------------------------------- the agent
 
 
-class PPOAgent:
+class PPOAgent(PolicyAgent):
     """A trained policy flying every live UAV, with its normalisation statistics;
     deterministic actions. Use :meth:`load`."""
 
@@ -119,6 +120,7 @@ class PPOAgent:
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
         self.epsilon = epsilon
+        self.obs_size = int(model.observation_space.shape[0])
 
     @classmethod
     def load(cls, path: str | Path) -> PPOAgent:
@@ -146,30 +148,9 @@ class PPOAgent:
 
     def act_array(self, obs: np.ndarray) -> np.ndarray:
         """``(n, O)`` observations -> ``(n, 3)`` deterministic actions."""
-        want = self.model.observation_space.shape[0]
-        if obs.shape[-1] != want:
-            raise ValueError(
-                f"this policy was trained on observations of size {want}, the env gives"
-                f" {obs.shape[-1]} (another graph or preset?)"
-            )
+        self.check_size(obs.shape[-1])
         actions, _ = self.model.predict(self.normalize(obs), deterministic=True)
         return np.clip(actions, -1.0, 1.0)
-
-    def reset(self, env: Any, seed: int | None = None) -> None:
-        space = env.observation_space(env.possible_agents[0])
-        want = self.model.observation_space.shape[0]
-        if space.shape[0] != want:
-            raise ValueError(
-                f"this policy was trained on observations of size {want}, the env gives"
-                f" {space.shape[0]} (another graph or preset?)"
-            )
-
-    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        if not observations:
-            return {}
-        names = list(observations)
-        actions = self.act_array(np.stack([observations[a] for a in names]))
-        return {a: actions[i].astype(np.float32) for i, a in enumerate(names)}
 
 
 # --------------------------------------------------------------------------- training

@@ -63,13 +63,9 @@ class RLlibUAVEnv(ParallelPettingZooEnv):
         return obs, rewards, terminateds, truncateds, infos
 
 
-def _create(env_config: dict[str, Any]) -> RLlibUAVEnv:
-    return RLlibUAVEnv(dict(env_config))
-
-
 def register() -> str:
     """Register the env with Ray Tune's registry under :data:`ENV_NAME`; returns the name."""
     from ray.tune.registry import register_env
 
-    register_env(ENV_NAME, _create)
+    register_env(ENV_NAME, RLlibUAVEnv)
     return ENV_NAME

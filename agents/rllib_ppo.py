@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from .base import PolicyAgent
 from .ppo_settings import PPOSettings
 
 __all__ = [
@@ -52,7 +53,6 @@ __all__ = [
     "RLlibTrainConfig",
     "is_rllib_run",
     "require_rllib",
-    "start_ray",
     "train_rllib",
 ]
 
@@ -158,7 +158,7 @@ def _module_dir(path: Path) -> Path | None:
 # --------------------------------------------------------------------------- the agent
 
 
-class RLlibAgent:
+class RLlibAgent(PolicyAgent):
     """A policy trained with :func:`train_rllib` flying every live UAV; deterministic
     actions (the mean of the Gaussian, clipped to the action box). Use :meth:`load`."""
 
@@ -186,18 +186,11 @@ class RLlibAgent:
 
         return cls(RLModule.from_checkpoint(module_dir))
 
-    def _check_size(self, size: int) -> None:
-        if size != self.obs_size:
-            raise ValueError(
-                f"this policy was trained on observations of size {self.obs_size}, the env"
-                f" gives {size} (another graph or preset?)"
-            )
-
     def act_array(self, obs: np.ndarray) -> np.ndarray:
         """``(n, O)`` observations -> ``(n, 3)`` deterministic actions."""
         import torch
 
-        self._check_size(obs.shape[-1])
+        self.check_size(obs.shape[-1])
         with torch.no_grad():
             out = self.module.forward_inference({"obs": torch.as_tensor(obs,
                                                                          dtype=torch.float32)})
@@ -205,16 +198,6 @@ class RLlibAgent:
                 out["action_dist_inputs"])
             actions = dist.to_deterministic().sample().numpy()
         return np.clip(actions, -1.0, 1.0).astype(np.float32)
-
-    def reset(self, env: Any, seed: int | None = None) -> None:
-        self._check_size(env.observation_space(env.possible_agents[0]).shape[0])
-
-    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        if not observations:
-            return {}
-        names = list(observations)
-        actions = self.act_array(np.stack([observations[a] for a in names]))
-        return {a: actions[i] for i, a in enumerate(names)}
 
 
 # --------------------------------------------------------------------------- training
@@ -228,7 +211,8 @@ def _agent_steps(result: dict[str, Any]) -> int:
     return int(sampled)
 
 
-def _last_checkpoint(out: Path) -> tuple[Path, int] | None:
+def _last_checkpoint(out: Path) -> Path | None:
+    """The checkpoint with the most agent-steps in ``out/checkpoints``, if any."""
     found = []
     for p in (out / "checkpoints").glob("steps_*"):
         try:
@@ -237,10 +221,7 @@ def _last_checkpoint(out: Path) -> tuple[Path, int] | None:
             continue
         if (p / "rllib_checkpoint.json").is_file() and (p / "progress.json").is_file():
             found.append((steps, p))
-    if not found:
-        return None
-    steps, path = max(found)
-    return path, steps
+    return max(found)[1] if found else None
 
 
 def _save(algo, path: Path, progress: dict[str, int]) -> None:
@@ -252,18 +233,6 @@ def _save(algo, path: Path, progress: dict[str, int]) -> None:
     (tmp / "progress.json").write_text(json.dumps(progress) + "\n")
     shutil.rmtree(path, ignore_errors=True)
     tmp.rename(path)
-
-
-def start_ray(address: str | None, num_cpus: int) -> bool:
-    """Start (``address`` None: a local instance with ``num_cpus``) or join Ray unless it is
-    running; returns whether this call started it."""
-    import ray
-
-    if ray.is_initialized():
-        return False
-    ray.init(address=address, num_cpus=None if address else num_cpus,
-             include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-    return True
 
 
 _LOG_HEADER = ["iteration", "agent_steps", "env_steps", "episode_return_mean",
@@ -322,6 +291,8 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
     import ray
     import torch
 
+    from baselines.ray_backend import start_ray
+
     out = Path(out)
     config.check_run_folder(out, resume, "rllib", "checkpoint")
     if resume:
@@ -337,9 +308,8 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
         try:
             state = {"agent_steps": 0, "env_steps": 0, "iterations": 0}
             if resume:
-                path, _ = last
-                algo.restore_from_path(str(path.resolve()))
-                state = json.loads((path / "progress.json").read_text())
+                algo.restore_from_path(str(last.resolve()))
+                state = json.loads((last / "progress.json").read_text())
             _train_loop(algo, config, out, state, progress)
             _save(algo, out / "checkpoint", state)
         finally:

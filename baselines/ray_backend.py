@@ -14,7 +14,20 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-__all__ = ["ray_map"]
+__all__ = ["ray_map", "start_ray"]
+
+
+def start_ray(address: str | None = None, num_cpus: int | None = None) -> bool:
+    """Start Ray (``address`` None: a local instance with ``num_cpus``, default all) or join
+    the cluster at ``address``, unless Ray is already running in this process; returns
+    whether this call started it (and so should shut it down)."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    ray.init(address=address, num_cpus=num_cpus if address is None else None,
+             include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    return True
 
 
 def ray_map(task: Callable[[tuple], dict[str, Any]], address: str | None = None,
@@ -34,11 +47,7 @@ def ray_map(task: Callable[[tuple], dict[str, Any]], address: str | None = None,
         tasks = list(tasks)
         if not tasks:
             return
-        started = False
-        if not ray.is_initialized():
-            ray.init(address=address, num_cpus=num_cpus if address is None else None,
-                     include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-            started = True
+        started = start_ray(address, num_cpus)
         try:
             remote = ray.remote(task)
             pending = [remote.remote(t) for t in tasks]
