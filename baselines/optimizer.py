@@ -394,22 +394,38 @@ class Optimizer:
         the best of the re-scored points (its cost may rise). The evaluations count in
         :attr:`n_evals`; ``history`` is not touched. Returns the number of evaluations
         (0 before the first iteration). Not allowed in the middle of an iteration.
+        ``reevaluate(fun)`` is ``apply_rescore(fun(rescore_batch()))``, with ``fun``'s
+        output checked.
         """
+        pts = self.rescore_batch()
+        if pts.shape[0] == 0:
+            return 0
+        self.apply_rescore(evaluate(fun, pts))
+        return int(pts.shape[0])
+
+    def rescore_batch(self) -> np.ndarray:
+        """The points :meth:`reevaluate` re-scores, ``(reevaluate_size, D)`` (a copy), for a
+        driver that evaluates several optimisers' batches together; give their costs to
+        :meth:`apply_rescore`. Empty before the first iteration."""
         if self._gen is not None:
             raise RuntimeError("reevaluate() in the middle of an iteration; finish it first")
         if self._n_iters == 0 or self._best_x is None:
-            return 0
-        parts = [*self._rescore_points(), self._best_x[None, :]]
-        sizes = [p.shape[0] for p in parts]
-        pts = np.concatenate(parts, axis=0)
-        y = evaluate(fun, pts)
+            return np.empty((0, self.dim))
+        return np.concatenate([*self._rescore_points(), self._best_x[None, :]], axis=0)
+
+    def apply_rescore(self, costs: Any) -> None:
+        """Store the costs of :meth:`rescore_batch`'s points (same order, all of them)."""
+        pts = self.rescore_batch()
+        y = check_costs(costs, pts, source="costs", exact=True)
+        if pts.shape[0] == 0:
+            return
+        sizes = [p.shape[0] for p in self._rescore_points()]
         self._n_evals += pts.shape[0]
-        pieces = np.split(y, np.cumsum(sizes)[:-1])
-        self._apply_rescore(pieces[:-1])
+        pieces = np.split(y[:-1], np.cumsum(sizes)[:-1])
+        self._apply_rescore(pieces)
         i = int(np.argmin(y))
         self._best_x = pts[i].copy()
         self._best_cost = float(y[i])
-        return int(pts.shape[0])
 
     # ----------------------------------------------------------------- helpers / hooks
 

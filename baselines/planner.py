@@ -3,17 +3,27 @@
 **Paper protocol** (Section 3.3, Steps 1-7). One optimiser per UAV, each over that UAV's
 own waypoints, all started with speed ``v_mid``. Each generation:
 
-1. for every UAV ``i`` in turn (Steps 3-4): its cost is :meth:`PathProblem.cost` of its
-   own path flown at its current speed ``v_i``, with separation against the other UAVs'
-   current best paths at their current speeds. Because that cost changes between
-   generations (the others move, speeds change), the optimiser's memory is re-scored
-   first (:meth:`Optimizer.reevaluate`, counted as evaluations), then it runs one
-   iteration;
+1. every UAV ``i`` (Steps 3-4): its cost is :meth:`PathProblem.cost` of its own path
+   flown at its current speed ``v_i``, with separation against the other UAVs' best
+   paths at their speeds, as they stood at the end of the last generation. Because that
+   cost changes between generations (the others move, speeds change), the optimiser's
+   memory is re-scored first (:meth:`Optimizer.reevaluate`, counted as evaluations), then
+   it runs one iteration;
 2. the interaction (Steps 5-6): flight times ``t_i = mile_i / v_i`` of the best paths and
    one round of Eqs 18-20 with the neighbours on the communication graph
    (:func:`~baselines.time_sync.adjust_speeds`), speeds clipped to ``[v_min, v_max]``;
 3. the best path's fitness (Eq 10), penalised cost and flight time of every UAV are
    recorded (Figures 3 and 4).
+
+Decision (step 1): the paper's Step 3 loops over the UAVs and says nothing of what a UAV
+sees of the others, whose paths only meet in the interaction of Step 5. We let every UAV
+see the others' paths of the previous generation (a Jacobi sweep), not the paths of the
+UAVs updated before it in the same generation (a Gauss-Seidel sweep): no UAV is favoured by
+its index, and the UAVs' iterations are independent, so their batches are scored
+together, one cost call for all UAVs (``ask`` of every optimiser, one
+:meth:`PathProblem.evaluate` of the stacked batches, ``tell`` each its part), which
+divides the number of cost calls by about ``U``. Each optimiser still draws from its own
+generator and sees exactly the costs it would see alone.
 
 The paper leaves open where the speeds of step 2 start. ``sync="paper"`` (the default)
 reads it literally: speeds persist from generation to generation and Eqs 18-20 run one
@@ -194,54 +204,76 @@ def _plan_paper(problem, algorithm, pop_size, iterations, max_evals, seq, sync,
     best = [None] * n  # each UAV's current best path (points)
     fit_hist, cost_hist, time_hist = [], [], []
 
-    def cost_of(i: int):
-        traffic = problem.traffic(
-            [(best[j], speeds[j]) for j in range(n) if j != i and best[j] is not None]
-        )
-        v = speeds[i]
-        return lambda x: problem.cost(i, x, v, traffic)
-
-    def spent(i: int) -> bool:
-        return max_evals is not None and opts[i].n_evals >= max_evals
+    def left(i: int) -> int | None:
+        return None if max_evals is None else max_evals - opts[i].n_evals
 
     generation = 0
     while True:
         if iterations is not None and generation >= iterations:
             break
-        if max_evals is not None and all(spent(i) for i in range(n)):
+        if max_evals is not None and all(left(i) <= 0 for i in range(n)):
             break
-        for i in range(n):
-            if spent(i):
-                continue
-            fun = cost_of(i)
-            if opts[i].n_iters > 0:
-                left = None if max_evals is None else max_evals - opts[i].n_evals
-                if left is None or left >= opts[i].reevaluate_size:
-                    opts[i].reevaluate(fun)
-            if not spent(i):
-                left = None if max_evals is None else max_evals - opts[i].n_evals
-                opts[i].step(fun, budget=left)
-            best[i] = problem.decode(i, opts[i].best_x[None])[0]
+        # every UAV's cost this generation: its path at its speed, against the others'
+        # best paths of the last generation (one traffic of all of them, each candidate
+        # skipping its own UAV's flight)
+        have = [j for j in range(n) if best[j] is not None]
+        traffic = problem.traffic([(best[j], speeds[j]) for j in have], owners=have)
+        active = [i for i in range(n) if left(i) is None or left(i) > 0]
+        rescore = [i for i in active if opts[i].n_iters > 0
+                   and (left(i) is None or left(i) >= opts[i].reevaluate_size)]
+        if rescore:
+            batches = [opts[i].rescore_batch() for i in rescore]
+            for i, c in zip(rescore, _group_costs(problem, rescore, batches, speeds, traffic),
+                            strict=True):
+                opts[i].apply_rescore(c)
+        running = [i for i in active if left(i) is None or left(i) > 0]
+        while running:  # one iteration of every UAV's optimiser, their batches together
+            asked = [opts[i].ask() for i in running]
+            batches = [x if left(i) is None else x[: left(i)] for i, x in zip(running, asked,
+                                                                               strict=True)]
+            costs = _group_costs(problem, running, batches, speeds, traffic)
+            running = [i for i, c in zip(running, costs, strict=True) if not opts[i].tell(c)]
+        best = [problem.decode(i, opts[i].best_x[None])[0] for i in range(n)]
         miles = np.array([_mile(p) for p in best])
         if sync == "paper":
             speeds, times, _ = adjust_speeds(miles, speeds, s.adjacency, lim.v_min, lim.v_max)
         else:
-            speeds = np.array([problem.on_time_speed(i, miles[i : i + 1])[0] for i in range(n)])
+            speeds = problem.on_time_speed(np.arange(n), miles)
             for _ in range(2 * n):  # a change crosses the ring in n - 1 rounds
                 new, times, _ = adjust_speeds(miles, speeds, s.adjacency, lim.v_min, lim.v_max)
                 done = np.allclose(new, speeds, rtol=1e-12, atol=0.0)
                 speeds = new
                 if done:
                     break
-        terms = [problem.evaluate(i, opts[i].best_x[None], speeds[i],
-                                  [(best[j], speeds[j]) for j in range(n) if j != i])
-                 for i in range(n)]
-        fit_hist.append([t.fitness[0] for t in terms])
-        cost_hist.append([t.total[0] for t in terms])
+        terms = _best_terms(problem, opts, best, speeds)
+        fit_hist.append(terms.fitness)
+        cost_hist.append(terms.total)
         time_hist.append(times)
         generation += 1
-    return _result(algorithm, "paper", problem, np.stack(best), speeds, terms,
-                   fit_hist, cost_hist, time_hist, sum(o.n_evals for o in opts))
+    return _result(algorithm, "paper", problem, np.stack(best), speeds,
+                   [_one(terms, i) for i in range(n)], fit_hist, cost_hist, time_hist,
+                   sum(o.n_evals for o in opts))
+
+
+def _group_costs(problem, uavs, batches, speeds, traffic) -> list[np.ndarray]:
+    """The costs of several UAVs' batches, scored in one :meth:`PathProblem.evaluate`."""
+    sizes = [b.shape[0] for b in batches]
+    idx = np.repeat(np.asarray(uavs, dtype=np.intp), sizes)
+    total = problem.cost(idx, np.concatenate(batches), speeds[idx], traffic)
+    return np.split(total, np.cumsum(sizes)[:-1])
+
+
+def _best_terms(problem, opts, best, speeds):
+    """Every UAV's best path at its (adjusted) speed, against the others' best paths."""
+    n = len(opts)
+    traffic = problem.traffic([(best[j], speeds[j]) for j in range(n)], owners=range(n))
+    idx = np.arange(n)
+    return problem.evaluate(idx, np.stack([o.best_x for o in opts]), speeds, traffic)
+
+
+def _one(terms, i: int):
+    """Row ``i`` of a :class:`PathCost` as a one-row PathCost."""
+    return type(terms)(**{f: getattr(terms, f)[i : i + 1] for f in terms.__dataclass_fields__})
 
 
 def _mile(points: np.ndarray) -> float:

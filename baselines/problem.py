@@ -48,7 +48,7 @@ box). A feasible path costs exactly its fitness.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -68,6 +68,11 @@ __all__ = [
 _BLOCK = 5
 #: Sampled flights a problem keeps (:meth:`PathProblem.traffic`).
 _FLIGHT_CACHE = 64
+#: Whole traffics a problem keeps (:meth:`PathProblem.traffic`).
+_TRAFFIC_CACHE = 8
+#: Widening of the conservative tests against rounding (far above float64's error on
+#: coordinates of the order of 100, far below any distance that matters).
+_MARGIN = 1e-6
 
 CONSTRAINT_TERMS = ("terrain", "turn", "climb", "radius", "bounds", "window", "separation")
 
@@ -145,6 +150,9 @@ class Traffic:
     :param goals: ``(J, 3)`` their slots.
     :param step_move: ``(J,)`` the largest distance each moves between two consecutive
         samples (bounds how fast a distance to it can shrink; see :meth:`PathProblem.evaluate`).
+    :param owners: ``(J,)`` the UAV index each flight belongs to, ``-1`` for none: a
+        candidate path of UAV ``i`` is not separated from a flight owned by ``i`` (so one
+        traffic of every UAV's flight serves the candidates of all of them).
     """
 
     times: np.ndarray
@@ -152,6 +160,30 @@ class Traffic:
     ends: np.ndarray
     goals: np.ndarray
     step_move: np.ndarray
+    owners: np.ndarray | None = None
+    _gaps: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.owners is None:
+            object.__setattr__(self, "owners", np.full(self.ends.size, -1, dtype=np.intp))
+
+    def start_gap(self, start: np.ndarray, v_max: float) -> np.ndarray:
+        """``(J, ceil(K / B))``: per block of ``B = _BLOCK`` samples, the least over its
+        samples of ``|p_j(t_k) - start| - v_max t_k``.
+
+        A UAV that left ``start`` at time 0 at a speed of at most ``v_max`` is within
+        ``v_max t`` of it at time ``t``, so none of its samples in a block is closer to
+        UAV ``j`` than this. Cached per start and speed (a traffic serves many calls)."""
+        key = (start.tobytes(), float(v_max))
+        hit = self._gaps.get(key)
+        if hit is None:
+            k = self.times.size
+            nb = -(-k // _BLOCK)
+            d = self.positions - start
+            gap = np.full((self.ends.size, nb * _BLOCK), np.inf)
+            gap[:, :k] = np.sqrt((d * d).sum(-1)) - v_max * self.times
+            hit = self._gaps[key] = gap.reshape(-1, nb, _BLOCK).min(-1)
+        return hit
 
 
 class PathProblem:
@@ -195,10 +227,12 @@ class PathProblem:
         self.time_step = scenario.dt / 2.0
         self._ground_bound = _GroundBound(scenario.terrain, scenario.lower, scenario.upper)
         self._flights: dict[tuple[bytes, float], tuple[np.ndarray, float]] = {}
+        self._traffics: dict[tuple, Traffic] = {}
 
     # ------------------------------------------------------------------ encoding
-    def decode(self, uav: int, x: np.ndarray) -> np.ndarray:
-        """``(N, dim)`` decision vectors of UAV ``uav`` -> ``(N, n_waypoints + 2, 3)`` paths."""
+    def decode(self, uav: int | np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``(N, dim)`` decision vectors of UAV ``uav`` (an int, or ``(N,)`` UAV indices,
+        one per row) -> ``(N, n_waypoints + 2, 3)`` paths."""
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         if x.shape[1] != self.dim:
             raise ValueError(f"decision vectors must have {self.dim} entries, got {x.shape}")
@@ -219,20 +253,25 @@ class PathProblem:
     # ------------------------------------------------------------------ cost
     def evaluate(
         self,
-        uav: int,
+        uav: int | np.ndarray,
         x: np.ndarray,
         speed: np.ndarray | float | None = None,
-        others: Sequence[tuple[np.ndarray, float]] = (),
+        others: Sequence[tuple[np.ndarray, float]] | Traffic = (),
     ) -> PathCost:
-        """All cost terms of ``N`` candidate paths of UAV ``uav``.
+        """All cost terms of ``N`` candidate paths.
 
+        :param uav: the UAV the candidates belong to, or ``(N,)`` UAV indices (one per
+            row: candidates of several UAVs scored in one call, each term exactly as in a
+            call of its own UAV with the same speed and traffic).
         :param x: ``(N, dim)`` decision vectors.
         :param speed: the speed each candidate is flown at (for the separation term);
             ``None`` flies each at the speed that arrives at its window's centre, clipped
             to the limits.
         :param others: the other UAVs as ``(points (S + 1, 3), speed)`` pairs, or as a
-            :class:`Traffic` prepared once by :meth:`traffic`, for separation.
+            :class:`Traffic` prepared once by :meth:`traffic`, for separation (a row is not
+            separated from a flight its own UAV owns).
         """
+        uav = self._check_uav(uav, np.shape(x)[0] if np.ndim(x) == 2 else 1)
         pts = self.decode(uav, x)
         n = pts.shape[0]
         s = self.scenario
@@ -255,7 +294,7 @@ class PathProblem:
         radius = np.maximum(need - 0.5 * np.minimum(la, lb), 0.0).sum(-1)
         way = pts[:, 1:-1]
         bounds = (np.maximum(s.lower - way, 0.0) + np.maximum(way - s.upper, 0.0)).sum((1, 2))
-        lo, hi = s.windows[uav]
+        lo, hi = s.windows[uav].T
         to_sphere = np.maximum(mile - s.arrival_radius, 0.0)
         window = (np.maximum(to_sphere / lim.v_max - hi, 0.0)
                   + np.maximum(lo - to_sphere / lim.v_min, 0.0))
@@ -274,6 +313,20 @@ class PathProblem:
         )
         return PathCost(mile, fitness, terrain, turn, climb, radius, bounds, window,
                         separation, total)
+
+    def _check_uav(self, uav, n: int) -> int | np.ndarray:
+        """An int UAV index, or ``(n,)`` indices, each in ``[0, n_uavs)``."""
+        if isinstance(uav, (int, np.integer)) and not isinstance(uav, bool):
+            if not 0 <= uav < self.n_uavs:
+                raise ValueError(f"uav must be in [0, {self.n_uavs}), got {uav!r}")
+            return int(uav)
+        idx = np.asarray(uav)
+        if idx.shape != (n,) or idx.dtype.kind not in "iu":
+            raise ValueError(f"uav must be an int or an integer array of shape ({n},), got "
+                             f"{uav!r}")
+        if idx.size and (idx.min() < 0 or idx.max() >= self.n_uavs):
+            raise ValueError(f"uav indices must be in [0, {self.n_uavs}), got {idx.tolist()}")
+        return idx.astype(np.intp, copy=False)
 
     def cost(self, uav: int, x: np.ndarray, speed=None, others=()) -> np.ndarray:
         """``(N,)`` penalised cost of UAV ``uav``'s candidates (see :meth:`evaluate`)."""
@@ -329,20 +382,35 @@ class PathProblem:
         window's centre (the env records arrival ``arrival_radius`` before the slot),
         clipped to the limits."""
         s = self.scenario
-        lo, hi = s.windows[uav]
+        lo, hi = s.windows[uav].T
         lim = s.limits
         to_sphere = np.maximum(np.asarray(mile) - s.arrival_radius, 0.0)
         return np.clip(to_sphere / (0.5 * (lo + hi)), lim.v_min, lim.v_max)
 
-    def traffic(self, others: Sequence[tuple[np.ndarray, float]]) -> Traffic:
+    def traffic(self, others: Sequence[tuple[np.ndarray, float]],
+                owners: Sequence[int] | None = None) -> Traffic:
         """The other UAVs, sampled once, for many :meth:`evaluate` calls against them.
+
+        ``owners``: the UAV index of each flight (see :class:`Traffic`); ``None``: none.
 
         Each ``(path, speed)`` is sampled once per problem and kept (a small cache keyed by
         the path's bytes and the speed), so rebuilding the traffic every generation from
-        mostly unchanged paths only samples the paths that changed.
+        mostly unchanged paths only samples the paths that changed; the last few traffics
+        are kept whole (so calls that pass the same pairs share one, read-only).
         """
         pts = [np.asarray(p, dtype=np.float64) for p, _ in others]
         speeds = np.array([float(v) for _, v in others], dtype=np.float64)
+        key = (tuple(p.tobytes() for p in pts), speeds.tobytes(),
+               None if owners is None else tuple(int(o) for o in owners))
+        hit = self._traffics.get(key)
+        if hit is None:
+            hit = self._build_traffic(pts, speeds, owners)
+            if len(self._traffics) >= _TRAFFIC_CACHE:
+                del self._traffics[next(iter(self._traffics))]  # the oldest
+            self._traffics[key] = hit
+        return hit
+
+    def _build_traffic(self, pts, speeds, owners) -> Traffic:
         ends = np.array([_length(p) for p in pts]) / speeds if pts else np.zeros(0)
         t_end = float(ends.max()) if pts else 0.0
         times = np.arange(0.0, t_end + self.time_step, self.time_step)
@@ -354,8 +422,17 @@ class PathProblem:
             positions[j, :m] = flight[:m]
             positions[j, m:] = flight[-1]  # arrived: every later sample is this one
         goals = np.stack([p[-1] for p in pts]) if pts else np.zeros((0, 3))
+        if owners is None:
+            owner_ids = np.full(len(pts), -1, dtype=np.intp)
+        else:
+            owner_ids = np.array(owners, dtype=np.intp)
+            if owner_ids.shape != (len(pts),):
+                raise ValueError(f"owners must give one UAV index per flight ({len(pts)}), "
+                                 f"got {list(owners)!r}")
+        for a in (times, positions, ends, goals, step_move, owner_ids):
+            a.setflags(write=False)
         return Traffic(times=times, positions=positions, ends=ends, goals=goals,
-                       step_move=step_move)
+                       step_move=step_move, owners=owner_ids)
 
     def _flight(self, points: np.ndarray, speed: float, end: float) -> tuple[np.ndarray, float]:
         """``path_positions`` of one path at ``k * time_step`` until one sample after its
@@ -415,55 +492,77 @@ class PathProblem:
         # safe + both (plus 1e-6 for rounding) has no sample closer than safe.
         bsz, h = _BLOCK, _BLOCK // 2
         nb = -(-k // bsz)
-        first = np.arange(nb) * bsz
+        # Exact filter first, for all candidates of a UAV at once: a block where UAV j is
+        # farther from this UAV's start than safe + what its fastest candidate can have
+        # flown holds no sample closer than safe (Traffic.start_gap). A flight the
+        # candidate's own UAV owns is never tested.
+        own_flight = traffic.owners[None, :] == (uav if isinstance(uav, int) else uav[:, None])
+        if isinstance(uav, int):
+            gap = traffic.start_gap(scen.starts[uav], float(speed.max()))
+            maybe = (gap[:, :nb] <= safe + _MARGIN)[None]  # (1, J, nb)
+        else:
+            ids, inv = np.unique(uav, return_inverse=True)
+            v_top = np.full(ids.size, -np.inf)
+            np.maximum.at(v_top, inv, speed)
+            gaps = np.stack([traffic.start_gap(scen.starts[u], float(v))
+                             for u, v in zip(ids, v_top, strict=True)])
+            maybe = (gaps[:, :, :nb] <= safe + _MARGIN)[inv]  # (N, J, nb)
+        maybe = maybe & ~own_flight[:, :, None]
+        cols = np.flatnonzero(maybe.any((0, 1)))
+        if cols.size == 0:
+            return np.zeros(n)
+        first = cols * bsz
         rep = np.minimum(first + h, k - 1)
         frac = speed[:, None, None] * times[rep][None, None, :] - cum[:, :, None]
         frac /= div[:, :, None]
-        np.clip(frac, 0.0, 1.0, out=frac)  # (N, S, nb)
-        own = pts[:, 0, :, None] + np.swapaxes(seg, 1, 2) @ frac  # (N, 3, nb)
+        np.clip(frac, 0.0, 1.0, out=frac)  # (N, S, nc)
+        own = pts[:, 0, :, None] + np.swapaxes(seg, 1, 2) @ frac  # (N, 3, nc)
         theirs = np.ascontiguousarray(np.swapaxes(traffic.positions[:, rep, :], 1, 2))
-        dx = own[:, None, 0, :] - theirs[None, :, 0, :]  # (N, J, nb)
+        dx = own[:, None, 0, :] - theirs[None, :, 0, :]  # (N, J, nc)
         d2 = dx * dx
         dx = own[:, None, 1, :] - theirs[None, :, 1, :]
         d2 += dx * dx
         dx = own[:, None, 2, :] - theirs[None, :, 2, :]
         d2 += dx * dx
         reach = safe + h * (speed[:, None] * self.time_step + traffic.step_move[None, :]) + 1e-6
-        live = (times[first][None, :] <= their_end[:, None])[None]  # (1, J, nb)
+        live = (times[first][None, :] <= their_end[:, None])[None] & maybe[:, :, cols]
         live = live & (times[first][None, :] <= t_own[:, None])[:, None, :]
-        near = ((d2 < (reach * reach)[:, :, None]) & live).any(1)  # (N, nb)
-        m_n, m_b = np.nonzero(near)
-        if m_n.size == 0:
+        near = (d2 < (reach * reach)[:, :, None]) & live  # (N, J, nc)
+        t_n, t_j, t_b = np.nonzero(near)
+        if t_n.size == 0:
             return np.zeros(n)
+        t_b = cols[t_b]
 
-        # Exact: every sample of the blocks that passed, computed as path_positions does
-        kk = m_b[:, None] * bsz + np.arange(bsz)  # (M, B)
+        # Exact: every sample of the (candidate, other UAV, block) triples that passed,
+        # computed as path_positions does
+        kk = t_b[:, None] * bsz + np.arange(bsz)  # (M, B)
         inside = kk < k
         kc = np.minimum(kk, k - 1)
-        s = speed[m_n][:, None] * times[kc]
-        frac = (s[:, :, None] - cum[m_n][:, None, :]) / div[m_n][:, None, :]
+        s = speed[t_n][:, None] * times[kc]
+        frac = (s[:, :, None] - cum[t_n][:, None, :]) / div[t_n][:, None, :]
         np.clip(frac, 0.0, 1.0, out=frac)
-        own = pts[m_n, :1, :] + frac @ seg[m_n]  # (M, B, 3)
-        theirs = traffic.positions[:, kc]  # (J, M, B, 3)
-        dx = own[None, :, :, 0] - theirs[..., 0]  # (J, M, B)
+        own = pts[t_n, :1, :] + frac @ seg[t_n]  # (M, B, 3)
+        theirs = traffic.positions[t_j[:, None], kc]  # (M, B, 3)
+        dx = own[..., 0] - theirs[..., 0]  # (M, B)
         d2 = dx * dx
-        dx = own[None, :, :, 1] - theirs[..., 1]
+        dx = own[..., 1] - theirs[..., 1]
         d2 += dx * dx
-        dx = own[None, :, :, 2] - theirs[..., 2]
+        dx = own[..., 2] - theirs[..., 2]
         d2 += dx * dx
-        close = (d2 < safe * safe) & inside[None]
+        close = (d2 < safe * safe) & inside
         if not close.any():
             return np.zeros(n)
-        c_j, c_m, c_b = np.nonzero(close)
-        c_n, c_k = m_n[c_m], kk[c_m, c_b]
+        c_m, c_b = np.nonzero(close)
+        c_n, c_j, c_k = t_n[c_m], t_j[c_m], kk[c_m, c_b]
         ok = (times[c_k] <= t_own[c_n]) & (times[c_k] <= their_end[c_j])
         waive = scen.separation_waiver_radius
         if waive > 0:
             goals = traffic.goals
-            near_own = ((own[c_m, c_b] - scen.goals[uav]) ** 2).sum(-1) <= waive**2
+            own_goal = scen.goals[uav] if isinstance(uav, int) else scen.goals[uav[c_n]]
+            near_own = ((own[c_m, c_b] - own_goal) ** 2).sum(-1) <= waive**2
             near_j = ((traffic.positions[c_j, c_k] - goals[c_j]) ** 2).sum(-1) <= waive**2
             ok &= ~(near_own & near_j)
-        deficit = safe - np.sqrt(d2[c_j[ok], c_m[ok], c_b[ok]])
+        deficit = safe - np.sqrt(d2[c_m[ok], c_b[ok]])
         c_n, c_j, c_k = c_n[ok], c_j[ok], c_k[ok]
         # sum each candidate's deficits in (j, k) order, as one pass over (N, J, K) would
         order = np.argsort((c_n * n_j + c_j) * (nb * bsz) + c_k, kind="stable")

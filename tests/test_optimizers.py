@@ -358,6 +358,32 @@ def test_reevaluate_rescores_under_new_cost(alg: str) -> None:
     assert opt.history[-1] <= rec.values.min()
 
 
+@pytest.mark.parametrize("alg", ALGS)
+def test_rescore_batch_and_apply_rescore_are_reevaluate_in_two_halves(alg: str) -> None:
+    a = OPTIMIZERS[alg](LO, HI, 20, seed=3)
+    b = OPTIMIZERS[alg](LO, HI, 20, seed=3)
+    assert b.rescore_batch().shape == (0, a.dim)  # nothing to re-score yet
+    for _ in range(3):
+        a.step(sphere)
+        b.step(sphere)
+
+    def moved(x: np.ndarray) -> np.ndarray:
+        return ((x - 1.5) ** 2).sum(axis=1)
+
+    a.reevaluate(moved)
+    pts = b.rescore_batch()
+    assert pts.shape == (b.reevaluate_size, b.dim)
+    b.apply_rescore(moved(pts))
+    for _ in range(3):
+        a.step(moved)
+        b.step(moved)
+    assert a.n_evals == b.n_evals
+    np.testing.assert_array_equal(a.population, b.population)
+    np.testing.assert_array_equal(a.history, b.history)
+    with pytest.raises(ValueError, match="costs must have shape"):
+        b.apply_rescore(np.zeros(3))
+
+
 def test_reevaluate_keeps_memories_consistent() -> None:
     pso = PSO(LO, HI, 10, seed=0)
     gwo = GWO(LO, HI, 10, seed=0)

@@ -33,6 +33,27 @@ def test_paper_protocol_shapes_histories_and_determinism(scenario, algorithm):
     assert not np.array_equal(a.paths, c.paths)
 
 
+@pytest.mark.parametrize("algorithm", ["gwo", "ga"])
+def test_paper_protocol_scores_all_uavs_in_each_cost_call(scenario, algorithm, monkeypatch):
+    """The UAVs' iterations see the others' paths of the last generation (module
+    docstring), so their batches are scored together: with one batch per iteration, every
+    cost call holds rows of every UAV."""
+    from baselines.problem import PathProblem
+
+    seen = []
+    real = PathProblem.evaluate
+
+    def spy(self, uav, x, speed=None, others=()):
+        seen.append(np.unique(uav).tolist())
+        return real(self, uav, x, speed, others)
+
+    monkeypatch.setattr(PathProblem, "evaluate", spy)
+    plan(scenario, algorithm, seed=1, iterations=3, pop_size=10)
+    assert seen and all(ids == [0, 1, 2, 3] for ids in seen)
+    # per generation: re-score (not in the first), iterate, the best paths' terms
+    assert len(seen) == 2 * 3 + 2
+
+
 def test_paper_sync_is_one_round_of_eqs_18_to_20_per_generation(scenario):
     r = plan(scenario, "gwo", seed=0, iterations=4, pop_size=10)
     lim = scenario.limits

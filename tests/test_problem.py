@@ -215,3 +215,59 @@ def test_pruned_terrain_and_separation_match_the_plain_computation(waiver):
         np.testing.assert_allclose(c.separation, sep, rtol=1e-12, atol=1e-12)
         checked += int((sep > 0).sum()) + int((terrain > 0).sum())
     assert checked > 0  # the draws do exercise both terms
+
+
+@pytest.mark.parametrize("waiver", [0.0, 6.0])
+def test_rows_of_several_uavs_in_one_call_match_their_own_calls(waiver):
+    """``evaluate`` with one UAV index per row and a traffic of every UAV's flight (with
+    owners) gives each row exactly what a call of its own UAV against the other flights
+    gives, and that equals the plain computation."""
+    rng = np.random.default_rng(5)
+    s = dataclasses.replace(make_config("paper").sample(rng), separation_waiver_radius=waiver)
+    p = PathProblem(s)
+    # flight j follows UAV j-1's straight line 1.5 to the side: UAV j-1's candidates meet it
+    flights = []
+    for j in range(4):
+        line = p.decode((j - 1) % 4, p.straight_line((j - 1) % 4)[None])[0]
+        flights.append((line + np.array([1.5, 0.0, 0.0]), 2.0))
+    traffic = p.traffic(flights, owners=range(4))
+    xs = [np.clip(p.straight_line(i) + rng.normal(0, 3.0, (30, p.dim)), p.lower, p.upper)
+          for i in range(4)]
+    idx = np.repeat(np.arange(4), 30)
+    speed = rng.uniform(1.5, 2.5, idx.size)
+    together = p.evaluate(idx, np.concatenate(xs), speed, traffic)
+    for i in range(4):
+        rows = idx == i
+        others = [f for j, f in enumerate(flights) if j != i]
+        alone = p.evaluate(i, xs[i], speed[rows], others)
+        for f in dataclasses.fields(alone):
+            np.testing.assert_array_equal(getattr(together, f.name)[rows],
+                                          getattr(alone, f.name), err_msg=f.name)
+        _, sep = _plain_terrain_and_separation(p, i, xs[i], speed[rows], others)
+        np.testing.assert_allclose(alone.separation, sep, rtol=1e-12, atol=1e-12)
+    assert (together.separation > 0).sum() >= 40  # the draws do meet the other flights
+
+
+def test_traffic_is_cached_read_only_and_checks_owners():
+    s = make_config("paper").sample(np.random.default_rng(0))
+    p = PathProblem(s)
+    flights = [(p.decode(j, p.straight_line(j)[None])[0], 2.0) for j in range(3)]
+    a = p.traffic(flights, owners=[0, 1, 2])
+    assert p.traffic([(f.copy(), v) for f, v in flights], owners=[0, 1, 2]) is a
+    assert p.traffic(flights) is not a
+    np.testing.assert_array_equal(p.traffic(flights).owners, [-1, -1, -1])
+    with pytest.raises(ValueError):
+        a.positions[0, 0, 0] = 1.0
+    with pytest.raises(ValueError, match="owners must give one UAV index per flight"):
+        p.traffic(flights, owners=[0, 1])
+
+
+def test_bad_uav_index():
+    p = PathProblem(make_config("paper").sample(np.random.default_rng(0)))
+    x = np.tile(p.straight_line(0), (2, 1))
+    with pytest.raises(ValueError, match=r"uav must be in \[0, 4\), got 4"):
+        p.evaluate(4, x)
+    with pytest.raises(ValueError, match="uav must be an int or an integer array of shape"):
+        p.evaluate(np.array([0, 1, 2]), x)
+    with pytest.raises(ValueError, match=r"uav indices must be in \[0, 4\)"):
+        p.evaluate(np.array([0, 7]), x)
