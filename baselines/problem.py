@@ -233,7 +233,8 @@ class PathProblem:
     def decode(self, uav: int | np.ndarray, x: np.ndarray) -> np.ndarray:
         """``(N, dim)`` decision vectors of UAV ``uav`` (an int, or ``(N,)`` UAV indices,
         one per row) -> ``(N, n_waypoints + 2, 3)`` paths."""
-        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        if not (type(x) is np.ndarray and x.ndim == 2 and x.dtype == np.float64):
+            x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         if x.shape[1] != self.dim:
             raise ValueError(f"decision vectors must have {self.dim} entries, got {x.shape}")
         n = x.shape[0]
@@ -286,7 +287,7 @@ class PathProblem:
         a, b = seg[:, :-1, :2], seg[:, 1:, :2]
         la, lb = horiz[:, :-1], horiz[:, 1:]
         cos_phi = (a * b).sum(-1) / np.maximum(la * lb, 1e-12)
-        phi = np.arccos(np.clip(cos_phi, -1.0, 1.0))
+        phi = np.arccos(np.minimum(np.maximum(cos_phi, -1.0, out=cos_phi), 1.0, out=cos_phi))
         phi = np.where((la > 1e-12) & (lb > 1e-12), phi, 0.0)
         turn = np.maximum(phi - lim.max_turn, 0.0).sum(-1)
         climb = np.maximum(np.abs(seg[..., 2]) - self._tan_climb * horiz, 0.0).sum(-1)
@@ -459,9 +460,10 @@ class PathProblem:
         # (3, N, S, m): coordinate-major, each segment's samples in order
         samples = np.ascontiguousarray(seg.transpose(2, 0, 1))[..., None] * self._fractions
         samples += np.ascontiguousarray(pts[:, :-1].transpose(2, 0, 1))[..., None]
-        sx, sy, sz = samples.reshape(3, n, -1)
+        samples = samples.reshape(3, n, -1)
+        sx, sy, sz = samples
         # exactly 0 where z - ground >= min_height surely holds; the rest exactly as Eq 6
-        need = ~(sz - self._ground_bound(sx, sy) >= lim.min_height)
+        need = ~(sz - self._ground_bound(samples[:2]) >= lim.min_height)
         viol = np.zeros(sz.shape)
         if need.any():
             ground = self.scenario.terrain.height(sx[need], sy[need])
@@ -481,9 +483,10 @@ class PathProblem:
         their_end = traffic.ends
         times = traffic.times
         # separation only counts while both fly: no need to sample past either end
-        k = int(np.searchsorted(times, float(t_own.max()), side="right"))
+        k = int(times.searchsorted(float(t_own.max()), side="right"))
         safe = scen.limits.safe_distance
-        cum = np.cumsum(seg_len, axis=1) - seg_len  # as path_positions
+        cum = seg_len.cumsum(axis=1)
+        cum -= seg_len  # as path_positions
         div = np.maximum(seg_len, 1e-300)
 
         # Coarse test, exact as a filter: blocks of B samples, tested at their middle
@@ -508,14 +511,14 @@ class PathProblem:
                              for u, v in zip(ids, v_top, strict=True)])
             maybe = (gaps[:, :, :nb] <= safe + _MARGIN)[inv]  # (N, J, nb)
         maybe = maybe & ~own_flight[:, :, None]
-        cols = np.flatnonzero(maybe.any((0, 1)))
+        cols = maybe.any(axis=(0, 1)).nonzero()[0]
         if cols.size == 0:
             return np.zeros(n)
         first = cols * bsz
         rep = np.minimum(first + h, k - 1)
         frac = speed[:, None, None] * times[rep][None, None, :] - cum[:, :, None]
         frac /= div[:, :, None]
-        np.clip(frac, 0.0, 1.0, out=frac)  # (N, S, nc)
+        np.minimum(np.maximum(frac, 0.0, out=frac), 1.0, out=frac)  # clip, (N, S, nc)
         own = pts[:, 0, :, None] + np.swapaxes(seg, 1, 2) @ frac  # (N, 3, nc)
         theirs = np.ascontiguousarray(np.swapaxes(traffic.positions[:, rep, :], 1, 2))
         dx = own[:, None, 0, :] - theirs[None, :, 0, :]  # (N, J, nc)
@@ -540,7 +543,7 @@ class PathProblem:
         kc = np.minimum(kk, k - 1)
         s = speed[t_n][:, None] * times[kc]
         frac = (s[:, :, None] - cum[t_n][:, None, :]) / div[t_n][:, None, :]
-        np.clip(frac, 0.0, 1.0, out=frac)
+        np.minimum(np.maximum(frac, 0.0, out=frac), 1.0, out=frac)
         own = pts[t_n, :1, :] + frac @ seg[t_n]  # (M, B, 3)
         theirs = traffic.positions[t_j[:, None], kc]  # (M, B, 3)
         dx = own[..., 0] - theirs[..., 0]  # (M, B)
@@ -593,13 +596,21 @@ class _GroundBound:
         top = terrain.base_height + inner.sum(-1)
         bound[1:-1, 1:-1] = top + 1e-6 * (1.0 + np.abs(top))
         self.bound = bound.reshape(-1)
+        # cell index + 1 = (x - lo) * scale + 1 = x * slope + shift
+        self._slope = self.scale.copy()
+        self._shift = 1.0 - self.lo * self.scale
 
-    def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        # cell 0 and cells + 1 lie outside the box (fmax/fmin also send NaN there)
-        top = self.cells + 1
-        ix = np.fmin(np.fmax((x - self.lo[0]) * self.scale[0] + 1.0, 0.0), top).astype(np.intp)
-        iy = np.fmin(np.fmax((y - self.lo[1]) * self.scale[1] + 1.0, 0.0), top).astype(np.intp)
-        ix *= top + 1
+    def __call__(self, xy: np.ndarray) -> np.ndarray:
+        """The bound at points ``xy``, shape ``(2, ...)``: x then y."""
+        # cell 0 and cells + 1 lie outside the box (fmax/fmin also send NaN there); a point
+        # on a cell edge may land in either cell (each bound covers its enlarged cell)
+        shape = (2,) + (1,) * (xy.ndim - 1)
+        c = xy * self._slope.reshape(shape)
+        c += self._shift.reshape(shape)
+        np.fmax(c, 0.0, out=c)
+        np.fmin(c, self.cells + 1, out=c)
+        ix, iy = c.astype(np.intp)
+        ix *= self.cells + 2
         ix += iy
         return self.bound[ix]
 
