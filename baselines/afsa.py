@@ -87,6 +87,19 @@ class AFSA(Optimizer):
         unit = np.divide(diff, norm, out=np.zeros_like(diff), where=norm > 0)
         return self._clip(x + r * self.step_size * unit)
 
+    def _take_moves(self, X, f, swarm, follow, movers, i_s, i_f, x_s, x_f, c) -> None:
+        """Each swarming/following fish moves to the better of its candidates (the swarm
+        wins ties; a fish with one option takes it), whatever their cost."""
+        n = self.pop_size
+        cand_y = np.full((n, 2), np.inf)
+        cand_x = np.zeros((n, 2, self.dim))
+        cand_y[i_s, 0], cand_x[i_s, 0] = c[: i_s.size], x_s
+        cand_y[i_f, 1], cand_x[i_f, 1] = c[i_s.size:], x_f
+        pick = np.where(~swarm[movers] | (follow[movers]
+                                          & (cand_y[movers, 1] < cand_y[movers, 0])), 1, 0)
+        X[movers] = cand_x[movers, pick]
+        f[movers] = cand_y[movers, pick]
+
     def _iterate(self) -> Batches:
         n = self.pop_size
         X, f = self.X, self.f
@@ -115,37 +128,37 @@ class AFSA(Optimizer):
         follow = ok & (y_j < f)
 
         i_s, i_f = np.flatnonzero(swarm), np.flatnonzero(follow)
-        if i_s.size + i_f.size:
-            x_s = self._move(X[i_s], centre[i_s])
-            x_f = self._move(X[i_f], X[j[i_f]])
-            c = yield np.concatenate([x_s, x_f], axis=0)
-            cand_y = np.full((n, 2), np.inf)
-            cand_x = np.zeros((n, 2, self.dim))
-            cand_y[i_s, 0], cand_x[i_s, 0] = c[: i_s.size], x_s
-            cand_y[i_f, 1], cand_x[i_f, 1] = c[i_s.size:], x_f
-            movers = np.flatnonzero(swarm | follow)
-            # the better result; swarm wins ties; a fish with one option takes it
-            pick = np.where(~swarm[movers] | (follow[movers]
-                                              & (cand_y[movers, 1] < cand_y[movers, 0])), 1, 0)
-            X[movers] = cand_x[movers, pick]
-            f[movers] = cand_y[movers, pick]
-
-        # prey (then a random move) for the rest
+        movers = np.flatnonzero(swarm | follow)
         prey = np.flatnonzero(~(swarm | follow))
-        if prey.size:
-            found = np.zeros(prey.size, dtype=bool)
-            target = X[prey].copy()
-            for _ in range(self.try_number):
-                act = np.flatnonzero(~found)
-                if act.size == 0:
-                    break
-                ids = prey[act]
-                trial = self._clip(X[ids] + visual * self.rng.uniform(-1.0, 1.0,
-                                                                     (ids.size, self.dim)))
+        x_s = self._move(X[i_s], centre[i_s])
+        x_f = self._move(X[i_f], X[j[i_f]])
+        n_move = i_s.size + i_f.size
+        # prey (then a random move) for the rest; its first attempt is scored in the same
+        # batch as the swarm/follow moves (it depends on neither's outcome)
+        found = np.zeros(prey.size, dtype=bool)
+        target = X[prey].copy()
+        f_prey = f[prey].copy()
+        for attempt in range(self.try_number if prey.size else 0):
+            act = np.flatnonzero(~found)
+            if act.size == 0:
+                break
+            ids = prey[act]
+            trial = self._clip(X[ids] + visual * self.rng.uniform(-1.0, 1.0,
+                                                                 (ids.size, self.dim)))
+            if attempt == 0 and n_move:
+                c = yield np.concatenate([x_s, x_f, trial], axis=0)
+                c_move, c = c[:n_move], c[n_move:]
+                self._take_moves(X, f, swarm, follow, movers, i_s, i_f, x_s, x_f, c_move)
+                n_move = 0
+            else:
                 c = yield trial
-                better = c < f[ids]
-                found[act[better]] = True
-                target[act[better]] = trial[better]
+            better = c < f_prey[act]
+            found[act[better]] = True
+            target[act[better]] = trial[better]
+        if n_move:  # no prey attempt was made: the moves alone
+            c_move = yield np.concatenate([x_s, x_f], axis=0)
+            self._take_moves(X, f, swarm, follow, movers, i_s, i_f, x_s, x_f, c_move)
+        if prey.size:
             new = np.empty_like(target)
             if found.any():
                 new[found] = self._move(X[prey[found]], target[found])

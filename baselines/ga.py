@@ -45,7 +45,11 @@ class GA(Optimizer):
 
        - ``survival="plus"`` (default): ``m = pop_size``; parents and offspring together,
          the ``pop_size`` best survive (``(mu + lambda)``, as in NSGA-II's and pymoo's
-         single-objective GA; ties keep the older individual);
+         single-objective GA; ties keep the older individual). A child that neither
+         crossover (its pair not crossed in any variable) nor mutation would change gets
+         one variable, chosen at random, mutated in step 3, and a child still equal to a
+         parent after it (a value at a bound can stay put) gets another, up to three
+         times: no evaluation is spent on a copy of the population;
        - ``survival="generational"``: ``m = pop_size - n_elite``; the best ``n_elite``
          parents survive unchanged next to the ``m`` children.
 
@@ -99,9 +103,15 @@ class GA(Optimizer):
         entrants = perms.reshape(-1)[:need].reshape(2 * pairs, self.tournament_size)
         winners = entrants[np.arange(2 * pairs), np.argmin(self.f[entrants], axis=1)]
         p1, p2 = self.X[winners[0::2]], self.X[winners[1::2]]
-        c1, c2 = self._sbx(p1, p2)
+        c1, c2, crossed = self._sbx(p1, p2)
         children = np.concatenate([c1, c2], axis=0)[:m]
-        children = self._clip(self._mutate(children))
+        mask = self.rng.random(children.shape) < self.p_m
+        if self.plus:
+            # a child that neither crossover nor mutation would change gets one variable,
+            # chosen at random, mutated (no evaluation is spent on a copy of a parent)
+            copy = np.flatnonzero(~np.concatenate([crossed, crossed])[:m] & ~mask.any(1))
+            mask[copy, self.rng.integers(0, self.dim, copy.size)] = True
+        children = self._clip(self._mutate(children, mask))
         if self.plus:
             children = self._distinct(children, (np.concatenate([p1, p2])[:m],
                                                  np.concatenate([p2, p1])[:m]))
@@ -118,10 +128,8 @@ class GA(Optimizer):
 
     def _distinct(self, children: np.ndarray, parents: tuple[np.ndarray, np.ndarray],
                   tries: int = 3) -> np.ndarray:
-        """A child equal to either of its parents (no crossover and no mutation took
-        effect) gets one variable, chosen at random, mutated (polynomial mutation,
-        forced), up to ``tries`` rounds, so that evaluations are not spent on copies of the
-        population (the common case of pymoo's duplicate elimination)."""
+        """A child still equal to either of its parents (a forced mutation at a bound can
+        leave a value unchanged) gets one more variable mutated, up to ``tries`` rounds."""
         for _ in range(tries):
             dup = np.flatnonzero((children == parents[0]).all(1)
                                  | (children == parents[1]).all(1))
@@ -129,10 +137,11 @@ class GA(Optimizer):
                 break
             one = np.zeros((dup.size, self.dim), dtype=bool)
             one[np.arange(dup.size), self.rng.integers(0, self.dim, dup.size)] = True
-            children[dup] = self._clip(self._mutate(children[dup], force=one))
+            children[dup] = self._clip(self._mutate(children[dup], one))
         return children
 
-    def _sbx(self, p1: np.ndarray, p2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _sbx(self, p1: np.ndarray, p2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The two children of each pair, and whether the pair was crossed in any variable."""
         rng = self.rng
         k, d = p1.shape
         eta1 = self.eta_c + 1.0
@@ -148,27 +157,28 @@ class GA(Optimizer):
         u, swap = u_all[rows, cols], swap_all[rows, cols]
         y1, y2, diff = y1_all[rows, cols], y2_all[rows, cols], diff_all[rows, cols]
         lo, hi = self.lower[cols], self.upper[cols]
-
-        def beta_q(beta: np.ndarray) -> np.ndarray:
-            alpha = 2.0 - beta ** (-eta1)
-            ua = u * alpha
-            inner = np.where(u <= 1.0 / alpha, ua, 1.0 / np.maximum(2.0 - ua, 1e-300))
-            return inner ** (1.0 / eta1)
-
+        # the spread factor towards the lower bound (row 0) and the upper bound (row 1)
+        beta = np.stack([y1 - lo, hi - y2])
+        beta *= 2.0
+        beta /= diff
+        beta += 1.0
+        alpha = 2.0 - beta ** (-eta1)
+        ua = u * alpha
+        inner = np.where(u <= 1.0 / alpha, ua, 1.0 / np.maximum(2.0 - ua, 1e-300))
+        bq = inner ** (1.0 / eta1)
         mid = 0.5 * (y1 + y2)
-        ch_lo = np.clip(mid - 0.5 * beta_q(1.0 + 2.0 * (y1 - lo) / diff) * diff, lo, hi)
-        ch_hi = np.clip(mid + 0.5 * beta_q(1.0 + 2.0 * (hi - y2) / diff) * diff, lo, hi)
+        ch_lo = np.minimum(np.maximum(mid - 0.5 * bq[0] * diff, lo), hi)
+        ch_hi = np.minimum(np.maximum(mid + 0.5 * bq[1] * diff, lo), hi)
         c1, c2 = p1.copy(), p2.copy()
         c1[rows, cols] = np.where(swap, ch_hi, ch_lo)
         c2[rows, cols] = np.where(swap, ch_lo, ch_hi)
-        return c1, c2
+        return c1, c2, do.any(1)
 
-    def _mutate(self, y: np.ndarray, force: np.ndarray | None = None) -> np.ndarray:
-        rng = self.rng
+    def _mutate(self, y: np.ndarray, mutate: np.ndarray) -> np.ndarray:
+        """Polynomial mutation of the entries where ``mutate`` is True (a copy)."""
         eta1 = self.eta_m + 1.0
-        mutate = rng.random(y.shape) < self.p_m if force is None else force
-        u = rng.random(y.shape)[mutate]
         rows, cols = np.nonzero(mutate)
+        u = self.rng.random(rows.size)
         lo, hi = self.lower[cols], self.upper[cols]
         span = hi - lo
         v = y[rows, cols]

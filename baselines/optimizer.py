@@ -180,8 +180,9 @@ def check_costs(costs: Any, x: np.ndarray, *, source: str, exact: bool) -> np.nd
         want = f"({n},)" if exact else f"(k,) with k <= {n}"
         raise ValueError(f"{source} must have shape {want} for a batch of shape {x.shape}, "
                          f"got shape {y.shape}")
-    bad = np.flatnonzero(np.isnan(y))
-    if bad.size:
+    nan = np.isnan(y)
+    bad = np.flatnonzero(nan) if nan.any() else ()
+    if len(bad):
         i = bad[0]
         raise ValueError(f"{source} is NaN at row {i} (x = {x[i].tolist()}); "
                          f"{bad.size} NaN row(s) in all")
@@ -320,7 +321,7 @@ class Optimizer:
                 raise RuntimeError(f"{self.name}: an iteration evaluated nothing") from None
         x = self._next
         assert x is not None and x.ndim == 2 and x.shape[1] == self.dim and x.shape[0] > 0
-        np.clip(x, self.lower, self.upper, out=x)  # safety net; algorithms clip already
+        self._clip(x)  # safety net; algorithms clip already
         self._asked = x
         return x.copy()
 
@@ -438,10 +439,12 @@ class Optimizer:
     def _uniform(self, n: int) -> np.ndarray:
         """``n`` points uniform in the box."""
         x = self.lower + self.rng.random((n, self.dim)) * (self.upper - self.lower)
-        return np.clip(x, self.lower, self.upper, out=x)
+        return self._clip(x)
 
     def _clip(self, x: np.ndarray) -> np.ndarray:
-        return np.clip(x, self.lower, self.upper, out=x)
+        """``x`` clipped to the box, in place (NaN stays NaN, as with :func:`numpy.clip`)."""
+        np.maximum(x, self.lower, out=x)
+        return np.minimum(x, self.upper, out=x)
 
     def _setup(self) -> None:
         """Validate :attr:`params` and precompute constants (subclass hook)."""
