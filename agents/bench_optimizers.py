@@ -72,7 +72,17 @@ difference is the optimiser's overhead. Per-candidate libraries (niapy) pay NumP
 per-call overhead on every single-row evaluation, which shows in that column. "x pyswarms
 time" is the wall time over pyswarms' on the same problem.
 
-Run it with ``python -m agents.bench_optimizers`` (``--help`` for the options).
+Ours against the peers
+----------------------
+:func:`peer_comparison` sets each of ours next to the peers that implement the same
+algorithm (:data:`PEER_PAIRS`: GWO and niapy's; PSO and pyswarms' and niapy's; GA and
+pymoo's) and tests "ours no worse" on the seeds' final costs with a one-sided
+Mann-Whitney U test; ``uav-tw bench optimizers`` prints it under the main table. Two
+implementations of one algorithm draw their medians from the same distribution, so
+which median of 5 seeds is lower is a coin flip; the test says whether ours is worse
+beyond that.
+
+Run it with ``uav-tw bench optimizers`` (``--help`` for the options).
 """
 
 from __future__ import annotations
@@ -90,7 +100,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["NOT_INSTALLED", "PEERS", "PROBLEMS", "bench_optimizers", "format_optimizer_report"]
+__all__ = [
+    "NOT_INSTALLED",
+    "PEERS",
+    "PEER_PAIRS",
+    "PROBLEMS",
+    "bench_optimizers",
+    "format_optimizer_report",
+    "format_peer_comparison",
+    "peer_comparison",
+]
 
 #: Note of a peer whose library is not installed.
 NOT_INSTALLED = "not installed (pip install 'uav-timewindow[bench]')"
@@ -105,6 +124,14 @@ PEERS = {
     "niapy ParticleSwarmAlgorithm": "niapy",
     "pymoo GA": "pymoo",
 }
+
+#: Each of ours next to the peers that implement the same algorithm.
+PEER_PAIRS = (
+    ("gwo (ours)", "niapy GreyWolfOptimizer"),
+    ("pso (ours)", "pyswarms GlobalBestPSO"),
+    ("pso (ours)", "niapy ParticleSwarmAlgorithm"),
+    ("ga (ours)", "pymoo GA"),
+)
 
 RASTRIGIN_DIM = 30
 RASTRIGIN_BOUND = 5.12
@@ -395,8 +422,8 @@ def bench_optimizers(
     over the seeds; ``None`` for a peer not installed), ``fun_s`` (median time inside the
     cost function), ``evals`` (evaluations used: the budget for ours; for a peer, the
     value of its run when all seeds agree, else the smallest), ``budget``, ``seeds``,
-    ``x_pyswarms`` (``wall_s`` over pyswarms' on the same problem, ``None`` without it)
-    and ``note``.
+    ``x_pyswarms`` (``wall_s`` over pyswarms' on the same problem, ``None`` without it),
+    ``costs`` and ``walls`` (the per-seed values) and ``note``.
     """
     from baselines import OPTIMIZERS
 
@@ -444,6 +471,7 @@ def bench_optimizers(
                 "problem": pname, "optimizer": name, "ours": name.endswith("(ours)"),
                 "wall_s": None, "cost": None, "fun_s": None, "evals": None,
                 "budget": evals, "seeds": seeds, "x_pyswarms": None, "note": "",
+                "costs": [], "walls": [],
             }
             if runner is None:
                 row["note"] = NOT_INSTALLED
@@ -462,6 +490,8 @@ def bench_optimizers(
                 evals=used[0],
                 x_pyswarms=None if not ref_wall else wall / ref_wall,
                 note="; ".join(notes),
+                costs=[r.cost for r in rs],
+                walls=[r.seconds for r in rs],
             )
             rows.append(row)
     return rows
@@ -490,3 +520,52 @@ def format_optimizer_report(rows: list[dict[str, Any]]) -> str:
             f"{r['evals']:,} | {ratio} | {r['fun_s']:.3f} | {r['note']} |"
         )
     return head + "\n".join(lines)
+
+
+def peer_comparison(rows: list[dict[str, Any]], alpha: float = 0.05) -> list[dict[str, Any]]:
+    """Each of ours against each peer of the same algorithm (:data:`PEER_PAIRS`), per
+    problem, from :func:`bench_optimizers`' rows.
+
+    The final costs of the seeds are two independent samples (the seeds do not share
+    random streams across libraries), so "ours no worse" is tested with a one-sided
+    Mann-Whitney U test of "ours has the larger costs" (scipy; exact for small samples):
+    ``p_worse`` below ``alpha`` means ours is worse. With 5 seeds the smallest possible
+    p is 1/252, so a median difference alone (a coin flip between two equal algorithms)
+    never decides it. Each entry: ``problem``, ``ours``, ``peer``, ``ours_cost`` and
+    ``peer_cost`` (medians), ``p_worse`` (``None`` without scipy or with one seed),
+    ``verdict`` (``"no worse"``, ``"worse"`` or ``"n/a"``) and ``x_wall`` (ours' median
+    wall time over the peer's).
+    """
+    try:
+        from scipy.stats import mannwhitneyu
+    except ImportError:  # pragma: no cover - scipy comes with the bench and test extras
+        mannwhitneyu = None
+    by = {(r["problem"], r["optimizer"]): r for r in rows}
+    out = []
+    for problem in dict.fromkeys(r["problem"] for r in rows):
+        for ours, peer in PEER_PAIRS:
+            a, b = by.get((problem, ours)), by.get((problem, peer))
+            if a is None or b is None or not a["costs"] or not b["costs"]:
+                continue
+            p = None
+            if mannwhitneyu is not None and len(a["costs"]) > 1 and len(b["costs"]) > 1:
+                p = float(mannwhitneyu(a["costs"], b["costs"], alternative="greater").pvalue)
+            verdict = "n/a" if p is None else ("worse" if p < alpha else "no worse")
+            out.append({"problem": problem, "ours": ours, "peer": peer,
+                        "ours_cost": a["cost"], "peer_cost": b["cost"], "p_worse": p,
+                        "verdict": verdict, "x_wall": a["wall_s"] / b["wall_s"]})
+    return out
+
+
+def format_peer_comparison(entries: list[dict[str, Any]]) -> str:
+    """A Markdown table of :func:`peer_comparison`'s entries."""
+    lines = [
+        "| problem | ours | peer | ours' final cost | peer's final cost | p (ours worse) | "
+        "verdict | x peer's time |",
+        "|---|---|---|---:|---:|---:|---|---:|",
+    ]
+    for e in entries:
+        p = "n/a" if e["p_worse"] is None else f"{e['p_worse']:.3g}"
+        lines.append(f"| {e['problem']} | {e['ours']} | {e['peer']} | {e['ours_cost']:.6g} | "
+                     f"{e['peer_cost']:.6g} | {p} | {e['verdict']} | {e['x_wall']:.2f} |")
+    return "\n".join(lines)

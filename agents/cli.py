@@ -441,7 +441,13 @@ def _bench(args: argparse.Namespace) -> int:
     if args.target == "optimizers":
         import time
 
-        from .bench_optimizers import PROBLEMS, bench_optimizers, format_optimizer_report
+        from .bench_optimizers import (
+            PROBLEMS,
+            bench_optimizers,
+            format_optimizer_report,
+            format_peer_comparison,
+            peer_comparison,
+        )
 
         problems = tuple(p.strip() for p in args.problems.split(",") if p.strip())
         bad = [p for p in problems if p not in PROBLEMS]
@@ -453,6 +459,11 @@ def _bench(args: argparse.Namespace) -> int:
         rows = bench_optimizers(args.evals, args.pop_size, args.seeds, problems,
                                 include_peers=not args.no_peers)
         print(format_optimizer_report(rows))
+        pairs = peer_comparison(rows)
+        if pairs:
+            print("\nOurs against the peers of the same algorithm (one-sided Mann-Whitney U "
+                  "over the seeds' final costs; p < 0.05: ours worse):\n")
+            print(format_peer_comparison(pairs))
         print(f"\ntotal {time.perf_counter() - start:.1f} s")
         return 0
     from .bench import bench_env, format_env_report

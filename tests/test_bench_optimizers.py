@@ -140,3 +140,33 @@ def test_peer_at_budget(library, monkeypatch, tmp_path):
             (ref,) = [r for r in rows if r["problem"] == problem
                       and r["optimizer"] == "pyswarms GlobalBestPSO"]
             assert ref["x_pyswarms"] == pytest.approx(1.0)
+
+
+def _row(problem, name, costs, wall=1.0):
+    return {"problem": problem, "optimizer": name, "costs": list(costs),
+            "cost": float(np.median(costs)), "wall_s": wall}
+
+
+def test_peer_comparison_is_a_one_sided_rank_test():
+    rows = [
+        _row("p", "gwo (ours)", [6, 7, 8, 9, 10], wall=2.0),
+        _row("p", "niapy GreyWolfOptimizer", [1, 2, 3, 4, 5], wall=4.0),
+        _row("p", "ga (ours)", [1, 2, 3, 4, 5]),
+        _row("p", "pymoo GA", [6, 7, 8, 9, 10]),
+        _row("p", "pso (ours)", [3.0]),
+        _row("p", "pyswarms GlobalBestPSO", [2.0]),
+    ]
+    got = {(e["ours"], e["peer"]): e for e in bo.peer_comparison(rows)}
+    assert set(got) == {("gwo (ours)", "niapy GreyWolfOptimizer"), ("ga (ours)", "pymoo GA"),
+                        ("pso (ours)", "pyswarms GlobalBestPSO")}
+    gwo = got["gwo (ours)", "niapy GreyWolfOptimizer"]
+    # every one of ours above every peer's: the exact one-sided p is 1 / C(10, 5)
+    assert gwo["p_worse"] == pytest.approx(1 / 252)
+    assert gwo["verdict"] == "worse" and gwo["x_wall"] == 0.5
+    assert gwo["ours_cost"] == 8 and gwo["peer_cost"] == 3
+    ga = got["ga (ours)", "pymoo GA"]
+    assert ga["p_worse"] == pytest.approx(1.0) and ga["verdict"] == "no worse"
+    pso = got["pso (ours)", "pyswarms GlobalBestPSO"]
+    assert pso["p_worse"] is None and pso["verdict"] == "n/a"  # one seed: no test
+    table = bo.format_peer_comparison(bo.peer_comparison(rows))
+    assert "| p | gwo (ours) | niapy GreyWolfOptimizer | 8 | 3 | 0.00397 | worse | 0.50 |" in table
