@@ -24,6 +24,7 @@ first episode's flown paths in 3D).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -269,8 +270,8 @@ def summarise(records: Sequence[dict[str, Any]], agents: Sequence[str]) -> list[
             "success_rate": float(np.mean([r["success"] for r in recs])),
             "crash_rate": float(sum(r["failed"] for r in recs) / (n_uavs * len(recs))),
             "separation_violations": float(np.mean([r["separation_violation"] for r in recs])),
-            "window_violations": float(sum(r["window_violations"] for r in recs)
-                                       / max(arrived, 1)),
+            "window_violations": (float(sum(r["window_violations"] for r in recs) / arrived)
+                                  if arrived else float("nan")),
             "arrival_spread": mean_of("arrival_spread"),
             "flight_time_error": mean_of("flight_time_error"),
             "path_length": mean_of("path_length"),
@@ -292,6 +293,14 @@ _COLUMNS = (
 )
 
 
+def _cell(fmt: str, value: Any) -> str:
+    """A table cell; ``-`` where there is nothing to average (e.g. the spread of an agent
+    none of whose UAVs arrived), NaN in the CSV."""
+    if isinstance(value, float) and math.isnan(value):
+        return "-"
+    return fmt.format(value)
+
+
 def write_outputs(records, config: EvaluationConfig, out: str | Path,
                   figures: bool = True) -> dict[str, Path]:
     out = Path(out)
@@ -299,7 +308,7 @@ def write_outputs(records, config: EvaluationConfig, out: str | Path,
     rows = summarise(records, agents)
     head = "| " + " | ".join(label for _, label, _ in _COLUMNS) + " |"
     sep = "|" + "|".join("---" if k == "agent" else "---:" for k, _, _ in _COLUMNS) + "|"
-    body = ["| " + " | ".join(fmt.format(r[k]) for k, _, fmt in _COLUMNS) + " |" for r in rows]
+    body = ["| " + " | ".join(_cell(fmt, r[k]) for k, _, fmt in _COLUMNS) + " |" for r in rows]
     md = "\n".join([
         "# Every agent on the same held-out scenarios",
         "",

@@ -32,12 +32,23 @@ vector stacks all UAVs' vectors in UAV order. A UAV flies its path at one consta
 the same floating-point operations run for every sample that can contribute).
 Terrain: each sample is first compared with an upper bound on the ground (per cell of a
 50 x 50 grid over the box, see ``_GroundBound``); one that clears the bound by ``H_min``
-contributes exactly 0 and skips the terrain model. Separation: the time grid is cut into
-blocks of 5 samples, each tested at its middle sample against every other UAV; a block
-where the two are farther apart than ``d_safe`` plus what both can move in 2 samples (plus
-1e-6) has no sample closer than ``d_safe`` and is skipped; the other blocks are sampled
-and their deficits summed in the plain order. The other UAVs' sampled flights are cached
-per path and speed (:meth:`PathProblem.traffic`).
+contributes exactly 0 and skips the terrain model. Separation, three exact filters and
+then the samples that remain: (1) per call, a block of 5 samples where UAV ``j`` is
+farther from this UAV's start than ``d_safe`` plus what its fastest candidate can have
+flown is skipped for every candidate (:meth:`Traffic.start_gap`); (2) each remaining block
+is tested at its middle sample against every other UAV: a (candidate, UAV ``j``, block)
+whose distance there exceeds ``d_safe`` plus what both can move in 2 samples (plus 1e-6)
+has no sample closer than ``d_safe`` and is skipped; (3) the samples of the triples left
+are computed and their deficits summed in the plain order. The other UAVs' sampled
+flights are cached per path and speed, and the last few traffics whole
+(:meth:`PathProblem.traffic`).
+
+**Several UAVs in one call.** ``evaluate`` takes one UAV index per row and a
+:class:`Traffic` whose flights name their owners; each row is then scored exactly as a
+call of its own UAV against the flights it does not own (test:
+``test_rows_of_several_uavs_in_one_call_match_their_own_calls``). The paper protocol
+scores all UAVs' batches so (:mod:`baselines.planner`), which divides the number of calls
+(each with a fixed cost of ~120 us) by about the number of UAVs.
 
 **Penalty scheme** (one, the same for every algorithm): ``cost = fitness + sum_c w_c *
 violation_c`` with the static weights of :class:`PenaltyWeights` (default 100 for every
@@ -460,7 +471,7 @@ class PathProblem:
         # (3, N, S, m): coordinate-major, each segment's samples in order
         samples = np.ascontiguousarray(seg.transpose(2, 0, 1))[..., None] * self._fractions
         samples += np.ascontiguousarray(pts[:, :-1].transpose(2, 0, 1))[..., None]
-        samples = samples.reshape(3, n, -1)
+        samples = samples.reshape(3, n, seg.shape[1] * self.samples)
         sx, sy, sz = samples
         # exactly 0 where z - ground >= min_height surely holds; the rest exactly as Eq 6
         need = ~(sz - self._ground_bound(samples[:2]) >= lim.min_height)
@@ -476,7 +487,7 @@ class PathProblem:
         n = pts.shape[0]
         traffic = others if isinstance(others, Traffic) else self.traffic(others)
         n_j = traffic.ends.size
-        if n_j == 0:
+        if n_j == 0 or n == 0:
             return np.zeros(n)
         scen = self.scenario
         t_own = mile / speed

@@ -65,3 +65,20 @@ def test_evaluate_refuses_other_arguments_in_the_same_folder(tmp_path):
     with pytest.raises(ValueError, match="other arguments"):
         run_evaluation(EvaluationConfig(agents=("straight",), episodes=2), tmp_path,
                        workers=1, progress=False)
+
+
+def test_an_agent_with_no_arrival_gets_dashes_not_nan(tmp_path):
+    from agents.evaluate import write_outputs
+
+    rec = {"episode": 0, "agent": "random", "statuses": ["crashed"] * 4, "success": False,
+           "failed": 4, "separation_violation": False, "window_violations": 0, "arrived": 0,
+           "arrival_spread": None, "flight_time_error": None, "path_length": 12.5,
+           "fitness": 12.5, "compute_time": 0.001}
+    cfg = EvaluationConfig(agents=("random",), episodes=1)
+    (row,) = summarise([rec], cfg.agents)
+    assert np.isnan(row["window_violations"]) and np.isnan(row["arrival_spread"])
+    write_outputs([rec], cfg, tmp_path, figures=False)
+    line = next(ln for ln in (tmp_path / "comparison.md").read_text().splitlines()
+                if ln.startswith("| random |"))
+    assert line == "| random | 1 | 0% | 100% | 0% | - | - | - | 12.5 | 12.5 | 0.001 |"
+    assert "nan" not in line

@@ -271,3 +271,12 @@ def test_bad_uav_index():
         p.evaluate(np.array([0, 1, 2]), x)
     with pytest.raises(ValueError, match=r"uav indices must be in \[0, 4\)"):
         p.evaluate(np.array([0, 7]), x)
+
+
+def test_an_empty_batch_has_empty_terms():
+    p = PathProblem(make_config("paper").sample(np.random.default_rng(0)))
+    others = [(p.decode(j, p.straight_line(j)[None])[0], 2.0) for j in (1, 2, 3)]
+    c = p.evaluate(0, np.zeros((0, p.dim)), 2.0, others)
+    assert all(getattr(c, f.name).shape == (0,) for f in dataclasses.fields(c))
+    idx = np.zeros(0, dtype=int)
+    assert p.evaluate(idx, np.zeros((0, p.dim)), np.zeros(0), p.traffic(others)).total.size == 0
