@@ -172,7 +172,7 @@ class Traffic:
     goals: np.ndarray
     step_move: np.ndarray
     owners: np.ndarray | None = None
-    _gaps: dict = field(default_factory=dict, repr=False, compare=False)
+    _gaps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.owners is None:
@@ -500,16 +500,12 @@ class PathProblem:
         cum -= seg_len  # as path_positions
         div = np.maximum(seg_len, 1e-300)
 
-        # Coarse test, exact as a filter: blocks of B samples, tested at their middle
-        # sample r. Within h = B // 2 samples of r, UAV n moves at most h * v_n * dt_s and
-        # UAV j at most h * step_move_j, so a block whose middle is farther apart than
-        # safe + both (plus 1e-6 for rounding) has no sample closer than safe.
+        # The time grid in blocks of B samples. Filter 1, for all candidates of a UAV at
+        # once: a block where UAV j is farther from this UAV's start than safe + what its
+        # fastest candidate can have flown holds no sample closer than safe
+        # (Traffic.start_gap). A flight the candidate's own UAV owns is never tested.
         bsz, h = _BLOCK, _BLOCK // 2
         nb = -(-k // bsz)
-        # Exact filter first, for all candidates of a UAV at once: a block where UAV j is
-        # farther from this UAV's start than safe + what its fastest candidate can have
-        # flown holds no sample closer than safe (Traffic.start_gap). A flight the
-        # candidate's own UAV owns is never tested.
         own_flight = traffic.owners[None, :] == (uav if isinstance(uav, int) else uav[:, None])
         if isinstance(uav, int):
             gap = traffic.start_gap(scen.starts[uav], float(speed.max()))
@@ -525,6 +521,10 @@ class PathProblem:
         cols = maybe.any(axis=(0, 1)).nonzero()[0]
         if cols.size == 0:
             return np.zeros(n)
+        # Filter 2, per (candidate, UAV j, block): the block's middle sample r. Within
+        # h = B // 2 samples of r, candidate n moves at most h * v_n * dt_s and UAV j at
+        # most h * step_move_j, so a block whose middle is farther apart than safe + both
+        # (plus 1e-6 for rounding) has no sample closer than safe.
         first = cols * bsz
         rep = np.minimum(first + h, k - 1)
         frac = speed[:, None, None] * times[rep][None, None, :] - cum[:, :, None]

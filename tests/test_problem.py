@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from baselines.problem import PathProblem, PenaltyWeights, path_positions
 from uav_timewindow_env import Scenario, Terrain, UAVLimits, make_config
@@ -280,3 +282,30 @@ def test_an_empty_batch_has_empty_terms():
     assert all(getattr(c, f.name).shape == (0,) for f in dataclasses.fields(c))
     idx = np.zeros(0, dtype=int)
     assert p.evaluate(idx, np.zeros((0, p.dim)), np.zeros(0), p.traffic(others)).total.size == 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), spread=st.sampled_from([0.5, 3.0, 12.0]),
+       rows=st.lists(st.integers(0, 3), min_size=1, max_size=40))
+def test_grouped_rows_equal_their_own_calls_on_random_draws(seed, spread, rows):
+    """Property: for any scenario, traffic and mix of UAV rows, a grouped call gives every
+    row exactly what the call of its own UAV gives."""
+    rng = np.random.default_rng(seed)
+    s = make_config("paper").sample(rng)
+    p = PathProblem(s)
+    flights = []
+    for j in range(4):  # each flight near another UAV's straight line, to make them meet
+        line = p.straight_line((j + rng.integers(1, 4)) % 4)
+        xj = np.clip(line + rng.normal(0, spread, line.shape), p.lower, p.upper)
+        flights.append((p.decode(j, xj[None])[0], float(rng.uniform(1.0, 3.0))))
+    idx = np.array(rows)
+    x = np.stack([np.clip(p.straight_line(i) + rng.normal(0, spread, p.dim), p.lower, p.upper)
+                  for i in idx])
+    speed = rng.uniform(1.0, 3.0, idx.size)
+    together = p.evaluate(idx, x, speed, p.traffic(flights, owners=range(4)))
+    for i in np.unique(idx):
+        m = idx == i
+        alone = p.evaluate(int(i), x[m], speed[m], [f for j, f in enumerate(flights) if j != i])
+        for f in dataclasses.fields(alone):
+            np.testing.assert_array_equal(getattr(together, f.name)[m], getattr(alone, f.name),
+                                          err_msg=f.name)
