@@ -409,7 +409,8 @@ class Optimizer:
         driver that evaluates several optimisers' batches together; give their costs to
         :meth:`apply_rescore`. Empty before the first iteration."""
         if self._gen is not None:
-            raise RuntimeError("reevaluate() in the middle of an iteration; finish it first")
+            raise RuntimeError("re-scoring (reevaluate, rescore_batch, apply_rescore) in the "
+                               "middle of an iteration; finish it first")
         if self._n_iters == 0 or self._best_x is None:
             return np.empty((0, self.dim))
         return np.concatenate([*self._rescore_points(), self._best_x[None, :]], axis=0)

@@ -404,6 +404,10 @@ def test_reevaluate_mid_iteration_refused() -> None:
     assert opt.in_iteration
     with pytest.raises(RuntimeError, match="middle"):
         opt.reevaluate(sphere)
+    with pytest.raises(RuntimeError, match="middle"):
+        opt.rescore_batch()
+    with pytest.raises(RuntimeError, match="middle"):
+        opt.apply_rescore(np.zeros(11))
 
 
 def test_callback_stops() -> None:
