@@ -94,7 +94,8 @@ def _config_helps(cls) -> dict[str, str]:
 def _add_train_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per field of :class:`agents.ppo.TrainConfig` (``--engine sb3``) and of
     :class:`agents.rllib_ppo.RLlibTrainConfig` (``--engine rllib``), the help from their
-    docstrings. A field both have (they must agree on its default) is one shared flag; a
+    docstrings. A field both have (those of :class:`agents.ppo_settings.PPOSettings`,
+    one default each; a subclass overriding one is refused) is one shared flag; a
     flag of one engine only is left out of the namespace unless given (so :func:`_train`
     can refuse it for the other engine)."""
     import dataclasses

@@ -60,25 +60,12 @@ class TrainConfig(PPOSettings):
     :param torch_threads: ``torch.set_num_threads`` (1 is fastest for small MLPs here).
     """
 
-    preset: str = "paper"
-    total_steps: int = 1_000_000
     n_scenarios: int = 16
     n_steps: int = 256
-    batch_size: int = 2048
-    n_epochs: int = 5
-    learning_rate: float = 3e-4
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip_range: float = 0.2
-    ent_coef: float = 0.0
-    net_arch: tuple[int, ...] = (128, 128)
     normalize_reward: bool = True
-    seed: int = 0
     eval_every: int = 100_000
     eval_episodes: int = 20
     eval_seed: int = 1_000_003
-    checkpoint_every: int = 200_000
-    torch_threads: int = 1
 
     def __post_init__(self) -> None:
         self._validate(("total_steps", "n_scenarios", "n_steps", "batch_size", "n_epochs",

@@ -1,21 +1,36 @@
 """What the two PPO trainers' configs share (:class:`agents.ppo.TrainConfig` for SB3,
-:class:`agents.rllib_ppo.RLlibTrainConfig` for RLlib): validation of the common fields
-and the JSON form stored in ``config.json``."""
+:class:`agents.rllib_ppo.RLlibTrainConfig` for RLlib): the common fields and their
+defaults, their validation and the JSON form stored in ``config.json``."""
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 __all__ = ["PPOSettings"]
 
 
+@dataclass(frozen=True)
 class PPOSettings:
-    """Mixin for a frozen dataclass of PPO settings with at least the fields ``preset``,
-    ``learning_rate``, ``gamma``, ``gae_lambda``, ``clip_range``, ``ent_coef`` and
-    ``net_arch``. Subclasses call :meth:`_validate` from ``__post_init__``."""
+    """Base of the frozen dataclasses of PPO settings: the fields both engines have, with
+    one default each (each subclass documents them in its own words and adds its own
+    fields). Subclasses call :meth:`_validate` from ``__post_init__``."""
+
+    preset: str = "paper"
+    total_steps: int = 1_000_000
+    batch_size: int = 2048
+    n_epochs: int = 5
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    net_arch: tuple[int, ...] = (128, 128)
+    seed: int = 0
+    checkpoint_every: int = 200_000
+    torch_threads: int = 1
 
     def _validate(self, at_least_one: tuple[str, ...], non_negative: tuple[str, ...]) -> None:
         """Raise ``ValueError`` naming the first bad field: the preset, integer fields

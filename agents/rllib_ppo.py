@@ -81,21 +81,8 @@ class RLlibTrainConfig(PPOSettings):
     :param torch_threads: ``torch.set_num_threads`` in the driver (the learner).
     """
 
-    preset: str = "paper"
-    total_steps: int = 1_000_000
     train_batch_size: int = 4000
-    batch_size: int = 2048
-    n_epochs: int = 5
-    learning_rate: float = 3e-4
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip_range: float = 0.2
-    ent_coef: float = 0.0
-    net_arch: tuple[int, ...] = (128, 128)
-    seed: int = 0
     num_env_runners: int = 0
-    checkpoint_every: int = 200_000
-    torch_threads: int = 1
 
     def __post_init__(self) -> None:
         self._validate(("total_steps", "train_batch_size", "batch_size", "n_epochs",
