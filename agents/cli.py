@@ -36,6 +36,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value >= 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
+    return value
+
+
 def _batch_sizes(text: str) -> tuple[int, ...]:
     sizes = _int_tuple(text)
     if not sizes or min(sizes) < 1:
@@ -217,6 +227,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--planner-sync", choices=SYNC_MODES, default="consensus",
                     help="the planners' time adjustment (the paper's literal rule leaves"
                          " them at v_min, late)")
+    ev.add_argument("--planner-separation-margin", type=_non_negative_float,
+                    default=0.0,
+                    help="added to the safe distance when the planner agents plan (default"
+                         " %(default)s)")
     ev.add_argument("--workers", type=_positive_int, default=None,
                     help="processes (default: all cores)")
     ev.add_argument("--backend", choices=("local", "ray"), default="local",
@@ -319,6 +333,23 @@ def _report(out: Path, table: str, written, results: str, n_records: int) -> int
     return 0
 
 
+def _print_held_out(out) -> None:
+    """Print ``out/held_out.json`` (the SB3 trainer's last word) as a few lines."""
+    import json
+
+    report = json.loads((out / "held_out.json").read_text())
+    print(f"held-out evaluation ({report['episodes']} episodes, seed {report['eval_seed']}):")
+    for name in ("final", "best"):
+        r = report.get(name)
+        if r is None:
+            continue
+        err = r["centre_error"]
+        err_text = "-" if err != err else f"{err:.2f} s"
+        print(f"  {name:5s}  on-time success {r['on_time_rate']:.0%}, UAVs inside their window"
+              f" {r['in_window_share']:.0%}, |arrival - window centre| {err_text},"
+              f" success {r['success_rate']:.0%}")
+
+
 def _train(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -351,7 +382,8 @@ def _train(args: argparse.Namespace) -> int:
 
             out = train(config, args.out, resume=args.resume, progress=not args.no_progress)
             names_out = ("config.json", "model.zip", "vecnormalize.pkl", "best", "checkpoints",
-                         "tb")
+                         "tb", "held_out.json")
+            _print_held_out(out)
     except (ValueError, FileExistsError, FileNotFoundError, ImportError) as exc:
         print(f"uav-tw train: error: {exc}", file=sys.stderr)
         return 2
@@ -369,6 +401,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             agents=args.agents, episodes=args.episodes, seed=args.seed, preset=args.preset,
             planner_iterations=args.planner_iterations,
             planner_pop_size=args.planner_pop_size, planner_sync=args.planner_sync,
+            planner_separation_margin=args.planner_separation_margin,
         )
         records = run_evaluation(config, args.out, workers=args.workers,
                                  backend=args.backend, ray_address=args.ray_address)

@@ -10,14 +10,20 @@ agent is seeded per episode). Results are appended one JSON line per (episode, a
 ``ppo=DIR`` (a :class:`~agents.ppo.PPOAgent` trained into ``DIR``) and ``rllib=DIR`` (an
 :class:`~agents.rllib_ppo.RLlibAgent` trained with ``uav-tw train --engine rllib``).
 
-Per episode: ``success`` (every UAV arrives, none fails, no separation violation),
-failures (crashed, collided or out of the box), separation violation (any pair closer
+Per episode: ``on_time``, the headline (:func:`uav_timewindow_env.metrics.on_time_success`:
+every UAV arrives inside its own window, none fails, no separation violation), the UAVs
+inside their window (``in_window``) and the mean ``|arrival - window centre|`` of the arrived
+UAVs (``centre_error``); every UAV's ``statuses``, ``arrival_times`` (``None`` where it did
+not arrive), ``windows`` and ``min_separations``, so that any metric can be recomputed
+from the records; ``success`` (every UAV arrives, none fails, no separation violation,
+at any time), failures (crashed, collided or out of the box), separation violation (any pair closer
 than the safe distance), window violations (arrivals outside the window), the arrival
 spread and the flight-time error of the arrived UAVs (the paper's Table 3 metric on the
 flown arrival times), mean path length and fitness, and the agent's compute time
 (``reset``, i.e. planning, plus every ``act``).
 
-Outputs: ``comparison.md`` and ``comparison.csv`` (one row per agent), ``comparison.png``
+Outputs: ``comparison.md`` and ``comparison.csv`` (one row per agent, on-time success
+first with its 95% Wilson interval), ``comparison.png``
 (box plots of flight-time error and path length) and ``trajectories_<agent>.png`` (the
 first episode's flown paths in 3D).
 """
@@ -37,6 +43,7 @@ from baselines.experiment import backend_map, run_resumable
 from baselines.minimize import OPTIMIZERS
 from baselines.planner import SYNC_MODES
 from baselines.time_sync import flight_time_error, flight_time_spread
+from uav_timewindow_env.metrics import on_time_success, timing_summary, wilson_interval
 
 __all__ = [
     "EvaluationConfig",
@@ -125,6 +132,8 @@ class EvaluationConfig:
     :param planner_sync: the planners' time adjustment (:func:`baselines.planner.plan`):
         ``"consensus"`` by default, because with the paper's literal rule the speeds drift
         to ``v_min`` over the generations and the UAVs arrive late or time out in the env.
+    :param planner_separation_margin: the planner agents'
+        :class:`~agents.planner_agent.PlannerAgent` ``separation_margin``.
     """
 
     agents: tuple[str, ...] = ("straight", "random", "gwo", "wpa", "pso", "afsa", "ga")
@@ -134,6 +143,7 @@ class EvaluationConfig:
     planner_iterations: int = 100
     planner_pop_size: int = 100
     planner_sync: str = "consensus"
+    planner_separation_margin: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.agents:
@@ -148,6 +158,11 @@ class EvaluationConfig:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        m = self.planner_separation_margin
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (
+            math.isfinite(m) and m >= 0
+        ):
+            raise ValueError(f"planner_separation_margin must be a finite number >= 0, got {m!r}")
         if self.planner_sync not in SYNC_MODES:
             raise ValueError(f"planner_sync must be one of {SYNC_MODES}, got {self.planner_sync!r}")
 
@@ -194,10 +209,19 @@ def fly_episode(agent: Any, preset: str, scenario, seed: int | None = None,
                        on_step=(lambda e: trail.append(e.unwrapped.core.pos[0].copy()))
                        if trajectory else None)
     flights = [last[a] for a in env.possible_agents]
-    arrived = [f["arrival_time"] for f in flights if f["status"] == "arrived"]
-    failed = sum(f["status"] in ("crashed", "collided", "out_of_bounds") for f in flights)
-    sep_violation = any(f["min_separation"] < scenario.limits.safe_distance for f in flights)
+    statuses = [f["status"] for f in flights]
+    times = [f["arrival_time"] if f["status"] == "arrived" else None for f in flights]
+    windows = scenario.windows.tolist()
+    arrived = [t for t in times if t is not None]
+    failed = sum(s in ("crashed", "collided", "out_of_bounds") for s in statuses)
+    safe = scenario.limits.safe_distance
+    separations = [float(f["min_separation"]) for f in flights]
+    sep_violation = any(m < safe for m in separations)
+    inside, centre_error = timing_summary(times, windows)
     record: dict[str, Any] = {
+        "on_time": on_time_success(statuses, times, windows, separations, safe),
+        "in_window": inside,
+        "centre_error": centre_error,
         "success": len(arrived) == len(flights) and not sep_violation,
         "arrived": len(arrived),
         "failed": int(failed),
@@ -208,7 +232,10 @@ def fly_episode(agent: Any, preset: str, scenario, seed: int | None = None,
         "flight_time_error": flight_time_error(arrived) if len(arrived) >= 2 else None,
         "path_length": float(np.mean([f["path_length"] for f in flights])),
         "fitness": float(np.mean([f["fitness"] for f in flights])),
-        "statuses": [f["status"] for f in flights],
+        "statuses": statuses,
+        "arrival_times": times,
+        "windows": windows,
+        "min_separations": separations,
         "compute_time": timed.seconds,
     }
     if trajectory:
@@ -219,7 +246,8 @@ def fly_episode(agent: Any, preset: str, scenario, seed: int | None = None,
 def run_episode_record(config: EvaluationConfig, episode: int, spec: str) -> dict[str, Any]:
     """Fly one held-out episode with one agent; returns its JSON record."""
     options = {"iterations": config.planner_iterations, "pop_size": config.planner_pop_size,
-               "sync": config.planner_sync}
+               "sync": config.planner_sync,
+               "separation_margin": config.planner_separation_margin}
     key = (spec, *options.values())
     if key not in _AGENTS:
         _AGENTS[key] = make_agent(spec, options)
@@ -264,9 +292,16 @@ def summarise(records: Sequence[dict[str, Any]], agents: Sequence[str]) -> list[
             return float(np.mean(vals)) if vals else float("nan")
 
         arrived = sum(r["arrived"] for r in recs)
+        on_time = sum(bool(r["on_time"]) for r in recs)
+        lo, hi = wilson_interval(on_time, len(recs))
         rows.append({
             "agent": spec,
             "episodes": len(recs),
+            "on_time_rate": on_time / len(recs),
+            "on_time_low": lo,
+            "on_time_high": hi,
+            "in_window_share": float(sum(r["in_window"] for r in recs) / (n_uavs * len(recs))),
+            "centre_error": mean_of("centre_error"),
             "success_rate": float(np.mean([r["success"] for r in recs])),
             "crash_rate": float(sum(r["failed"] for r in recs) / (n_uavs * len(recs))),
             "separation_violations": float(np.mean([r["separation_violation"] for r in recs])),
@@ -283,7 +318,11 @@ def summarise(records: Sequence[dict[str, Any]], agents: Sequence[str]) -> list[
 
 _COLUMNS = (
     ("agent", "agent", "{}"), ("episodes", "episodes", "{}"),
-    ("success_rate", "success", "{:.0%}"), ("crash_rate", "UAV failures", "{:.0%}"),
+    ("on_time_rate", "on-time success", "{:.0%}"),
+    ("on_time_ci", "95% interval", "{}"),
+    ("in_window_share", "UAVs inside their window", "{:.0%}"),
+    ("centre_error", "abs(arrival - window centre) (s)", "{:.3g}"),
+    ("success_rate", "success (any time)", "{:.0%}"), ("crash_rate", "UAV failures", "{:.0%}"),
     ("separation_violations", "episodes with a separation violation", "{:.0%}"),
     ("window_violations", "arrivals outside the window", "{:.0%}"),
     ("arrival_spread", "arrival spread (s)", "{:.3g}"),
@@ -291,6 +330,10 @@ _COLUMNS = (
     ("path_length", "path length", "{:.1f}"), ("fitness", "fitness", "{:.1f}"),
     ("compute_time", "compute per episode (s)", "{:.3g}"),
 )
+
+
+def _ci(row: dict[str, Any]) -> str:
+    return f"{row['on_time_low']:.0%}-{row['on_time_high']:.0%}"
 
 
 def _cell(fmt: str, value: Any) -> str:
@@ -308,19 +351,24 @@ def write_outputs(records, config: EvaluationConfig, out: str | Path,
     rows = summarise(records, agents)
     head = "| " + " | ".join(label for _, label, _ in _COLUMNS) + " |"
     sep = "|" + "|".join("---" if k == "agent" else "---:" for k, _, _ in _COLUMNS) + "|"
+    for r in rows:
+        r["on_time_ci"] = _ci(r)
     body = ["| " + " | ".join(_cell(fmt, r[k]) for k, _, fmt in _COLUMNS) + " |" for r in rows]
     md = "\n".join([
         "# Every agent on the same held-out scenarios",
         "",
-        f"{config.episodes} episodes of the `{config.preset}` preset (seed {config.seed});"
-        " success = every UAV arrives, none fails, no separation violation; spread and"
-        " flight-time error (mean pairwise |t_i - t_j|) over the arrived UAVs.",
+        f"{config.episodes} episodes of the `{config.preset}` preset (seed {config.seed})."
+        " On-time success = every UAV arrives inside its own window, none fails, no"
+        " separation violation (95% Wilson interval beside it); success (any time) drops"
+        " the window; window centre distance, spread and flight-time error (mean pairwise"
+        " |t_i - t_j|) are over the arrived UAVs.",
         "",
         head, sep, *body, "",
     ])
     written = {"comparison.md": out / "comparison.md", "comparison.csv": out / "comparison.csv"}
     written["comparison.md"].write_text(md)
-    keys = [k for k, _, _ in _COLUMNS]
+    keys = [k for k, _, _ in _COLUMNS if k != "on_time_ci"]
+    keys[3:3] = ["on_time_low", "on_time_high"]
     csv = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
     written["comparison.csv"].write_text("\n".join(csv) + "\n")
     if figures:

@@ -57,6 +57,7 @@ about ``arrival_radius / v_p`` before ``plan.flight_times``, which run to the sl
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -106,6 +107,11 @@ class PlannerAgent:
     :param min_lookahead: ``lambda_min``, the carrot's least distance; ``None`` derives it
         from the limits (module docstring).
     :param schedule_gain: ``k`` of the speed law, in ``(0, 1]``.
+    :param separation_margin: added to the scenario's safe distance *for planning only*
+        (finite, >= 0): the plan keeps ``safe_distance + margin`` between the UAVs at its
+        half-step samples, so that the tracking error (up to ~2-3 units, module
+        docstring) and the samples between them do not bring the flown paths closer than
+        the safe distance the env judges. 0 plans with the env's own safe distance.
     :param planner_options: passed to :func:`~baselines.planner.plan` (``protocol``,
         ``budget``, ``pop_size``, ``iterations``, ``sync``, ...); ``seed`` comes from
         :meth:`reset`.
@@ -123,6 +129,7 @@ class PlannerAgent:
         lookahead: float = 1.5,
         min_lookahead: float | None = None,
         schedule_gain: float = 1.0,
+        separation_margin: float = 0.0,
         **planner_options: Any,
     ) -> None:
         if algorithm not in OPTIMIZERS:
@@ -137,12 +144,20 @@ class PlannerAgent:
             )
         if not (0 < schedule_gain <= 1):
             raise ValueError(f"schedule_gain must be in (0, 1], got {schedule_gain!r}")
+        if isinstance(separation_margin, bool) or not (
+            isinstance(separation_margin, (int, float, np.number))
+            and np.isfinite(separation_margin) and separation_margin >= 0
+        ):
+            raise ValueError(
+                f"separation_margin must be a finite number >= 0, got {separation_margin!r}"
+            )
         if "seed" in planner_options:
             raise TypeError("pass the planner's seed to reset(env, seed), not to PlannerAgent")
         self.algorithm = algorithm
         self.lookahead = float(lookahead)
         self.min_lookahead = None if min_lookahead is None else float(min_lookahead)
         self.schedule_gain = float(schedule_gain)
+        self.separation_margin = float(separation_margin)
         self.planner_options = dict(planner_options)
         self.plan: PlanResult | None = None
         self.planning_time: float | None = None
@@ -155,7 +170,11 @@ class PlannerAgent:
         base = env.unwrapped
         s = base.scenario
         start = time.perf_counter()
-        result = plan_paths(s, self.algorithm, seed=seed, **self.planner_options)
+        planned = s
+        if self.separation_margin > 0:
+            planned = dataclasses.replace(s, limits=dataclasses.replace(
+                s.limits, safe_distance=s.limits.safe_distance + self.separation_margin))
+        result = plan_paths(planned, self.algorithm, seed=seed, **self.planner_options)
         self.planning_time = time.perf_counter() - start
         self.plan = result
         self._scenario = s

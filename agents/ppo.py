@@ -11,10 +11,14 @@ are its fields) and writes into ``out``:
 - ``checkpoints/ppo_<steps>_steps.zip`` with ``checkpoints/ppo_vecnormalize_<steps>_steps.pkl``
   every ``checkpoint_every`` steps (``resume=True`` continues from the last one);
 - ``best/model.zip`` and ``best/vecnormalize.pkl``: the policy that did best on the
-  held-out evaluation scenarios (success rate first, then flight-time error);
+  held-out evaluation scenarios (:func:`evaluation_score`: on-time success first, then
+  the share of UAVs inside their window, then the distance from the window centre);
+- ``held_out.json``: the final and the best policy on the held-out scenarios
+  (:func:`write_held_out_report`), which ``uav-tw train`` prints when it ends;
 - ``tb/``: TensorBoard logs: the hyperparameters, SB3's losses, per-flight means of every
-  reward part, the evaluation's success rate, arrival spread and flight-time error, and
-  agent-steps per second.
+  reward part, the evaluation's on-time success, share of UAVs inside their window,
+  distance from the window centre, success rate, arrival spread and flight-time error,
+  and agent-steps per second.
 
 Steps are SB3 timesteps: one per slot per step, so one per UAV per step, counting the
 idle slots of UAVs that have already ended (see :mod:`agents.sb3_vec_env`).
@@ -22,6 +26,7 @@ idle slots of UAVs that have already ended (see :mod:`agents.sb3_vec_env`).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +37,10 @@ import numpy as np
 from .base import PolicyAgent
 from .ppo_settings import PPOSettings
 
-__all__ = ["PPOAgent", "TrainConfig", "evaluate_policy_episodes", "train"]
+__all__ = [
+    "PPOAgent", "TrainConfig", "evaluate_policy_episodes", "evaluation_score", "train",
+    "write_held_out_report",
+]
 
 
 @dataclass(frozen=True)
@@ -78,8 +86,10 @@ class TrainConfig(PPOSettings):
 
 def evaluate_policy_episodes(agent: Any, preset: str, scenarios) -> dict[str, float]:
     """Fly ``agent`` on each scenario (:func:`agents.evaluate.fly_episode`); returns the
-    success rate (every UAV arrives, none fails, no separation violation), the mean
-    arrival spread and the mean flight-time error (arrived UAVs)."""
+    on-time success rate (:mod:`uav_timewindow_env.metrics`), the share of all UAVs that
+    arrive inside their window, the mean ``|arrival - window centre|`` of the arrived
+    UAVs, the success rate (every UAV arrives, none fails, no separation violation), the
+    mean arrival spread and the mean flight-time error (arrived UAVs)."""
     from .evaluate import fly_episode
 
     records = [fly_episode(agent, preset, s) for s in scenarios]
@@ -88,11 +98,24 @@ def evaluate_policy_episodes(agent: Any, preset: str, scenarios) -> dict[str, fl
         values = [r[key] for r in records if r[key] is not None]
         return float(np.mean(values)) if values else float("nan")
 
+    n_uavs = sum(len(r["statuses"]) for r in records)
     return {
+        "on_time_rate": float(np.mean([r["on_time"] for r in records])),
+        "in_window_share": float(sum(r["in_window"] for r in records) / n_uavs),
+        "centre_error": mean("centre_error"),
         "success_rate": float(np.mean([r["success"] for r in records])),
         "arrival_spread": mean("arrival_spread"),
         "flight_time_error": mean("flight_time_error"),
     }
+
+
+def evaluation_score(result: dict[str, float]) -> tuple[float, float, float]:
+    """How the trainer ranks held-out evaluations (higher is better): on-time success
+    first, then the share of UAVs inside their window, then the smaller mean distance
+    from the window centre (NaN, nobody arrived, ranks last)."""
+    err = result["centre_error"]
+    return (result["on_time_rate"], result["in_window_share"],
+            -(1e9 if math.isnan(err) else err))
 
 
 # --------------------------------------------------------------------------- the agent
@@ -157,7 +180,7 @@ def _callbacks(config: TrainConfig, out: Path, n_slots: int):
 
         def __init__(self) -> None:
             super().__init__()
-            self.best: tuple[float, float] | None = None
+            self.best: tuple[float, float, float] | None = None
             self.last_eval = 0
             self.t0 = time.perf_counter()
             self.steps0 = 0
@@ -168,8 +191,8 @@ def _callbacks(config: TrainConfig, out: Path, n_slots: int):
             self.last_eval = self.num_timesteps
             hp = {k: (str(v) if isinstance(v, (tuple, list)) else v)
                   for k, v in config.to_json().items()}
-            self.logger.record("hparams", HParam(hp, {"eval/success_rate": 0.0,
-                                                      "eval/flight_time_error": 0.0}),
+            self.logger.record("hparams", HParam(hp, {"eval/on_time_rate": 0.0,
+                                                      "eval/in_window_share": 0.0}),
                                exclude=("stdout", "log", "json", "csv"))
 
         def _on_step(self) -> bool:
@@ -193,8 +216,7 @@ def _callbacks(config: TrainConfig, out: Path, n_slots: int):
             result = evaluate_policy_episodes(agent, config.preset, scenarios)
             for k, v in result.items():
                 self.logger.record(f"eval/{k}", v)
-            score = (result["success_rate"], -np.nan_to_num(result["flight_time_error"],
-                                                             nan=1e9))
+            score = evaluation_score(result)
             if self.best is None or score > self.best:
                 self.best = score
                 best = out / "best"
@@ -238,6 +260,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from uav_timewindow_env import RewardWeights
+
     from .sb3_vec_env import UAVVecEnv
 
     out = Path(out)
@@ -248,7 +272,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
         if last is None:
             raise FileNotFoundError(f"--resume {out}: no checkpoint in {out / 'checkpoints'}")
     config.write_config(out, "sb3")
-    raw = UAVVecEnv(config.n_scenarios, config=config.preset, seed=config.seed)
+    raw = UAVVecEnv(config.n_scenarios, config=config.preset, seed=config.seed,
+                    reward=RewardWeights(shaping_gamma=config.gamma))
     if resume:
         model_path, stats_path, done_steps = last
         venv = VecNormalize.load(str(stats_path), raw)
@@ -273,4 +298,25 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
                     tb_log_name="ppo")
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
+    write_held_out_report(config, out)
     return out
+
+
+def write_held_out_report(config: TrainConfig, out: Path) -> dict[str, Any]:
+    """Evaluate the final policy (``out``) and the best one (``out/best``, when there is
+    one) on the trainer's held-out scenarios; write them to ``out/held_out.json`` and
+    return them: ``{"episodes", "eval_seed", "final": {...}, "best": {...}}`` with the
+    keys of :func:`evaluate_policy_episodes`."""
+    import json
+
+    from .evaluate import held_out_scenarios
+
+    scenarios = held_out_scenarios(config.preset, config.eval_seed,
+                                   range(config.eval_episodes))
+    report: dict[str, Any] = {"episodes": config.eval_episodes, "eval_seed": config.eval_seed}
+    for name, folder in (("final", out), ("best", out / "best")):
+        if (folder / "model.zip").is_file():
+            report[name] = evaluate_policy_episodes(PPOAgent.load(folder), config.preset,
+                                                    scenarios)
+    (out / "held_out.json").write_text(json.dumps(report, indent=2) + "\n")
+    return report

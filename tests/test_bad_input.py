@@ -339,7 +339,7 @@ def test_reset_scenario_with_other_graph_degree_rejected():
         e.reset(options={"scenario": paper_with_complete_graph()})
     # the env stays usable after the rejected scenario
     obs, _ = e.reset(seed=1)
-    assert obs["uav_0"].shape == (27,)
+    assert obs["uav_0"].shape == (28,)
 
 
 def test_env_usable_after_rejected_first_reset():
@@ -353,4 +353,4 @@ def test_env_usable_after_rejected_first_reset():
     with pytest.raises(ValueError, match="out-degree"):
         e.reset(options={"scenario": paper_with_complete_graph()})
     obs, _ = e.reset(seed=1)
-    assert obs["uav_0"].shape == (27,)
+    assert obs["uav_0"].shape == (28,)

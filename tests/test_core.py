@@ -515,7 +515,7 @@ def test_observation_features_by_hand(make_scenario, make_env):
     )
     env, obs, _ = make_env(s)
     o = obs["uav_0"].astype(np.float64)
-    assert o.shape == (27,)
+    assert o.shape == (28,)
 
     def h(x):
         return 4.0 * math.exp(-(((x - 30.0) / 5.0) ** 2))
@@ -531,6 +531,7 @@ def test_observation_features_by_hand(make_scenario, make_env):
         10.0 / horizon, 14.0 / horizon,  # time to window
         2 * (28.0 / t_c - 1.0) / 2.0 - 1,  # on-time speed
         (28.0 / 2.0 - t_c) / horizon,  # eta error
+        (28.0 / 2.0 - t_c) / (4.0 + 2.0),  # eta error at the window's scale (hi - lo + 2 dt)
         (10.0 - h(10.0)) / 20.0,  # clearance, scale E_z / 5
         (10.0 - h(15.0)) / 20.0, (10.0 - h(20.0)) / 20.0, (10.0 - h(30.0)) / 20.0,
         0.0, 0.6, 0.0,  # neighbour uav_1: relative position / E

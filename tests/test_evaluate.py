@@ -73,12 +73,16 @@ def test_an_agent_with_no_arrival_gets_dashes_not_nan(tmp_path):
     rec = {"episode": 0, "agent": "random", "statuses": ["crashed"] * 4, "success": False,
            "failed": 4, "separation_violation": False, "window_violations": 0, "arrived": 0,
            "arrival_spread": None, "flight_time_error": None, "path_length": 12.5,
-           "fitness": 12.5, "compute_time": 0.001}
+           "fitness": 12.5, "compute_time": 0.001, "on_time": False, "in_window": 0,
+           "centre_error": None, "arrival_times": [None] * 4,
+           "windows": [[42.0, 44.0]] * 4, "min_separations": [9.0] * 4}
     cfg = EvaluationConfig(agents=("random",), episodes=1)
     (row,) = summarise([rec], cfg.agents)
     assert np.isnan(row["window_violations"]) and np.isnan(row["arrival_spread"])
+    assert np.isnan(row["centre_error"])
     write_outputs([rec], cfg, tmp_path, figures=False)
     line = next(ln for ln in (tmp_path / "comparison.md").read_text().splitlines()
                 if ln.startswith("| random |"))
-    assert line == "| random | 1 | 0% | 100% | 0% | - | - | - | 12.5 | 12.5 | 0.001 |"
+    assert line == ("| random | 1 | 0% | 0%-79% | 0% | - | 0% | 100% | 0% | - | - | - | 12.5 |"
+                    " 12.5 | 0.001 |")
     assert "nan" not in line

@@ -1,7 +1,11 @@
 """Each reward part on constructed situations, with the expected numbers worked by hand.
 
 Default weights: progress 1, step_cost 0.1, clearance 1, separation 1, crash 10,
-arrival 10, window 1, window_bonus 5, sync 1, time_scale 10 (tau = 10 dt).
+arrival 10, window 5, window_bonus 5, sync 1, time_scale 10 (tau = 10 dt), potentials
+paid as ``0.99 Phi' - Phi``, window error measured from the window's centre to the
+interval of arrival times a straight flight can still reach. Tests of the
+parts that neither the discount nor the window target touch use ``PLAIN`` (plain
+differences, distance to the window), where the hand values are simplest.
 """
 
 from __future__ import annotations
@@ -15,6 +19,9 @@ import pytest
 import uav_timewindow_env as U
 from uav_timewindow_env import RewardWeights
 
+PLAIN = RewardWeights(shaping_gamma=1.0, window_target="window", window_estimate="speed",
+                      window=1.0)
+SPEED = {"window_estimate": "speed"}
 FULL = [0.0, 0.0, 1.0]  # straight, level, v_max = 3
 SLOW = [0.0, 0.0, -1.0]  # straight, level, v_min = 1
 MID = [0.0, 0.0, 0.0]  # straight, level, v_mid = 2
@@ -33,7 +40,7 @@ def line(make_scenario, windows=((0.0, 1000.0),), **kw):
 
 
 def test_progress_and_step_cost_full_speed(make_scenario, make_env, same_actions):
-    env, _, _ = make_env(line(make_scenario))
+    env, _, _ = make_env(line(make_scenario), reward=PLAIN)
     _, rewards, _, _, infos = env.step(same_actions(env.agents, FULL))
     p = parts_of(infos)
     assert p["progress"] == pytest.approx(3.0 / 3.0, abs=1e-12)
@@ -47,7 +54,7 @@ def test_progress_and_step_cost_full_speed(make_scenario, make_env, same_actions
 def test_progress_and_step_cost_slow_custom_weights(make_scenario, make_env, same_actions):
     k, oil = 0.3, 2.0
     s = line(make_scenario, dt=0.5, mile_weight=k, oil_per_mile=oil)
-    w = RewardWeights(progress=2.5, step_cost=0.4)
+    w = RewardWeights(progress=2.5, step_cost=0.4, shaping_gamma=1.0)
     env, _, _ = make_env(s, reward=w)
     _, _, _, _, infos = env.step(same_actions(env.agents, SLOW))
     p = parts_of(infos)
@@ -60,16 +67,41 @@ def test_progress_and_step_cost_slow_custom_weights(make_scenario, make_env, sam
 
 def test_progress_negative_when_flying_away(make_scenario, make_env, same_actions):
     s = line(make_scenario, headings=[math.pi])
-    env, _, _ = make_env(s)
+    env, _, _ = make_env(s, reward=PLAIN)
     _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
     assert parts_of(infos)["progress"] == pytest.approx(-1.0, abs=1e-12)
 
 
 def test_progress_sideways_by_hand(make_scenario, make_env, same_actions):
     s = line(make_scenario, headings=[math.pi / 2])  # flies +y, slot is 30 along +x
-    env, _, _ = make_env(s)
+    env, _, _ = make_env(s, reward=PLAIN)
     _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
     assert parts_of(infos)["progress"] == pytest.approx((30.0 - math.hypot(30.0, 3.0)) / 3.0)
+
+
+def test_progress_discounted_by_hand(make_scenario, make_env, same_actions):
+    # Phi = -d / L paid as g Phi' - Phi: (d - g d') / L, here (30 - 0.99 * 27) / 3
+    env, _, _ = make_env(line(make_scenario))
+    _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+    assert parts_of(infos)["progress"] == pytest.approx((30.0 - 0.99 * 27.0) / 3.0, abs=1e-12)
+    env, _, _ = make_env(line(make_scenario), reward=RewardWeights(shaping_gamma=0.5))
+    _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+    assert parts_of(infos)["progress"] == pytest.approx((30.0 - 0.5 * 27.0) / 3.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_progress_discounted_sum_is_path_independent(seed, make_scenario, make_env):
+    # sum_t g^t F_t = g^T Phi_T - Phi_0 = (d_0 - g^T d_T) / L whatever the speeds
+    rng = np.random.default_rng(seed)
+    env, _, _ = make_env(line(make_scenario, max_steps=200))
+    total, t = 0.0, 0
+    while env.agents:
+        _, _, _, _, infos = env.step({"uav_0": np.array([0.0, 0.0, rng.uniform(-1, 1)])})
+        total += 0.99**t * parts_of(infos)["progress"]
+        t += 1
+    assert infos["uav_0"]["status"] == "arrived"
+    d_end = 30.0 - infos["uav_0"]["path_length"]  # straight line: flown + left = 30
+    assert total == pytest.approx((30.0 - 0.99**t * d_end) / 3.0, abs=1e-9)
 
 
 # ------------------------------------------------------------------ clearance
@@ -127,7 +159,7 @@ def test_separation_part_head_on(make_scenario, make_env, same_actions):
         [[40.0, 49.0, 50.0], [60.0, 51.0, 50.0]], [[95.0, 49.0, 50.0], [5.0, 51.0, 50.0]],
         headings=[0.0, math.pi], speeds=[3.0, 3.0],
     )
-    env, _, _ = make_env(s, reward=RewardWeights(separation=3.0))
+    env, _, _ = make_env(s, reward=RewardWeights(separation=3.0, shaping_gamma=1.0))
     got = []
     for _ in range(4):
         _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
@@ -183,8 +215,54 @@ def test_arrival_part_once(make_scenario, make_env, same_actions):
 
 
 def test_window_part_by_hand(make_scenario, make_env, same_actions):
-    # eta = t + (|g - p| - 2) / v; at reset v = 2: eta = 28 / 2 = 14, 8 after [5, 6]
+    # default: w 5, tau 10, g 0.99; the reachable arrivals [t + r / 3, t + r / 1] with
+    # r = |g - p| - 2; window [5, 6], t_c 5.5. Reset: r 28, [9.33, 28], error 3.833
     env, _, _ = make_env(line(make_scenario, windows=[[5.0, 6.0]]))
+    _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+    # t 1, r 25: [1 + 25/3, 26], the same error: only the discount is paid
+    err0 = 28.0 / 3.0 - 5.5
+    want = 5.0 * (err0 - 0.99 * err0) / 10.0
+    assert parts_of(infos)["window"] == pytest.approx(want, abs=1e-12)
+    # t 2, r 24: [10, 26], error 4.5 (the speed flown now plays no part)
+    _, _, _, _, infos = env.step(same_actions(env.agents, SLOW))
+    want = 5.0 * (err0 - 0.99 * 4.5) / 10.0
+    assert parts_of(infos)["window"] == pytest.approx(want, abs=1e-12)
+
+
+def test_window_part_reachable_late_side_by_hand(make_scenario, make_env, same_actions):
+    # window [40, 41]: even at v_min the UAV arrives before 40.5 once t + r / 1 < 40.5
+    env, _, _ = make_env(line(make_scenario, windows=[[40.0, 41.0]]),
+                         reward=RewardWeights(shaping_gamma=1.0))
+    _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+    # reset [9.33, 28] -> t 1, r 25: [9.33, 26]; error 40.5 - 28 = 12.5 -> 14.5
+    assert parts_of(infos)["window"] == pytest.approx(5.0 * (12.5 - 14.5) / 10.0, abs=1e-12)
+    # the arrival itself: error |t_arrival - 40.5| once the interval collapses
+    while env.agents:
+        _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+    t = infos["uav_0"]["arrival_time"]
+    assert t == pytest.approx(28.0 / 3.0)
+    before = 40.5 - (9.0 + (40.0 - 37.0 - 2.0) / 1.0)  # t 9 at x 37, r 1: late end 10
+    assert parts_of(infos)["window"] == pytest.approx(5.0 * (before - (40.5 - t)) / 10.0)
+
+
+def test_window_part_speed_estimate_by_hand(make_scenario, make_env, same_actions):
+    # eta = t + (|g - p| - 2) / v; at reset v = 2: eta = 28 / 2 = 14; window [5, 6], t_c 5.5
+    # w 5, tau 10, g 0.99, error |eta - t_c|
+    env, _, _ = make_env(line(make_scenario, windows=[[5.0, 6.0]]),
+                         reward=RewardWeights(**SPEED))
+    _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+    eta1 = 1.0 + 25.0 / 3.0
+    want = 5.0 * (abs(14.0 - 5.5) - 0.99 * abs(eta1 - 5.5)) / 10.0
+    assert parts_of(infos)["window"] == pytest.approx(want, abs=1e-12)
+    # constant speed on a straight line: eta stays 28/3, only the discount is paid
+    _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+    want = 5.0 * (1.0 - 0.99) * abs(eta1 - 5.5) / 10.0
+    assert parts_of(infos)["window"] == pytest.approx(want, abs=1e-12)
+
+
+def test_window_part_edge_target_by_hand(make_scenario, make_env, same_actions):
+    # window_target "window": the distance to [5, 6], 8 at reset; plain differences
+    env, _, _ = make_env(line(make_scenario, windows=[[5.0, 6.0]]), reward=PLAIN)
     _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
     eta1 = 1.0 + 25.0 / 3.0
     assert parts_of(infos)["window"] == pytest.approx((8.0 - (eta1 - 6.0)) / 10.0, abs=1e-12)
@@ -197,45 +275,78 @@ def test_window_part_by_hand(make_scenario, make_env, same_actions):
     assert infos["uav_0"]["status"] == "arrived"
 
 
+def test_window_centre_pulls_inside_the_window(make_scenario, make_env, same_actions):
+    # inside the window the centre error still moves: flat for "window", not for "centre"
+    s = line(make_scenario, windows=[[8.0, 10.0]])  # t_c = 9; eta 14 -> 28/3 = 9.33
+    env, _, _ = make_env(s, reward=RewardWeights(shaping_gamma=1.0, **SPEED))
+    _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+    assert parts_of(infos)["window"] == pytest.approx(5.0 * (5.0 - 1.0 / 3.0) / 10.0)
+    _, _, _, _, infos = env.step(same_actions(env.agents, SLOW))  # eta 2 + 24 / 1 = 26
+    assert parts_of(infos)["window"] == pytest.approx(5.0 * (1.0 / 3.0 - 17.0) / 10.0)
+
+
 def test_window_bonus_on_arrival_inside(make_scenario, make_env, same_actions):
-    w = RewardWeights(window=2.0, window_bonus=4.0)
+    w = RewardWeights(window=2.0, window_bonus=4.0, shaping_gamma=1.0, **SPEED)
     env, _, _ = make_env(line(make_scenario, windows=[[9.0, 10.0]]), reward=w)
     _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
-    # eta 14 -> 28/3: distance to [9, 10] goes 4 -> 0
-    assert parts_of(infos)["window"] == pytest.approx(2.0 * 4.0 / 10.0, abs=1e-12)
+    # eta 14 -> 28/3: distance to t_c = 9.5 goes 4.5 -> 1/6
+    want = 2.0 * (4.5 - (9.5 - 28.0 / 3.0)) / 10.0
+    assert parts_of(infos)["window"] == pytest.approx(want, abs=1e-12)
     while env.agents:
         _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
     assert infos["uav_0"]["arrival_time"] == pytest.approx(28.0 / 3.0)
     assert parts_of(infos)["window"] == pytest.approx(4.0, abs=1e-12)  # bonus only
 
 
+def test_no_window_bonus_just_outside(make_scenario, make_env, same_actions):
+    # arrival at 28/3 = 9.333, 0.01 after a window [9.0, 9.3233]
+    w = RewardWeights(window=0.0, window_bonus=4.0)
+    env, _, _ = make_env(line(make_scenario, windows=[[9.0, 28.0 / 3.0 - 0.01]]), reward=w)
+    while env.agents:
+        _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+    assert infos["uav_0"]["status"] == "arrived"
+    assert parts_of(infos)["window"] == 0.0
+
+
 def test_window_part_uses_time_scale_and_dt(make_scenario, make_env, same_actions):
     s = line(make_scenario, windows=[[5.0, 6.0]], dt=0.5)
-    env, _, _ = make_env(s, reward=RewardWeights(time_scale=4.0))
+    env, _, _ = make_env(s, reward=RewardWeights(time_scale=4.0, shaping_gamma=1.0, **SPEED))
     _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
     eta1 = 0.5 + (30.0 - 1.5 - 2.0) / 3.0
     tau = 4.0 * 0.5
-    assert parts_of(infos)["window"] == pytest.approx((8.0 - (eta1 - 6.0)) / tau, abs=1e-12)
+    want = 5.0 * (abs(14.0 - 5.5) - abs(eta1 - 5.5)) / tau
+    assert parts_of(infos)["window"] == pytest.approx(want, abs=1e-12)
 
 
-@pytest.mark.parametrize("seed", range(5))
-def test_window_part_telescopes(seed, make_scenario, make_env):
+@pytest.mark.parametrize("estimate", ["reachable", "speed"])
+@pytest.mark.parametrize("target", ["centre", "window"])
+@pytest.mark.parametrize("seed", range(4))
+def test_window_part_telescopes(seed, target, estimate, make_scenario, make_env):
+    # discounted sum over the flight: w (e_0 - g^T e_T) / tau + g^(T-1) bonus; window
+    # [15, 16] lies inside the reset's reachable [9.33, 28]: e_0 = 0 there
     rng = np.random.default_rng(seed)
-    s = line(make_scenario, windows=[[12.0, 13.0]], max_steps=200)
-    env, _, _ = make_env(s)
-    total, bonus = 0.0, 0.0
+    s = line(make_scenario, windows=[[15.0, 16.0]], max_steps=200)
+    w = RewardWeights(window_target=target, window_estimate=estimate)
+    env, _, _ = make_env(s, reward=w)
+    total, steps = 0.0, 0
     eta0 = 28.0 / 2.0
     while env.agents:
         a = np.array([0.0, 0.0, rng.uniform(-1.0, 1.0)])
         _, _, _, _, infos = env.step({"uav_0": a})
-        total += parts_of(infos)["window"]
+        total += 0.99**steps * parts_of(infos)["window"]
+        steps += 1
     t = infos["uav_0"]["arrival_time"]
     assert infos["uav_0"]["status"] == "arrived"
-    final = max(12.0 - t, 0.0) + max(t - 13.0, 0.0)
-    if final == 0.0:
-        bonus = 5.0
-    start = max(12.0 - eta0, 0.0) + max(eta0 - 13.0, 0.0)
-    assert total == pytest.approx((start - final) / 10.0 + bonus, abs=1e-9)
+
+    def err(x):
+        if target == "centre":
+            return abs(x - 15.5)
+        return max(15.0 - x, 0.0) + max(x - 16.0, 0.0)
+
+    bonus = 5.0 if 15.0 <= t <= 16.0 else 0.0
+    e0 = err(eta0) if estimate == "speed" else 0.0
+    want = 5.0 * (e0 - 0.99**steps * err(t)) / 10.0 + 0.99 ** (steps - 1) * bonus
+    assert total == pytest.approx(want, abs=1e-9)
 
 
 # ------------------------------------------------------------------ sync
@@ -245,7 +356,7 @@ def test_sync_part_two_uavs(make_scenario, make_env):
     s = make_scenario(
         [[10.0, 20.0, 20.0], [10.0, 80.0, 20.0]], [[40.0, 20.0, 20.0], [70.0, 80.0, 20.0]]
     )
-    env, _, _ = make_env(s, reward=RewardWeights(sync=2.0))
+    env, _, _ = make_env(s, reward=RewardWeights(sync=2.0, shaping_gamma=1.0))
     _, _, _, _, infos = env.step({"uav_0": np.array(SLOW), "uav_1": np.array(FULL)})
     before = abs(14.0 - 29.0)
     after = abs((1.0 + 27.0 / 1.0) - (1.0 + 55.0 / 3.0))
@@ -260,7 +371,7 @@ def test_sync_part_mean_over_three_pairs(make_scenario, make_env):
         [[10.0, 20.0, 20.0], [10.0, 80.0, 20.0], [90.0, 50.0, 20.0]],
         [[40.0, 20.0, 20.0], [70.0, 80.0, 20.0], [60.0, 50.0, 20.0]],
     )
-    env, _, _ = make_env(s)
+    env, _, _ = make_env(s, reward=PLAIN)
     _, _, _, _, infos = env.step(
         {"uav_0": np.array(SLOW), "uav_1": np.array(FULL), "uav_2": np.array(MID)}
     )
@@ -281,12 +392,14 @@ def test_sync_failed_uav_keeps_last_eta(make_scenario, make_env):
         [[10.0, 20.0, 20.0], [98.0, 80.0, 20.0]], [[40.0, 20.0, 20.0], [70.0, 80.0, 20.0]],
         headings=[0.0, 0.0],
     )
-    env, _, _ = make_env(s)
+    env, _, _ = make_env(s, reward=PLAIN)
     _, _, _terms, _, infos = env.step({"uav_0": np.array(SLOW), "uav_1": np.array(FULL)})
     assert infos["uav_1"]["status"] == "out_of_bounds"
     want = (abs(14.0 - 13.0) - abs(28.0 - 13.0)) / 10.0
     assert parts_of(infos, "uav_0")["sync"] == pytest.approx(want, abs=1e-12)
-    assert parts_of(infos, "uav_1")["sync"] == pytest.approx(want, abs=1e-12)
+    # the failing UAV itself is paid no timing part in the step it fails
+    assert parts_of(infos, "uav_1")["sync"] == 0.0
+    assert parts_of(infos, "uav_1")["window"] == 0.0
     # afterwards the failed UAV is no member: a single member has no sync term
     _, _, _, _, infos = env.step({"uav_0": np.array(SLOW)})
     assert parts_of(infos, "uav_0")["sync"] == 0.0
@@ -296,7 +409,7 @@ def test_sync_arrived_uav_keeps_pulling(make_scenario, make_env, same_actions):
     s = make_scenario(
         [[10.0, 20.0, 20.0], [10.0, 80.0, 20.0]], [[40.0, 20.0, 20.0], [90.0, 80.0, 20.0]]
     )
-    env, _, _ = make_env(s)
+    env, _, _ = make_env(s, reward=PLAIN)
     for _ in range(10):
         _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
     assert env.agents == ["uav_1"]
@@ -333,8 +446,8 @@ def test_parts_zero_for_uavs_that_did_not_fly(make_scenario):
 def test_weights_scale_parts_linearly():
     rng = np.random.default_rng(3)
     base = RewardWeights()
-    double = RewardWeights(**{k: (v if k == "time_scale" else 2 * v)
-                              for k, v in asdict(base).items()})
+    fixed = ("time_scale", "shaping_gamma", "window_target", "window_estimate")
+    double = RewardWeights(**{k: (v if k in fixed else 2 * v) for k, v in asdict(base).items()})
     e1 = U.parallel_env(config="paper", reward=base)
     e2 = U.parallel_env(config="paper", reward=double)
     e1.reset(seed=5)
@@ -360,6 +473,11 @@ def test_weights_scale_parts_linearly():
         ({"progress": -1.0}, "reward weight progress must be finite and >= 0"),
         ({"crash": math.inf}, "reward weight crash"),
         ({"time_scale": 0.0}, "time_scale must be > 0"),
+        ({"shaping_gamma": 0.0}, r"shaping_gamma must be in \(0, 1\], got 0.0"),
+        ({"shaping_gamma": 1.5}, "shaping_gamma must be in"),
+        ({"shaping_gamma": math.nan}, "shaping_gamma must be"),
+        ({"window_target": "edge"}, "window_target must be one of"),
+        ({"window_estimate": "eta"}, "window_estimate must be one of"),
     ],
 )
 def test_reward_weights_validation(kwargs, match):

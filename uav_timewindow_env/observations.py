@@ -21,17 +21,21 @@ index  name               value
                           ``r / (t_c - t)``, scaled like ``speed`` (saturates when
                           ``t >= t_c`` or when it lies outside ``[v_min, v_max]``)
 14     eta_error          ``(eta - t_c) / H``
-15     clearance          height above terrain below the UAV, ``/ (E_z / 5)``
-16-18  lookahead          clearance of the points 5, 10 and 20 ahead along the velocity
+15     eta_error_fine     ``(eta - t_c) / S`` with ``S = (hi - lo) + 2 dt``: the same
+                          error at the window's scale (``+-0.25`` at the edges of a
+                          2 s window with ``dt = 1``; saturates ``dt`` beyond
+                          them), so a policy can see a one-second error
+16     clearance          height above terrain below the UAV, ``/ (E_z / 5)``
+17-19  lookahead          clearance of the points 5, 10 and 20 ahead along the velocity
                           direction, same scale
-19+    neighbours         for each neighbour ``j`` on the communication graph (``K`` slots,
+20+    neighbours         for each neighbour ``j`` on the communication graph (``K`` slots,
                           the largest out-degree; unused slots are zero), 8 entries:
                           ``(p_j - p) / E`` (3), ``(vel_j - vel) / (2 v_max)`` (3),
                           ``(eta_j - t_c) / H`` (its actual arrival time once arrived) and
                           a status flag: 1 flying, 0.5 arrived, 0 failed or unused
 =====  =================  ==================================================================
 
-The observation dimension is ``19 + 8 K`` (27 for the default ring).
+The observation dimension is ``20 + 8 K`` (28 for the default ring).
 """
 
 from __future__ import annotations
@@ -60,6 +64,7 @@ FEATURES: tuple[tuple[str, int], ...] = (
     ("time_to_window", 2),
     ("on_time_speed", 1),
     ("eta_error", 1),
+    ("eta_error_fine", 1),
     ("clearance", 1),
     ("lookahead", 3),
 )
@@ -96,7 +101,7 @@ def estimated_arrival(core: BatchedCore) -> np.ndarray:
 
 
 def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
-    """``(B, U, 19 + 8K)`` float32 observations of every UAV (see the module table)."""
+    """``(B, U, 20 + 8K)`` float32 observations of every UAV (see the module table)."""
     # Written for few numpy calls: at B = 1 their fixed cost dominates.
     b, u, k = core.n_envs, core.n_uavs, core.n_neighbours
     out = np.empty((b, u, observation_size(k)))
@@ -122,7 +127,8 @@ def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
     z_scale = 5.0 / extent[..., 2]  # (B, 1)
     probes = pos[:, :, None, :] + LOOKAHEAD[:, None] * direction[:, :, None, :]
     ground = core.height(probes[..., 0], probes[..., 1])
-    eta_err = np.where(np.isnan(eta), 0.0, eta - t_c) / horizon
+    eta_off = np.where(np.isnan(eta), 0.0, eta - t_c)
+    eta_err = eta_off / horizon
     out[..., 0:3] = 2.0 * (pos - core.lower) / extent - 1.0
     out[..., 3] = cos_p
     out[..., 4] = sin_p
@@ -134,8 +140,9 @@ def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
     out[..., 12] = (hi - t) / horizon
     out[..., 13] = 2.0 * (on_time - core.v_min) / v_span - 1.0
     out[..., 14] = eta_err
-    out[..., 15] = core.clearance * z_scale
-    out[..., 16:19] = (probes[..., 2] - ground) * z_scale[..., None]
+    out[..., 15] = eta_off / (hi - lo + 2.0 * core.dt)
+    out[..., 16] = core.clearance * z_scale
+    out[..., 17:20] = (probes[..., 2] - ground) * z_scale[..., None]
     if k:
         b_idx = np.arange(b)[:, None, None]
         nb = core.neighbours  # (B, U, K)

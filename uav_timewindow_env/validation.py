@@ -27,9 +27,11 @@ def non_negative(name: str, value: Any) -> None:
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
 
-def check_non_negative_fields(obj: Any, label: str) -> None:
-    """Every field of the dataclass ``obj`` must be finite and >= 0 (``label`` names the
-    kind, e.g. ``"reward weight"``)."""
+def check_non_negative_fields(obj: Any, label: str, skip: tuple[str, ...] = ()) -> None:
+    """Every field of the dataclass ``obj`` but those in ``skip`` must be finite and >= 0
+    (``label`` names the kind, e.g. ``"reward weight"``)."""
     for name, value in asdict(obj).items():
+        if name in skip:
+            continue
         if not (_is_number(value) and np.isfinite(value) and value >= 0):
             raise ValueError(f"{label} {name} must be finite and >= 0, got {value!r}")
