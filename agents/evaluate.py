@@ -23,8 +23,9 @@ flown arrival times), mean path length and fitness, and the agent's compute time
 (``reset``, i.e. planning, plus every ``act``).
 
 Outputs: ``comparison.md`` and ``comparison.csv`` (one row per agent, on-time success
-first with its 95% Wilson interval), ``comparison.png``
-(box plots of flight-time error and path length) and ``trajectories_<agent>.png`` (the
+first with its 95% Wilson interval), ``comparison.png`` (box plots of every arrived UAV's
+arrival minus its window centre, with the window shaded, and of the path length; the
+on-time success of each agent in the title) and ``trajectories_<agent>.png`` (the
 first episode's flown paths in 3D).
 """
 
@@ -383,18 +384,29 @@ def _figures(records, agents, config, out: Path) -> dict[str, Path]:
     plt = require_matplotlib()
     written = {}
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
-    err = [[r["flight_time_error"] for r in records if r["agent"] == x
-            and r["flight_time_error"] is not None] for x in agents]
+    # every arrived UAV's arrival time minus its own window's centre, against the window
+    offsets = [[t - 0.5 * (lo + hi) for r in records if r["agent"] == x
+                for t, (lo, hi) in zip(r["arrival_times"], r["windows"], strict=True)
+                if t is not None] for x in agents]
+    half = [0.5 * (hi - lo) for r in records for lo, hi in r["windows"]]
     length = [[r["path_length"] for r in records if r["agent"] == x] for x in agents]
     labels = [agent_label(x) for x in agents]
-    a.boxplot([e if e else [np.nan] for e in err], tick_labels=labels)
-    a.set_title("flight-time error of the arrived UAVs")
+    if half and min(half) == max(half):
+        a.axhspan(-half[0], half[0], color="tab:green", alpha=0.15,
+                  label=f"the window (+-{half[0]:g} s)")
+        a.legend(loc="upper right", fontsize=8)
+    a.boxplot([o if o else [np.nan] for o in offsets], tick_labels=labels)
+    a.set_title("arrival time minus window centre (arrived UAVs)")
     a.set_ylabel("seconds")
     b.boxplot(length, tick_labels=labels)
     b.set_title("mean path length")
     for ax in (a, b):
         ax.grid(alpha=0.3, axis="y")
         ax.tick_params(axis="x", labelrotation=20)
+    on_time = [np.mean([r["on_time"] for r in records if r["agent"] == x]) for x in agents]
+    fig.suptitle(f"{config.episodes} held-out episodes; on-time success: "
+                 + ", ".join(f"{lab} {v:.0%}" for lab, v in zip(labels, on_time, strict=True)),
+                 fontsize=9)
     written["comparison.png"] = out / "comparison.png"
     fig.savefig(written["comparison.png"], dpi=120)
     plt.close(fig)

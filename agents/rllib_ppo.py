@@ -94,13 +94,19 @@ class RLlibTrainConfig(PPOSettings):
         from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
         from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
+        from uav_timewindow_env import RewardWeights
+
         from .rllib_env import register
 
         module = RLModuleSpec(model_config={"fcnet_hiddens": [int(h) for h in self.net_arch],
                                             "fcnet_activation": "tanh"})
         return (
             PPOConfig()
-            .environment(register(), env_config={"preset": self.preset})
+            .environment(register(), env_config={
+                "preset": self.preset,
+                # the shaping potentials paid with the learner's own discount
+                "reward": RewardWeights(shaping_gamma=self.gamma),
+            })
             .framework("torch")
             .multi_agent(policies={MODULE_ID}, policy_mapping_fn=_shared_policy)
             .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={MODULE_ID: module}))

@@ -205,3 +205,34 @@ def test_bad_arguments_and_act_before_reset():
         PlannerAgent(seed=3)
     with pytest.raises(RuntimeError, match="before reset"):
         PlannerAgent().act({"uav_0": np.zeros(28, np.float32)})
+
+
+@pytest.mark.parametrize("bad", [-0.5, float("nan"), float("inf"), True, "2"])
+def test_separation_margin_is_validated(bad):
+    with pytest.raises(ValueError, match="separation_margin must be a finite number >= 0"):
+        PlannerAgent(separation_margin=bad)
+
+
+def test_separation_margin_plans_with_a_larger_safe_distance(monkeypatch):
+    import agents.planner_agent as pa
+
+    seen = []
+    real = pa.plan_paths
+
+    def spy(scenario, algorithm, **kw):
+        seen.append(scenario)
+        return real(scenario, algorithm, **kw)
+
+    monkeypatch.setattr(pa, "plan_paths", spy)
+    env = U.parallel_env(config="paper")
+    env.reset(seed=4)
+    flown = env.unwrapped.scenario
+    PlannerAgent("gwo", separation_margin=2.5, **SMALL_BUDGET).reset(env, seed=0)
+    PlannerAgent("gwo", **SMALL_BUDGET).reset(env, seed=0)
+    with_margin, without = seen
+    assert with_margin.limits.safe_distance == flown.limits.safe_distance + 2.5
+    assert without is flown
+    # only the planner's copy changes: the env still judges the scenario's own distance
+    assert env.unwrapped.scenario.limits.safe_distance == flown.limits.safe_distance
+    assert np.array_equal(with_margin.starts, flown.starts)
+    assert with_margin.limits.collision_distance == flown.limits.collision_distance

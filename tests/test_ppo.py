@@ -36,6 +36,33 @@ def test_train_writes_every_artefact(trained):
     assert cfg["total_steps"] == 1024 and cfg["n_scenarios"] == 2
 
 
+def test_train_reports_the_held_out_evaluation(trained):
+    from agents.evaluate import held_out_scenarios
+    from agents.ppo import evaluate_policy_episodes
+
+    report = json.loads((trained / "held_out.json").read_text())
+    assert report["episodes"] == 1 and report["eval_seed"] == TrainConfig.eval_seed
+    for name in ("final", "best"):
+        r = report[name]
+        assert set(r) == {"on_time_rate", "in_window_share", "centre_error", "success_rate",
+                          "arrival_spread", "flight_time_error"}
+        assert 0.0 <= r["on_time_rate"] <= 1.0 and 0.0 <= r["in_window_share"] <= 1.0
+    # the report is what flying the saved policy on those scenarios gives
+    again = evaluate_policy_episodes(PPOAgent.load(trained), "paper",
+                                     held_out_scenarios("paper", TrainConfig.eval_seed, [0]))
+    for key, value in again.items():  # NaN (nobody arrived) equals NaN here
+        stored = report["final"][key]
+        assert value == stored or (np.isnan(value) and np.isnan(stored)), key
+
+
+def test_train_prints_the_held_out_figures(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", *[a if a != "1024" else "512" for a in TINY], "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "held-out evaluation (1 episodes, seed 1000003):" in text
+    assert "final  on-time success" in text and "UAVs inside their window" in text
+
+
 def test_resume_continues_from_the_last_checkpoint(trained, tmp_path):
     import shutil
 

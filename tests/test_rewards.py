@@ -483,3 +483,20 @@ def test_weights_scale_parts_linearly():
 def test_reward_weights_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
         RewardWeights(**kwargs)
+
+
+def test_sync_part_with_staggered_windows_by_hand(make_scenario, make_env):
+    # offsets from each UAV's own window centre: uav_1's window is 15 s later, so eta 14
+    # and 29 are perfectly in step (offsets 14 - 10 = 4 and 29 - 25 = 4): Psi = 0
+    s = make_scenario(
+        [[10.0, 20.0, 20.0], [10.0, 80.0, 20.0]], [[40.0, 20.0, 20.0], [70.0, 80.0, 20.0]],
+        windows=[[9.0, 11.0], [24.0, 26.0]],
+    )
+    env, _, _ = make_env(s, reward=RewardWeights(shaping_gamma=1.0))
+    _, _, _, _, infos = env.step({"uav_0": np.array(SLOW), "uav_1": np.array(FULL)})
+    before = abs((14.0 - 10.0) - (29.0 - 25.0))
+    after = abs((1.0 + 27.0 / 1.0 - 10.0) - (1.0 + 55.0 / 3.0 - 25.0))
+    want = (before - after) / 10.0
+    assert before == 0.0
+    assert parts_of(infos, "uav_0")["sync"] == pytest.approx(want, abs=1e-12)
+    assert parts_of(infos, "uav_1")["sync"] == pytest.approx(want, abs=1e-12)

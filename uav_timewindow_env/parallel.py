@@ -49,8 +49,10 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
     ## Rewards
     Named parts (``progress``, ``step_cost``, ``clearance``, ``separation``, ``crash``,
     ``arrival``, ``window``, ``sync``), weighted by :class:`RewardWeights`; see
-    :mod:`~uav_timewindow_env.rewards` for the formulas and why they make synchrony
-    learnable. Each part is reported in ``infos[agent]["reward_parts"]``.
+    :mod:`~uav_timewindow_env.rewards` for the formulas and why they make arriving inside
+    the window learnable (the timing terms are potentials paid as ``g Phi' - Phi`` with
+    ``g = RewardWeights.shaping_gamma``, 0.99 by default: set it to your learner's
+    discount). Each part is reported in ``infos[agent]["reward_parts"]``.
 
     ## Starting State
     Each UAV at its start, heading horizontally toward its slot, level, at

@@ -21,8 +21,11 @@ time_scale * dt``, ``g = shaping_gamma``; a potential ``Phi`` is paid as
   once arrived) and ``e`` its timing error: with ``window_target="centre"`` (default)
   ``|eta - t_c|``, the distance to the window's centre ``t_c = (lo + hi) / 2``; with
   ``"window"`` (the version before 0.2) ``dist(eta, [lo, hi])``, 0 inside the window;
-- ``sync`` (team): potential ``Psi = -w mean_{i<j} |eta_i - eta_j| / tau`` over the team's
-  UAVs that have not failed; every UAV still flying receives it.
+- ``sync`` (team): potential ``Psi = -w mean_{i<j} |o_i - o_j| / tau`` over the team's
+  UAVs that have not failed, ``o_i = eta_i - t_c,i`` the offset of UAV ``i``'s estimated
+  arrival from its own window's centre (with one common window, ``|eta_i - eta_j|``: the
+  paper's Table 3 metric on the estimates; with staggered windows it asks for the
+  stagger, not for equal times); every UAV still flying receives it.
 
 A UAV that fails (crash, collision, box) in a step receives no ``window`` or ``sync`` part
 in that step, and keeps its last ``eta`` in the team's ``Psi'``, so a crash never looks
@@ -224,7 +227,11 @@ def compute_rewards(
     err_prev = timing_error(early_prev, late_prev, core.windows, target)
     err_new = timing_error(early_new, late_new, core.windows, target)
     members = ~failed_before
-    psi_delta = g * sync_potential(eta_kept, members) - sync_potential(eta_prev, members)
+    # offsets from each UAV's own window centre: with one common window these are the
+    # arrival times themselves up to a constant; with staggered windows, the stagger
+    centre = 0.5 * (core.windows[..., 0] + core.windows[..., 1])
+    psi_delta = (g * sync_potential(eta_kept - centre, members)
+                 - sync_potential(eta_prev - centre, members))
     in_window = events.arrived & (window_distance(eta_kept, core.windows) == 0)
     window = weights.window * (err_prev - g * err_new) * inv_tau + (
         weights.window_bonus * in_window
