@@ -231,6 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
                     default=0.0,
                     help="added to the safe distance when the planner agents plan (default"
                          " %(default)s)")
+    ev.add_argument("--planner-timing", choices=("plan", "window"), default="plan",
+                    help="plan: fly the plan's speeds; window: re-time each planned path to"
+                         " arrive at its window's centre (default %(default)s)")
     ev.add_argument("--workers", type=_positive_int, default=None,
                     help="processes (default: all cores)")
     ev.add_argument("--backend", choices=("local", "ray"), default="local",
@@ -402,6 +405,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             planner_iterations=args.planner_iterations,
             planner_pop_size=args.planner_pop_size, planner_sync=args.planner_sync,
             planner_separation_margin=args.planner_separation_margin,
+            planner_timing=args.planner_timing,
         )
         records = run_evaluation(config, args.out, workers=args.workers,
                                  backend=args.backend, ray_address=args.ray_address)

@@ -46,6 +46,8 @@ from baselines.planner import SYNC_MODES
 from baselines.time_sync import flight_time_error, flight_time_spread
 from uav_timewindow_env.metrics import on_time_success, timing_summary, wilson_interval
 
+from .planner_agent import TIMINGS
+
 __all__ = [
     "EvaluationConfig",
     "fly_episode",
@@ -135,6 +137,7 @@ class EvaluationConfig:
         to ``v_min`` over the generations and the UAVs arrive late or time out in the env.
     :param planner_separation_margin: the planner agents'
         :class:`~agents.planner_agent.PlannerAgent` ``separation_margin``.
+    :param planner_timing: their ``timing``.
     """
 
     agents: tuple[str, ...] = ("straight", "random", "gwo", "wpa", "pso", "afsa", "ga")
@@ -145,6 +148,7 @@ class EvaluationConfig:
     planner_pop_size: int = 100
     planner_sync: str = "consensus"
     planner_separation_margin: float = 0.0
+    planner_timing: str = "plan"
 
     def __post_init__(self) -> None:
         if not self.agents:
@@ -164,6 +168,9 @@ class EvaluationConfig:
             math.isfinite(m) and m >= 0
         ):
             raise ValueError(f"planner_separation_margin must be a finite number >= 0, got {m!r}")
+        if self.planner_timing not in TIMINGS:
+            raise ValueError(f"planner_timing must be one of {TIMINGS}, got"
+                             f" {self.planner_timing!r}")
         if self.planner_sync not in SYNC_MODES:
             raise ValueError(f"planner_sync must be one of {SYNC_MODES}, got {self.planner_sync!r}")
 
@@ -248,7 +255,8 @@ def run_episode_record(config: EvaluationConfig, episode: int, spec: str) -> dic
     """Fly one held-out episode with one agent; returns its JSON record."""
     options = {"iterations": config.planner_iterations, "pop_size": config.planner_pop_size,
                "sync": config.planner_sync,
-               "separation_margin": config.planner_separation_margin}
+               "separation_margin": config.planner_separation_margin,
+               "timing": config.planner_timing}
     key = (spec, *options.values())
     if key not in _AGENTS:
         _AGENTS[key] = make_agent(spec, options)

@@ -2,9 +2,11 @@
 
 :class:`PlannerAgent` calls :func:`baselines.planner.plan` on the episode's scenario at
 ``reset`` and flies each UAV along its planned polyline ``P_0 = start, ..., P_S = slot``
-(arc length ``sigma``, total length ``L``) at its planned constant speed ``v_p``, so that it is
-where the plan puts it at every time: ``q(t) = P(min(v_p t, L))``
-(:meth:`~baselines.planner.PlanResult.positions`).
+(arc length ``sigma``, total length ``L``) at a constant speed ``v_p`` (the plan's, or with
+``timing="window"`` the one that reaches the arrival sphere at the window's centre), so
+that it is where the schedule puts it at every time: ``q(t) = P(min(v_p t, L))``
+(:meth:`~baselines.planner.PlanResult.positions`). ``separation_margin`` plans with a
+safe distance larger than the env's, to leave room for the tracking error.
 
 **Guidance law** (a carrot / pure pursuit on the polyline with schedule keeping; per live UAV
 and step, vectorised over the UAVs; ``p`` the position, ``psi`` the heading, ``t`` the clock,
@@ -69,7 +71,9 @@ from baselines.planner import plan as plan_paths
 from uav_timewindow_env.kinematics import speed_to_action, turn_limit, wrap_angle
 from uav_timewindow_env.observations import feature_slice
 
-__all__ = ["PlannerAgent", "sphere_entry_times"]
+__all__ = ["TIMINGS", "PlannerAgent", "sphere_entry_times", "window_speeds"]
+
+TIMINGS = ("plan", "window")
 
 _POS = feature_slice("position")
 _HEADING = feature_slice("heading")
@@ -98,6 +102,34 @@ def sphere_entry_times(
     return entry / speeds
 
 
+def window_speeds(paths: np.ndarray, speeds: np.ndarray, scenario) -> np.ndarray:
+    """``(U,)`` speeds that fly each planned path to its arrival sphere at its window's
+    centre shifted by one common offset ``delta`` (``timing="window"``).
+
+    With ``E_i`` the arc length to UAV ``i``'s arrival sphere and ``t_c,i`` its window
+    centre, UAV ``i`` can arrive at ``t_c,i + delta`` for ``delta`` in
+    ``[E_i / v_max - t_c,i, E_i / v_min - t_c,i]``. ``delta`` is 0 where every UAV's range
+    holds it, else the admissible value closest to 0 (the ranges' intersection, clipped),
+    else (no common value) the smallest at which the slowest path can be flown; then
+    ``v_i = clip(E_i / (t_c,i + delta), v_min, v_max)``. With one common window every UAV
+    thus aims at one arrival time, as close to the centre as the longest path allows: the
+    synchrony of the time adjustment is kept, its lateness corrected. A path that never
+    reaches its sphere keeps its speed from ``speeds``.
+    """
+    lim = scenario.limits
+    entry = sphere_entry_times(paths, np.ones(len(paths)), scenario.goals,
+                               scenario.arrival_radius)
+    centre = 0.5 * (scenario.windows[:, 0] + scenario.windows[:, 1])
+    reach = np.isfinite(entry)
+    if not reach.any():
+        return speeds.copy()
+    earliest = float(np.max((entry / lim.v_max - centre)[reach]))
+    latest = float(np.min((entry / lim.v_min - centre)[reach]))
+    delta = min(max(0.0, earliest), latest) if earliest <= latest else earliest
+    target = np.where(reach, entry / np.maximum(centre + delta, 1e-9), speeds)
+    return np.clip(target, lim.v_min, lim.v_max)
+
+
 class PlannerAgent:
     """Plans with :func:`baselines.planner.plan` at reset, then tracks the plan.
 
@@ -112,6 +144,15 @@ class PlannerAgent:
         half-step samples, so that the tracking error (up to ~2-3 units, module
         docstring) and the samples between them do not bring the flown paths closer than
         the safe distance the env judges. 0 plans with the env's own safe distance.
+    :param timing: the speed each UAV flies its planned path at: ``"plan"`` the plan's
+        (synchronised) speed; ``"window"`` re-timed by :func:`window_speeds` to reach the
+        arrival spheres at the window centre (or, when the longest path cannot, at one
+        common time as close to it as it allows). When the time adjustment has
+        synchronised the plan, this is close to a uniform scaling of time: every UAV is
+        about where the plan puts it, only earlier or later, so the planned separations
+        roughly hold at the scaled instants. It corrects a synchronised arrival that the
+        speed rule left outside the window (Eqs 18-20 only slow UAVs down, so one UAV at
+        ``v_min`` makes all of them late).
     :param planner_options: passed to :func:`~baselines.planner.plan` (``protocol``,
         ``budget``, ``pop_size``, ``iterations``, ``sync``, ...); ``seed`` comes from
         :meth:`reset`.
@@ -130,6 +171,7 @@ class PlannerAgent:
         min_lookahead: float | None = None,
         schedule_gain: float = 1.0,
         separation_margin: float = 0.0,
+        timing: str = "plan",
         **planner_options: Any,
     ) -> None:
         if algorithm not in OPTIMIZERS:
@@ -151,6 +193,8 @@ class PlannerAgent:
             raise ValueError(
                 f"separation_margin must be a finite number >= 0, got {separation_margin!r}"
             )
+        if timing not in TIMINGS:
+            raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
         if "seed" in planner_options:
             raise TypeError("pass the planner's seed to reset(env, seed), not to PlannerAgent")
         self.algorithm = algorithm
@@ -158,6 +202,7 @@ class PlannerAgent:
         self.min_lookahead = None if min_lookahead is None else float(min_lookahead)
         self.schedule_gain = float(schedule_gain)
         self.separation_margin = float(separation_margin)
+        self.timing = timing
         self.planner_options = dict(planner_options)
         self.plan: PlanResult | None = None
         self.planning_time: float | None = None
@@ -189,6 +234,8 @@ class PlannerAgent:
         self._cum = np.cumsum(seg_len, axis=1) - seg_len  # arc length at each segment start
         self._length = seg_len.sum(axis=1)
         self._speeds = np.asarray(result.speeds, dtype=np.float64)
+        if self.timing == "window":
+            self._speeds = window_speeds(paths, self._speeds, s)
         self.planned_arrival_times = sphere_entry_times(
             paths, self._speeds, s.goals, s.arrival_radius
         )

@@ -25,7 +25,7 @@ import pytest
 
 import uav_timewindow_env as U
 from agents import Agent
-from agents.planner_agent import PlannerAgent, sphere_entry_times
+from agents.planner_agent import PlannerAgent, sphere_entry_times, window_speeds
 from agents.reference import run_episode
 from baselines import OPTIMIZERS
 from uav_timewindow_env import Scenario, Terrain
@@ -236,3 +236,55 @@ def test_separation_margin_plans_with_a_larger_safe_distance(monkeypatch):
     assert env.unwrapped.scenario.limits.safe_distance == flown.limits.safe_distance
     assert np.array_equal(with_margin.starts, flown.starts)
     assert with_margin.limits.collision_distance == flown.limits.collision_distance
+
+
+def test_window_timing_reaches_the_arrival_sphere_at_the_window_centre():
+    env = U.parallel_env(config="paper")
+    env.reset(seed=4)
+    s = env.unwrapped.scenario
+    plain = PlannerAgent("gwo", sync="consensus", **SMALL_BUDGET)
+    plain.reset(env, seed=0)
+    timed = PlannerAgent("gwo", sync="consensus", timing="window", **SMALL_BUDGET)
+    timed.reset(env, seed=0)
+    assert np.array_equal(plain.plan.paths, timed.plan.paths)  # the same plan
+    np.testing.assert_allclose(timed._speeds, window_speeds(plain.plan.paths,
+                                                            plain._speeds, s))
+    with pytest.raises(ValueError, match="timing must be one of"):
+        PlannerAgent(timing="centre")
+
+
+def _straight_paths(lengths):
+    """Paths along +x from (10, 50, 50) of the given lengths to slots at their ends."""
+    paths = np.zeros((len(lengths), 3, 3))
+    for i, n in enumerate(lengths):
+        paths[i, :, 0] = [10.0, 10.0 + n / 2, 10.0 + n]
+        paths[i, :, 1] = 20.0 + 20.0 * i
+        paths[i, :, 2] = 50.0
+    return paths
+
+
+def _scenario_for(paths, window):
+    s = Scenario(
+        lower=np.zeros(3), upper=np.full(3, 200.0),
+        terrain=Terrain(base_height=0.0, peaks=np.zeros((0, 5))),
+        starts=paths[:, 0], goals=paths[:, -1], start_headings=np.zeros(len(paths)),
+        start_speeds=np.full(len(paths), 2.0), windows=np.tile(window, (len(paths), 1)),
+    )
+    return s
+
+
+def test_window_speeds_by_hand():
+    # arrival radius 2: the spheres are entered 2 before each path's end
+    paths = _straight_paths([62.0, 42.0])  # entries at 60 and 40
+    s = _scenario_for(paths, (19.0, 21.0))  # centre 20: speeds 3 and 2
+    np.testing.assert_allclose(window_speeds(paths, np.ones(2), s), [3.0, 2.0])
+    # centre 10: 60 / 10 = 6 is beyond v_max; the common time is 60 / 3 = 20
+    s = _scenario_for(paths, (9.0, 11.0))
+    np.testing.assert_allclose(window_speeds(paths, np.ones(2), s), [3.0, 2.0])
+    # centre 60: 40 / 60 < v_min = 1; the common time is 40 / 1 = 40
+    s = _scenario_for(paths, (59.0, 61.0))
+    np.testing.assert_allclose(window_speeds(paths, np.ones(2), s), [1.5, 1.0])
+    # no common time (60 / 3 = 20 > 4 / 1): as early as the long path can be
+    paths = _straight_paths([62.0, 6.0])
+    s = _scenario_for(paths, (9.0, 11.0))
+    np.testing.assert_allclose(window_speeds(paths, np.ones(2), s), [3.0, 1.0])

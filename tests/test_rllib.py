@@ -154,6 +154,14 @@ def test_train_writes_checkpoint_resume_and_evaluate_loads_it(tmp_path, local_ra
     assert f"rllib={out}" in table or "rllib" in table
     records = [json.loads(x) for x in (ev / "episodes.jsonl").read_text().splitlines()]
     assert sorted({r["agent"] for r in records}) == sorted(["straight", f"rllib={out}"])
+    # the rllib row carries the headline: on-time success with its interval
+    row = next(ln for ln in table.splitlines() if ln.startswith(f"| rllib={out} |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "2" and cells[2].endswith("%") and "-" in cells[3]
+    for r in records:
+        if r["agent"] == f"rllib={out}":
+            assert len(r["arrival_times"]) == len(r["windows"]) == 4
+            assert isinstance(r["on_time"], bool)
 
 
 def test_resume_refuses_other_config_and_empty_folder(tmp_path, local_ray):
