@@ -53,12 +53,14 @@ class TrainConfig(PPOSettings):
     :param n_steps: rollout length per slot between updates.
     :param batch_size: minibatch size of the PPO update.
     :param n_epochs: passes over each rollout.
-    :param learning_rate: Adam step size.
+    :param learning_rate: Adam step size (at the start, see ``lr_schedule``).
     :param gamma: discount factor.
     :param gae_lambda: GAE lambda.
     :param clip_range: PPO clipping.
     :param ent_coef: entropy bonus.
     :param net_arch: hidden layer sizes of the policy and value MLPs.
+    :param lr_schedule: ``linear`` (the step size falls linearly from ``learning_rate``
+        to 0 over ``total_steps``, annealing as CleanRL's PPO does) or ``constant``.
     :param normalize_reward: normalise rewards with ``VecNormalize`` (observations always).
     :param seed: seeds the scenarios, the policy and PPO.
     :param eval_every: steps between evaluations on the held-out scenarios.
@@ -70,15 +72,39 @@ class TrainConfig(PPOSettings):
 
     n_scenarios: int = 16
     n_steps: int = 256
+    lr_schedule: str = "linear"
     normalize_reward: bool = True
-    eval_every: int = 100_000
-    eval_episodes: int = 20
+    eval_every: int = 250_000
+    eval_episodes: int = 50
     eval_seed: int = 1_000_003
 
     def __post_init__(self) -> None:
         self._validate(("total_steps", "n_scenarios", "n_steps", "batch_size", "n_epochs",
                         "eval_every", "eval_episodes", "checkpoint_every", "torch_threads"),
                        ("seed", "eval_seed"))
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got"
+                             f" {self.lr_schedule!r}")
+
+    def learning_rate_schedule(self):
+        """What SB3's ``PPO(learning_rate=...)`` takes: the constant, or a function of the
+        progress remaining (1 at the start, 0 at ``total_steps``)."""
+        if self.lr_schedule == "constant":
+            return self.learning_rate
+        return LinearSchedule(self.learning_rate)
+
+
+LR_SCHEDULES = ("linear", "constant")
+
+
+@dataclass(frozen=True)
+class LinearSchedule:
+    """``lr(progress_remaining) = start * progress_remaining`` (a picklable callable)."""
+
+    start: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.start * progress_remaining
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -285,7 +311,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
                             gamma=config.gamma)
         model = PPO(
             "MlpPolicy", venv, n_steps=config.n_steps, batch_size=config.batch_size,
-            n_epochs=config.n_epochs, learning_rate=config.learning_rate, gamma=config.gamma,
+            n_epochs=config.n_epochs, learning_rate=config.learning_rate_schedule(),
+            gamma=config.gamma,
             gae_lambda=config.gae_lambda, clip_range=config.clip_range,
             ent_coef=config.ent_coef, seed=config.seed, device="cpu",
             policy_kwargs={"net_arch": list(config.net_arch)},

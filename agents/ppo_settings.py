@@ -19,7 +19,7 @@ class PPOSettings:
     fields). Subclasses call :meth:`_validate` from ``__post_init__``."""
 
     preset: str = "paper"
-    total_steps: int = 1_000_000
+    total_steps: int = 5_000_000
     batch_size: int = 2048
     n_epochs: int = 5
     learning_rate: float = 3e-4
