@@ -72,7 +72,7 @@ class TrainConfig(PPOSettings):
 
     n_scenarios: int = 16
     n_steps: int = 256
-    lr_schedule: str = "linear"
+    lr_schedule: str = "constant"
     normalize_reward: bool = True
     eval_every: int = 250_000
     eval_episodes: int = 50
@@ -94,7 +94,7 @@ class TrainConfig(PPOSettings):
         return LinearSchedule(self.learning_rate)
 
 
-LR_SCHEDULES = ("linear", "constant")
+LR_SCHEDULES = ("constant", "linear")
 
 
 @dataclass(frozen=True)
