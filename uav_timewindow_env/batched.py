@@ -14,7 +14,7 @@ import numpy as np
 
 from .core import CRASHED, OUT_OF_BOUNDS, BatchedCore, StepEvents
 from .observations import estimated_arrival, observation_size, observe
-from .rewards import REWARD_PARTS, RewardWeights, compute_rewards
+from .rewards import REWARD_PARTS, RewardWeights, reward_arrays
 from .scenario import Scenario
 
 __all__ = ["BatchedEnv", "StepOutput", "check_actions"]
@@ -34,8 +34,11 @@ def check_actions(actions: object, shape: tuple[int, ...], name: str = "actions"
         raise ValueError(f"{name} must be numeric, got {actions!r}") from exc
     if a.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {a.shape}: {actions!r}")
-    if not np.isfinite(a).all():
-        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    finite = np.isfinite(a)
+    if not finite.all():
+        where = tuple(int(i) for i in np.argwhere(~finite)[0])
+        got = a.tolist() if a.size <= 12 else f"{a[where]} at index {list(where)}"
+        raise ValueError(f"{name} must be finite, got {got}")
     return np.clip(a, -1.0, 1.0)
 
 
@@ -107,22 +110,26 @@ class BatchedEnv:
         return observe(self.core, self.eta)
 
     def step(self, actions: np.ndarray) -> StepOutput:
-        """Step every slot; ``actions`` ``(B, U, 3)`` must already be checked."""
+        """Step every slot with ``actions`` ``(B, U, 3)``: checked (the shape, all finite)
+        and clipped into ``[-1, 1]`` by :func:`check_actions`.
+
+        :raises ValueError: wrong shape or a non-finite action, naming ``actions``.
+        """
         core = self.core
+        actions = check_actions(actions, (core.n_envs, core.n_uavs, 3))
         failed_before = (core.status >= CRASHED) & (core.status <= OUT_OF_BOUNDS)
         dist_prev, eta_prev = core.goal_dist, self.eta
         events = core.step(actions)
         self._refresh()
-        parts = compute_rewards(
+        parts, reward = reward_arrays(
             core, events, self.reward_weights, dist_prev, core.goal_dist, eta_prev, self.eta,
             failed_before,
         )
-        reward = sum(parts.values())
         truncated = events.active & ~events.terminated & events.truncated[:, None]
         return StepOutput(
             obs=self.observe(),
             reward=reward,
-            parts=parts,
+            parts=dict(zip(REWARD_PARTS, parts, strict=True)),
             terminated=events.terminated,
             truncated=truncated,
             events=events,

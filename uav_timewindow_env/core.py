@@ -1,9 +1,11 @@
-"""The batched world: ``B`` scenarios of ``U`` UAVs stepped together with numpy.
+"""The batched world: ``B`` scenarios of ``U`` UAVs stepped together.
 
-This is the single source of truth for the physics. Every array has a leading batch
-dimension: positions are ``(B, U, 3)``, per-UAV scalars ``(B, U)``. The PettingZoo env is
-this core at ``B = 1``; the fast RL adapter steps it at ``B > 1``. The core knows nothing of
-rewards or observations (see :mod:`.observations`, :mod:`.rewards`, :mod:`.batched`).
+This is the single source of truth for the physics: its state lives here as numpy arrays
+and one compiled kernel (:func:`.kernels.step_world`) advances it, in the order below.
+Every array has a leading batch dimension: positions are ``(B, U, 3)``, per-UAV scalars
+``(B, U)``. The PettingZoo env is this core at ``B = 1``; the fast RL adapter steps it at
+``B > 1``. The core knows nothing of rewards or observations (see :mod:`.observations`,
+:mod:`.rewards`, :mod:`.batched`).
 
 Per step, for every UAV flying at the start of the step (in this order):
 
@@ -31,8 +33,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .graph import neighbour_table
-from .kinematics import integrate
+from .kernels import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, TIMEOUT
 from .scenario import Scenario
 from .terrain import terrain_height
 
@@ -49,7 +52,7 @@ __all__ = [
     "StepEvents",
 ]
 
-FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = range(6)
+# status codes FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = 0 ... 5
 STATUS_NAMES = ("flying", "arrived", "crashed", "collided", "out_of_bounds", "timeout")
 
 
@@ -143,12 +146,6 @@ class BatchedCore:
         self.min_separation = np.full((b, u), np.inf)
         self.time = np.zeros(b)
         self.steps = np.zeros(b, dtype=np.int64)
-        self._pair_i, self._pair_j = np.triu_indices(u, k=1)
-        # _pairs_of[k] lists the pair indices that contain UAV k (U - 1 of them)
-        self._pairs_of = np.array(
-            [[p for p in range(self._pair_i.size) if k in (self._pair_i[p], self._pair_j[p])]
-             for k in range(u)], dtype=np.intp,
-        ).reshape(u, max(u - 1, 0))
         self.reset()
 
     def _alloc_peaks(self, n_peaks: int) -> None:
@@ -274,97 +271,65 @@ class BatchedCore:
     def step(self, actions: np.ndarray) -> StepEvents:
         """Advance every slot by one ``dt``. Actions of UAVs not flying are ignored.
 
-        :param actions: ``(B, U, 3)`` finite actions in ``[-1, 1]`` (the caller validates).
+        The state arrays are replaced by new ones (those held from before the step keep
+        the old state: ``events.prev_pos`` is the old ``pos``).
+
+        :param actions: ``(B, U, 3)`` finite actions in ``[-1, 1]`` (the caller validates
+            the values; :meth:`BatchedEnv.step` does). The shape is checked here.
         """
-        # Written for few numpy calls: at B = 1 their fixed cost dominates.
-        active = self.status == FLYING
+        b, u = self.n_envs, self.n_uavs
+        actions = np.ascontiguousarray(actions, dtype=np.float64)
+        if actions.shape != (b, u, 3):
+            raise ValueError(f"actions must have shape {(b, u, 3)}, got {actions.shape}")
         prev = self.pos
-        new_psi, new_gamma, new_speed, disp = integrate(
-            actions, self.psi, self.dt, self.v_min, self.v_max, self.max_turn,
-            self.max_climb, self.min_turn_radius,
+        new_pos = np.empty((b, u, 3))
+        new = {name: np.empty((b, u)) for name in _NEW_FLOATS}
+        new_status = np.empty((b, u), dtype=np.int8)
+        new_time = np.empty(b)
+        new_steps = np.empty(b, dtype=np.int64)
+        ev = {name: np.empty((b, u), dtype=bool) for name in _EVENT_FLAGS}
+        step_length = np.empty((b, u))
+        clearance = np.empty((b, u))
+        min_sep = np.empty((b, u))
+        truncated = np.empty(b, dtype=bool)
+        kernels.step_world(
+            actions, self.goals, self.lower, self.upper, self.base_height, self.peaks,
+            self.dt, self.v_min, self.v_max, self.max_turn, self.max_climb,
+            self.min_turn_radius, self.collision_distance, self.arrival_radius,
+            self.waiver_radius, self.max_steps, self._any_waiver,
+            prev, self.psi, self.gamma, self.speed, self.status, self.arrival_time,
+            self.path_length, self.clearance, self.min_clearance, self.min_separation,
+            self.time, self.steps,
+            new_pos, new["psi"], new["gamma"], new["speed"], new_status, new["arrival_time"],
+            new["path_length"], new["clearance"], new["goal_dist"], new["min_clearance"],
+            new["min_separation"], new_time, new_steps,
+            ev["active"], step_length, clearance, min_sep, ev["arrived"], ev["crashed"],
+            ev["collided"], ev["out_of_bounds"], truncated,
         )
-        # arrival: first intersection of p + s*disp (s in [0, 1]) with the slot sphere;
-        # |disp| >= v_min * dt > 0, so the division is safe
-        rel = prev - self.goals
-        a = (disp * disp).sum(-1)
-        half_b = (rel * disp).sum(-1)
-        c = (rel * rel).sum(-1) - self.arrival_radius**2
-        disc = half_b * half_b - a * c
-        s_hit = (-half_b - np.sqrt(np.maximum(disc, 0.0))) / a
-        s_hit = np.where(c <= 0, 0.0, s_hit)
-        arrived = active & (disc >= 0) & (s_hit >= 0) & (s_hit <= 1)
-        # fraction of the step flown: 0 for UAVs not flying, s_hit when arriving
-        frac = np.where(arrived, s_hit, active.astype(np.float64))
-        new_pos = prev + frac[..., None] * disp
-        step_len = frac * new_speed * self.dt
-
-        outside = ((new_pos < self.lower) | (new_pos > self.upper)).any(-1)
-        ground = self.height(new_pos[..., 0], new_pos[..., 1])
-        clearance = new_pos[..., 2] - ground
-        min_sep = self._separation(prev, new_pos, active)
-        going = active & ~arrived
-        out_of_bounds = going & outside
-        going &= ~outside
-        crashed = going & (clearance <= 0)
-        going &= ~crashed
-        collided = going & (min_sep < self.collision_distance)
-
         self.pos = new_pos
-        to_goal = self.goals - new_pos
-        self.goal_dist = np.sqrt((to_goal * to_goal).sum(-1))
-        self.psi = np.where(active, new_psi, self.psi)
-        self.gamma = np.where(active, new_gamma, self.gamma)
-        self.speed = np.where(active, new_speed, self.speed)
-        self.path_length = self.path_length + step_len
-        self.clearance = np.where(active, clearance, self.clearance)
-        self.min_clearance = np.minimum(self.min_clearance, self.clearance)
-        self.min_separation = np.minimum(self.min_separation, min_sep)
-        self.arrival_time = np.where(
-            arrived, self.time[:, None] + frac * self.dt, self.arrival_time
-        )
-        self.time = self.time + self.dt[:, 0]
-        self.steps = self.steps + 1
-        truncated = self.steps >= self.max_steps[:, 0]
-        code = (
-            arrived * ARRIVED + out_of_bounds * OUT_OF_BOUNDS + crashed * CRASHED
-            + collided * COLLIDED
-        )
-        timeout = truncated[:, None] & going & ~collided
-        self.status = (self.status + code + timeout * TIMEOUT).astype(np.int8)
+        for name, value in new.items():
+            setattr(self, name, value)
+        self.status = new_status
+        self.time = new_time
+        self.steps = new_steps
         return StepEvents(
-            active=active,
+            active=ev["active"],
             prev_pos=prev,
-            step_length=step_len,
+            step_length=step_length,
             clearance=clearance,
             min_separation=min_sep,
-            arrived=arrived,
-            crashed=crashed,
-            collided=collided,
-            out_of_bounds=out_of_bounds,
+            arrived=ev["arrived"],
+            crashed=ev["crashed"],
+            collided=ev["collided"],
+            out_of_bounds=ev["out_of_bounds"],
             truncated=truncated,
         )
 
-    def _separation(self, prev: np.ndarray, new: np.ndarray, active: np.ndarray) -> np.ndarray:
-        """``(B, U)`` closest approach to any other UAV during the step (linear motions);
-        ``inf`` for UAVs not flying or with no other UAV flying and not exempt."""
-        if self.n_uavs < 2:
-            return np.full(active.shape, np.inf)
-        i, j = self._pair_i, self._pair_j  # each unordered pair once
-        r0 = prev[:, i] - prev[:, j]  # (B, P, 3)
-        d = new - prev
-        dr = d[:, i] - d[:, j]
-        dd = (dr * dr).sum(-1)
-        s = np.clip(-(r0 * dr).sum(-1) / (dd + 1e-300), 0.0, 1.0)
-        closest = r0 + s[..., None] * dr
-        dist = np.sqrt((closest * closest).sum(-1))
-        ok = active[:, i] & active[:, j]
-        if self._any_waiver:
-            off = new - self.goals
-            near = (off * off).sum(-1) <= self.waiver_radius**2
-            ok &= ~(near[:, i] & near[:, j])
-        dist = np.where(ok, dist, np.inf)
-        # per UAV, the closest of the pairs it belongs to
-        return dist[:, self._pairs_of].min(-1)
+
+# the (B, U) float state the step replaces, and the (B, U) flags of its events
+_NEW_FLOATS = ("psi", "gamma", "speed", "arrival_time", "path_length", "clearance",
+               "goal_dist", "min_clearance", "min_separation")
+_EVENT_FLAGS = ("active", "arrived", "crashed", "collided", "out_of_bounds")
 
 
 class CoreRows:

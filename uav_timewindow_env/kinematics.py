@@ -25,7 +25,11 @@ constraint for a discretised path.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from . import kernels
 
 __all__ = ["integrate", "speed_to_action", "turn_limit", "wrap_angle"]
 
@@ -64,7 +68,8 @@ def integrate(
     max_climb,
     min_turn_radius,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One kinematic step for any batch shape ``(...)``.
+    """One kinematic step for any batch shape ``(...)`` (the compiled
+    :func:`.kernels.integrate` the core steps with, per UAV).
 
     :param action: ``(..., 3)`` actions in ``[-1, 1]``: turn, climb, speed.
     :param psi: ``(...)`` current headings.
@@ -72,14 +77,22 @@ def integrate(
         broadcastable to ``(...)``; angles in radians.
     :returns: ``(psi', gamma', v', displacement)`` with displacement ``(..., 3)``.
     """
-    speed = v_min + 0.5 * (action[..., 2] + 1.0) * (v_max - v_min)
-    gamma = action[..., 1] * max_climb
-    step = speed * dt
-    horiz = step * np.cos(gamma)
-    dpsi = action[..., 0] * turn_limit(speed, gamma, dt, max_turn, min_turn_radius)
-    new_psi = wrap_angle(psi + dpsi)
-    disp = np.empty((*new_psi.shape, 3))
-    disp[..., 0] = horiz * np.cos(new_psi)
-    disp[..., 1] = horiz * np.sin(new_psi)
-    disp[..., 2] = step * np.sin(gamma)
-    return new_psi, gamma, speed, disp
+    action = np.asarray(action, dtype=np.float64)
+    psi = np.asarray(psi, dtype=np.float64)
+    limits = [np.asarray(v, dtype=np.float64)
+              for v in (dt, v_min, v_max, max_turn, max_climb, min_turn_radius)]
+    if action.ndim < 1 or action.shape[-1] != 3:
+        raise ValueError(f"action must have shape (..., 3), got {action.shape}")
+    shape = np.broadcast_shapes(action.shape[:-1], psi.shape, *(v.shape for v in limits))
+    n = math.prod(shape)
+
+    def flat(a: np.ndarray, tail: tuple[int, ...] = ()) -> np.ndarray:
+        a = np.broadcast_to(a, (*shape, *tail)).reshape(n, *tail)
+        return np.require(a, requirements=("C", "W"))
+
+    new_psi, new_gamma, new_speed = np.empty(n), np.empty(n), np.empty(n)
+    disp = np.empty((n, 3))
+    kernels.integrate_many(flat(action, (3,)), flat(psi), *(flat(v) for v in limits),
+                           new_psi, new_gamma, new_speed, disp)
+    return (new_psi.reshape(shape), new_gamma.reshape(shape), new_speed.reshape(shape),
+            disp.reshape(*shape, 3))

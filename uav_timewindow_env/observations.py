@@ -1,4 +1,5 @@
-"""Per-UAV observations, computed for the whole batch from the core's state.
+"""Per-UAV observations, computed for the whole batch from the core's state (by the
+compiled :func:`.kernels.observe`).
 
 Every entry is float32 and saturates at ``[-1, 1]`` (the observation space is
 ``Box(-1, 1)``). With ``p`` the position, ``g`` the slot, ``E = upper - lower`` the box
@@ -42,7 +43,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import ARRIVED, FLYING, TIMEOUT, BatchedCore
+from . import kernels
+from .core import BatchedCore, CoreRows
 
 __all__ = [
     "FEATURES",
@@ -71,6 +73,9 @@ FEATURES: tuple[tuple[str, int], ...] = (
 NEIGHBOUR_FEATURES = 8
 LOOKAHEAD = np.array([5.0, 10.0, 20.0])
 _OWN_SIZE = sum(n for _, n in FEATURES)
+# the layout the compiled kernel writes (kernels.observe)
+assert _OWN_SIZE == kernels._OWN and kernels._NEIGHBOUR == NEIGHBOUR_FEATURES
+assert len(LOOKAHEAD) == dict(FEATURES)["lookahead"]
 
 
 def observation_size(n_neighbours: int) -> int:
@@ -90,77 +95,32 @@ def feature_slice(name: str) -> slice:
     raise KeyError(f"unknown observation feature {name!r}")
 
 
-def estimated_arrival(core: BatchedCore) -> np.ndarray:
+def estimated_arrival(core: BatchedCore | CoreRows) -> np.ndarray:
     """``(B, U)`` estimated arrival time: ``t + r / v`` while flying (or timed out), with
     ``r = max(|g - p| - arrival_radius, 0)``; the actual arrival time once arrived; NaN
     after a failure."""
-    eta = core.time[:, None] + core.distance_to_go() / core.speed
-    status = core.status
-    eta = np.where((status == FLYING) | (status == TIMEOUT), eta, np.nan)
-    return np.where(status == ARRIVED, core.arrival_time, eta)
+    out = np.empty((core.n_envs, core.n_uavs))
+    kernels.estimated_arrival(core.time, core.goal_dist, core.arrival_radius, core.speed,
+                              core.status, core.arrival_time, out)
+    return out
 
 
-def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
-    """``(B, U, 20 + 8K)`` float32 observations of every UAV (see the module table)."""
-    # Written for few numpy calls: at B = 1 their fixed cost dominates.
+def observe(core: BatchedCore | CoreRows, eta: np.ndarray) -> np.ndarray:
+    """``(B, U, 20 + 8K)`` float32 observations of every UAV (see the module table).
+
+    :param core: the core, or some of its rows (:meth:`BatchedCore.rows`).
+    :param eta: ``(B, U)`` estimated arrival times (:func:`estimated_arrival`).
+    """
     b, u, k = core.n_envs, core.n_uavs, core.n_neighbours
-    out = np.empty((b, u, observation_size(k)))
-    extent = core.upper - core.lower  # (B, 1, 3)
-    pos = core.pos
-    to_goal = core.goals - pos
-    dist = core.goal_dist
-    horizon = core.max_steps * core.dt  # (B, 1)
-    t = core.time[:, None]
-    lo, hi = core.windows[..., 0], core.windows[..., 1]
-    t_c = 0.5 * (lo + hi)
-    v_span = np.maximum(core.v_max - core.v_min, 1e-12)
-    direction = np.empty((b, u, 3))
-    cos_g = np.cos(core.gamma)
-    cos_p = np.cos(core.psi)
-    sin_p = np.sin(core.psi)
-    direction[..., 0] = cos_g * cos_p
-    direction[..., 1] = cos_g * sin_p
-    direction[..., 2] = np.sin(core.gamma)
-    left = t_c - t
-    to_go = np.maximum(dist - core.arrival_radius, 0.0)
-    on_time = np.where(left > 0, to_go / np.where(left > 0, left, 1.0), np.inf)
-    z_scale = 5.0 / extent[..., 2]  # (B, 1)
-    probes = pos[:, :, None, :] + LOOKAHEAD[:, None] * direction[:, :, None, :]
-    ground = core.height(probes[..., 0], probes[..., 1])
-    eta_off = np.where(np.isnan(eta), 0.0, eta - t_c)
-    eta_err = eta_off / horizon
-    out[..., 0:3] = 2.0 * (pos - core.lower) / extent - 1.0
-    out[..., 3] = cos_p
-    out[..., 4] = sin_p
-    out[..., 5] = core.gamma / core.max_climb
-    out[..., 6] = 2.0 * (core.speed - core.v_min) / v_span - 1.0
-    out[..., 7:10] = to_goal / extent
-    out[..., 10] = dist / np.sqrt((extent * extent).sum(-1))
-    out[..., 11] = (lo - t) / horizon
-    out[..., 12] = (hi - t) / horizon
-    out[..., 13] = 2.0 * (on_time - core.v_min) / v_span - 1.0
-    out[..., 14] = eta_err
-    out[..., 15] = eta_off / (hi - lo + 2.0 * core.dt)
-    out[..., 16] = core.clearance * z_scale
-    out[..., 17:20] = (probes[..., 2] - ground) * z_scale[..., None]
-    if k:
-        b_idx = np.arange(b)[:, None, None]
-        nb = core.neighbours  # (B, U, K)
-        vel = core.speed[..., None] * direction
-        nbr = np.empty((b, u, k, NEIGHBOUR_FEATURES))
-        nbr[..., 0:3] = (pos[b_idx, nb] - pos[:, :, None, :]) / extent[:, :, None, :]
-        nbr[..., 3:6] = (vel[b_idx, nb] - vel[:, :, None, :]) / (
-            2.0 * core.v_max[..., None, None]
-        )
-        nbr[..., 6] = eta_err[b_idx, nb]
-        flag = _STATUS_FLAG[core.status[b_idx, nb]] * core.neighbour_valid
-        nbr[..., 7] = flag
-        nbr *= (flag > 0)[..., None]
-        out[..., _OWN_SIZE:] = nbr.reshape(b, u, k * NEIGHBOUR_FEATURES)
-    np.clip(out, -1.0, 1.0, out=out)
-    return out.astype(np.float32)
-
-
-# observation flag of a neighbour by status code: flying 1, arrived 0.5, failed 0,
-# timed out (still in the air at the last step) 1
-_STATUS_FLAG = np.array([1.0, 0.5, 0.0, 0.0, 0.0, 1.0])
+    eta = np.ascontiguousarray(eta, dtype=np.float64)
+    if eta.shape != (b, u):
+        raise ValueError(f"eta must have shape {(b, u)}, got {eta.shape}")
+    out = np.empty((b, u, observation_size(k)), dtype=np.float32)
+    kernels.observe(
+        eta, core.pos, core.psi, core.gamma, core.speed, core.status, core.clearance,
+        core.goal_dist, core.time, core.goals, core.windows, core.lower, core.upper,
+        core.base_height, core.peaks, core.dt, core.v_min, core.v_max, core.max_climb,
+        core.arrival_radius, core.max_steps, core.neighbours, core.neighbour_valid,
+        LOOKAHEAD, out,
+    )
+    return out

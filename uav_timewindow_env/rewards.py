@@ -1,4 +1,5 @@
-"""Rewards with named parts, computed for the whole batch.
+"""Rewards with named parts, computed for the whole batch (by the compiled
+:func:`.kernels.reward_parts`).
 
 Each UAV flying at the start of a step receives the sum of these parts (each ``(B, U)``,
 weights from :class:`RewardWeights`; ``L = v_max * dt`` is one full step, ``tau =
@@ -61,10 +62,12 @@ more rewards. The observation carries the timing error at a fine scale too
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .core import BatchedCore, StepEvents
 from .validation import check_non_negative_fields
 
@@ -160,11 +163,15 @@ def timing_error(early: np.ndarray, late: np.ndarray, windows: np.ndarray, targe
     """The window potential's error of the arrival times ``[early, late]`` (one time when
     ``early == late``): their distance from the window centre ``t_c`` for ``"centre"``,
     from the window ``[lo, hi]`` for ``"window"`` (0 where they meet it)."""
-    if target == "centre":
-        lo = hi = 0.5 * (windows[..., 0] + windows[..., 1])
-    else:
-        lo, hi = windows[..., 0], windows[..., 1]
-    return np.maximum(early - hi, 0.0) + np.maximum(lo - late, 0.0)
+    if target not in WINDOW_TARGETS:
+        raise ValueError(f"target must be one of {WINDOW_TARGETS}, got {target!r}")
+    early, late, windows = (np.asarray(a, dtype=np.float64) for a in (early, late, windows))
+    shape = np.broadcast_shapes(early.shape, late.shape, windows.shape[:-1])
+    flat = [np.require(np.broadcast_to(a, shape).reshape(-1), requirements=("C", "W"))
+            for a in (early, late, windows[..., 0], windows[..., 1])]
+    out = np.empty(flat[0].shape)
+    kernels.timing_errors(*flat, target == "centre", out)
+    return out.reshape(shape)
 
 
 def sync_potential(eta: np.ndarray, members: np.ndarray) -> np.ndarray:
@@ -172,12 +179,55 @@ def sync_potential(eta: np.ndarray, members: np.ndarray) -> np.ndarray:
 
     ``eta`` of non-members may be anything, NaN included.
     """
-    e = np.where(members, eta, 0.0)
-    pair = members[:, :, None] & members[:, None, :]
-    diff = np.abs(e[:, :, None] - e[:, None, :]) * pair
-    n = members.sum(axis=1)
-    n_pairs = n * (n - 1)  # ordered pairs: each unordered pair is counted twice in diff
-    return diff.sum(axis=(1, 2)) / np.maximum(n_pairs, 1)
+    eta = np.ascontiguousarray(eta, dtype=np.float64)
+    members = np.ascontiguousarray(members, dtype=bool)
+    if eta.ndim != 2 or members.shape != eta.shape:
+        raise ValueError(f"eta and members must have the same shape (B, U), got {eta.shape}"
+                         f" and {members.shape}")
+    out = np.empty(eta.shape[0])
+    kernels.sync_potentials(eta, members, out)
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _weight_vector(weights: RewardWeights) -> np.ndarray:
+    """The numbers of ``weights`` in the order :func:`.kernels.reward_parts` reads them."""
+    w = weights
+    return np.array([w.progress, w.step_cost, w.clearance, w.separation, w.crash, w.arrival,
+                     w.window, w.window_bonus, w.sync, w.time_scale, w.shaping_gamma],
+                    dtype=np.float64)
+
+
+def reward_arrays(
+    core: BatchedCore,
+    events: StepEvents,
+    weights: RewardWeights,
+    dist_prev: np.ndarray,
+    dist_new: np.ndarray,
+    eta_prev: np.ndarray,
+    eta_new: np.ndarray,
+    failed_before: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`compute_rewards` as arrays: the parts ``(8, B, U)`` in ``REWARD_PARTS`` order
+    and their sum ``(B, U)``."""
+    b, u = core.n_envs, core.n_uavs
+    floats = [np.ascontiguousarray(a, dtype=np.float64)
+              for a in (dist_prev, dist_new, eta_prev, eta_new)]
+    failed_before = np.ascontiguousarray(failed_before, dtype=bool)
+    for name, a in zip(("dist_prev", "dist_new", "eta_prev", "eta_new", "failed_before"),
+                       (*floats, failed_before), strict=True):
+        if a.shape != (b, u):
+            raise ValueError(f"{name} must have shape {(b, u)}, got {a.shape}")
+    parts = np.empty((len(REWARD_PARTS), b, u))
+    total = np.empty((b, u))
+    kernels.reward_parts(
+        events.active, events.arrived, events.crashed, events.collided, events.out_of_bounds,
+        events.step_length, events.clearance, events.min_separation, *floats, failed_before,
+        core.time, core.windows, core.dt, core.v_min, core.v_max, core.min_height,
+        core.safe_distance, core.arrival_radius, core.fitness_rate, _weight_vector(weights),
+        weights.window_target == "centre", weights.window_estimate == "speed", parts, total,
+    )
+    return parts, total
 
 
 def compute_rewards(
@@ -196,55 +246,6 @@ def compute_rewards(
     :param eta_prev, eta_new: estimated arrival times before and after.
     :param failed_before: ``(B, U)`` UAVs that had failed before this step.
     """
-    # Written for few numpy calls: at B = 1 their fixed cost dominates.
-    active = events.active
-    g = weights.shaping_gamma
-    inv_step = 1.0 / (core.v_max * core.dt)
-    inv_tau = 1.0 / (weights.time_scale * core.dt)
-    lim_h = core.min_height
-    lim_s = core.safe_distance
-    clear_v = np.maximum(lim_h - events.clearance, 0.0) / np.maximum(lim_h, 1e-12)
-    sep_v = np.maximum(lim_s - events.min_separation, 0.0) / np.maximum(lim_s, 1e-12)
-    clear_v = np.minimum(clear_v, 1.0)
-    sep_v = np.minimum(sep_v, 1.0)
-    failed_now = events.failed
-    timed = active & ~failed_now  # UAVs paid the timing potentials this step
-    eta_kept = np.where(failed_now, eta_prev, eta_new)
-    if weights.window_estimate == "speed":
-        early_prev = late_prev = eta_prev
-        early_new = late_new = eta_kept
-    else:
-        radius = core.arrival_radius
-        t_new = core.time[:, None]
-        left_prev = np.maximum(dist_prev - radius, 0.0)
-        left_new = np.maximum(dist_new - radius, 0.0)
-        early_prev = t_new - core.dt + left_prev / core.v_max
-        late_prev = t_new - core.dt + left_prev / core.v_min
-        # an arrived UAV's interval is its arrival time (NaN elsewhere: where() drops it)
-        early_new = np.where(events.arrived, eta_new, t_new + left_new / core.v_max)
-        late_new = np.where(events.arrived, eta_new, t_new + left_new / core.v_min)
-    target = weights.window_target
-    err_prev = timing_error(early_prev, late_prev, core.windows, target)
-    err_new = timing_error(early_new, late_new, core.windows, target)
-    members = ~failed_before
-    # offsets from each UAV's own window centre: with one common window these are the
-    # arrival times themselves up to a constant; with staggered windows, the stagger
-    centre = 0.5 * (core.windows[..., 0] + core.windows[..., 1])
-    psi_delta = (g * sync_potential(eta_kept - centre, members)
-                 - sync_potential(eta_prev - centre, members))
-    in_window = events.arrived & (window_distance(eta_kept, core.windows) == 0)
-    window = weights.window * (err_prev - g * err_new) * inv_tau + (
-        weights.window_bonus * in_window
-    )
-    return {
-        # frozen UAVs do not move: their distance stays and they are not active
-        "progress": weights.progress * (dist_prev - g * dist_new) * inv_step * active,
-        "step_cost": -weights.step_cost * core.fitness_rate * events.step_length * inv_step,
-        "clearance": -weights.clearance * clear_v * active,
-        # min_separation is inf for UAVs that did not fly: the violation is 0
-        "separation": -weights.separation * sep_v,
-        "crash": -weights.crash * failed_now,
-        "arrival": weights.arrival * events.arrived,
-        "window": np.where(timed, window, 0.0),
-        "sync": -(weights.sync * psi_delta)[:, None] * inv_tau * timed,
-    }
+    parts, _ = reward_arrays(core, events, weights, dist_prev, dist_new, eta_prev, eta_new,
+                             failed_before)
+    return dict(zip(REWARD_PARTS, parts, strict=True))

@@ -1,4 +1,4 @@
-"""Mountain terrain: Eq 1 of the paper, evaluated vectorised, and random terrains.
+"""Mountain terrain: Eq 1 of the paper (evaluated by a compiled kernel), and random terrains.
 
 The paper prints Eq 1 as
 
@@ -15,9 +15,12 @@ form, with one spread per axis and peak:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from . import kernels
 
 __all__ = ["Terrain", "TerrainConfig", "terrain_height"]
 
@@ -35,20 +38,31 @@ def terrain_height(
     :param base: base height ``h0``, a float or shape ``(...)``.
     :param peaks: ``(..., P, 5)`` array of rows ``(x_j, y_j, h_j, sx_j, sy_j)``; the leading
         dims are the batch, matching ``x``'s leading dims.
-    :returns: heights of shape ``x.shape``.
+    :returns: heights of shape ``(..., M)``.
     """
-    # in place: at large batches the temporaries' memory traffic dominates
-    ex = x[..., None] - peaks[..., None, :, 0]
-    ex /= peaks[..., None, :, 3]
-    np.square(ex, out=ex)
-    ey = y[..., None] - peaks[..., None, :, 1]
-    ey /= peaks[..., None, :, 4]
-    np.square(ey, out=ey)
-    ex += ey
-    np.negative(ex, out=ex)
-    np.exp(ex, out=ex)
-    ex *= peaks[..., None, :, 2]
-    return np.asarray(base)[..., None] + ex.sum(axis=-1)
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    peaks = np.asarray(peaks, dtype=np.float64)
+    base = np.asarray(base, dtype=np.float64)
+    if x.shape != y.shape or x.ndim < 1:
+        raise ValueError(f"x and y must have the same shape (..., M), got {x.shape}, {y.shape}")
+    if peaks.ndim < 2 or peaks.shape[-1] != 5:
+        raise ValueError(f"peaks must have shape (..., P, 5), got {peaks.shape}")
+    lead = np.broadcast_shapes(x.shape[:-1], peaks.shape[:-2], base.shape)
+    m, p = x.shape[-1], peaks.shape[-2]
+    out = np.empty((*lead, m))
+    kernels.terrain_heights(
+        _rows(x, lead, (m,)), _rows(y, lead, (m,)), _rows(base, lead, ()),
+        _rows(peaks, lead, (p, 5)), out.reshape(math.prod(lead), m),
+    )
+    return out
+
+
+def _rows(a: np.ndarray, lead: tuple[int, ...], tail: tuple[int, ...]) -> np.ndarray:
+    """``a`` broadcast to ``lead + tail`` and flattened over ``lead``, as a writable
+    C-contiguous array (so that the kernel has one compiled specialisation)."""
+    a = np.broadcast_to(a, (*lead, *tail)).reshape(math.prod(lead), *tail)
+    return np.require(a, requirements=("C", "W"))
 
 
 def _frozen_array(value: object, name: str, shape_tail: tuple[int, ...]) -> np.ndarray:

@@ -1,0 +1,564 @@
+"""The compiled kernels (numba) of the world step, the observations and the reward parts.
+
+Their spec is the docstring of the module that calls each one: :mod:`.core` (the step,
+in its order), :mod:`.kinematics` (``integrate``), :mod:`.terrain` (Eq 1),
+:mod:`.observations` (the table) and :mod:`.rewards` (the formulas). This module is the
+only copy of that arithmetic in the package; ``tests/numpy_oracle.py`` keeps the numpy
+version it replaced, and ``tests/test_kernels_differential.py`` holds the two to 1e-12.
+
+Conventions: arrays in, preallocated arrays out, no Python objects; the outer loop runs
+over the batch ``b``, the inner ones over UAVs ``u`` and pairs ``(i, j)``. The callers
+validate shapes, dtypes and values; the kernels do not (a wrong shape reads out of
+bounds). ``fastmath`` is off (it would reorder the floating point the differential test
+checks) and division follows numpy (``error_model="numpy"``: no ``ZeroDivisionError``).
+Compiled code is cached on disk (``cache=True``), so only the first start compiles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "ARRIVED",
+    "COLLIDED",
+    "CRASHED",
+    "FLYING",
+    "OUT_OF_BOUNDS",
+    "TIMEOUT",
+    "estimated_arrival",
+    "integrate_many",
+    "observe",
+    "reward_parts",
+    "step_world",
+    "sync_potentials",
+    "terrain_heights",
+    "timing_errors",
+]
+
+# status codes (re-exported by .core, which documents them)
+FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = range(6)
+
+# observation layout (.observations.FEATURES): own features, then 8 per neighbour
+_OWN = 20
+_NEIGHBOUR = 8
+
+
+# ---------------------------------------------------------------------- kinematics
+
+
+@njit(cache=True, error_model="numpy")
+def wrap_angle(a):
+    """An angle wrapped to ``[-pi, pi)``."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True, error_model="numpy")
+def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
+              min_turn_radius):
+    """One UAV's kinematic step: ``(psi', gamma', v', dx, dy, dz)``."""
+    speed = v_min + 0.5 * (throttle + 1.0) * (v_max - v_min)
+    gamma = climb * max_climb
+    step = speed * dt
+    cos_g = math.cos(gamma)
+    horiz = step * cos_g
+    if min_turn_radius > 0.0:
+        by_radius = speed * cos_g * dt / min_turn_radius
+    else:
+        by_radius = math.inf
+    new_psi = wrap_angle(psi + turn * min(max_turn, by_radius))
+    return (new_psi, gamma, speed, horiz * math.cos(new_psi), horiz * math.sin(new_psi),
+            step * math.sin(gamma))
+
+
+@njit(cache=True, error_model="numpy")
+def integrate_many(action, psi, dt, v_min, v_max, max_turn, max_climb, min_turn_radius,
+                   new_psi, new_gamma, new_speed, disp):
+    """:func:`integrate` for ``N`` UAVs: ``action`` and ``disp`` ``(N, 3)``, the rest
+    ``(N,)``."""
+    for n in range(psi.shape[0]):
+        (new_psi[n], new_gamma[n], new_speed[n], disp[n, 0], disp[n, 1],
+         disp[n, 2]) = integrate(
+            action[n, 0], action[n, 1], action[n, 2], psi[n], dt[n], v_min[n], v_max[n],
+            max_turn[n], max_climb[n], min_turn_radius[n],
+        )
+
+
+# ---------------------------------------------------------------------- terrain
+
+
+@njit(cache=True, error_model="numpy")
+def terrain_height(x, y, base, peaks):
+    """Eq 1 (usual form) at one point; ``peaks`` ``(P, 5)``."""
+    total = 0.0
+    for j in range(peaks.shape[0]):
+        ex = (x - peaks[j, 0]) / peaks[j, 3]
+        ey = (y - peaks[j, 1]) / peaks[j, 4]
+        total += math.exp(-(ex * ex + ey * ey)) * peaks[j, 2]
+    return base + total
+
+
+@njit(cache=True, error_model="numpy")
+def terrain_heights(x, y, base, peaks, out):
+    """Heights of ``N`` terrains at ``M`` points each: ``x``, ``y``, ``out`` ``(N, M)``,
+    ``base`` ``(N,)``, ``peaks`` ``(N, P, 5)``."""
+    for n in range(x.shape[0]):
+        for m in range(x.shape[1]):
+            out[n, m] = terrain_height(x[n, m], y[n, m], base[n], peaks[n])
+
+
+# ---------------------------------------------------------------------- world step
+
+
+@njit(cache=True, error_model="numpy")
+def arrival_fraction(pos, goal, dx, dy, dz, radius):
+    """Where the segment ``p -> p + d`` first meets the slot sphere: ``(arrives, s)``,
+    ``s`` in ``[0, 1]`` the fraction of the step flown when it arrives."""
+    rx = pos[0] - goal[0]
+    ry = pos[1] - goal[1]
+    rz = pos[2] - goal[2]
+    a = dx * dx + dy * dy + dz * dz  # >= (v_min dt)^2 > 0
+    half_b = rx * dx + ry * dy + rz * dz
+    c = rx * rx + ry * ry + rz * rz - radius * radius
+    disc = half_b * half_b - a * c
+    s = (-half_b - math.sqrt(max(disc, 0.0))) / a
+    if c <= 0.0:
+        s = 0.0
+    return disc >= 0.0 and 0.0 <= s <= 1.0, s
+
+
+@njit(cache=True, error_model="numpy")
+def outside_box(p, lower, upper):
+    """The point ``p`` lies outside ``[lower, upper]``."""
+    for k in range(3):
+        if p[k] < lower[k] or p[k] > upper[k]:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def terrain_clearance(p, base, peaks):
+    """Height of the point ``p`` above the terrain."""
+    return p[2] - terrain_height(p[0], p[1], base, peaks)
+
+
+@njit(cache=True, error_model="numpy")
+def closest_approach(prev_i, new_i, prev_j, new_j):
+    """Closest distance of two UAVs flying ``prev -> new`` linearly during one step."""
+    rx = prev_i[0] - prev_j[0]
+    ry = prev_i[1] - prev_j[1]
+    rz = prev_i[2] - prev_j[2]
+    # relative displacement, from each UAV's own displacement new - prev
+    dx = (new_i[0] - prev_i[0]) - (new_j[0] - prev_j[0])
+    dy = (new_i[1] - prev_i[1]) - (new_j[1] - prev_j[1])
+    dz = (new_i[2] - prev_i[2]) - (new_j[2] - prev_j[2])
+    dd = dx * dx + dy * dy + dz * dz
+    s = -(rx * dx + ry * dy + rz * dz) / (dd + 1e-300)
+    s = min(max(s, 0.0), 1.0)
+    cx = rx + s * dx
+    cy = ry + s * dy
+    cz = rz + s * dz
+    return math.sqrt(cx * cx + cy * cy + cz * cz)
+
+
+@njit(cache=True, error_model="numpy")
+def near_slot(p, goal, radius):
+    """The point ``p`` lies within ``radius`` of the slot ``goal``."""
+    ox = p[0] - goal[0]
+    oy = p[1] - goal[1]
+    oz = p[2] - goal[2]
+    return ox * ox + oy * oy + oz * oz <= radius * radius
+
+
+@njit(cache=True, error_model="numpy")
+def separation(prev, new, active, goals, waiver_radius, any_waiver, out):
+    """One scenario's closest approach of every UAV to any other during the step, over
+    the unique pairs of UAVs both flying and not both near their slots (``inf`` when no
+    pair counts); ``prev``, ``new``, ``goals`` ``(U, 3)``, ``active``, ``out`` ``(U,)``."""
+    n_uavs = active.shape[0]
+    for u in range(n_uavs):
+        out[u] = math.inf
+    for i in range(n_uavs):
+        if not active[i]:
+            continue
+        near_i = any_waiver and near_slot(new[i], goals[i], waiver_radius)
+        for j in range(i + 1, n_uavs):
+            if not active[j]:
+                continue
+            if near_i and near_slot(new[j], goals[j], waiver_radius):
+                continue
+            d = closest_approach(prev[i], new[i], prev[j], new[j])
+            if d < out[i]:
+                out[i] = d
+            if d < out[j]:
+                out[j] = d
+
+
+@njit(cache=True, error_model="numpy")
+def step_world(
+    actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, max_turn, max_climb,
+    min_turn_radius, collision_distance, arrival_radius, waiver_radius, max_steps,
+    any_waiver,
+    pos, psi, gamma, speed, status, arrival_time, path_length, clearance, min_clearance,
+    min_separation, time, steps,
+    new_pos, new_psi, new_gamma, new_speed, new_status, new_arrival_time, new_path_length,
+    new_clearance, new_goal_dist, new_min_clearance, new_min_separation, new_time,
+    new_steps,
+    active, step_length, step_clearance, step_separation, arrived, crashed, collided,
+    out_of_bounds, truncated,
+):
+    """One step of every scenario (:mod:`.core`'s steps 1-6): reads the state
+    (``pos`` ...), writes the next state (``new_*``) and the step's events.
+
+    Shapes as :class:`~uav_timewindow_env.core.BatchedCore` holds them: ``(B, U, 3)``,
+    ``(B, U)``, limits ``(B, 1)``, box ``(B, 1, 3)``, clock ``(B,)``.
+    """
+    n_envs, n_uavs = psi.shape
+    for b in range(n_envs):
+        t_dt = dt[b, 0]
+        new_time[b] = time[b] + t_dt
+        new_steps[b] = steps[b] + 1
+        truncated[b] = new_steps[b] >= max_steps[b, 0]
+        # 1-2: kinematics and arrival inside the step
+        for u in range(n_uavs):
+            fly = status[b, u] == FLYING
+            active[b, u] = fly
+            if not fly:  # frozen where its flight ended
+                new_pos[b, u] = pos[b, u]
+                new_psi[b, u] = psi[b, u]
+                new_gamma[b, u] = gamma[b, u]
+                new_speed[b, u] = speed[b, u]
+                new_arrival_time[b, u] = arrival_time[b, u]
+                step_length[b, u] = 0.0
+                arrived[b, u] = False
+                continue
+            p_psi, p_gamma, p_speed, dx, dy, dz = integrate(
+                actions[b, u, 0], actions[b, u, 1], actions[b, u, 2], psi[b, u], t_dt,
+                v_min[b, 0], v_max[b, 0], max_turn[b, 0], max_climb[b, 0],
+                min_turn_radius[b, 0],
+            )
+            hit, s_hit = arrival_fraction(pos[b, u], goals[b, u], dx, dy, dz,
+                                          arrival_radius[b, 0])
+            frac = s_hit if hit else 1.0
+            new_pos[b, u, 0] = pos[b, u, 0] + frac * dx
+            new_pos[b, u, 1] = pos[b, u, 1] + frac * dy
+            new_pos[b, u, 2] = pos[b, u, 2] + frac * dz
+            new_psi[b, u] = p_psi
+            new_gamma[b, u] = p_gamma
+            new_speed[b, u] = p_speed
+            step_length[b, u] = frac * p_speed * t_dt
+            arrived[b, u] = hit
+            # interpolated inside the step
+            new_arrival_time[b, u] = time[b] + frac * t_dt if hit else arrival_time[b, u]
+        # 5: separation over the unique pairs
+        separation(pos[b], new_pos[b], active[b], goals[b], waiver_radius[b, 0], any_waiver,
+                   step_separation[b])
+        # 3-4: box and terrain; terminations; the rest of the state
+        for u in range(n_uavs):
+            height = terrain_clearance(new_pos[b, u], base_height[b], peaks[b])
+            step_clearance[b, u] = height
+            going = active[b, u] and not arrived[b, u]
+            oob = going and outside_box(new_pos[b, u], lower[b, 0], upper[b, 0])
+            going = going and not oob
+            crash = going and height <= 0.0
+            going = going and not crash
+            hit = going and step_separation[b, u] < collision_distance[b, 0]
+            out_of_bounds[b, u] = oob
+            crashed[b, u] = crash
+            collided[b, u] = hit
+            gx = goals[b, u, 0] - new_pos[b, u, 0]
+            gy = goals[b, u, 1] - new_pos[b, u, 1]
+            gz = goals[b, u, 2] - new_pos[b, u, 2]
+            new_goal_dist[b, u] = math.sqrt(gx * gx + gy * gy + gz * gz)
+            new_path_length[b, u] = path_length[b, u] + step_length[b, u]
+            now = height if active[b, u] else clearance[b, u]
+            new_clearance[b, u] = now
+            new_min_clearance[b, u] = min(min_clearance[b, u], now)
+            new_min_separation[b, u] = min(min_separation[b, u], step_separation[b, u])
+            if not active[b, u]:
+                new_status[b, u] = status[b, u]
+            elif arrived[b, u]:
+                new_status[b, u] = ARRIVED
+            elif oob:
+                new_status[b, u] = OUT_OF_BOUNDS
+            elif crash:
+                new_status[b, u] = CRASHED
+            elif hit:
+                new_status[b, u] = COLLIDED
+            elif truncated[b]:
+                new_status[b, u] = TIMEOUT
+            else:
+                new_status[b, u] = FLYING
+
+
+# ---------------------------------------------------------------------- observations
+
+
+@njit(cache=True, error_model="numpy")
+def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_time, out):
+    """``(B, U)`` estimated arrival times ``t + max(|g - p| - R, 0) / v`` while flying or
+    timed out, the actual arrival time once arrived, NaN after a failure."""
+    n_envs, n_uavs = status.shape
+    for b in range(n_envs):
+        for u in range(n_uavs):
+            code = status[b, u]
+            if code == ARRIVED:
+                out[b, u] = arrival_time[b, u]
+            elif code == FLYING or code == TIMEOUT:
+                to_go = max(goal_dist[b, u] - arrival_radius[b, 0], 0.0)
+                out[b, u] = time[b] + to_go / speed[b, u]
+            else:
+                out[b, u] = math.nan
+
+
+@njit(cache=True, error_model="numpy")
+def saturate(x):
+    """``x`` clipped to ``[-1, 1]`` (NaN stays NaN, as with ``np.clip``)."""
+    if x < -1.0:
+        return -1.0
+    if x > 1.0:
+        return 1.0
+    return x
+
+
+@njit(cache=True, error_model="numpy")
+def neighbour_flag(code):
+    """A neighbour's status flag: 1 flying (or timed out, still in the air), 0.5 arrived,
+    0 failed."""
+    if code == FLYING or code == TIMEOUT:
+        return 1.0
+    if code == ARRIVED:
+        return 0.5
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goals, windows,
+            lower, upper, base_height, peaks, dt, v_min, v_max, max_climb, arrival_radius,
+            max_steps, neighbours, neighbour_valid, lookahead, out):
+    """Every UAV's observation (the table of :mod:`.observations`) into the float32
+    ``out`` ``(B, U, 20 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times."""
+    n_envs, n_uavs = psi.shape
+    n_nb = neighbours.shape[2]
+    n_probe = lookahead.shape[0]
+    vel = np.empty((n_uavs, 3))
+    eta_err = np.empty(n_uavs)
+    for b in range(n_envs):
+        ex = upper[b, 0, 0] - lower[b, 0, 0]
+        ey = upper[b, 0, 1] - lower[b, 0, 1]
+        ez = upper[b, 0, 2] - lower[b, 0, 2]
+        diagonal = math.sqrt(ex * ex + ey * ey + ez * ez)
+        horizon = max_steps[b, 0] * dt[b, 0]
+        t = time[b]
+        lo_v = v_min[b, 0]
+        v_span = max(v_max[b, 0] - lo_v, 1e-12)
+        z_scale = 5.0 / ez
+        for u in range(n_uavs):
+            p = pos[b, u]
+            cos_g = math.cos(gamma[b, u])
+            sin_g = math.sin(gamma[b, u])
+            cos_p = math.cos(psi[b, u])
+            sin_p = math.sin(psi[b, u])
+            d0 = cos_g * cos_p
+            d1 = cos_g * sin_p
+            vel[u, 0] = speed[b, u] * d0
+            vel[u, 1] = speed[b, u] * d1
+            vel[u, 2] = speed[b, u] * sin_g
+            lo = windows[b, u, 0]
+            hi = windows[b, u, 1]
+            t_c = 0.5 * (lo + hi)
+            left = t_c - t
+            to_go = max(goal_dist[b, u] - arrival_radius[b, 0], 0.0)
+            on_time = to_go / left if left > 0.0 else math.inf
+            eta_off = 0.0 if math.isnan(eta[b, u]) else eta[b, u] - t_c
+            eta_err[u] = eta_off / horizon
+            o = out[b, u]
+            o[0] = saturate(2.0 * (p[0] - lower[b, 0, 0]) / ex - 1.0)
+            o[1] = saturate(2.0 * (p[1] - lower[b, 0, 1]) / ey - 1.0)
+            o[2] = saturate(2.0 * (p[2] - lower[b, 0, 2]) / ez - 1.0)
+            o[3] = saturate(cos_p)
+            o[4] = saturate(sin_p)
+            o[5] = saturate(gamma[b, u] / max_climb[b, 0])
+            o[6] = saturate(2.0 * (speed[b, u] - lo_v) / v_span - 1.0)
+            o[7] = saturate((goals[b, u, 0] - p[0]) / ex)
+            o[8] = saturate((goals[b, u, 1] - p[1]) / ey)
+            o[9] = saturate((goals[b, u, 2] - p[2]) / ez)
+            o[10] = saturate(goal_dist[b, u] / diagonal)
+            o[11] = saturate((lo - t) / horizon)
+            o[12] = saturate((hi - t) / horizon)
+            o[13] = saturate(2.0 * (on_time - lo_v) / v_span - 1.0)
+            o[14] = saturate(eta_err[u])
+            o[15] = saturate(eta_off / (hi - lo + 2.0 * dt[b, 0]))
+            o[16] = saturate(clearance[b, u] * z_scale)
+            for k in range(n_probe):
+                step = lookahead[k]
+                px = p[0] + step * d0
+                py = p[1] + step * d1
+                pz = p[2] + step * sin_g
+                ground = terrain_height(px, py, base_height[b], peaks[b])
+                o[17 + k] = saturate((pz - ground) * z_scale)
+        two_v = 2.0 * v_max[b, 0]
+        for u in range(n_uavs):
+            o = out[b, u]
+            p = pos[b, u]
+            for k in range(n_nb):
+                j = neighbours[b, u, k]
+                flag = neighbour_flag(status[b, j]) * (1.0 if neighbour_valid[b, u, k] else 0.0)
+                keep = 1.0 if flag > 0.0 else 0.0
+                at = _OWN + _NEIGHBOUR * k
+                q = pos[b, j]
+                o[at + 0] = saturate((q[0] - p[0]) / ex * keep)
+                o[at + 1] = saturate((q[1] - p[1]) / ey * keep)
+                o[at + 2] = saturate((q[2] - p[2]) / ez * keep)
+                o[at + 3] = saturate((vel[j, 0] - vel[u, 0]) / two_v * keep)
+                o[at + 4] = saturate((vel[j, 1] - vel[u, 1]) / two_v * keep)
+                o[at + 5] = saturate((vel[j, 2] - vel[u, 2]) / two_v * keep)
+                o[at + 6] = saturate(eta_err[j] * keep)
+                o[at + 7] = saturate(flag * keep)
+
+
+# ---------------------------------------------------------------------- rewards
+
+
+@njit(cache=True, error_model="numpy")
+def timing_error(early, late, lo, hi, centre):
+    """The window potential's error of the arrival interval ``[early, late]``: its
+    distance from ``t_c`` (``centre``) or from ``[lo, hi]``."""
+    if centre:
+        lo = hi = 0.5 * (lo + hi)
+    return max(early - hi, 0.0) + max(lo - late, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def timing_errors(early, late, lo, hi, centre, out):
+    """:func:`timing_error` of ``N`` intervals (all arrays ``(N,)``)."""
+    for n in range(out.shape[0]):
+        out[n] = timing_error(early[n], late[n], lo[n], hi[n], centre)
+
+
+@njit(cache=True, error_model="numpy")
+def sync_potential(offset, member):
+    """Mean of ``|o_i - o_j|`` over the pairs of members (0 with < 2 members); ``offset``
+    of non-members may be anything, NaN included."""
+    n_uavs = offset.shape[0]
+    total = 0.0
+    n = 0
+    for i in range(n_uavs):
+        if not member[i]:
+            continue
+        n += 1
+        for j in range(n_uavs):
+            if member[j]:
+                total += abs(offset[i] - offset[j])
+    return total / max(n * (n - 1), 1)  # each pair counted twice, in both orders
+
+
+@njit(cache=True, error_model="numpy")
+def sync_potentials(offset, member, out):
+    """:func:`sync_potential` of each row of ``offset``, ``member`` ``(B, U)``."""
+    for b in range(offset.shape[0]):
+        out[b] = sync_potential(offset[b], member[b])
+
+
+@njit(cache=True, error_model="numpy")
+def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length, clearance,
+                 min_separation, dist_prev, dist_new, eta_prev, eta_new, failed_before, time,
+                 windows, dt, v_min, v_max, min_height, safe_distance, arrival_radius,
+                 fitness_rate, weights, centre_target, speed_estimate, parts, total):
+    """The reward parts of :mod:`.rewards` (in ``REWARD_PARTS`` order) into ``parts``
+    ``(8, B, U)`` and their sum into ``total`` ``(B, U)``.
+
+    ``weights``: progress, step_cost, clearance, separation, crash, arrival, window,
+    window_bonus, sync, time_scale, shaping_gamma. ``time`` is the clock after the step.
+    """
+    w_progress = weights[0]
+    w_step = weights[1]
+    w_clear = weights[2]
+    w_sep = weights[3]
+    w_crash = weights[4]
+    w_arrival = weights[5]
+    w_window = weights[6]
+    w_bonus = weights[7]
+    w_sync = weights[8]
+    time_scale = weights[9]
+    g = weights[10]
+    n_envs, n_uavs = active.shape
+    off_prev = np.empty(n_uavs)
+    off_new = np.empty(n_uavs)
+    member = np.empty(n_uavs, dtype=np.bool_)
+    for b in range(n_envs):
+        t_dt = dt[b, 0]
+        inv_step = 1.0 / (v_max[b, 0] * t_dt)
+        inv_tau = 1.0 / (time_scale * t_dt)
+        lim_h = min_height[b, 0]
+        lim_s = safe_distance[b, 0]
+        radius = arrival_radius[b, 0]
+        t_new = time[b]
+        # the team potential on the offsets from each UAV's own window centre; a UAV
+        # failing now keeps its last eta
+        for u in range(n_uavs):
+            member[u] = not failed_before[b, u]
+            failed = crashed[b, u] or collided[b, u] or out_of_bounds[b, u]
+            centre = 0.5 * (windows[b, u, 0] + windows[b, u, 1])
+            kept = eta_prev[b, u] if failed else eta_new[b, u]
+            off_prev[u] = eta_prev[b, u] - centre
+            off_new[u] = kept - centre
+        psi_delta = g * sync_potential(off_new, member) - sync_potential(off_prev, member)
+        sync = -(w_sync * psi_delta) * inv_tau
+        for u in range(n_uavs):
+            act = 1.0 if active[b, u] else 0.0
+            failed = crashed[b, u] or collided[b, u] or out_of_bounds[b, u]
+            timed = active[b, u] and not failed
+            clear_v = min(max(lim_h - clearance[b, u], 0.0) / max(lim_h, 1e-12), 1.0)
+            sep_v = min(max(lim_s - min_separation[b, u], 0.0) / max(lim_s, 1e-12), 1.0)
+            lo = windows[b, u, 0]
+            hi = windows[b, u, 1]
+            window = 0.0
+            if timed:
+                eta_kept = eta_new[b, u]  # timed: not failed now
+                if speed_estimate:
+                    early_prev = late_prev = eta_prev[b, u]
+                    early_new = late_new = eta_kept
+                else:  # the interval of arrival times reachable at admissible speeds
+                    left_prev = max(dist_prev[b, u] - radius, 0.0)
+                    left_new = max(dist_new[b, u] - radius, 0.0)
+                    early_prev = t_new - t_dt + left_prev / v_max[b, 0]
+                    late_prev = t_new - t_dt + left_prev / v_min[b, 0]
+                    if arrived[b, u]:
+                        early_new = late_new = eta_kept
+                    else:
+                        early_new = t_new + left_new / v_max[b, 0]
+                        late_new = t_new + left_new / v_min[b, 0]
+                err_prev = timing_error(early_prev, late_prev, lo, hi, centre_target)
+                err_new = timing_error(early_new, late_new, lo, hi, centre_target)
+                in_window = arrived[b, u] and max(lo - eta_kept, 0.0) + max(
+                    eta_kept - hi, 0.0) == 0.0
+                window = w_window * (err_prev - g * err_new) * inv_tau + (
+                    w_bonus * (1.0 if in_window else 0.0)
+                )
+            value = w_progress * (dist_prev[b, u] - g * dist_new[b, u]) * inv_step * act
+            parts[0, b, u] = value
+            acc = value
+            value = -w_step * fitness_rate[b, 0] * step_length[b, u] * inv_step
+            parts[1, b, u] = value
+            acc += value
+            value = -w_clear * clear_v * act
+            parts[2, b, u] = value
+            acc += value
+            value = -w_sep * sep_v
+            parts[3, b, u] = value
+            acc += value
+            value = -w_crash * (1.0 if failed else 0.0)
+            parts[4, b, u] = value
+            acc += value
+            value = w_arrival * (1.0 if arrived[b, u] else 0.0)
+            parts[5, b, u] = value
+            acc += value
+            parts[6, b, u] = window
+            acc += window
+            value = sync * (1.0 if timed else 0.0)
+            parts[7, b, u] = value
+            acc += value
+            total[b, u] = acc
