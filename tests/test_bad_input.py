@@ -111,6 +111,55 @@ def test_gym_view_bad_actions():
         g.step(a)
 
 
+@pytest.fixture
+def batch():
+    rng = np.random.default_rng(0)
+    return U.BatchedEnv([make_config("paper").sample(rng) for _ in range(3)])
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_batched_env_non_finite_action(batch, bad):
+    a = np.zeros((3, 4, 3))
+    a[2, 1, 0] = bad
+    pos, steps = batch.core.pos.copy(), batch.core.steps.copy()
+    want = rf"actions must be finite, got {bad} at index \[2, 1, 0\]"
+    with pytest.raises(ValueError, match=want):
+        batch.step(a)
+    assert np.array_equal(batch.core.pos, pos) and np.array_equal(batch.core.steps, steps)
+
+
+@pytest.mark.parametrize("shape", [(3, 4), (3, 4, 2), (2, 4, 3), (1, 3, 4, 3)])
+def test_batched_env_wrong_action_shape(batch, shape):
+    with pytest.raises(ValueError, match=r"actions must have shape \(3, 4, 3\), got"):
+        batch.step(np.zeros(shape))
+
+
+def test_batched_env_non_numeric_actions(batch):
+    with pytest.raises(ValueError, match="actions must be numeric"):
+        batch.step([["a"] * 3] * 4)
+
+
+def test_batched_env_clips_out_of_box_actions():
+    # an action of 5 flies as 1 (v_max), never faster
+    rng = np.random.default_rng(1)
+    scenarios = [make_config("random").sample(rng) for _ in range(2)]
+    big, unit = U.BatchedEnv(scenarios), U.BatchedEnv(scenarios)
+    a = rng.uniform(-1.0, 1.0, (2, 4, 3))
+    a[0, :, 2] = 5.0
+    a[1, :, 0] = -7.5
+    out_big = big.step(a)
+    out_unit = unit.step(np.clip(a, -1.0, 1.0))
+    assert np.array_equal(big.core.pos, unit.core.pos)
+    assert np.array_equal(out_big.reward, out_unit.reward)
+    assert np.all(big.core.speed[0] == 3.0)
+    assert np.all(out_big.events.step_length <= 3.0 + 1e-12)
+
+
+def test_core_step_checks_the_action_shape(batch):
+    with pytest.raises(ValueError, match=r"actions must have shape \(3, 4, 3\), got \(3, 4\)"):
+        batch.core.step(np.zeros((3, 4)))
+
+
 def test_gym_view_step_before_reset():
     g = gymnasium.make(U.GYM_ID).unwrapped
     with pytest.raises(RuntimeError, match="reset"):
