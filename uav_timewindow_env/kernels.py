@@ -257,7 +257,10 @@ def step_world(
                    step_separation[b])
         # 3-4: box and terrain; terminations; the rest of the state
         for u in range(n_uavs):
-            height = terrain_clearance(new_pos[b, u], base_height[b], peaks[b])
+            if active[b, u]:
+                height = terrain_clearance(new_pos[b, u], base_height[b], peaks[b])
+            else:  # frozen: the clearance computed where its flight ended
+                height = clearance[b, u]
             step_clearance[b, u] = height
             going = active[b, u] and not arrived[b, u]
             oob = going and outside_box(new_pos[b, u], lower[b, 0], upper[b, 0])
@@ -273,9 +276,8 @@ def step_world(
             gz = goals[b, u, 2] - new_pos[b, u, 2]
             new_goal_dist[b, u] = math.sqrt(gx * gx + gy * gy + gz * gz)
             new_path_length[b, u] = path_length[b, u] + step_length[b, u]
-            now = height if active[b, u] else clearance[b, u]
-            new_clearance[b, u] = now
-            new_min_clearance[b, u] = min(min_clearance[b, u], now)
+            new_clearance[b, u] = height
+            new_min_clearance[b, u] = min(min_clearance[b, u], height)
             new_min_separation[b, u] = min(min_separation[b, u], step_separation[b, u])
             if not active[b, u]:
                 new_status[b, u] = status[b, u]
