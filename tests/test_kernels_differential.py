@@ -14,6 +14,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from numpy_oracle import OracleEnv
 from numpy_oracle import integrate as oracle_integrate
 from numpy_oracle import sync_potential as oracle_sync_potential
@@ -234,6 +237,24 @@ def test_integrate_matches_oracle():
     for got, want in zip(integrate(action, psi, *limits), oracle_integrate(action, psi, *limits),
                          strict=True):
         assert got.shape == want.shape and close(got, want)
+
+
+@given(
+    action=arrays(np.float64, (6, 3), elements=st.floats(-1.0, 1.0)),
+    psi=arrays(np.float64, (6,), elements=st.floats(-4.0, 4.0)),
+    dt=st.floats(0.1, 3.0),
+    v_min=st.floats(0.1, 3.0),
+    v_span=st.floats(0.0, 4.0),
+    max_turn=st.floats(0.01, math.pi),
+    max_climb=st.floats(0.01, 1.5),
+    min_turn_radius=st.one_of(st.just(0.0), st.floats(0.0, 20.0)),
+)
+def test_integrate_matches_oracle_for_any_limits(action, psi, dt, v_min, v_span, max_turn,
+                                                 max_climb, min_turn_radius):
+    limits = (dt, v_min, v_min + v_span, max_turn, max_climb, min_turn_radius)
+    for got, want in zip(integrate(action, psi, *limits), oracle_integrate(action, psi, *limits),
+                         strict=True):
+        assert close(got, want)
 
 
 def test_timing_error_and_sync_potential_match_oracle():
