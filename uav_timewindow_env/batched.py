@@ -12,12 +12,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .core import CRASHED, OUT_OF_BOUNDS, BatchedCore, StepEvents
+from .core import CRASHED, OUT_OF_BOUNDS, TIMEOUT, BatchedCore, StepEvents
 from .observations import estimated_arrival, observation_size, observe
 from .rewards import REWARD_PARTS, RewardWeights, reward_arrays
 from .scenario import Scenario
 
 __all__ = ["BatchedEnv", "StepOutput", "check_actions"]
+
+# status code -> failed (crashed, collided or out of the box)
+_FAILED = np.zeros(TIMEOUT + 1, dtype=bool)
+_FAILED[CRASHED : OUT_OF_BOUNDS + 1] = True
 
 
 def check_actions(actions: object, shape: tuple[int, ...], name: str = "actions") -> np.ndarray:
@@ -117,7 +121,7 @@ class BatchedEnv:
         """
         core = self.core
         actions = check_actions(actions, (core.n_envs, core.n_uavs, 3))
-        failed_before = (core.status >= CRASHED) & (core.status <= OUT_OF_BOUNDS)
+        failed_before = _FAILED[core.status]
         dist_prev, eta_prev = core.goal_dist, self.eta
         events = core.step(actions)
         self._refresh()
@@ -125,12 +129,13 @@ class BatchedEnv:
             core, events, self.reward_weights, dist_prev, core.goal_dist, eta_prev, self.eta,
             failed_before,
         )
-        truncated = events.active & ~events.terminated & events.truncated[:, None]
+        terminated = events.terminated
+        truncated = events.active & ~terminated & events.truncated[:, None]
         return StepOutput(
             obs=self.observe(),
             reward=reward,
             parts=dict(zip(REWARD_PARTS, parts, strict=True)),
-            terminated=events.terminated,
+            terminated=terminated,
             truncated=truncated,
             events=events,
         )

@@ -282,15 +282,16 @@ class BatchedCore:
         if actions.shape != (b, u, 3):
             raise ValueError(f"actions must have shape {(b, u, 3)}, got {actions.shape}")
         prev = self.pos
+        # the (B, U) outputs in two blocks (few allocations: at B = 1 they add up)
+        floats = np.empty((12, b, u))
+        (psi, gamma, speed, arrival_time, path_length, clearance, goal_dist, min_clearance,
+         min_separation, step_length, step_clearance, step_separation) = floats
+        flags = np.empty((5, b, u), dtype=bool)
+        active, arrived, crashed, collided, out_of_bounds = flags
         new_pos = np.empty((b, u, 3))
-        new = {name: np.empty((b, u)) for name in _NEW_FLOATS}
-        new_status = np.empty((b, u), dtype=np.int8)
-        new_time = np.empty(b)
-        new_steps = np.empty(b, dtype=np.int64)
-        ev = {name: np.empty((b, u), dtype=bool) for name in _EVENT_FLAGS}
-        step_length = np.empty((b, u))
-        clearance = np.empty((b, u))
-        min_sep = np.empty((b, u))
+        status = np.empty((b, u), dtype=np.int8)
+        time = np.empty(b)
+        steps = np.empty(b, dtype=np.int64)
         truncated = np.empty(b, dtype=bool)
         kernels.step_world(
             actions, self.goals, self.lower, self.upper, self.base_height, self.peaks,
@@ -300,36 +301,28 @@ class BatchedCore:
             prev, self.psi, self.gamma, self.speed, self.status, self.arrival_time,
             self.path_length, self.clearance, self.min_clearance, self.min_separation,
             self.time, self.steps,
-            new_pos, new["psi"], new["gamma"], new["speed"], new_status, new["arrival_time"],
-            new["path_length"], new["clearance"], new["goal_dist"], new["min_clearance"],
-            new["min_separation"], new_time, new_steps,
-            ev["active"], step_length, clearance, min_sep, ev["arrived"], ev["crashed"],
-            ev["collided"], ev["out_of_bounds"], truncated,
+            new_pos, psi, gamma, speed, status, arrival_time, path_length, clearance,
+            goal_dist, min_clearance, min_separation, time, steps,
+            active, step_length, step_clearance, step_separation, arrived, crashed, collided,
+            out_of_bounds, truncated,
         )
-        self.pos = new_pos
-        for name, value in new.items():
-            setattr(self, name, value)
-        self.status = new_status
-        self.time = new_time
-        self.steps = new_steps
+        self.pos, self.psi, self.gamma, self.speed = new_pos, psi, gamma, speed
+        self.status, self.arrival_time, self.path_length = status, arrival_time, path_length
+        self.clearance, self.goal_dist = clearance, goal_dist
+        self.min_clearance, self.min_separation = min_clearance, min_separation
+        self.time, self.steps = time, steps
         return StepEvents(
-            active=ev["active"],
+            active=active,
             prev_pos=prev,
             step_length=step_length,
-            clearance=clearance,
-            min_separation=min_sep,
-            arrived=ev["arrived"],
-            crashed=ev["crashed"],
-            collided=ev["collided"],
-            out_of_bounds=ev["out_of_bounds"],
+            clearance=step_clearance,
+            min_separation=step_separation,
+            arrived=arrived,
+            crashed=crashed,
+            collided=collided,
+            out_of_bounds=out_of_bounds,
             truncated=truncated,
         )
-
-
-# the (B, U) float state the step replaces, and the (B, U) flags of its events
-_NEW_FLOATS = ("psi", "gamma", "speed", "arrival_time", "path_length", "clearance",
-               "goal_dist", "min_clearance", "min_separation")
-_EVENT_FLAGS = ("active", "arrived", "crashed", "collided", "out_of_bounds")
 
 
 class CoreRows:

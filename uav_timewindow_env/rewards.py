@@ -208,24 +208,19 @@ def reward_arrays(
     eta_new: np.ndarray,
     failed_before: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`compute_rewards` as arrays: the parts ``(8, B, U)`` in ``REWARD_PARTS`` order
-    and their sum ``(B, U)``."""
+    """:func:`compute_rewards` as arrays, for callers that hold the arguments as the core
+    makes them (C-contiguous ``(B, U)``; :class:`.BatchedEnv` does): the parts
+    ``(8, B, U)`` in ``REWARD_PARTS`` order and their sum ``(B, U)``. Nothing is checked."""
     b, u = core.n_envs, core.n_uavs
-    floats = [np.ascontiguousarray(a, dtype=np.float64)
-              for a in (dist_prev, dist_new, eta_prev, eta_new)]
-    failed_before = np.ascontiguousarray(failed_before, dtype=bool)
-    for name, a in zip(("dist_prev", "dist_new", "eta_prev", "eta_new", "failed_before"),
-                       (*floats, failed_before), strict=True):
-        if a.shape != (b, u):
-            raise ValueError(f"{name} must have shape {(b, u)}, got {a.shape}")
     parts = np.empty((len(REWARD_PARTS), b, u))
     total = np.empty((b, u))
     kernels.reward_parts(
         events.active, events.arrived, events.crashed, events.collided, events.out_of_bounds,
-        events.step_length, events.clearance, events.min_separation, *floats, failed_before,
-        core.time, core.windows, core.dt, core.v_min, core.v_max, core.min_height,
-        core.safe_distance, core.arrival_radius, core.fitness_rate, _weight_vector(weights),
-        weights.window_target == "centre", weights.window_estimate == "speed", parts, total,
+        events.step_length, events.clearance, events.min_separation, dist_prev, dist_new,
+        eta_prev, eta_new, failed_before, core.time, core.windows, core.dt, core.v_min,
+        core.v_max, core.min_height, core.safe_distance, core.arrival_radius,
+        core.fitness_rate, _weight_vector(weights), weights.window_target == "centre",
+        weights.window_estimate == "speed", parts, total,
     )
     return parts, total
 
@@ -246,6 +241,13 @@ def compute_rewards(
     :param eta_prev, eta_new: estimated arrival times before and after.
     :param failed_before: ``(B, U)`` UAVs that had failed before this step.
     """
-    parts, _ = reward_arrays(core, events, weights, dist_prev, dist_new, eta_prev, eta_new,
-                             failed_before)
+    shape = (core.n_envs, core.n_uavs)
+    arrays = [np.ascontiguousarray(a, dtype=np.float64)
+              for a in (dist_prev, dist_new, eta_prev, eta_new)]
+    arrays.append(np.ascontiguousarray(failed_before, dtype=bool))
+    names = ("dist_prev", "dist_new", "eta_prev", "eta_new", "failed_before")
+    for name, a in zip(names, arrays, strict=True):
+        if a.shape != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    parts, _ = reward_arrays(core, events, weights, *arrays)
     return dict(zip(REWARD_PARTS, parts, strict=True))
