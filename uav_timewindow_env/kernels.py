@@ -66,7 +66,7 @@ def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
     horiz = step * cos_g
     if min_turn_radius > 0.0:
         by_radius = speed * cos_g * dt / min_turn_radius
-    else:
+    else:  # no radius limit (x / 0 = inf, also where the kernels run as Python)
         by_radius = math.inf
     new_psi = wrap_angle(psi + turn * min(max_turn, by_radius))
     return (new_psi, gamma, speed, horiz * math.cos(new_psi), horiz * math.sin(new_psi),
