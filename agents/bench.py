@@ -26,6 +26,8 @@ def _pettingzoo_rate(make_env, seconds: float, seed: int) -> float:
     env = make_env()
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
+    env.step({a: np.zeros(3, dtype=np.float32) for a in env.agents})  # untimed: JIT/cache
+    env.reset(seed=seed)
     n = 0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
@@ -69,6 +71,8 @@ def _batched_rate(config, n_envs: int, seconds: float, seed: int) -> float:
     env = BatchedEnv(scenarios)
     u = env.n_uavs
     actions = rng.uniform(-1.0, 1.0, size=(16, n_envs, u, 3))
+    env.step(actions[0])  # untimed: the kernels' first call compiles or loads them
+    env.reset(return_obs=False)
     n = 0
     k = 0
     t0 = time.perf_counter()
