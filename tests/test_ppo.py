@@ -168,10 +168,10 @@ def test_rllib_train_config_validation(field, value, message):
 def test_linear_schedule_anneals_to_zero_and_constant_stays():
     from agents.ppo import LinearSchedule
 
-    cfg = TrainConfig(learning_rate=3e-4)
+    cfg = TrainConfig(learning_rate=3e-4, lr_schedule="linear")
     sched = cfg.learning_rate_schedule()
     assert isinstance(sched, LinearSchedule)
     assert sched(1.0) == 3e-4 and sched(0.5) == 1.5e-4 and sched(0.0) == 0.0
-    assert TrainConfig(lr_schedule="constant").learning_rate_schedule() == 3e-4
+    assert TrainConfig().learning_rate_schedule() == 3e-4  # the default
     with pytest.raises(ValueError, match="lr_schedule must be one of"):
         TrainConfig(lr_schedule="cosine")
