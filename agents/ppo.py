@@ -61,6 +61,9 @@ class TrainConfig(PPOSettings):
     :param net_arch: hidden layer sizes of the policy and value MLPs.
     :param lr_schedule: ``linear`` (the step size falls linearly from ``learning_rate``
         to 0 over ``total_steps``, annealing as CleanRL's PPO does) or ``constant``.
+    :param reward: overrides of the env's :class:`~uav_timewindow_env.RewardWeights` as
+        comma-separated ``name=value`` pairs (e.g. ``window=1,window_estimate=speed``);
+        empty for the defaults. ``shaping_gamma`` is always ``gamma``.
     :param normalize_reward: normalise rewards with ``VecNormalize`` (observations always).
     :param seed: seeds the scenarios, the policy and PPO.
     :param eval_every: steps between evaluations on the held-out scenarios.
@@ -73,6 +76,7 @@ class TrainConfig(PPOSettings):
     n_scenarios: int = 16
     n_steps: int = 256
     lr_schedule: str = "constant"
+    reward: str = ""
     normalize_reward: bool = True
     eval_every: int = 250_000
     eval_episodes: int = 50
@@ -85,6 +89,39 @@ class TrainConfig(PPOSettings):
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got"
                              f" {self.lr_schedule!r}")
+        self.reward_weights()  # raises on a bad override
+
+    def reward_weights(self):
+        """The env's reward: :class:`RewardWeights` with the ``reward`` overrides and
+        ``shaping_gamma = gamma``.
+
+        :raises ValueError: an override that is not ``name=value``, names no weight,
+            sets ``shaping_gamma``, or has a bad value.
+        """
+        from dataclasses import fields as dc_fields
+
+        from uav_timewindow_env import RewardWeights
+
+        text = {f.name: f.type for f in dc_fields(RewardWeights)}
+        given: dict[str, Any] = {}
+        for item in filter(None, (x.strip() for x in self.reward.split(","))):
+            name, sep, value = item.partition("=")
+            name = name.strip()
+            if not sep or name not in text or name == "shaping_gamma":
+                names = ", ".join(n for n in text if n != "shaping_gamma")
+                raise ValueError(f"reward: {item!r} is not name=value with one of {names}"
+                                 " (shaping_gamma is always gamma)")
+            if text[name] == "str":
+                given[name] = value.strip()
+            else:
+                try:
+                    given[name] = float(value)
+                except ValueError:
+                    raise ValueError(f"reward: {name} must be a number, got {value!r}") from None
+        try:
+            return RewardWeights(**given, shaping_gamma=self.gamma)
+        except ValueError as exc:
+            raise ValueError(f"reward: {exc}") from None
 
     def learning_rate_schedule(self):
         """What SB3's ``PPO(learning_rate=...)`` takes: the constant, or a function of the
@@ -286,8 +323,6 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from uav_timewindow_env import RewardWeights
-
     from .sb3_vec_env import UAVVecEnv
 
     out = Path(out)
@@ -299,7 +334,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
             raise FileNotFoundError(f"--resume {out}: no checkpoint in {out / 'checkpoints'}")
     config.write_config(out, "sb3")
     raw = UAVVecEnv(config.n_scenarios, config=config.preset, seed=config.seed,
-                    reward=RewardWeights(shaping_gamma=config.gamma))
+                    reward=config.reward_weights())
     if resume:
         model_path, stats_path, done_steps = last
         venv = VecNormalize.load(str(stats_path), raw)

@@ -175,3 +175,23 @@ def test_linear_schedule_anneals_to_zero_and_constant_stays():
     assert TrainConfig().learning_rate_schedule() == 3e-4  # the default
     with pytest.raises(ValueError, match="lr_schedule must be one of"):
         TrainConfig(lr_schedule="cosine")
+
+
+def test_reward_overrides_reach_the_env_weights():
+    w = TrainConfig(reward="window=1, window_estimate=speed", gamma=0.97).reward_weights()
+    assert w.window == 1.0 and w.window_estimate == "speed" and w.shaping_gamma == 0.97
+    assert TrainConfig().reward_weights().shaping_gamma == 0.99
+    for bad, message in [("window", "is not name=value"), ("nope=1", "is not name=value"),
+                         ("shaping_gamma=0.5", "shaping_gamma is always gamma"),
+                         ("window=x", "window must be a number"),
+                         ("window=-1", "reward: reward weight window must be finite"),
+                         ("window_target=edge", "window_target must be one of")]:
+        with pytest.raises(ValueError, match=message):
+            TrainConfig(reward=bad)
+
+
+def test_train_refuses_a_bad_reward_flag_at_the_cli(tmp_path, capsys):
+    out = tmp_path / "x"
+    assert main(["train", "--reward", "window=-1", "--out", str(out)]) == 2
+    assert "reward weight window must be finite and >= 0" in capsys.readouterr().err
+    assert not out.exists()
