@@ -228,10 +228,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the planners' time adjustment (the paper's literal rule leaves"
                          " them at v_min, late)")
     ev.add_argument("--planner-separation-margin", type=_non_negative_float,
-                    default=0.0,
+                    default=1.5,
                     help="added to the safe distance when the planner agents plan (default"
                          " %(default)s)")
-    ev.add_argument("--planner-timing", choices=("plan", "window"), default="plan",
+    ev.add_argument("--planner-timing", choices=("plan", "window"), default="window",
                     help="plan: fly the plan's speeds; window: re-time each planned path to"
                          " arrive at its window's centre (default %(default)s)")
     ev.add_argument("--workers", type=_positive_int, default=None,

@@ -136,8 +136,11 @@ class EvaluationConfig:
         ``"consensus"`` by default, because with the paper's literal rule the speeds drift
         to ``v_min`` over the generations and the UAVs arrive late or time out in the env.
     :param planner_separation_margin: the planner agents'
-        :class:`~agents.planner_agent.PlannerAgent` ``separation_margin``.
-    :param planner_timing: their ``timing``.
+        :class:`~agents.planner_agent.PlannerAgent` ``separation_margin``: 1.5 by
+        default, because the plans' closest approaches sit right at the safe distance
+        (the penalty starts there) and tracking deviates from the plan.
+    :param planner_timing: their ``timing``: ``"window"`` by default, because the time
+        adjustment only slows UAVs down and can leave a synchronised plan late.
     """
 
     agents: tuple[str, ...] = ("straight", "random", "gwo", "wpa", "pso", "afsa", "ga")
@@ -147,8 +150,8 @@ class EvaluationConfig:
     planner_iterations: int = 100
     planner_pop_size: int = 100
     planner_sync: str = "consensus"
-    planner_separation_margin: float = 0.0
-    planner_timing: str = "plan"
+    planner_separation_margin: float = 1.5
+    planner_timing: str = "window"
 
     def __post_init__(self) -> None:
         if not self.agents:
