@@ -63,6 +63,9 @@ class UAVVecEnv(VecEnv):
     :param config: preset name or :class:`ScenarioConfig` the scenarios are drawn from.
     :param reward: reward weights.
     :param seed: seed of the scenario generator (``seed()`` overrides it at reset).
+    :param threads: numba threads of the batched kernels (``BatchedEnv(threads=...)``);
+        ``None``: the process default, 1 unless asked otherwise (the trainer's own
+        processes already use the cores).
     """
 
     def __init__(
@@ -71,6 +74,7 @@ class UAVVecEnv(VecEnv):
         config: str | ScenarioConfig = "paper",
         reward: RewardWeights | None = None,
         seed: int | None = None,
+        threads: int | None = None,
     ) -> None:
         if isinstance(n_scenarios, bool) or not isinstance(n_scenarios, (int, np.integer)) or (
             n_scenarios < 1
@@ -78,7 +82,7 @@ class UAVVecEnv(VecEnv):
             raise ValueError(f"n_scenarios must be an integer >= 1, got {n_scenarios!r}")
         self.config = make_config(config)
         self.rng = np.random.default_rng(seed)
-        self.batch = BatchedEnv(self._draw(int(n_scenarios)), reward)
+        self.batch = BatchedEnv(self._draw(int(n_scenarios)), reward, threads)
         self.n_scenarios = int(n_scenarios)
         self.n_uavs = self.batch.n_uavs
         obs_space = spaces.Box(-1.0, 1.0, (self.batch.obs_size,), np.float32)

@@ -5,7 +5,9 @@ registered as ``uav_timewindow_env/UAVTimeWindow-v0``, and the batched numpy cor
 stand on (:class:`BatchedEnv`). Implements the problem of "Path Planning with Time Windows
 for Multiple UAVs Based on Gray Wolf Algorithm" (Biomimetics 2022, 7(4), 225).
 
-This package imports neither torch, Stable-Baselines3 nor matplotlib at import time.
+This package imports neither torch, Stable-Baselines3 nor matplotlib at import time. Its
+compiled kernels run on one thread unless asked otherwise (:func:`set_num_threads`,
+``UAV_TW_NUM_THREADS``, ``BatchedEnv(threads=...)``; see :mod:`.threads`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from .parallel import UAVTimeWindowParallelEnv
 from .rewards import REWARD_PARTS, RewardWeights
 from .scenario import PRESETS, Scenario, ScenarioConfig, UAVLimits, make_config
 from .terrain import Terrain, TerrainConfig
+from .threads import get_num_threads, set_num_threads
 from .uav_timewindow_v0 import env, parallel_env, raw_env
 
 __all__ = [
@@ -43,10 +46,12 @@ __all__ = [
     "env",
     "estimated_arrival",
     "feature_slice",
+    "get_num_threads",
     "make_config",
     "observation_size",
     "parallel_env",
     "raw_env",
+    "set_num_threads",
     "uav_timewindow_v0",
 ]
 

@@ -71,12 +71,18 @@ class BatchedEnv:
 
     :param scenarios: the initial scenario of each slot (same ``n_uavs`` and graph degree).
     :param reward: reward weights; default :class:`RewardWeights()`.
+    :param threads: numba threads for the step, observation and reward kernels
+        (:mod:`.threads`); ``None``: the process default (1, the serial kernels, unless
+        ``UAV_TW_NUM_THREADS`` or :func:`~uav_timewindow_env.set_num_threads` say
+        otherwise). Only batches of at least ``threads.PARALLEL_MIN_BATCH`` scenarios run
+        the parallel kernels; the numbers are the same with any thread count.
     """
 
     reward_parts = REWARD_PARTS
 
-    def __init__(self, scenarios: Sequence[Scenario], reward: RewardWeights | None = None):
-        self.core = BatchedCore(scenarios)
+    def __init__(self, scenarios: Sequence[Scenario], reward: RewardWeights | None = None,
+                 threads: int | None = None):
+        self.core = BatchedCore(scenarios, threads)
         self.reward_weights = RewardWeights() if reward is None else reward
         if not isinstance(self.reward_weights, RewardWeights):
             raise TypeError(f"reward must be a RewardWeights, got {type(reward).__name__}")

@@ -38,6 +38,7 @@ from .graph import neighbour_table
 from .kernels import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, TIMEOUT
 from .scenario import Scenario
 from .terrain import terrain_height
+from .threads import check_threads, use_parallel
 
 __all__ = [
     "ARRIVED",
@@ -95,6 +96,8 @@ class BatchedCore:
 
     :param scenarios: one scenario per batch slot; all must have the same number of UAVs
         and the same largest out-degree of their communication graph.
+    :param threads: numba threads for the step (:mod:`.threads`); ``None``: the process
+        default (1, the serial kernel, unless asked otherwise).
 
     State (``(B, U)`` unless noted): ``pos`` ``(B, U, 3)``, ``psi``, ``gamma``, ``speed``,
     ``status`` (int8, see ``STATUS_NAMES``), ``arrival_time`` (NaN until arrival),
@@ -105,9 +108,10 @@ class BatchedCore:
     ``k + (1 - k) K`` of Eqs 10-11, the neighbour table).
     """
 
-    def __init__(self, scenarios: Sequence[Scenario]) -> None:
+    def __init__(self, scenarios: Sequence[Scenario], threads: int | None = None) -> None:
         if len(scenarios) < 1:
             raise ValueError("scenarios must hold at least one Scenario")
+        self.threads = None if threads is None else check_threads(threads)
         self.n_envs = len(scenarios)
         self.n_uavs = scenarios[0].n_uavs
         self.n_neighbours = neighbour_table(scenarios[0].adjacency)[0].shape[1]
@@ -293,7 +297,9 @@ class BatchedCore:
         time = np.empty(b)
         steps = np.empty(b, dtype=np.int64)
         truncated = np.empty(b, dtype=bool)
-        kernels.step_world(
+        step_world = (kernels.step_world_parallel if use_parallel(b, self.threads)
+                      else kernels.step_world)
+        step_world(
             actions, self.goals, self.lower, self.upper, self.base_height, self.peaks,
             self.dt, self.v_min, self.v_max, self.max_turn, self.max_climb,
             self.min_turn_radius, self.collision_distance, self.arrival_radius,
@@ -336,6 +342,7 @@ class CoreRows:
         self.n_envs = int(rows.size)
         self.n_uavs = core.n_uavs
         self.n_neighbours = core.n_neighbours
+        self.threads = core.threads
 
     def __getattr__(self, name: str):
         value = getattr(self._core, name)

@@ -11,15 +11,28 @@ over the batch ``b``, the inner ones over UAVs ``u`` and pairs ``(i, j)``. The c
 validate shapes, dtypes and values; the kernels do not (a wrong shape reads out of
 bounds). ``fastmath`` is off (it would reorder the floating point the differential test
 checks) and division follows numpy (``error_model="numpy"``: no ``ZeroDivisionError``).
-Compiled code is cached on disk (``cache=True``), so only the first start compiles.
+Compiled code is cached on disk (``cache=True``), so only the first start compiles: in
+``NUMBA_CACHE_DIR`` when set, else in the package's ``__pycache__``, else in the user's
+cache directory (numba's order). Where none of them can be written (a read-only install
+and no writable home) the kernels compile at every start instead, with a warning, rather
+than failing at import.
+
+``step_world``, ``observe`` and ``reward_parts`` loop over the batch with ``prange``,
+which the serial kernels compile as ``range``; their ``*_parallel`` twins are the same
+code compiled with ``parallel=True`` (compiled only when first called). Each scenario is
+computed on its own rows (per-scenario scratch rows, no reduction across the batch), so
+both give the same numbers to the bit. Which one runs, with how many threads, is
+:mod:`.threads`'s decision (the serial kernels by default).
 """
 
 from __future__ import annotations
 
 import math
+import types
+import warnings
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 __all__ = [
     "ARRIVED",
@@ -31,8 +44,11 @@ __all__ = [
     "estimated_arrival",
     "integrate_many",
     "observe",
+    "observe_parallel",
     "reward_parts",
+    "reward_parts_parallel",
     "step_world",
+    "step_world_parallel",
     "sync_potentials",
     "terrain_heights",
     "timing_errors",
@@ -46,16 +62,54 @@ _OWN = 20
 _NEIGHBOUR = 8
 
 
+_CACHE = True  # False once numba found no writable cache directory (see the docstring)
+
+
+def _kernel(fn=None, **options):
+    """``njit(cache=True, error_model="numpy", **options)``, or the same without the cache
+    where numba has no writable cache directory for this file (it raises ``RuntimeError``
+    when the decorator runs)."""
+    global _CACHE
+    if fn is None:
+        return lambda f: _kernel(f, **options)
+    options = {"error_model": "numpy", **options}
+    if _CACHE:
+        try:
+            return njit(cache=True, **options)(fn)
+        except RuntimeError as exc:
+            if "no locator available" not in str(exc):
+                raise
+            _CACHE = False
+            warnings.warn(
+                "uav_timewindow_env: numba cannot cache the compiled kernels (the package"
+                " directory, NUMBA_CACHE_DIR and the user cache directory are not writable);"
+                " they compile at every start. Set NUMBA_CACHE_DIR to a writable directory.",
+                RuntimeWarning, stacklevel=2,
+            )
+    return njit(**options)(fn)
+
+
+def _parallel_twin(kernel, name):
+    """The Python function behind ``kernel`` compiled again with ``parallel=True`` under
+    its own name (so that numba caches the two apart)."""
+    fn = getattr(kernel, "py_func", kernel)  # plain Python with NUMBA_DISABLE_JIT=1
+    twin = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__,
+                              fn.__closure__)
+    twin.__qualname__ = name
+    twin.__doc__ = f":func:`{fn.__name__}` with its ``prange`` run on threads."
+    return _kernel(twin, parallel=True)
+
+
 # ---------------------------------------------------------------------- kinematics
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def wrap_angle(a):
     """An angle wrapped to ``[-pi, pi)``."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
               min_turn_radius):
     """One UAV's kinematic step: ``(psi', gamma', v', dx, dy, dz)``."""
@@ -73,7 +127,7 @@ def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
             step * math.sin(gamma))
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def integrate_many(action, psi, dt, v_min, v_max, max_turn, max_climb, min_turn_radius,
                    new_psi, new_gamma, new_speed, disp):
     """:func:`integrate` for ``N`` UAVs: ``action`` and ``disp`` ``(N, 3)``, the rest
@@ -89,7 +143,7 @@ def integrate_many(action, psi, dt, v_min, v_max, max_turn, max_climb, min_turn_
 # ---------------------------------------------------------------------- terrain
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def terrain_height(x, y, base, peaks):
     """Eq 1 (usual form) at one point; ``peaks`` ``(P, 5)``."""
     total = 0.0
@@ -100,7 +154,7 @@ def terrain_height(x, y, base, peaks):
     return base + total
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def terrain_heights(x, y, base, peaks, out):
     """Heights of ``N`` terrains at ``M`` points each: ``x``, ``y``, ``out`` ``(N, M)``,
     ``base`` ``(N,)``, ``peaks`` ``(N, P, 5)``."""
@@ -112,7 +166,7 @@ def terrain_heights(x, y, base, peaks, out):
 # ---------------------------------------------------------------------- world step
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def arrival_fraction(pos, goal, dx, dy, dz, radius):
     """Where the segment ``p -> p + d`` first meets the slot sphere: ``(arrives, s)``,
     ``s`` in ``[0, 1]`` the fraction of the step flown when it arrives."""
@@ -129,7 +183,7 @@ def arrival_fraction(pos, goal, dx, dy, dz, radius):
     return disc >= 0.0 and 0.0 <= s <= 1.0, s
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def outside_box(p, lower, upper):
     """The point ``p`` lies outside ``[lower, upper]``."""
     for k in range(3):
@@ -138,13 +192,13 @@ def outside_box(p, lower, upper):
     return False
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def terrain_clearance(p, base, peaks):
     """Height of the point ``p`` above the terrain."""
     return p[2] - terrain_height(p[0], p[1], base, peaks)
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def closest_approach(prev_i, new_i, prev_j, new_j):
     """Closest distance of two UAVs flying ``prev -> new`` linearly during one step."""
     rx = prev_i[0] - prev_j[0]
@@ -163,7 +217,7 @@ def closest_approach(prev_i, new_i, prev_j, new_j):
     return math.sqrt(cx * cx + cy * cy + cz * cz)
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def near_slot(p, goal, radius):
     """The point ``p`` lies within ``radius`` of the slot ``goal``."""
     ox = p[0] - goal[0]
@@ -172,7 +226,7 @@ def near_slot(p, goal, radius):
     return ox * ox + oy * oy + oz * oz <= radius * radius
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def separation(prev, new, active, goals, waiver_radius, any_waiver, out):
     """One scenario's closest approach of every UAV to any other during the step, over
     the unique pairs of UAVs both flying and not both near their slots (``inf`` when no
@@ -196,7 +250,7 @@ def separation(prev, new, active, goals, waiver_radius, any_waiver, out):
                 out[j] = d
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def step_world(
     actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, max_turn, max_climb,
     min_turn_radius, collision_distance, arrival_radius, waiver_radius, max_steps,
@@ -216,7 +270,7 @@ def step_world(
     ``(B, U)``, limits ``(B, 1)``, box ``(B, 1, 3)``, clock ``(B,)``.
     """
     n_envs, n_uavs = psi.shape
-    for b in range(n_envs):
+    for b in prange(n_envs):
         t_dt = dt[b, 0]
         new_time[b] = time[b] + t_dt
         new_steps[b] = steps[b] + 1
@@ -295,10 +349,13 @@ def step_world(
                 new_status[b, u] = FLYING
 
 
+step_world_parallel = _parallel_twin(step_world, "step_world_parallel")
+
+
 # ---------------------------------------------------------------------- observations
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_time, out):
     """``(B, U)`` estimated arrival times ``t + max(|g - p| - R, 0) / v`` while flying or
     timed out, the actual arrival time once arrived, NaN after a failure."""
@@ -315,7 +372,7 @@ def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_ti
                 out[b, u] = math.nan
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def saturate(x):
     """``x`` clipped to ``[-1, 1]`` (NaN stays NaN, as with ``np.clip``)."""
     if x < -1.0:
@@ -325,7 +382,7 @@ def saturate(x):
     return x
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def neighbour_flag(code):
     """A neighbour's status flag: 1 flying (or timed out, still in the air), 0.5 arrived,
     0 failed."""
@@ -336,7 +393,7 @@ def neighbour_flag(code):
     return 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goals, windows,
             lower, upper, base_height, peaks, dt, v_min, v_max, max_climb, arrival_radius,
             max_steps, neighbours, neighbour_valid, lookahead, out):
@@ -345,9 +402,11 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
     n_envs, n_uavs = psi.shape
     n_nb = neighbours.shape[2]
     n_probe = lookahead.shape[0]
-    vel = np.empty((n_uavs, 3))
-    eta_err = np.empty(n_uavs)
-    for b in range(n_envs):
+    vel_rows = np.empty((n_envs, n_uavs, 3))  # scratch, a row per scenario
+    eta_err_rows = np.empty((n_envs, n_uavs))
+    for b in prange(n_envs):
+        vel = vel_rows[b]
+        eta_err = eta_err_rows[b]
         ex = upper[b, 0, 0] - lower[b, 0, 0]
         ey = upper[b, 0, 1] - lower[b, 0, 1]
         ez = upper[b, 0, 2] - lower[b, 0, 2]
@@ -421,10 +480,13 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
                 o[at + 7] = saturate(flag * keep)
 
 
+observe_parallel = _parallel_twin(observe, "observe_parallel")
+
+
 # ---------------------------------------------------------------------- rewards
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def timing_error(early, late, lo, hi, centre):
     """The window potential's error of the arrival interval ``[early, late]``: its
     distance from ``t_c`` (``centre``) or from ``[lo, hi]``."""
@@ -433,14 +495,14 @@ def timing_error(early, late, lo, hi, centre):
     return max(early - hi, 0.0) + max(lo - late, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def timing_errors(early, late, lo, hi, centre, out):
     """:func:`timing_error` of ``N`` intervals (all arrays ``(N,)``)."""
     for n in range(out.shape[0]):
         out[n] = timing_error(early[n], late[n], lo[n], hi[n], centre)
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def sync_potential(offset, member):
     """Mean of ``|o_i - o_j|`` over the pairs of members (0 with < 2 members); ``offset``
     of non-members may be anything, NaN included."""
@@ -457,14 +519,14 @@ def sync_potential(offset, member):
     return total / max(n * (n - 1), 1)  # each pair counted twice, in both orders
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def sync_potentials(offset, member, out):
     """:func:`sync_potential` of each row of ``offset``, ``member`` ``(B, U)``."""
     for b in range(offset.shape[0]):
         out[b] = sync_potential(offset[b], member[b])
 
 
-@njit(cache=True, error_model="numpy")
+@_kernel
 def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length, clearance,
                  min_separation, dist_prev, dist_new, eta_prev, eta_new, failed_before, time,
                  windows, dt, v_min, v_max, min_height, safe_distance, arrival_radius,
@@ -487,10 +549,13 @@ def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length,
     time_scale = weights[9]
     g = weights[10]
     n_envs, n_uavs = active.shape
-    off_prev = np.empty(n_uavs)
-    off_new = np.empty(n_uavs)
-    member = np.empty(n_uavs, dtype=np.bool_)
-    for b in range(n_envs):
+    off_prev_rows = np.empty((n_envs, n_uavs))  # scratch, a row per scenario
+    off_new_rows = np.empty((n_envs, n_uavs))
+    member_rows = np.empty((n_envs, n_uavs), dtype=np.bool_)
+    for b in prange(n_envs):
+        off_prev = off_prev_rows[b]
+        off_new = off_new_rows[b]
+        member = member_rows[b]
         t_dt = dt[b, 0]
         inv_step = 1.0 / (v_max[b, 0] * t_dt)
         inv_tau = 1.0 / (time_scale * t_dt)
@@ -564,3 +629,6 @@ def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length,
             parts[7, b, u] = value
             acc += value
             total[b, u] = acc
+
+
+reward_parts_parallel = _parallel_twin(reward_parts, "reward_parts_parallel")

@@ -45,6 +45,7 @@ import numpy as np
 
 from . import kernels
 from .core import BatchedCore, CoreRows
+from .threads import use_parallel
 
 __all__ = [
     "FEATURES",
@@ -116,7 +117,8 @@ def observe(core: BatchedCore | CoreRows, eta: np.ndarray) -> np.ndarray:
     if eta.shape != (b, u):
         raise ValueError(f"eta must have shape {(b, u)}, got {eta.shape}")
     out = np.empty((b, u, observation_size(k)), dtype=np.float32)
-    kernels.observe(
+    kernel = kernels.observe_parallel if use_parallel(b, core.threads) else kernels.observe
+    kernel(
         eta, core.pos, core.psi, core.gamma, core.speed, core.status, core.clearance,
         core.goal_dist, core.time, core.goals, core.windows, core.lower, core.upper,
         core.base_height, core.peaks, core.dt, core.v_min, core.v_max, core.max_climb,

@@ -69,6 +69,7 @@ import numpy as np
 
 from . import kernels
 from .core import BatchedCore, StepEvents
+from .threads import use_parallel
 from .validation import check_non_negative_fields
 
 __all__ = [
@@ -214,7 +215,9 @@ def reward_arrays(
     b, u = core.n_envs, core.n_uavs
     parts = np.empty((len(REWARD_PARTS), b, u))
     total = np.empty((b, u))
-    kernels.reward_parts(
+    kernel = (kernels.reward_parts_parallel if use_parallel(b, core.threads)
+              else kernels.reward_parts)
+    kernel(
         events.active, events.arrived, events.crashed, events.collided, events.out_of_bounds,
         events.step_length, events.clearance, events.min_separation, dist_prev, dist_new,
         eta_prev, eta_new, failed_before, core.time, core.windows, core.dt, core.v_min,
