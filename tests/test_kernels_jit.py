@@ -1,14 +1,18 @@
-"""The kernels as plain Python (``NUMBA_DISABLE_JIT=1``) and the on-disk cache of their
-compiled code, each in fresh processes."""
+"""The kernels as plain Python (``NUMBA_DISABLE_JIT=1``), the on-disk cache of their
+compiled code and a read-only install, each in fresh processes."""
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
+
+import uav_timewindow_env as U
 
 # a few steps of the PettingZoo env with seeded random actions; saves what it saw
 EPISODE = """
@@ -82,3 +86,70 @@ def test_second_start_compiles_nothing(tmp_path):
     for name in ("step_world", "observe", "reward_parts", "estimated_arrival",
                  "terrain_heights"):
         assert second[name] == [1, 0], (name, second)
+
+
+# import and fly a few steps; say where the package came from and what numba cached
+READ_ONLY = """
+import warnings
+warnings.simplefilter("always")
+import numpy as np
+import uav_timewindow_env as U
+env = U.parallel_env(config="paper")
+env.reset(seed=1)
+total = 0.0
+for _ in range(5):
+    if env.agents:
+        total += sum(env.step({a: np.full(3, 0.1, np.float32) for a in env.agents})[1].values())
+print("FROM", U.__file__)
+print("CACHED", U.kernels._CACHE)
+print("TOTAL", repr(total))
+"""
+
+
+def _read_only_copy(tmp_path):
+    """The package copied to ``tmp_path/site`` and made unwritable: ``chmod a-w``, and a
+    regular file where numba's in-tree cache (``__pycache__``) would go, which stops
+    root too (root ignores the mode bits)."""
+    site = tmp_path / "site"
+    package = site / "uav_timewindow_env"
+    shutil.copytree(Path(U.__file__).parent, package,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    (package / "__pycache__").write_text("not a directory\n")
+    for path in [package, *package.iterdir()]:
+        path.chmod(path.stat().st_mode & ~0o222)
+    return site, package
+
+
+def _restore(package):
+    for path in [package, *package.iterdir()]:
+        path.chmod(path.stat().st_mode | 0o200)
+
+
+def _run_from(site, **env):
+    base = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    res = subprocess.run([sys.executable, "-c", READ_ONLY], capture_output=True, text=True,
+                         timeout=600, cwd=site, env={**base, "PYTHONPATH": str(site), **env})
+    assert res.returncode == 0, res.stderr
+    return res.stdout, res.stderr
+
+
+def test_a_read_only_install_caches_in_the_user_cache_dir_or_not_at_all(tmp_path):
+    site, package = _read_only_copy(tmp_path)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    try:
+        # the package dir is not writable: numba caches in the user's cache directory
+        user = tmp_path / "user_cache"
+        out, _ = _run_from(site, XDG_CACHE_HOME=str(user))
+        assert f"FROM {package / '__init__.py'}" in out
+        assert "CACHED True" in out
+        assert any(p.endswith(".nbi") for _, _, files in os.walk(user) for p in files)
+        assert sorted(p.name for p in package.iterdir() if p.suffix in (".nbi", ".nbc")) == []
+        # nothing writable at all: the kernels compile without a cache, with a warning
+        out2, err2 = _run_from(site, XDG_CACHE_HOME=str(blocker / "cache"),
+                               HOME=str(blocker / "home"))
+        assert "CACHED False" in out2
+        assert "numba cannot cache the compiled kernels" in err2
+        assert out2.split("TOTAL")[1] == out.split("TOTAL")[1]  # the same flight
+    finally:
+        _restore(package)
