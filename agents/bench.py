@@ -1,10 +1,36 @@
 """Benchmarks (``uav-tw bench ...``): measurements, never timed tests.
 
-``bench env`` measures, side by side in one run, agent-steps per second of: the PettingZoo
-env (random actions, every live UAV counts as one agent-step), the batched task
-(:class:`~uav_timewindow_env.BatchedEnv`: core, observations and rewards) at several batch
-sizes with every slot reset when its scenario ends, and MPE2's ``simple_spread_v3`` with
-continuous actions when ``mpe2`` is installed (the ``bench`` extra).
+``bench env`` (:func:`bench_env`, printed by :func:`format_env_report`) measures, one
+after the other in one process, each for ``seconds`` of random actions after an untimed
+first step, the agent-steps per second of (one row each):
+
+- ``floor``: :class:`FloorEnv`, a ``ParallelEnv`` with our env's agents, spaces, dicts and
+  infos (the same info keys and ``reward_parts`` dict) and no physics: the ceiling of any
+  env with this API contract in Python on this machine;
+- our PettingZoo env (``parallel_env``);
+- the Gymnasium view (``gymnasium.make("uav_timewindow_env/UAVTimeWindow-v0")``);
+- :class:`~uav_timewindow_env.BatchedEnv` (core, observations, rewards) at each of
+  ``batch_sizes``, every scenario reset when its last UAV ends; with ``threads > 1`` also
+  those batch sizes that run the parallel kernels (``B >= PARALLEL_MIN_BATCH``) on
+  ``threads`` numba threads;
+- the SB3 adapter's raw ``step`` (:class:`agents.sb3_vec_env.UAVVecEnv`,
+  ``sb3_scenarios`` scenarios, no policy) when Stable-Baselines3 is installed;
+- MPE2's ``simple_spread`` (``simple_spread_v4``, else ``simple_spread_v3``; continuous
+  actions, its defaults: 3 agents, 25 cycles) when ``mpe2`` is installed;
+- VMAS's ``simple_spread`` (torch on the CPU with ``threads`` torch threads, 4 agents,
+  ``vmas_envs`` environments, 25 steps an episode) when ``vmas`` is installed.
+
+Counting is the same for all: the agents alive **before** each step (PettingZoo:
+``len(env.agents)`` before ``step``, since MPE2 empties its agents list in place at the
+episode's end; the Gymnasium view: its UAVs still flying; batched, SB3 adapter: the UAV
+slots flying, not idle; VMAS: every agent of every environment, all of them run until
+their episode ends together). A peer that is not installed gives a row without a rate and
+a loud line in the report; without MPE2 there is no ratio column.
+
+With ``startup=True`` it also times the start of a fresh process: ``import
+uav_timewindow_env`` + ``parallel_env().reset()`` + one ``step``, first with an empty
+numba cache (``NUMBA_CACHE_DIR`` a new temporary directory: the cold compile) and then
+again with the cache that first start filled (the warm start), timed inside the process.
 
 ``bench rl`` measures PPO training agent-steps per second through our SB3 adapter next to
 SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO with 0 and
@@ -14,61 +40,183 @@ SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO w
 
 from __future__ import annotations
 
+import importlib
+import os
+import subprocess
+import sys
+import tempfile
 import time
-from typing import Any
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
 
-__all__ = ["bench_env", "bench_rl", "bench_rllib"]
+__all__ = ["EnvReport", "EnvRow", "FloorEnv", "bench_env", "bench_rl", "bench_rllib",
+           "format_env_report"]
+
+INSTALL_HINT = "pip install 'uav-timewindow[bench]'"
 
 
-def _pettingzoo_rate(make_env, seconds: float, seed: int) -> float:
-    env = make_env()
+@dataclass
+class EnvRow:
+    """One row of :func:`bench_env`.
+
+    :param name: what was measured.
+    :param rate: agent-steps per second; ``None`` when not measured (see ``note``).
+    :param note: why it was not measured, or what it ran on.
+    """
+
+    name: str
+    rate: float | None
+    note: str = ""
+
+
+@dataclass
+class EnvReport:
+    """What :func:`bench_env` measured.
+
+    :param rows: the rates, in the order measured.
+    :param reference: the name of the MPE2 row (the ratios' denominator), ``None`` without
+        MPE2.
+    :param missing: one loud line per peer that is not installed.
+    :param cold_start, warm_start: seconds to import, build, reset and step in a fresh
+        process with an empty and with a filled numba cache (``None``: not measured).
+    """
+
+    rows: list[EnvRow] = field(default_factory=list)
+    reference: str | None = None
+    missing: list[str] = field(default_factory=list)
+    cold_start: float | None = None
+    warm_start: float | None = None
+
+    def rate(self, name: str) -> float | None:
+        return {r.name: r.rate for r in self.rows}[name]
+
+
+# ---------------------------------------------------------------------- the floor
+
+
+class FloorEnv(ParallelEnv):
+    """No physics, our API contract: the agents, spaces, dicts and infos of
+    :class:`~uav_timewindow_env.UAVTimeWindowParallelEnv` (the same info keys, a
+    ``reward_parts`` dict of the same parts), zero observations and rewards, every agent
+    flying ``max_steps`` steps (those of a scenario of ``config``) and truncated then. A
+    step reads the actions (stacks them, as an env must to use them) and builds the five
+    dicts, nothing else."""
+
+    metadata: ClassVar[dict[str, Any]] = {"name": "floor_v0", "render_modes": [],
+                                          "is_parallelizable": True}
+
+    def __init__(self, config: Any = "paper") -> None:
+        from uav_timewindow_env import REWARD_PARTS, parallel_env
+
+        ours = parallel_env(config=config)
+        self.possible_agents = list(ours.possible_agents)
+        self.observation_spaces = dict(ours.observation_spaces)
+        self.action_spaces = dict(ours.action_spaces)
+        self.max_steps = ours.config.sample(np.random.default_rng(0)).max_steps  # a scenario's
+        self.render_mode = None
+        self.agents: list[str] = []
+        self._parts = tuple(REWARD_PARTS)
+        size = self.observation_spaces[self.possible_agents[0]].shape[0]
+        self._obs = np.zeros((len(self.possible_agents), size), dtype=np.float32)
+        self._steps = 0
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    def _infos(self, agents: list[str]) -> dict[str, dict[str, Any]]:
+        return {a: {"arrival_time": None, "path_length": 0.0, "fitness": 0.0,
+                    "min_clearance": 0.0, "min_separation": 0.0, "window_violation": 0.0,
+                    "status": "flying", "reward_parts": dict.fromkeys(self._parts, 0.0)}
+                for a in agents}
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        self.agents = self.possible_agents[:]
+        self._steps = 0
+        return {a: self._obs[i] for i, a in enumerate(self.agents)}, self._infos(self.agents)
+
+    def step(self, actions: dict[str, Any]):
+        live = self.agents
+        np.array([actions[a] for a in live], dtype=np.float64)  # read the actions
+        self._steps += 1
+        over = self._steps >= self.max_steps
+        obs = {a: self._obs[i] for i, a in enumerate(live)}
+        rewards = dict.fromkeys(live, 0.0)
+        terms = dict.fromkeys(live, False)
+        truncs = dict.fromkeys(live, over)
+        infos = self._infos(live)
+        self.agents = [] if over else live[:]
+        return obs, rewards, terms, truncs, infos
+
+
+# ---------------------------------------------------------------------- the loops
+
+
+def _parallel_env_steps(env: ParallelEnv, seconds: float, seed: int) -> tuple[int, float]:
+    """``(agent-steps, seconds)`` of ``env`` under random actions, the live agents counted
+    before each step. The actions are drawn uniformly in the first agent's action box."""
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    env.step({a: np.zeros(3, dtype=np.float32) for a in env.agents})  # untimed: JIT/cache
+    space = env.action_space(env.possible_agents[0])
+    low, high = space.low, space.high
+    env.step({a: env.action_space(a).sample() for a in env.agents})  # untimed: JIT/cache
     env.reset(seed=seed)
     n = 0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        if not env.agents:
+        live = list(env.agents)  # a copy: counted before the step
+        if not live:
             env.reset()
             continue
-        live = env.agents
-        acts = rng.uniform(-1.0, 1.0, size=(len(live), 3)).astype(np.float32)
+        acts = rng.uniform(low, high, size=(len(live), *low.shape)).astype(np.float32)
         env.step({a: acts[i] for i, a in enumerate(live)})
         n += len(live)
-    return n / (time.perf_counter() - t0)
+    return n, time.perf_counter() - t0
 
 
-def _mpe2_rate(seconds: float, seed: int) -> float | None:
-    try:
-        from mpe2 import simple_spread_v3
-    except ImportError:
-        return None
-    env = simple_spread_v3.parallel_env(continuous_actions=True)
+def _rate(steps_and_seconds: tuple[int, float]) -> float:
+    n, elapsed = steps_and_seconds
+    return n / elapsed
+
+
+def _gymnasium_steps(config: Any, seconds: float, seed: int) -> tuple[int, float]:
+    import gymnasium
+
+    from uav_timewindow_env import GYM_ID
+
+    env = gymnasium.make(GYM_ID, config=config)
+    multi = env.unwrapped.multi
     rng = np.random.default_rng(seed)
+    shape = env.action_space.shape
+    env.reset(seed=seed)
+    env.step(np.zeros(shape, dtype=np.float32))  # untimed; the env checker's first step
     env.reset(seed=seed)
     n = 0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        if not env.agents:
+        live = len(multi.agents)  # UAVs flying before the step
+        _, _, terminated, truncated, _ = env.step(
+            rng.uniform(-1.0, 1.0, size=shape).astype(np.float32))
+        n += live
+        if terminated or truncated:
             env.reset()
-            continue
-        live = env.agents
-        shape = env.action_space(live[0]).shape
-        acts = rng.uniform(0.0, 1.0, size=(len(live), *shape)).astype(np.float32)
-        env.step({a: acts[i] for i, a in enumerate(live)})
-        n += len(live)
-    return n / (time.perf_counter() - t0)
+    return n, time.perf_counter() - t0
 
 
-def _batched_rate(config, n_envs: int, seconds: float, seed: int) -> float:
+def _batched_steps(config, n_envs: int, seconds: float, seed: int,
+                   threads: int | None = None) -> tuple[int, float]:
     from uav_timewindow_env import BatchedEnv
 
     rng = np.random.default_rng(seed)
     scenarios = [config.sample(rng) for _ in range(n_envs)]
-    env = BatchedEnv(scenarios)
+    env = BatchedEnv(scenarios, threads=threads)
     u = env.n_uavs
     actions = rng.uniform(-1.0, 1.0, size=(16, n_envs, u, 3))
     env.step(actions[0])  # untimed: the kernels' first call compiles or loads them
@@ -77,14 +225,126 @@ def _batched_rate(config, n_envs: int, seconds: float, seed: int) -> float:
     k = 0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        active = env.core.flying
+        active = env.core.flying  # a new array: the UAVs flying before the step
         env.step(actions[k % 16])
         n += int(active.sum())
         k += 1
         done = ~env.core.flying.any(axis=1)
         if done.any():
             env.reset(np.flatnonzero(done), return_obs=False)
-    return n / (time.perf_counter() - t0)
+    return n, time.perf_counter() - t0
+
+
+def _sb3_steps(config, n_scenarios: int, seconds: float, seed: int,
+               threads: int | None = None) -> tuple[int, float]:
+    from .sb3_vec_env import UAVVecEnv
+
+    venv = UAVVecEnv(n_scenarios, config=config, seed=seed, threads=threads)
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1.0, 1.0, size=(16, venv.num_envs, 3)).astype(np.float32)
+    venv.reset()
+    venv.step(actions[0])  # untimed
+    n = 0
+    k = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        live = int(venv.batch.core.flying.sum())  # slots flying (not idle) before the step
+        venv.step(actions[k % 16])
+        n += live
+        k += 1
+    return n, time.perf_counter() - t0
+
+
+def _import_mpe2() -> tuple[Any, str, str] | None:
+    """``(module, name, mpe2 version)`` of MPE2's ``simple_spread`` (``v4``, else ``v3``),
+    ``None`` when mpe2 is not installed."""
+    try:
+        import mpe2
+    except ImportError:
+        return None
+    version = getattr(mpe2, "__version__", "?")
+    for name in ("simple_spread_v4", "simple_spread_v3"):
+        try:
+            return importlib.import_module(f"mpe2.{name}"), name, version
+        except ImportError:
+            continue
+    return None
+
+
+def _import_vmas() -> Any | None:
+    try:
+        import vmas
+    except ImportError:
+        return None
+    return vmas
+
+
+def _vmas_steps(vmas: Any, n_envs: int, seconds: float, seed: int,
+                threads: int) -> tuple[int, float]:
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        env = vmas.make_env("simple_spread", num_envs=n_envs, device="cpu",
+                            continuous_actions=True, n_agents=4, max_steps=25, seed=seed)
+        env.reset()
+        env.step([env.get_random_action(a) for a in env.agents])  # untimed
+        env.reset()
+        n = 0
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            live = len(env.agents) * n_envs  # every environment runs until all end
+            _, _, dones, _ = env.step([env.get_random_action(a) for a in env.agents])
+            n += live
+            if bool(dones.any()):
+                if bool(dones.all()):
+                    env.reset()
+                else:
+                    for i in torch.nonzero(dones).flatten().tolist():
+                        env.reset_at(i)
+        return n, time.perf_counter() - t0
+    finally:
+        torch.set_num_threads(before)
+
+
+# ---------------------------------------------------------------------- start-up
+
+_START = """
+import time
+t0 = time.perf_counter()
+import uav_timewindow_env as U
+env = U.parallel_env(config={preset!r})
+env.reset(seed=0)
+env.step({{a: [0.0, 0.0, 0.0] for a in env.agents}})
+print("START", time.perf_counter() - t0, U.__file__)
+"""
+
+
+def _start_time(cache_dir: str | os.PathLike, preset: str = "paper",
+                extra_env: dict[str, str] | None = None) -> float:
+    """Seconds a fresh process takes to import the package (the copy this process
+    imported), build the env, reset it and step it once, with ``NUMBA_CACHE_DIR`` set to
+    ``cache_dir``; timed inside that process."""
+    import uav_timewindow_env
+
+    package = Path(uav_timewindow_env.__file__).parent
+    path = os.pathsep.join(p for p in (str(package.parent), os.environ.get("PYTHONPATH"))
+                           if p)
+    env = {**os.environ, "PYTHONPATH": path, "NUMBA_CACHE_DIR": str(cache_dir),
+           **(extra_env or {})}
+    res = subprocess.run([sys.executable, "-c", _START.format(preset=preset)],
+                         capture_output=True, text=True, env=env, cwd=package.parent,
+                         timeout=1800)
+    if res.returncode != 0:
+        raise RuntimeError(f"the start-up process failed:\n{res.stderr}")
+    seconds, where = res.stdout.split("START", 1)[1].split()
+    if Path(where).parent != package:
+        raise RuntimeError(f"the start-up process imported {where}, not {package}")
+    return float(seconds)
+
+
+# ---------------------------------------------------------------------- bench env
 
 
 def bench_env(
@@ -92,29 +352,97 @@ def bench_env(
     batch_sizes: tuple[int, ...] = (1, 64, 1024),
     seconds: float = 3.0,
     seed: int = 0,
-) -> dict[str, Any]:
-    """Run the env benchmark and return the rates (agent-steps/s) by name."""
+    *,
+    threads: int = 1,
+    sb3_scenarios: int = 16,
+    vmas_envs: int = 1024,
+    startup: bool = True,
+) -> EnvReport:
+    """Run the env benchmark (see the module docstring).
+
+    :param threads: numba threads for the extra parallel-kernel rows (1: none) and torch
+        threads for VMAS; every other row of ours runs the default, serial kernels.
+    :param startup: also time a cold and a warm start in fresh processes.
+    """
     from uav_timewindow_env import make_config, parallel_env
+    from uav_timewindow_env.threads import PARALLEL_MIN_BATCH, check_threads
 
+    check_threads(threads)  # before any measurement
     config = make_config(preset)
-    rates: dict[str, Any] = {}
-    rates["pettingzoo"] = _pettingzoo_rate(lambda: parallel_env(config=config), seconds, seed)
+    report = EnvReport()
+    rows = report.rows
+
+    rows.append(EnvRow("floor: a ParallelEnv with our API contract, no physics",
+                       _rate(_parallel_env_steps(FloorEnv(config), seconds, seed))))
+    rows.append(EnvRow("PettingZoo env (parallel_env)", _rate(_parallel_env_steps(
+        parallel_env(config=config), seconds, seed))))
+    rows.append(EnvRow("Gymnasium view (gymnasium.make)",
+                       _rate(_gymnasium_steps(config, seconds, seed))))
     for b in batch_sizes:
-        rates[f"batched B={b}"] = _batched_rate(config, b, seconds, seed)
-    rates["mpe2 simple_spread_v3"] = _mpe2_rate(seconds, seed)
-    return rates
+        rows.append(EnvRow(f"BatchedEnv B={b}", _rate(_batched_steps(config, b, seconds, seed))))
+    if threads > 1:
+        for b in batch_sizes:
+            if b >= PARALLEL_MIN_BATCH:
+                rows.append(EnvRow(
+                    f"BatchedEnv B={b}, {threads} threads (prange)",
+                    _rate(_batched_steps(config, b, seconds, seed, threads=threads))))
+    name = f"SB3 adapter UAVVecEnv.step ({sb3_scenarios} scenarios)"
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        rows.append(EnvRow(name, None, "not installed"))
+        report.missing.append(
+            "!!! stable-baselines3 is NOT INSTALLED: no SB3 adapter row"
+            " (pip install 'uav-timewindow[rl]')")
+    else:
+        rows.append(EnvRow(name, _rate(_sb3_steps(config, sb3_scenarios, seconds, seed))))
+    found = _import_mpe2()
+    if found is None:
+        rows.append(EnvRow("MPE2 simple_spread (continuous)", None, "not installed"))
+        report.missing.append(
+            f"!!! mpe2 is NOT INSTALLED: no MPE2 row and no ratios ({INSTALL_HINT})")
+    else:
+        module, version_name, version = found
+        name = f"MPE2 {version_name} (continuous, 3 agents; mpe2 {version})"
+        env = module.parallel_env(continuous_actions=True)
+        rows.append(EnvRow(name, _rate(_parallel_env_steps(env, seconds, seed))))
+        report.reference = name
+    vmas = _import_vmas()
+    name = f"VMAS simple_spread B={vmas_envs} (torch CPU, {threads} thread(s), 4 agents)"
+    if vmas is None:
+        rows.append(EnvRow(name, None, "not installed"))
+        report.missing.append(f"!!! vmas is NOT INSTALLED: no VMAS row ({INSTALL_HINT})")
+    else:
+        rows.append(EnvRow(name, _rate(_vmas_steps(vmas, vmas_envs, seconds, seed,
+                                                   threads))))
+    if startup:
+        with tempfile.TemporaryDirectory(prefix="uav_tw_numba_cache_") as cache:
+            report.cold_start = _start_time(cache, preset)
+            report.warm_start = _start_time(cache, preset)
+    return report
 
 
-def format_env_report(rates: dict[str, Any]) -> str:
-    """A Markdown table of the rates with ratios to MPE2 (when measured)."""
-    mpe = rates.get("mpe2 simple_spread_v3")
-    lines = ["| what | agent-steps/s | x MPE2 |", "|---|---:|---:|"]
-    for name, rate in rates.items():
-        if rate is None:
-            lines.append(f"| {name} | not installed (pip install 'uav-timewindow[bench]') | |")
-            continue
-        ratio = f"{rate / mpe:.1f}" if mpe else "n/a"
-        lines.append(f"| {name} | {rate:,.0f} | {ratio} |")
+def format_env_report(report: EnvReport) -> str:
+    """Markdown tables of the rates (with the ratio to MPE2 when it was measured) and of
+    the start-up times, after a loud line per peer not installed."""
+    lines = list(report.missing)
+    if lines:
+        lines.append("")
+    ref = report.rate(report.reference) if report.reference else None
+    if ref:
+        lines += ["| what | agent-steps/s | x MPE2 |", "|---|---:|---:|"]
+    else:
+        lines += ["| what | agent-steps/s |", "|---|---:|"]
+    for row in report.rows:
+        cells = [row.name, "NOT INSTALLED" if row.rate is None else f"{row.rate:,.0f}"]
+        if ref:
+            cells.append("" if row.rate is None else f"{row.rate / ref:.2f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    if report.cold_start is not None:
+        lines += ["", "| start of a fresh process (import, parallel_env, reset, step) | s |",
+                  "|---|---:|",
+                  f"| cold: empty numba cache (compiles the kernels) | {report.cold_start:.1f} |",
+                  f"| warm: the cache the cold start filled | {report.warm_start:.1f} |"]
     return "\n".join(lines)
 
 

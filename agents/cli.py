@@ -267,6 +267,15 @@ def build_parser() -> argparse.ArgumentParser:
     benv.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement")
     benv.add_argument("--batch-sizes", type=_batch_sizes, default=(1, 64, 1024))
     benv.add_argument("--seed", type=_non_negative_int, default=0)
+    benv.add_argument("--threads", type=_positive_int, default=1,
+                      help="numba threads for extra parallel-kernel rows (B >= 256) and torch"
+                           " threads for VMAS (default 1: serial kernels only)")
+    benv.add_argument("--sb3-scenarios", type=_positive_int, default=16,
+                      help="scenarios of the SB3 adapter row")
+    benv.add_argument("--vmas-envs", type=_positive_int, default=1024,
+                      help="VMAS environments (batch size)")
+    benv.add_argument("--no-startup", action="store_true",
+                      help="skip the cold and warm start timings (fresh processes)")
     brl = bench_sub.add_parser("rl", help="PPO agent-steps/s: our adapter vs SuperSuit or RLlib")
     brl.add_argument("--steps", type=_positive_int, default=32_768, help="PPO timesteps")
     brl.add_argument("--n-envs", type=_positive_int, default=16, help="scenarios")
@@ -506,8 +515,14 @@ def _bench(args: argparse.Namespace) -> int:
         return 0
     from .bench import bench_env, format_env_report
 
-    rates = bench_env(args.preset, args.batch_sizes, args.seconds, args.seed)
-    print(format_env_report(rates))
+    try:
+        report = bench_env(args.preset, args.batch_sizes, args.seconds, args.seed,
+                           threads=args.threads, sb3_scenarios=args.sb3_scenarios,
+                           vmas_envs=args.vmas_envs, startup=not args.no_startup)
+    except ValueError as exc:  # e.g. --threads above NUMBA_NUM_THREADS
+        print(f"uav-tw bench env: error: {exc}", file=sys.stderr)
+        return 2
+    print(format_env_report(report))
     return 0
 
 

@@ -1,0 +1,143 @@
+"""``bench env`` (:mod:`agents.bench`): the rows it returns, the floor env's API and fair
+counting; tiny durations, nothing timed."""
+
+from __future__ import annotations
+
+import types
+
+import numba
+import numpy as np
+import pytest
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.test import parallel_api_test
+
+from agents import bench
+from agents.cli import main
+from uav_timewindow_env import REWARD_PARTS, parallel_env, threads
+
+
+class EmptiedInPlace(ParallelEnv):
+    """Three agents for three steps; the last step empties ``agents`` in place (as MPE2
+    does), so a count taken after the step misses it. Records the live agents of every
+    step."""
+
+    metadata = {"name": "emptied_v0"}  # noqa: RUF012
+
+    def __init__(self, continuous_actions: bool = True) -> None:
+        self.possible_agents = ["a", "b", "c"]
+        self.agents: list[str] = []
+        self.live_per_step: list[int] = []
+        self.episodes_ended = 0
+        self._t = 0
+
+    def observation_space(self, agent):
+        return spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def action_space(self, agent):
+        return spaces.Box(0.0, 1.0, (5,), np.float32)
+
+    def reset(self, seed=None, options=None):
+        self.agents[:] = self.possible_agents  # the same list object, refilled
+        self._t = 0
+        return {a: np.zeros(2, np.float32) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions):
+        assert sorted(actions) == sorted(self.agents)
+        self.live_per_step.append(len(self.agents))
+        self._t += 1
+        live = list(self.agents)
+        if self._t == 3:
+            self.agents.clear()
+            self.episodes_ended += 1
+        zeros = {a: np.zeros(2, np.float32) for a in live}
+        return (zeros, dict.fromkeys(live, 0.0), dict.fromkeys(live, False),
+                dict.fromkeys(live, self._t == 3), {a: {} for a in live})
+
+
+def test_agents_are_counted_before_each_step():
+    env = EmptiedInPlace()
+    n, elapsed = bench._parallel_env_steps(env, 0.05, seed=0)
+    assert elapsed > 0 and env.episodes_ended >= 2
+    assert n == sum(env.live_per_step[1:])  # all but the untimed first step
+    assert n == 3 * (len(env.live_per_step) - 1)  # the emptying steps counted too
+
+
+def test_the_floor_env_passes_the_parallel_api_test_and_keeps_our_info_contract():
+    floor = bench.FloorEnv("paper")
+    parallel_api_test(floor, num_cycles=300)
+    ours = parallel_env(config="paper")
+    assert floor.possible_agents == ours.possible_agents
+    for a in ours.possible_agents:
+        assert floor.observation_space(a) == ours.observation_space(a)
+        assert floor.action_space(a) == ours.action_space(a)
+    _, our_infos = ours.reset(seed=0)
+    _, floor_infos = floor.reset(seed=0)
+    assert floor_infos.keys() == our_infos.keys()
+    acts = {a: np.zeros(3, np.float32) for a in ours.agents}
+    mine, theirs = ours.step(acts), floor.step(acts)
+    for got, want in zip(theirs, mine, strict=True):
+        assert got.keys() == want.keys()
+    for a, info in theirs[4].items():
+        assert info.keys() == mine[4][a].keys()
+        assert list(info["reward_parts"]) == list(REWARD_PARTS)
+
+
+def _tiny(monkeypatch, **kwargs):
+    monkeypatch.setattr(bench, "_start_time", lambda cache, preset: 1.5)
+    return bench.bench_env("paper", (1, 2), 0.01, 0, sb3_scenarios=1, vmas_envs=2, **kwargs)
+
+
+OURS = ["floor: a ParallelEnv with our API contract, no physics",
+        "PettingZoo env (parallel_env)", "Gymnasium view (gymnasium.make)",
+        "BatchedEnv B=1", "BatchedEnv B=2", "SB3 adapter UAVVecEnv.step (1 scenarios)"]
+
+
+def test_bench_env_without_peers_says_so_loudly(monkeypatch):
+    monkeypatch.setattr(bench, "_import_mpe2", lambda: None)
+    monkeypatch.setattr(bench, "_import_vmas", lambda: None)
+    report = _tiny(monkeypatch)
+    names = [r.name for r in report.rows]
+    assert names == [*OURS, "MPE2 simple_spread (continuous)",
+                     "VMAS simple_spread B=2 (torch CPU, 1 thread(s), 4 agents)"]
+    assert all(r.rate > 0 for r in report.rows[:len(OURS)])
+    assert report.rows[-1].rate is None and report.rows[-2].rate is None
+    assert report.reference is None
+    assert (report.cold_start, report.warm_start) == (1.5, 1.5)
+    text = bench.format_env_report(report)
+    assert "mpe2 is NOT INSTALLED" in text and "vmas is NOT INSTALLED" in text
+    assert "x MPE2" not in text and "| agent-steps/s |" in text
+    assert "cold: empty numba cache" in text
+
+
+def test_bench_env_with_peers_gives_their_rows_and_the_ratio(monkeypatch):
+    fake_mpe2 = types.SimpleNamespace(parallel_env=EmptiedInPlace)
+    monkeypatch.setattr(bench, "_import_mpe2", lambda: (fake_mpe2, "simple_spread_v4", "9.9"))
+    monkeypatch.setattr(bench, "_import_vmas", lambda: "vmas")
+    monkeypatch.setattr(bench, "_vmas_steps", lambda vmas, b, s, seed, t: (4 * b, 0.5))
+    extra = []
+    if numba.config.NUMBA_NUM_THREADS >= 2:
+        monkeypatch.setattr(threads, "PARALLEL_MIN_BATCH", 2)
+        extra = ["BatchedEnv B=2, 2 threads (prange)"]
+    report = _tiny(monkeypatch, threads=2 if extra else 1, startup=False)
+    mpe = "MPE2 simple_spread_v4 (continuous, 3 agents; mpe2 9.9)"
+    vmas = f"VMAS simple_spread B=2 (torch CPU, {2 if extra else 1} thread(s), 4 agents)"
+    assert [r.name for r in report.rows] == [*OURS[:5], *extra, OURS[5], mpe, vmas]
+    assert report.reference == mpe and report.missing == []
+    assert report.rate(vmas) == 16.0
+    assert report.cold_start is None
+    text = bench.format_env_report(report)
+    assert "| what | agent-steps/s | x MPE2 |" in text
+    assert f"| {mpe} | {report.rate(mpe):,.0f} | 1.00 |" in text
+
+
+def test_bench_env_refuses_too_many_threads_before_measuring():
+    with pytest.raises(ValueError, match="threads must be an integer"):
+        bench.bench_env(threads=numba.config.NUMBA_NUM_THREADS + 1)
+    assert main(["bench", "env", "--threads", str(numba.config.NUMBA_NUM_THREADS + 1)]) == 2
+
+
+def test_the_start_up_time_comes_from_a_fresh_process(tmp_path):
+    # without the JIT: the process and its timing, not the compile
+    seconds = bench._start_time(tmp_path, "paper", {"NUMBA_DISABLE_JIT": "1"})
+    assert 0 < seconds < 600
