@@ -97,8 +97,17 @@ def check_agent_spec(spec: str) -> str:
 
 
 def agent_label(spec: str) -> str:
-    """The short name of an agent spec in figures: ``ppo=DIR`` -> ``ppo``."""
-    return spec.split("=", 1)[0]
+    """The short name of an agent spec in figures and file names: the spec itself for a
+    named agent, ``ppo:NAME`` for ``ppo=DIR`` (``NAME`` the folder's name, with its
+    parent for a ``best`` folder: ``ppo=runs/ppo_s0/best`` -> ``ppo:ppo_s0-best``), so
+    that several policies in one evaluation keep apart."""
+    kind, sep, path = spec.partition("=")
+    if not sep:
+        return kind
+    parts = Path(path).parts
+    if len(parts) >= 2 and parts[-1] == "best":
+        return f"{kind}:{parts[-2]}-best"
+    return f"{kind}:{parts[-1]}" if parts else kind
 
 
 def make_agent(spec: str, planner_options: dict[str, Any]):
@@ -430,7 +439,7 @@ def _figures(records, agents, config, out: Path) -> dict[str, Path]:
         ax = fig.add_subplot(projection="3d")
         paths = np.transpose(np.asarray(rec["trajectory"]), (1, 0, 2))
         plot_paths(ax, scenario, paths, f"{label}, episode 0: {', '.join(rec['statuses'])}")
-        name = f"trajectories_{label}.png"
+        name = f"trajectories_{label.replace(':', '_')}.png"
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
         written[name] = out / name

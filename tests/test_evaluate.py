@@ -86,3 +86,14 @@ def test_an_agent_with_no_arrival_gets_dashes_not_nan(tmp_path):
     assert line == ("| random | 1 | 0% | 0%-79% | 0% | - | 0% | 100% | 0% | - | - | - | 12.5 |"
                     " 12.5 | 0.001 |")
     assert "nan" not in line
+
+
+def test_agent_labels_keep_several_policies_apart():
+    from agents.evaluate import agent_label
+
+    assert agent_label("gwo") == "gwo"
+    assert agent_label("ppo=runs/ppo_s0") == "ppo:ppo_s0"
+    assert agent_label("ppo=runs/ppo_s0/best") == "ppo:ppo_s0-best"
+    assert agent_label("rllib=/tmp/rl/") == "rllib:rl"
+    labels = {agent_label(f"ppo=runs/ppo_s{i}") for i in range(3)}
+    assert len(labels) == 3
