@@ -168,6 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
     from baselines.planner import SYNC_MODES
     from uav_timewindow_env.scenario import PRESETS
 
+    from .planner_agent import TIMINGS
+
     parser = argparse.ArgumentParser(
         prog="uav-tw",
         description="Multi-UAV path planning with time windows: env, planners, PPO.",
@@ -231,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
                     default=1.5,
                     help="added to the safe distance when the planner agents plan (default"
                          " %(default)s)")
-    ev.add_argument("--planner-timing", choices=("plan", "window"), default="window",
+    ev.add_argument("--planner-timing", choices=TIMINGS, default="window",
                     help="plan: fly the plan's speeds; window: re-time each planned path to"
                          " arrive at its window's centre (default %(default)s)")
     ev.add_argument("--workers", type=_positive_int, default=None,

@@ -153,23 +153,12 @@ def evaluate_policy_episodes(agent: Any, preset: str, scenarios) -> dict[str, fl
     arrive inside their window, the mean ``|arrival - window centre|`` of the arrived
     UAVs, the success rate (every UAV arrives, none fails, no separation violation), the
     mean arrival spread and the mean flight-time error (arrived UAVs)."""
-    from .evaluate import fly_episode
+    from .evaluate import fly_episode, summarise
 
-    records = [fly_episode(agent, preset, s) for s in scenarios]
-
-    def mean(key: str) -> float:
-        values = [r[key] for r in records if r[key] is not None]
-        return float(np.mean(values)) if values else float("nan")
-
-    n_uavs = sum(len(r["statuses"]) for r in records)
-    return {
-        "on_time_rate": float(np.mean([r["on_time"] for r in records])),
-        "in_window_share": float(sum(r["in_window"] for r in records) / n_uavs),
-        "centre_error": mean("centre_error"),
-        "success_rate": float(np.mean([r["success"] for r in records])),
-        "arrival_spread": mean("arrival_spread"),
-        "flight_time_error": mean("flight_time_error"),
-    }
+    records = [{"agent": "policy", **fly_episode(agent, preset, s)} for s in scenarios]
+    (row,) = summarise(records, ["policy"])
+    return {key: row[key] for key in ("on_time_rate", "in_window_share", "centre_error",
+                                      "success_rate", "arrival_spread", "flight_time_error")}
 
 
 def evaluation_score(result: dict[str, float]) -> tuple[float, float, float]:
