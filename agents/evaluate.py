@@ -45,6 +45,7 @@ from baselines.minimize import OPTIMIZERS
 from baselines.planner import SYNC_MODES
 from baselines.time_sync import flight_time_error, flight_time_spread
 from uav_timewindow_env.metrics import on_time_success, timing_summary, wilson_interval
+from uav_timewindow_env.validation import non_negative
 
 from .planner_agent import TIMINGS
 
@@ -175,11 +176,7 @@ class EvaluationConfig:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        m = self.planner_separation_margin
-        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (
-            math.isfinite(m) and m >= 0
-        ):
-            raise ValueError(f"planner_separation_margin must be a finite number >= 0, got {m!r}")
+        non_negative("planner_separation_margin", self.planner_separation_margin)
         if self.planner_timing not in TIMINGS:
             raise ValueError(f"planner_timing must be one of {TIMINGS}, got"
                              f" {self.planner_timing!r}")

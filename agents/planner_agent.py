@@ -70,6 +70,7 @@ from baselines.planner import PlanResult
 from baselines.planner import plan as plan_paths
 from uav_timewindow_env.kinematics import speed_to_action, turn_limit, wrap_angle
 from uav_timewindow_env.observations import feature_slice
+from uav_timewindow_env.validation import non_negative
 
 __all__ = ["TIMINGS", "PlannerAgent", "sphere_entry_times", "window_speeds"]
 
@@ -186,13 +187,7 @@ class PlannerAgent:
             )
         if not (0 < schedule_gain <= 1):
             raise ValueError(f"schedule_gain must be in (0, 1], got {schedule_gain!r}")
-        if isinstance(separation_margin, bool) or not (
-            isinstance(separation_margin, (int, float, np.number))
-            and np.isfinite(separation_margin) and separation_margin >= 0
-        ):
-            raise ValueError(
-                f"separation_margin must be a finite number >= 0, got {separation_margin!r}"
-            )
+        non_negative("separation_margin", separation_margin)
         if timing not in TIMINGS:
             raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
         if "seed" in planner_options:
