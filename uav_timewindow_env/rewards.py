@@ -16,12 +16,18 @@ time_scale * dt``, ``g = shaping_gamma``; a potential ``Phi`` is paid as
   to any other UAV during the step (Eqs 7-9);
 - ``crash``: ``-w`` once, on a terrain crash, a collision or leaving the box;
 - ``arrival``: ``+w`` once, on arrival at the slot;
-- ``window``: potential ``Phi_w = -w e(eta) / tau`` plus ``window_bonus`` once on an
-  arrival inside the window. ``eta`` is the estimated arrival time (``t + r / v`` at the
-  current speed while flying, ``r`` the distance still to fly; the actual arrival time
-  once arrived) and ``e`` its timing error: with ``window_target="centre"`` (default)
-  ``|eta - t_c|``, the distance to the window's centre ``t_c = (lo + hi) / 2``; with
-  ``"window"`` (the version before 0.2) ``dist(eta, [lo, hi])``, 0 inside the window;
+- ``window``: potential ``Phi_w = -w e / tau`` plus ``window_bonus`` once on an arrival
+  inside the window. ``e`` is the distance between the arrival times the UAV can still
+  reach and its target: with ``window_estimate="reachable"`` (default) the reachable
+  times are ``[t + r / v_max, t + r / v_min]`` (``r`` the distance still to fly: every
+  admissible constant speed on a straight line), with ``"speed"`` the single estimate
+  ``eta = t + r / v`` at the current speed; once arrived, both are the actual arrival
+  time. The target is the window's centre ``t_c = (lo + hi) / 2`` with
+  ``window_target="centre"`` (default), the window ``[lo, hi]`` itself with ``"window"``
+  (0 inside it). So at arrival ``e = |t_arrival - t_c|``, and while a straight flight at
+  an admissible speed can still arrive at ``t_c``, ``e = 0`` (the reachable estimate does
+  not move with the speed flown now, so speed changes pay nothing until the target falls
+  out of reach). The version before 0.2 was ``"speed"`` with ``"window"``, weight 1;
 - ``sync`` (team): potential ``Psi = -w mean_{i<j} |o_i - o_j| / tau`` over the team's
   UAVs that have not failed, ``o_i = eta_i - t_c,i`` the offset of UAV ``i``'s estimated
   arrival from its own window's centre (with one common window, ``|eta_i - eta_j|``: the
