@@ -1,6 +1,7 @@
 """The ``uav-tw`` command.
 
-Subcommands: ``reproduce`` (the paper's Table 3 and Figures 3-6), ``plan`` (one scenario,
+Subcommands: ``reproduce`` (the paper's Table 3 and Figures 3-6), ``readings`` (Table 3
+under each combination of readings of the paper's open points), ``plan`` (one scenario,
 one algorithm, its paths and curves), ``render`` (fly one episode with the straight-line
 agent and write a GIF), ``train`` (PPO with SB3 or, ``--engine rllib``, RLlib),
 ``evaluate`` (every agent on the same held-out scenarios) and ``bench
@@ -163,6 +164,61 @@ def _int_tuple(text: str) -> tuple[int, ...]:
     return values
 
 
+def _add_reading_flags(parser: argparse.ArgumentParser, many: bool = False) -> None:
+    """The readings of the paper's open points (:mod:`baselines.readings`); ``many``: each
+    flag takes a comma-separated list (``uav-tw readings`` runs every combination)."""
+    from baselines.experiment import SCENARIOS
+    from baselines.time_sync import SPEED_STARTS, SYNC_ROUNDS
+
+    def add(flag, kind, default, text):
+        if many:
+            parser.add_argument(flag, type=_listed(kind), default=default, metavar="A,B",
+                                help=f"{text}; comma-separated (default %(default)s)")
+        elif isinstance(kind, tuple):
+            parser.add_argument(flag, choices=kind, default=default,
+                                help=f"{text} (default %(default)s)")
+        else:
+            parser.add_argument(flag, type=kind, default=default,
+                                help=f"{text} (default %(default)s)")
+
+    add("--speed-start", SPEED_STARTS, ",".join(SPEED_STARTS) if many else None,
+        "where each generation's speeds start before Eqs 18-20: carry (last generation's),"
+        " v_mid or on_time" + ("" if many else "; default: the --sync preset's"))
+    add("--sync-rounds", SYNC_ROUNDS, ",".join(SYNC_ROUNDS) if many else None,
+        "rounds of Eqs 18-20 per generation: once or fixed_point"
+        + ("" if many else "; default: the --sync preset's"))
+    add("--scenario", SCENARIOS, "fresh",
+        "fresh: random mountains per run; fixed: one documented scenario in every run")
+    add("--goal-slot-radius", _non_negative_float, "5" if many else 5.0,
+        "radius of the goal slots around the common goal (0: the paper's one goal point)")
+    add("--waypoints", _positive_int, "4" if many else 4, "free waypoints per UAV")
+
+
+def _listed(kind):
+    """An argparse type: comma-separated values, each a choice of ``kind`` (a tuple) or
+    converted by ``kind``."""
+    def parse(text: str) -> tuple:
+        items = [x.strip() for x in text.split(",") if x.strip()]
+        if not items:
+            raise argparse.ArgumentTypeError(f"expected at least one value, got {text!r}")
+        if isinstance(kind, tuple):
+            bad = [x for x in items if x not in kind]
+            if bad:
+                raise argparse.ArgumentTypeError(
+                    f"invalid choice(s) {bad}; choose from {','.join(kind)}")
+            return tuple(items)
+        return tuple(kind(x) for x in items)
+
+    return parse
+
+
+def _reading_fields(args: argparse.Namespace) -> dict:
+    """The :class:`~baselines.experiment.ExperimentConfig` reading fields of ``args``."""
+    return {"speed_start": args.speed_start, "sync_rounds": args.sync_rounds,
+            "scenario": args.scenario, "goal_slot_radius": args.goal_slot_radius,
+            "n_waypoints": args.waypoints}
+
+
 def build_parser() -> argparse.ArgumentParser:
     from baselines.experiment import ALGORITHMS, EQUAL_EVALS
     from baselines.planner import SYNC_MODES
@@ -192,6 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--protocol", choices=("paper", "joint"), default="paper")
     rep.add_argument("--sync", choices=SYNC_MODES, default="paper",
                      help="the time adjustment: the paper's literal rule or consensus")
+    _add_reading_flags(rep)
     rep.add_argument("--workers", type=_positive_int, default=None,
                      help="processes (default: all cores)")
     rep.add_argument("--backend", choices=("local", "ray"), default="local",
@@ -201,6 +258,27 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--seed", type=_non_negative_int, default=0)
     rep.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output folder")
     rep.add_argument("--no-figures", action="store_true", help="tables only")
+
+    rd = sub.add_parser("readings", help="Table 3 under every combination of the readings"
+                                         " given (each a resumable reproduce sweep)")
+    _add_reading_flags(rd, many=True)
+    rd.add_argument("--runs", type=_positive_int, default=40,
+                    help="runs per reading (default %(default)s)")
+    rd.add_argument("--algorithms", type=_algorithms, default=ALGORITHMS,
+                    help="comma-separated, from gwo,wpa,pso,afsa,ga")
+    rd.add_argument("--budget", choices=("paper", "equal-evals"), default="paper",
+                    help="as for reproduce (default %(default)s)")
+    rd.add_argument("--evals", type=_positive_int, default=EQUAL_EVALS,
+                    help="evaluations per UAV of the equal-evals budget")
+    rd.add_argument("--iterations", type=_positive_int, default=100,
+                    help="generations of the paper budget (default %(default)s)")
+    rd.add_argument("--pop-size", type=_positive_int, default=100,
+                    help="population size (default %(default)s)")
+    rd.add_argument("--seed", type=_non_negative_int, default=0)
+    rd.add_argument("--workers", type=_positive_int, default=None,
+                    help="processes (default: all cores)")
+    rd.add_argument("--out", type=Path, default=Path("runs/readings"),
+                    help="output folder: one sub-folder per reading and sensitivity.md")
 
     tr = sub.add_parser("train", help="train shared-policy PPO (SB3 or RLlib) on the env")
     tr.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
@@ -254,6 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--pop-size", type=_positive_int, default=100)
     pl.add_argument("--protocol", choices=("paper", "joint"), default="paper")
     pl.add_argument("--sync", choices=SYNC_MODES, default="paper")
+    _add_reading_flags(pl)
     pl.add_argument("--out", type=Path, default=Path("runs/plan"), help="output folder")
 
     render = sub.add_parser("render", help="fly one episode (straight-line agent) to a GIF")
@@ -327,7 +406,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         config = ExperimentConfig(
             runs=args.runs, algorithms=args.algorithms, budget=args.budget, seed=args.seed,
             iterations=args.iterations, pop_size=args.pop_size, evals=args.evals,
-            protocol=args.protocol, sync=args.sync,
+            protocol=args.protocol, sync=args.sync, **_reading_fields(args),
         )
         records = run_experiment(config, args.out, workers=args.workers,
                                  backend=args.backend, ray_address=args.ray_address)
@@ -433,11 +512,15 @@ def _plan(args: argparse.Namespace) -> int:
     from baselines.experiment import ExperimentConfig, run_one
     from baselines.figures import write_figures
 
-    config = ExperimentConfig(
-        runs=1, algorithms=args.algorithm, budget=args.budget, seed=args.seed,
-        iterations=args.iterations, pop_size=args.pop_size, evals=args.evals,
-        protocol=args.protocol, sync=args.sync,
-    )
+    try:
+        config = ExperimentConfig(
+            runs=1, algorithms=args.algorithm, budget=args.budget, seed=args.seed,
+            iterations=args.iterations, pop_size=args.pop_size, evals=args.evals,
+            protocol=args.protocol, sync=args.sync, **_reading_fields(args),
+        )
+    except ValueError as exc:
+        print(f"uav-tw plan: error: {exc}", file=sys.stderr)
+        return 2
     args.out.mkdir(parents=True, exist_ok=True)
     record = run_one(config, 0, args.algorithm[0])
     (args.out / "plan.json").write_text(json.dumps(record, indent=1) + "\n")
@@ -448,6 +531,31 @@ def _plan(args: argparse.Namespace) -> int:
           f"  evaluations {record['n_evals']:,}  {record['wall_time']:.1f} s")
     for name in ("plan.json", *written):
         print(f"wrote {(args.out / name).resolve()}")
+    return 0
+
+
+def _readings(args: argparse.Namespace) -> int:
+    from baselines.experiment import ExperimentConfig
+    from baselines.readings import reading_grid, run_readings, sensitivity_markdown
+
+    try:
+        base = ExperimentConfig(
+            runs=args.runs, algorithms=args.algorithms, budget=args.budget, seed=args.seed,
+            iterations=args.iterations, pop_size=args.pop_size, evals=args.evals,
+        )
+        configs = reading_grid(
+            base, speed_start=args.speed_start, sync_rounds=args.sync_rounds,
+            scenario=args.scenario, goal_slot_radius=args.goal_slot_radius,
+            n_waypoints=args.waypoints,
+        )
+        results = run_readings(configs, args.out, workers=args.workers)
+    except (ValueError, ImportError) as exc:
+        print(f"uav-tw readings: error: {exc}", file=sys.stderr)
+        return 2
+    table = sensitivity_markdown(results)
+    (args.out / "sensitivity.md").write_text(table)
+    print(table)
+    print(f"wrote {(args.out / 'sensitivity.md').resolve()} ({len(configs)} readings)")
     return 0
 
 
@@ -534,6 +642,8 @@ def main(argv: list[str] | None = None) -> int:
         return _reproduce(args)
     if args.command == "plan":
         return _plan(args)
+    if args.command == "readings":
+        return _readings(args)
     if args.command == "train":
         return _train(args)
     if args.command == "evaluate":

@@ -53,8 +53,9 @@ corners are cut by up to ~``lambda sin(phi / 2) / 2``; corners sharper than the 
 allows (infeasible plans) are overshot; and a UAV whose ``v_p`` sits at ``v_min`` or
 ``v_max`` has nothing to wait or catch up with, so cutting corners then makes it early.
 The env ends a flight within ``arrival_radius`` of the slot, so a UAV that tracks its plan
-arrives at :attr:`PlannerAgent.planned_arrival_times` (where the plan enters that sphere,
-about ``arrival_radius / v_p`` before ``plan.flight_times``, which run to the slot itself).
+arrives at :attr:`PlannerAgent.planned_arrival_times` (where the plan enters that sphere:
+``plan.flight_times``, which end there too, whenever the plan's last segment is at least
+``arrival_radius`` long and no earlier point comes that close to the slot).
 """
 
 from __future__ import annotations

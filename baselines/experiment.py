@@ -1,8 +1,13 @@
 """The Monte-Carlo experiment that reproduces the paper's Table 3 (``uav-tw reproduce``).
 
 Each *run* draws one ``paper`` scenario (random mountains) from
-``SeedSequence([seed, run])``; every algorithm plans that same scenario (so comparisons
-are paired), seeded by ``SeedSequence([seed, run, crc32(name)])``. Runs go to a process
+``SeedSequence([seed, run])`` (``scenario="fresh"``), or every run plans the one
+:func:`fixed_scenario` (``scenario="fixed"``: runs then differ only by the optimisers'
+seeds); every algorithm plans that same scenario (so comparisons are paired), seeded by
+``SeedSequence([seed, run, crc32(name)])``. The readings of the paper's open points
+(where the speeds start each generation, how often Eqs 18-20 run, the scenario, the goal
+slots' radius, the free waypoints per UAV; :mod:`baselines.readings`) are fields of
+:class:`ExperimentConfig`. Runs go to a process
 pool; the parent appends one JSON line per (run, algorithm) to ``DIR/runs.jsonl`` as each
 finishes (one ``write`` of a whole line, flushed and fsynced), so a killed sweep loses at
 most the runs in flight. A rerun with the same arguments reads the file, skips every
@@ -13,7 +18,8 @@ refused. The tables depend only on the set of lines, not their order.
 
 Outputs (see :func:`write_outputs`): ``table3.md``/``table3.csv`` (the paper's form plus
 median, std, spread, path length, violation rate and wall time, next to the paper's own
-numbers), ``stats.md`` (pairwise Wilcoxon signed-rank tests with Holm's correction), and
+numbers), ``stats.md`` (a Friedman test over the algorithms paired by run with their mean
+ranks, and pairwise Wilcoxon signed-rank tests with Holm's correction as its post-hoc), and
 the figures ``fig3_fitness.png``, ``fig4_flight_time.png``, ``fig5_paths.png``,
 ``fig6_boxplots.png`` (:mod:`baselines.figures`).
 """
@@ -27,16 +33,18 @@ import time
 import zlib
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from uav_timewindow_env.scenario import make_config
+from uav_timewindow_env.terrain import Terrain
 
 from .minimize import OPTIMIZERS
-from .planner import PAPER_BUDGET, SYNC_MODES, plan
+from .planner import PAPER_BUDGET, plan
+from .time_sync import SYNC_PRESETS, resolve_sync
 
 __all__ = [
     "ALGORITHMS",
@@ -44,6 +52,8 @@ __all__ = [
     "ExperimentConfig",
     "Progress",
     "append_record",
+    "fixed_scenario",
+    "friedman",
     "load_runs",
     "run_experiment",
     "run_resumable",
@@ -63,6 +73,18 @@ PAPER_TABLE3 = {
 #: Evaluations per UAV of the ``equal-evals`` budget: Table 1's 100 x 100.
 EQUAL_EVALS = PAPER_BUDGET["pop_size"] * PAPER_BUDGET["iterations"]
 HISTORY_RUNS = 1  # runs whose per-generation histories and paths are kept (for figures)
+SCENARIOS = ("fresh", "fixed")
+#: The terrain of ``scenario="fixed"``: the peaks ``(x, y, h, sx, sy)`` of run 0 of seed 0
+#: (``make_config("paper").sample(default_rng(SeedSequence([0, 0])))``) rounded to 0.1 and
+#: frozen here, so that a change to the terrain sampler cannot move it. Base height 0.
+FIXED_PEAKS = (
+    (61.0, 31.6, 21.6, 6.1, 12.5),
+    (83.0, 58.5, 49.2, 10.3, 13.5),
+    (40.7, 89.8, 59.2, 11.5, 11.2),
+    (65.1, 41.1, 25.4, 11.8, 10.2),
+    (73.0, 29.2, 55.1, 6.5, 8.7),
+    (22.0, 46.0, 51.9, 7.8, 6.4),
+)
 
 
 @dataclass(frozen=True)
@@ -77,7 +99,25 @@ class ExperimentConfig:
     :param pop_size: population size.
     :param evals: evaluations per UAV of the ``equal-evals`` budget.
     :param protocol: ``"paper"`` or ``"joint"``.
-    :param sync: the paper protocol's speed adjustment (``"paper"`` or ``"consensus"``).
+    :param sync: the paper protocol's speed adjustment, a preset of ``speed_start`` and
+        ``sync_rounds``: ``"paper"`` (carry, once) or ``"consensus"`` (on_time,
+        fixed_point).
+    :param speed_start: where each generation's speeds start, overriding the preset's:
+        ``"carry"``, ``"v_mid"`` or ``"on_time"`` (:mod:`baselines.time_sync`); ``None``
+        keeps the preset's.
+    :param sync_rounds: rounds of Eqs 18-20 per generation, overriding the preset's:
+        ``"once"`` or ``"fixed_point"``; ``None`` keeps the preset's.
+    :param scenario: ``"fresh"`` (random mountains per run) or ``"fixed"``
+        (:func:`fixed_scenario` in every run).
+    :param goal_slot_radius: radius of the goal slots around the common goal (0: the
+        paper's literal common goal).
+    :param n_waypoints: free waypoints per UAV.
+
+    ``sync``, ``speed_start`` and ``sync_rounds`` are stored in one canonical form (so one
+    reading has one identity): ``sync`` is the preset the two parts make, or ``"paper"``,
+    and a part is ``None`` where it equals that preset's. The readings' fields enter
+    :meth:`to_json` only where they differ from their defaults, so a sweep stored before
+    they existed still resumes.
     """
 
     runs: int = 400
@@ -89,9 +129,14 @@ class ExperimentConfig:
     evals: int = EQUAL_EVALS
     protocol: str = "paper"
     sync: str = "paper"
+    speed_start: str | None = None
+    sync_rounds: str | None = None
+    scenario: str = "fresh"
+    goal_slot_radius: float = 5.0
+    n_waypoints: int = 4
 
     def __post_init__(self) -> None:
-        for name in ("runs", "iterations", "pop_size", "evals"):
+        for name in ("runs", "iterations", "pop_size", "evals", "n_waypoints"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
@@ -110,19 +155,65 @@ class ExperimentConfig:
             raise ValueError(f"budget must be 'paper' or 'equal-evals', got {self.budget!r}")
         if self.protocol not in ("paper", "joint"):
             raise ValueError(f"protocol must be 'paper' or 'joint', got {self.protocol!r}")
-        if self.sync not in SYNC_MODES:
-            raise ValueError(f"sync must be one of {SYNC_MODES}, got {self.sync!r}")
+        reading = resolve_sync(self.sync, self.speed_start, self.sync_rounds)
+        preset = next((k for k, v in SYNC_PRESETS.items() if v == reading), "paper")
+        parts = SYNC_PRESETS[preset]
+        object.__setattr__(self, "sync", preset)
+        object.__setattr__(self, "speed_start", None if reading[0] == parts[0] else reading[0])
+        object.__setattr__(self, "sync_rounds", None if reading[1] == parts[1] else reading[1])
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"scenario must be one of {SCENARIOS}, got {self.scenario!r}")
+        r = self.goal_slot_radius
+        if isinstance(r, bool) or not isinstance(r, (int, float, np.integer, np.floating)) or (
+            not np.isfinite(r) or r < 0
+        ):
+            raise ValueError(f"goal_slot_radius must be a finite number >= 0, got {r!r}")
+        object.__setattr__(self, "goal_slot_radius", float(r))
+
+    @property
+    def reading(self) -> tuple[str, str]:
+        """``(speed_start, sync_rounds)`` of the paper protocol's time adjustment."""
+        return resolve_sync(self.sync, self.speed_start, self.sync_rounds)
+
+    def scenario_of(self, run: int):
+        """The scenario of run ``run`` (the same for every algorithm)."""
+        return scenario_for_run(self.seed, run, scenario=self.scenario,
+                                goal_slot_radius=self.goal_slot_radius)
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["algorithms"] = list(self.algorithms)
+        for f in _READING_FIELDS:
+            if d[f] == ExperimentConfig.__dataclass_fields__[f].default:
+                del d[f]
         return d
 
 
-def scenario_for_run(seed: int, run: int):
-    """The scenario of one run (the same for every algorithm)."""
+_READING_FIELDS = ("speed_start", "sync_rounds", "scenario", "goal_slot_radius", "n_waypoints")
+
+
+def fixed_scenario(goal_slot_radius: float = 5.0):
+    """The one scenario of ``scenario="fixed"``: Section 4's starts and common goal (the
+    ``paper`` preset) over the frozen terrain :data:`FIXED_PEAKS`. Its slots and window
+    follow from ``goal_slot_radius`` as in the preset."""
+    flat = make_config("paper", goal_slot_radius=goal_slot_radius,
+                       terrain=replace(make_config("paper").terrain, n_peaks=0))
+    # with fixed starts and goal and no peaks, sampling draws nothing from the generator
+    scenario = flat.sample(np.random.default_rng(0))
+    return replace(scenario, terrain=Terrain(base_height=0.0, peaks=np.array(FIXED_PEAKS)))
+
+
+def scenario_for_run(seed: int, run: int, *, scenario: str = "fresh",
+                     goal_slot_radius: float = 5.0):
+    """The scenario of one run (the same for every algorithm): the ``paper`` preset with
+    the given slot radius, random mountains drawn from ``SeedSequence([seed, run])``
+    (``"fresh"``) or :func:`fixed_scenario` (``"fixed"``, whatever the seed and run)."""
+    if scenario == "fixed":
+        return fixed_scenario(goal_slot_radius)
+    if scenario != "fresh":
+        raise ValueError(f"scenario must be one of {SCENARIOS}, got {scenario!r}")
     rng = np.random.default_rng(np.random.SeedSequence([seed, run]))
-    return make_config("paper").sample(rng)
+    return make_config("paper", goal_slot_radius=goal_slot_radius).sample(rng)
 
 
 def _algorithm_seed(seed: int, run: int, algorithm: str) -> np.random.SeedSequence:
@@ -131,11 +222,13 @@ def _algorithm_seed(seed: int, run: int, algorithm: str) -> np.random.SeedSequen
 
 def run_one(config: ExperimentConfig, run: int, algorithm: str) -> dict[str, Any]:
     """Plan one run with one algorithm; returns the JSON record."""
-    scenario = scenario_for_run(config.seed, run)
+    scenario = config.scenario_of(run)
     budget = "paper" if config.budget == "paper" else config.evals
+    start, rounds = config.reading
     result = plan(
         scenario, algorithm, protocol=config.protocol, budget=budget,
-        pop_size=config.pop_size, iterations=config.iterations, sync=config.sync,
+        pop_size=config.pop_size, iterations=config.iterations, n_waypoints=config.n_waypoints,
+        sync=config.sync, speed_start=start, sync_rounds=rounds,
         seed=_algorithm_seed(config.seed, run, algorithm),
     )
     record: dict[str, Any] = {
@@ -381,6 +474,16 @@ _COLUMNS = (
 )
 
 
+def reading_text(config: ExperimentConfig) -> str:
+    """The sweep's reading of the paper in words (for the tables' captions)."""
+    start, rounds = config.reading
+    scenario = ("one fixed scenario" if config.scenario == "fixed"
+                else "fresh random mountains per run")
+    return (f"sync {config.sync} (speeds start: {start}, Eqs 18-20: {rounds}), {scenario},"
+            f" goal slot radius {config.goal_slot_radius:g},"
+            f" {config.n_waypoints} free waypoint(s) per UAV")
+
+
 def table3_markdown(rows: list[dict], config: ExperimentConfig) -> str:
     head = "| " + " | ".join(label for _, label, _ in _COLUMNS) + " |"
     sep = "|" + "|".join("---" if k == "algorithm" else "---:" for k, _, _ in _COLUMNS) + "|"
@@ -396,8 +499,8 @@ def table3_markdown(rows: list[dict], config: ExperimentConfig) -> str:
         "# Table 3: flight-time error between UAVs",
         "",
         f"Flight-time error of a run = mean over UAV pairs of |t_i - t_j| (seconds), over"
-        f" {config.runs} runs (random mountains, seed {config.seed}); {budget};"
-        f" protocol {config.protocol}, sync {config.sync}.",
+        f" {config.runs} runs (seed {config.seed}); {budget};"
+        f" protocol {config.protocol}, {reading_text(config)}.",
         "",
         "## Ours",
         "",
@@ -432,15 +535,43 @@ def holm(p_values: Sequence[float]) -> list[float]:
     return adjusted.tolist()
 
 
-def pairwise_wilcoxon(records, algorithms) -> list[dict[str, Any]]:
-    """Wilcoxon signed-rank test of the flight-time error for every pair, paired by run,
-    with Holm's correction over all pairs."""
+def _scipy_stats():
     try:
-        from scipy.stats import wilcoxon
+        import scipy.stats
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise ImportError(
             "the statistics need scipy: pip install 'uav-timewindow[paper]'"
         ) from exc
+    return scipy.stats
+
+
+def friedman(records, algorithms) -> dict[str, Any]:
+    """Friedman test of the flight-time error over ``algorithms``, paired by run (the runs
+    that every algorithm has), with each algorithm's mean rank (1: the smallest error of
+    a run; ties share their mean rank). scipy's ``friedmanchisquare`` (with its tie
+    correction) needs at least 3 algorithms and 2 runs; otherwise, or when every run ties
+    every algorithm, ``statistic`` and ``p`` are NaN."""
+    stats = _scipy_stats()
+    algorithms = list(algorithms)
+    by = {a: {r["run"]: r["flight_time_error"] for r in records if r["algorithm"] == a}
+          for a in algorithms}
+    runs = sorted(set.intersection(*(set(v) for v in by.values()))) if algorithms else []
+    x = np.array([[by[a][r] for a in algorithms] for r in runs]).reshape(len(runs),
+                                                                          len(algorithms))
+    stat = p = float("nan")
+    if len(algorithms) >= 3 and len(runs) >= 2 and not np.all(x == x[:, :1]):
+        res = stats.friedmanchisquare(*x.T)
+        stat, p = float(res.statistic), float(res.pvalue)
+    mean_ranks = (stats.rankdata(x, axis=1).mean(axis=0) if runs
+                  else np.full(len(algorithms), np.nan))
+    return {"n": len(runs), "k": len(algorithms), "statistic": stat, "p": p,
+            "mean_ranks": {a: float(m) for a, m in zip(algorithms, mean_ranks, strict=True)}}
+
+
+def pairwise_wilcoxon(records, algorithms) -> list[dict[str, Any]]:
+    """Wilcoxon signed-rank test of the flight-time error for every pair, paired by run,
+    with Holm's correction over all pairs (the post-hoc of :func:`friedman`)."""
+    wilcoxon = _scipy_stats().wilcoxon
 
     by = {a: {r["run"]: r["flight_time_error"] for r in records if r["algorithm"] == a}
           for a in algorithms}
@@ -463,8 +594,31 @@ def pairwise_wilcoxon(records, algorithms) -> list[dict[str, Any]]:
     return rows
 
 
-def stats_markdown(rows: list[dict[str, Any]]) -> str:
-    lines = [
+def stats_markdown(rows: list[dict[str, Any]], ranks: dict[str, Any] | None = None) -> str:
+    """``stats.md``: the Friedman test (``ranks``, from :func:`friedman`) and the pairwise
+    tests (``rows``, from :func:`pairwise_wilcoxon`)."""
+    lines = []
+    if ranks is not None:
+        order = sorted(ranks["mean_ranks"], key=ranks["mean_ranks"].get)
+        verdict = ("not applicable (needs 3 algorithms, 2 runs and a run without a full tie)"
+                   if ranks["p"] != ranks["p"] else
+                   f"chi-square = {ranks['statistic']:.4g}, df = {ranks['k'] - 1},"
+                   f" p = {ranks['p']:.3g}")
+        lines += [
+            "# Friedman test over the algorithms (flight-time error, paired by run)",
+            "",
+            f"{ranks['k']} algorithms over the {ranks['n']} runs that all of them have"
+            f" (scipy.stats.friedmanchisquare): {verdict}. Mean rank per algorithm (1: the"
+            " smallest error of a run; ties share their mean rank), best first:",
+            "",
+            "| algorithm | mean rank |",
+            "|---|---:|",
+            *(f"| {a} | {ranks['mean_ranks'][a]:.3f} |" for a in order),
+            "",
+            "Post-hoc: the pairwise Wilcoxon signed-rank tests below, Holm-corrected.",
+            "",
+        ]
+    lines += [
         "# Pairwise Wilcoxon signed-rank tests (flight-time error, paired by run)",
         "",
         "Holm's correction over all pairs; `median diff` is the median of a - b (negative:"
@@ -493,7 +647,8 @@ def write_outputs(records, config: ExperimentConfig, out: Path, figures: bool = 
     written["table3.csv"] = out / "table3.csv"
     written["table3.csv"].write_text(table3_csv(rows))
     written["stats.md"] = out / "stats.md"
-    written["stats.md"].write_text(stats_markdown(pairwise_wilcoxon(records, algorithms)))
+    written["stats.md"].write_text(stats_markdown(pairwise_wilcoxon(records, algorithms),
+                                                  friedman(records, algorithms)))
     if figures:
         from .figures import write_figures
 

@@ -78,10 +78,8 @@ def plot_paths(ax, scenario, paths: np.ndarray, title: str) -> None:
 
 
 def _paths(records, algorithms, config, path: Path) -> Path:
-    from .experiment import scenario_for_run
-
     plt = _plt()
-    scenario = scenario_for_run(config.seed, 0)
+    scenario = config.scenario_of(0)
     n = len(algorithms)
     cols = min(n, 3)
     rows = int(np.ceil(n / cols))

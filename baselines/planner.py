@@ -9,9 +9,11 @@ own waypoints, all started with speed ``v_mid``. Each generation:
    cost changes between generations (the others move, speeds change), the optimiser's
    memory is re-scored first (:meth:`Optimizer.reevaluate`, counted as evaluations), then
    it runs one iteration;
-2. the interaction (Steps 5-6): flight times ``t_i = mile_i / v_i`` of the best paths and
-   one round of Eqs 18-20 with the neighbours on the communication graph
-   (:func:`~baselines.time_sync.adjust_speeds`), speeds clipped to ``[v_min, v_max]``;
+2. the interaction (Steps 5-6): flight times ``t_i = A_i / v_i`` of the best paths
+   (``A_i = max(mile_i - R, 0)``, the length flown until the arrival sphere: one definition
+   of flight time, :mod:`baselines.time_sync`) and Eqs 18-20 with the neighbours on the
+   communication graph (:func:`~baselines.time_sync.generation_speeds`), speeds clipped to
+   ``[v_min, v_max]``;
 3. the best path's fitness (Eq 10), penalised cost and flight time of every UAV are
    recorded (Figures 3 and 4).
 
@@ -25,19 +27,23 @@ together, one cost call for all UAVs (``ask`` of every optimiser, one
 divides the number of cost calls by about ``U``. Each optimiser still draws from its own
 generator and sees exactly the costs it would see alone.
 
-The paper leaves open where the speeds of step 2 start. ``sync="paper"`` (the default)
-reads it literally: speeds persist from generation to generation and Eqs 18-20 run one
-round per generation. Since Eq 18 can only slow a UAV down (``b <= 1``), and the paths
-shorten as the optimisers improve them, the speeds drift down to ``v_min`` over 100
-generations, after which no UAV can wait any longer. ``sync="consensus"`` restarts every
-generation from each UAV's on-time speed (the speed that flies its current path in the
-time to its window's centre, clipped to the limits) and repeats Eqs 18-20 until no speed
-changes (to a relative 1e-12, at most ``2U`` rounds): the times then agree unless a
-speed limit binds, and they lie in the window unless the path is too long or too short.
+The paper leaves open where the speeds of step 2 start and how often Eqs 18-20 run: two
+options, ``speed_start`` (``"carry"``, ``"v_mid"``, ``"on_time"``) and ``sync_rounds``
+(``"once"``, ``"fixed_point"``), each defined in :mod:`baselines.time_sync`; ``sync``
+names a preset of both, and ``speed_start`` / ``sync_rounds`` override its parts.
+``sync="paper"`` (the default, ``carry`` + ``once``) reads Section 3.3 literally: speeds
+persist from generation to generation and Eqs 18-20 run one round per generation. Since
+Eq 18 can only slow a UAV down (``b <= 1``), and the paths shorten as the optimisers
+improve them, the speeds drift down to ``v_min`` over 100 generations, after which no
+UAV can wait any longer. ``sync="consensus"`` (``on_time`` + ``fixed_point``) restarts
+every generation from each UAV's on-time speed (the speed that flies its current path to
+its sphere in the time to its window's centre, clipped to the limits) and repeats Eqs
+18-20 until no speed changes: the times then agree unless a speed limit binds, and they
+lie in the window unless the path is too long or too short.
 
 **Joint protocol** (for comparison): one optimiser over the stacked decision vector of all
 UAVs; a candidate's cost is the sum of the UAVs' costs, each UAV flown at its on-time
-speed (the speed that reaches its slot at its window's centre, clipped to the limits),
+speed (the speed that reaches its sphere at its window's centre, clipped to the limits),
 with separation between the candidate's own paths. No time adjustment afterwards.
 
 **Budgets.** ``"paper"``: Table 1, ``pop_size = 100`` and 100 generations (iterations)
@@ -58,12 +64,20 @@ from uav_timewindow_env.scenario import Scenario
 
 from .minimize import OPTIMIZERS
 from .problem import PathProblem, PenaltyWeights, path_positions
-from .time_sync import adjust_speeds, flight_time_error, flight_time_spread
+from .time_sync import (
+    SYNC_PRESETS,
+    flight_lengths,
+    flight_time_error,
+    flight_time_spread,
+    generation_speeds,
+    resolve_sync,
+)
 
 __all__ = ["PAPER_BUDGET", "PROTOCOLS", "SYNC_MODES", "PlanResult", "plan"]
 
 PROTOCOLS = ("paper", "joint")
-SYNC_MODES = ("paper", "consensus")
+#: The ``sync`` presets (:data:`baselines.time_sync.SYNC_PRESETS`).
+SYNC_MODES = tuple(SYNC_PRESETS)
 #: Table 1 of the paper: 100 individuals, 100 iterations.
 PAPER_BUDGET = {"pop_size": 100, "iterations": 100}
 
@@ -74,7 +88,8 @@ class PlanResult:
 
     :param paths: ``(U, n_waypoints + 2, 3)`` polylines from start to slot.
     :param speeds: ``(U,)`` the constant speed each UAV flies.
-    :param flight_times: ``(U,)`` ``mile / speed``.
+    :param flight_times: ``(U,)`` ``max(mile - arrival_radius, 0) / speed``: when each
+        reaches its arrival sphere (:mod:`baselines.time_sync`).
     :param miles: ``(U,)`` path lengths (Eq 12).
     :param fitness: ``(U,)`` Eq 10.
     :param costs: ``(U,)`` penalised costs.
@@ -82,6 +97,7 @@ class PlanResult:
     :param fitness_history: ``(G, U)`` best fitness per generation.
     :param cost_history: ``(G, U)`` best penalised cost per generation.
     :param time_history: ``(G, U)`` flight time per generation (after the adjustment).
+    :param speed_history: ``(G, U)`` speed per generation (after the adjustment).
     :param n_evals: cost evaluations spent, all UAVs together.
     :param wall_time: seconds.
     """
@@ -98,6 +114,7 @@ class PlanResult:
     fitness_history: np.ndarray
     cost_history: np.ndarray
     time_history: np.ndarray
+    speed_history: np.ndarray
     n_evals: int
     wall_time: float
     terms: list[dict[str, float]] = field(default_factory=list)
@@ -142,6 +159,8 @@ def plan(
     n_waypoints: int = 4,
     penalties: PenaltyWeights | None = None,
     sync: str = "paper",
+    speed_start: str | None = None,
+    sync_rounds: str | None = None,
     seed: int | np.random.SeedSequence | None = None,
     **params: Any,
 ) -> PlanResult:
@@ -154,15 +173,19 @@ def plan(
     :param iterations: generations for the ``paper`` budget (default 100, Table 1).
     :param n_waypoints: free waypoints per UAV.
     :param penalties: the penalty weights of the cost.
-    :param sync: how the paper protocol's speeds are adjusted (module docstring).
+    :param sync: how the paper protocol's speeds are adjusted, a preset of the two
+        below: ``"paper"`` or ``"consensus"`` (module docstring).
+    :param speed_start: overrides the preset's speeds each generation starts from:
+        ``"carry"``, ``"v_mid"`` or ``"on_time"`` (:mod:`baselines.time_sync`).
+    :param sync_rounds: overrides the preset's rounds of Eqs 18-20 per generation:
+        ``"once"`` or ``"fixed_point"``.
     :param seed: seeds the optimisers (``SeedSequence`` children, one per UAV).
     :param params: algorithm parameters (e.g. ``variant="constriction"`` for PSO).
-    :raises ValueError: unknown algorithm, protocol or budget.
+    :raises ValueError: unknown algorithm, protocol, budget or time adjustment.
     """
     if protocol not in PROTOCOLS:
         raise ValueError(f"unknown protocol {protocol!r}; choose one of {PROTOCOLS}")
-    if sync not in SYNC_MODES:
-        raise ValueError(f"unknown sync {sync!r}; choose one of {SYNC_MODES}")
+    reading = resolve_sync(sync, speed_start, sync_rounds)
     if algorithm not in OPTIMIZERS:
         raise ValueError(f"unknown algorithm {algorithm!r}; choose one of {sorted(OPTIMIZERS)}")
     pop_size = PAPER_BUDGET["pop_size"] if pop_size is None else pop_size
@@ -181,15 +204,15 @@ def plan(
     seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     start = time.perf_counter()
     if protocol == "paper":
-        result = _plan_paper(problem, algorithm, pop_size, iterations, max_evals, seq, sync,
-                             params)
+        result = _plan_paper(problem, algorithm, pop_size, iterations, max_evals, seq,
+                             reading, params)
     else:
         result = _plan_joint(problem, algorithm, pop_size, iterations, max_evals, seq, params)
     result.wall_time = time.perf_counter() - start
     return result
 
 
-def _plan_paper(problem, algorithm, pop_size, iterations, max_evals, seq, sync,
+def _plan_paper(problem, algorithm, pop_size, iterations, max_evals, seq, reading,
                 params) -> PlanResult:
     s = problem.scenario
     n = s.n_uavs
@@ -202,7 +225,7 @@ def _plan_paper(problem, algorithm, pop_size, iterations, max_evals, seq, sync,
     ]
     speeds = np.full(n, lim.v_mid)
     best = [None] * n  # each UAV's current best path (points)
-    fit_hist, cost_hist, time_hist = [], [], []
+    fit_hist, cost_hist, time_hist, speed_hist = [], [], [], []
 
     def left(i: int) -> int | None:
         return None if max_evals is None else max_evals - opts[i].n_evals
@@ -235,24 +258,20 @@ def _plan_paper(problem, algorithm, pop_size, iterations, max_evals, seq, sync,
             running = [i for i, c in zip(running, costs, strict=True) if not opts[i].tell(c)]
         best = [problem.decode(i, opts[i].best_x[None])[0] for i in range(n)]
         miles = np.array([_mile(p) for p in best])
-        if sync == "paper":
-            speeds, times, _ = adjust_speeds(miles, speeds, s.adjacency, lim.v_min, lim.v_max)
-        else:
-            speeds = problem.on_time_speed(np.arange(n), miles)
-            for _ in range(2 * n):  # a change crosses the ring in n - 1 rounds
-                new, times, _ = adjust_speeds(miles, speeds, s.adjacency, lim.v_min, lim.v_max)
-                done = np.allclose(new, speeds, rtol=1e-12, atol=0.0)
-                speeds = new
-                if done:
-                    break
+        speeds, times = generation_speeds(
+            flight_lengths(miles, s.arrival_radius), speeds,
+            problem.on_time_speed(np.arange(n), miles), s.adjacency, lim.v_min, lim.v_max,
+            speed_start=reading[0], sync_rounds=reading[1],
+        )
         terms = _best_terms(problem, opts, best, speeds)
         fit_hist.append(terms.fitness)
         cost_hist.append(terms.total)
         time_hist.append(times)
+        speed_hist.append(speeds)
         generation += 1
     return _result(algorithm, "paper", problem, np.stack(best), speeds,
                    [_one(terms, i) for i in range(n)], fit_hist, cost_hist, time_hist,
-                   sum(o.n_evals for o in opts))
+                   speed_hist, sum(o.n_evals for o in opts))
 
 
 def _group_costs(problem, uavs, batches, speeds, traffic) -> list[np.ndarray]:
@@ -291,7 +310,8 @@ def _plan_joint(problem, algorithm, pop_size, iterations, max_evals, seq, params
     opt = _make_optimizer(algorithm, lower, upper, pop_size, rng, iterations, total_evals,
                           params)
 
-    fit_hist, cost_hist, time_hist = [], [], []
+    fit_hist, cost_hist, time_hist, speed_hist = [], [], [], []
+    radius = s.arrival_radius
     while True:
         if iterations is not None and opt.n_iters >= iterations:
             break
@@ -303,25 +323,27 @@ def _plan_joint(problem, algorithm, pop_size, iterations, max_evals, seq, params
         terms = problem.joint_terms(x[None])
         fit_hist.append([t.fitness[0] for t in terms])
         cost_hist.append([t.total[0] for t in terms])
-        time_hist.append([t.mile[0] / problem.on_time_speed(i, t.mile)[0]
-                          for i, t in enumerate(terms)])
+        v = np.array([problem.on_time_speed(i, t.mile)[0] for i, t in enumerate(terms)])
+        time_hist.append(flight_lengths([t.mile[0] for t in terms], radius) / v)
+        speed_hist.append(v)
     x = opt.best_x
     paths = np.stack([problem.decode(i, x[None, i * d:(i + 1) * d])[0] for i in range(n)])
     terms = problem.joint_terms(x[None])
     speeds = np.array([problem.on_time_speed(i, t.mile)[0] for i, t in enumerate(terms)])
     return _result(algorithm, "joint", problem, paths, speeds, terms, fit_hist, cost_hist,
-                   time_hist, opt.n_evals)
+                   time_hist, speed_hist, opt.n_evals)
 
 
 def _result(algorithm, protocol, problem, paths, speeds, terms, fit_hist, cost_hist,
-            time_hist, n_evals) -> PlanResult:
+            time_hist, speed_hist, n_evals) -> PlanResult:
     miles = np.array([t.mile[0] for t in terms])
+    lengths = flight_lengths(miles, problem.scenario.arrival_radius)
     return PlanResult(
         algorithm=algorithm,
         protocol=protocol,
         paths=paths,
         speeds=np.asarray(speeds, dtype=np.float64),
-        flight_times=miles / np.asarray(speeds, dtype=np.float64),
+        flight_times=lengths / np.asarray(speeds, dtype=np.float64),
         miles=miles,
         fitness=np.array([t.fitness[0] for t in terms]),
         costs=np.array([t.total[0] for t in terms]),
@@ -329,6 +351,7 @@ def _result(algorithm, protocol, problem, paths, speeds, terms, fit_hist, cost_h
         fitness_history=np.array(fit_hist, dtype=np.float64),
         cost_history=np.array(cost_hist, dtype=np.float64),
         time_history=np.array(time_hist, dtype=np.float64),
+        speed_history=np.array(speed_hist, dtype=np.float64),
         n_evals=int(n_evals),
         wall_time=0.0,
         terms=[t.row(0) for t in terms],

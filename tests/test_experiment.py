@@ -133,6 +133,11 @@ def test_holm_adjustment_by_hand():
         (["reproduce", "--algorithms", "gwo,nope"], "unknown algorithm"),
         (["reproduce", "--budget", "lots"], "invalid choice"),
         (["plan", "--algorithm", "zzz"], "unknown algorithm"),
+        (["reproduce", "--speed-start", "late"], "invalid choice"),
+        (["reproduce", "--waypoints", "0"], "expected an integer >= 1"),
+        (["plan", "--goal-slot-radius", "-2"], "expected a finite number >= 0"),
+        (["readings", "--speed-start", "carry,late"], "invalid choice(s) ['late']"),
+        (["readings", "--waypoints", "1,x"], "expected an integer"),
     ],
 )
 def test_bad_cli_input(argv, message, capsys):

@@ -23,7 +23,7 @@ def test_paper_protocol_shapes_histories_and_determinism(scenario, algorithm):
     np.testing.assert_array_equal(a.paths[:, 0], scenario.starts)
     np.testing.assert_array_equal(a.paths[:, -1], scenario.goals)
     assert a.fitness_history.shape == a.time_history.shape == (3, 4)
-    np.testing.assert_allclose(a.flight_times, a.miles / a.speeds)
+    np.testing.assert_allclose(a.flight_times, (a.miles - scenario.arrival_radius) / a.speeds)
     np.testing.assert_allclose(a.time_history[-1], a.flight_times)
     assert np.all((a.speeds >= 1.0) & (a.speeds <= 3.0))
     np.testing.assert_array_equal(a.paths, b.paths)
@@ -60,8 +60,9 @@ def test_paper_sync_is_one_round_of_eqs_18_to_20_per_generation(scenario):
     # replay the speed updates: one round per generation, starting from v_mid
     speeds = np.full(4, lim.v_mid)
     for g in range(4):
-        # the miles of generation g are its recorded fitness (k = 0.5, K = 1: fitness == mile)
-        miles = r.fitness_history[g]
+        # the miles of generation g are its recorded fitness (k = 0.5, K = 1: fitness == mile);
+        # the times are measured to the arrival sphere
+        miles = r.fitness_history[g] - scenario.arrival_radius
         v_g, t_g, _ = adjust_speeds(miles, speeds, scenario.adjacency, lim.v_min, lim.v_max)
         np.testing.assert_allclose(t_g, r.time_history[g])
         speeds = v_g
@@ -72,7 +73,8 @@ def test_consensus_sync_ends_at_a_fixed_point_of_eqs_18_to_20(scenario):
     lim = scenario.limits
     for seed in range(3):
         r = plan(scenario, "pso", seed=seed, iterations=5, pop_size=20, sync="consensus")
-        again, _, _ = adjust_speeds(r.miles, r.speeds, scenario.adjacency, lim.v_min, lim.v_max)
+        again, _, _ = adjust_speeds(r.miles - scenario.arrival_radius, r.speeds,
+                                    scenario.adjacency, lim.v_min, lim.v_max)
         np.testing.assert_allclose(again, r.speeds, rtol=1e-9)
         if np.all((r.speeds > lim.v_min) & (r.speeds < lim.v_max)):
             assert r.flight_time_error == pytest.approx(0.0, abs=1e-6)

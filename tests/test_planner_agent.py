@@ -7,8 +7,8 @@ flying after each step:
 - flat ground, GWO 50 x 50, consensus sync, the 7 feasible plans among seeds 0-29: max 2.07
   (the first steps: the env starts each UAV heading at its slot, the plan's first segment
   points elsewhere), mean 0.08; after step 5: max 1.27. Arrival minus the plan's entry into
-  the arrival sphere: |.| <= 1e-4 s; minus ``plan.flight_times``: -0.72 to -1.15 s, i.e.
-  ``-arrival_radius / v_p`` (the plan's time runs to the slot, the env's to the sphere).
+  the arrival sphere: |.| <= 1e-4 s (measured when ``plan.flight_times`` still ran to the
+  slot; they now end at the sphere, ``arrival_radius`` before it, as the env's do).
 - paper preset (mountains), GWO 15 x 30, seeds 0-7 (plans infeasible at this budget): max
   4.46 (consensus) and 3.58 (paper sync), means 0.15 and 0.33.
 
@@ -147,13 +147,11 @@ def test_every_uav_arrives_on_its_planned_schedule(flat_runs):
         arrival = core.arrival_time[0]
         plan = agent.plan
         # the env ends a flight at the arrival sphere, arrival_radius before the slot on the
-        # plan's last segment, where plan.flight_times end
+        # plan's last segment: where plan.flight_times end too (one definition)
         last_segment = np.linalg.norm(plan.paths[:, -1] - plan.paths[:, -2], axis=-1)
         assert np.all(last_segment > scenario.arrival_radius)
-        at_sphere = plan.flight_times - scenario.arrival_radius / plan.speeds
-        np.testing.assert_allclose(arrival, at_sphere, atol=0.05)
-        np.testing.assert_allclose(agent.planned_arrival_times, at_sphere, atol=1e-9)
-        assert np.all(np.abs(arrival - plan.flight_times) <= scenario.arrival_radius + 0.05)
+        np.testing.assert_allclose(arrival, plan.flight_times, atol=0.05)
+        np.testing.assert_allclose(agent.planned_arrival_times, plan.flight_times, atol=1e-9)
 
 
 def test_tracks_the_plan_on_the_paper_preset():
