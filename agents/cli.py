@@ -265,20 +265,23 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--runs", type=_positive_int, default=40,
                     help="runs per reading (default %(default)s)")
     rd.add_argument("--algorithms", type=_algorithms, default=ALGORITHMS,
-                    help="comma-separated, from gwo,wpa,pso,afsa,ga")
+                    help="comma-separated, from gwo,wpa,pso,afsa,ga (default all five)")
     rd.add_argument("--budget", choices=("paper", "equal-evals"), default="paper",
                     help="as for reproduce (default %(default)s)")
     rd.add_argument("--evals", type=_positive_int, default=EQUAL_EVALS,
-                    help="evaluations per UAV of the equal-evals budget")
+                    help="evaluations per UAV of the equal-evals budget (default %(default)s)")
     rd.add_argument("--iterations", type=_positive_int, default=100,
                     help="generations of the paper budget (default %(default)s)")
     rd.add_argument("--pop-size", type=_positive_int, default=100,
                     help="population size (default %(default)s)")
-    rd.add_argument("--seed", type=_non_negative_int, default=0)
+    rd.add_argument("--seed", type=_non_negative_int, default=0,
+                    help="master seed (default %(default)s)")
     rd.add_argument("--workers", type=_positive_int, default=None,
                     help="processes (default: all cores)")
     rd.add_argument("--out", type=Path, default=Path("runs/readings"),
-                    help="output folder: one sub-folder per reading and sensitivity.md")
+                    help="output folder: one sub-folder per reading and sensitivity.md"
+                         " (another budget or run count needs another folder; default"
+                         " %(default)s)")
 
     tr = sub.add_parser("train", help="train shared-policy PPO (SB3 or RLlib) on the env")
     tr.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",

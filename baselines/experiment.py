@@ -479,7 +479,9 @@ def reading_text(config: ExperimentConfig) -> str:
     start, rounds = config.reading
     scenario = ("one fixed scenario" if config.scenario == "fixed"
                 else "fresh random mountains per run")
-    return (f"sync {config.sync} (speeds start: {start}, Eqs 18-20: {rounds}), {scenario},"
+    preset = f"sync {config.sync}: " if config.speed_start is None and (
+        config.sync_rounds is None) else ""
+    return (f"time adjustment {preset}speeds start {start}, Eqs 18-20 {rounds}, {scenario},"
             f" goal slot radius {config.goal_slot_radius:g},"
             f" {config.n_waypoints} free waypoint(s) per UAV")
 

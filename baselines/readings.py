@@ -70,6 +70,9 @@ READING_OPTIONS = {
 PAPER_NAMES = {"wpa": "GWO", "afsa": "AFO", "pso": "PSO", "ga": "GA"}
 #: The paper's ranking by mean error, best first, in our names.
 PAPER_ORDER = ("wpa", "afsa", "pso", "ga")
+#: Mean errors below this (seconds) are floating-point rounding of equal times: readings
+#: whose every mean is below it are shown without an order.
+ROUNDING = 1e-9
 
 
 def reading_name(config: ExperimentConfig) -> str:
@@ -187,6 +190,10 @@ def sensitivity_markdown(results: Sequence[tuple[ExperimentConfig, list[dict]]])
     ]
     for s in sorted(srows, key=lambda s: s["log_distance"]):
         holds = {True: "yes", False: "no", None: "n/a"}[s["paper_order_holds"]]
-        lines.append(f"| {s['reading']} | {s['log_distance']:.3g} |"
-                     f" {' < '.join(s['order'])} | {holds} |")
+        means = [r["mean"] for r in s["rows"].values()]
+        order = (f"all below {ROUNDING:g} s (rounding): no order" if max(means) < ROUNDING
+                 else " < ".join(s["order"]))
+        if max(means) < ROUNDING:
+            holds = "n/a"
+        lines.append(f"| {s['reading']} | {s['log_distance']:.3g} | {order} | {holds} |")
     return "\n".join(lines) + "\n"
