@@ -191,7 +191,7 @@ def sensitivity_markdown(results: Sequence[tuple[ExperimentConfig, list[dict]]])
     for s in sorted(srows, key=lambda s: s["log_distance"]):
         holds = {True: "yes", False: "no", None: "n/a"}[s["paper_order_holds"]]
         means = [r["mean"] for r in s["rows"].values()]
-        order = (f"all below {ROUNDING:g} s (rounding): no order" if max(means) < ROUNDING
+        order = (f"every mean below {ROUNDING:g} s (equal times): no order" if max(means) < ROUNDING
                  else " < ".join(s["order"]))
         if max(means) < ROUNDING:
             holds = "n/a"
