@@ -211,7 +211,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="rllib only: an existing Ray cluster (default: start a local instance)")
     tr.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output folder")
     tr.add_argument("--resume", action="store_true",
-                    help="continue the run in --out from its last checkpoint")
+                    help="continue the run in --out from its last checkpoint (from scratch"
+                         " when it has none yet); with a larger --total-steps, extend a"
+                         " finished run")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     ev = sub.add_parser("evaluate", help="every agent on the same held-out scenarios")
@@ -244,6 +246,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="an existing Ray cluster (default: start a local instance)")
     ev.add_argument("--out", type=Path, default=Path("runs/evaluate"), help="output folder")
     ev.add_argument("--no-figures", action="store_true")
+    ev.add_argument("--trust-pickle", action="store_true",
+                    help="also load ppo=DIR folders of the older pickled format"
+                         " (vecnormalize.pkl): this runs whatever code they carry, so only"
+                         " for folders you trust")
 
     pl = sub.add_parser("plan", help="plan one scenario with one algorithm and plot it")
     pl.add_argument("--algorithm", type=_algorithms, default=("gwo",))
@@ -395,8 +401,8 @@ def _train(args: argparse.Namespace) -> int:
             from .ppo import train
 
             out = train(config, args.out, resume=args.resume, progress=not args.no_progress)
-            names_out = ("config.json", "model.zip", "vecnormalize.pkl", "best", "checkpoints",
-                         "tb", "held_out.json")
+            names_out = ("config.json", "model.zip", "policy.json", "vecnormalize.npz", "best",
+                         "checkpoints", "tb", "held_out.json")
             _print_held_out(out)
     except (ValueError, FileExistsError, FileNotFoundError, ImportError) as exc:
         print(f"uav-tw train: error: {exc}", file=sys.stderr)
@@ -416,7 +422,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             planner_iterations=args.planner_iterations,
             planner_pop_size=args.planner_pop_size, planner_sync=args.planner_sync,
             planner_separation_margin=args.planner_separation_margin,
-            planner_timing=args.planner_timing,
+            planner_timing=args.planner_timing, trust_pickle=args.trust_pickle,
         )
         records = run_evaluation(config, args.out, workers=args.workers,
                                  backend=args.backend, ray_address=args.ray_address)

@@ -74,15 +74,18 @@ def check_agent_spec(spec: str) -> str:
     """Validate one ``--agents`` entry; returns it.
 
     :raises ValueError: unknown name, or ``ppo=DIR`` / ``rllib=DIR`` whose folder holds no
-        trained model.
+        trained model (a ``ppo=DIR`` in the pickled format passes here; whether it may be
+        loaded is :class:`EvaluationConfig`'s ``trust_pickle``).
     """
     if spec in BUILTIN or spec in OPTIMIZERS:
         return spec
     if spec.startswith("ppo="):
-        path = Path(spec[4:])
-        for name in ("model.zip", "vecnormalize.pkl"):
-            if not (path / name).is_file():
-                raise ValueError(f"agent {spec!r}: {path / name} not found")
+        from .policy_folder import check_policy_folder
+
+        try:
+            check_policy_folder(spec[4:], trust_pickle=True)
+        except FileNotFoundError as exc:
+            raise ValueError(f"agent {spec!r}: {exc}") from None
         return spec
     if spec.startswith("rllib="):
         from .rllib_ppo import is_rllib_run
@@ -111,8 +114,9 @@ def agent_label(spec: str) -> str:
     return f"{kind}:{parts[-1]}" if parts else kind
 
 
-def make_agent(spec: str, planner_options: dict[str, Any]):
-    """The agent an ``--agents`` entry names."""
+def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = False):
+    """The agent an ``--agents`` entry names (``trust_pickle``: see
+    :meth:`agents.ppo.PPOAgent.load`)."""
     from .reference import RandomAgent, StraightLineAgent
 
     if spec == "straight":
@@ -129,7 +133,7 @@ def make_agent(spec: str, planner_options: dict[str, Any]):
         return RLlibAgent.load(spec[6:])
     from .ppo import PPOAgent
 
-    return PPOAgent.load(spec[4:])
+    return PPOAgent.load(spec[4:], trust_pickle=trust_pickle)
 
 
 @dataclass(frozen=True)
@@ -151,6 +155,8 @@ class EvaluationConfig:
         (the penalty starts there) and tracking deviates from the plan.
     :param planner_timing: their ``timing``: ``"window"`` by default, because the time
         adjustment only slows UAVs down and can leave a synchronised plan late.
+    :param trust_pickle: load ``ppo=DIR`` folders of the older pickled format
+        (``vecnormalize.pkl``), which runs whatever code they carry; refused otherwise.
     """
 
     agents: tuple[str, ...] = ("straight", "random", "gwo", "wpa", "pso", "afsa", "ga")
@@ -162,12 +168,20 @@ class EvaluationConfig:
     planner_sync: str = "consensus"
     planner_separation_margin: float = 1.5
     planner_timing: str = "window"
+    trust_pickle: bool = False
 
     def __post_init__(self) -> None:
+        from .policy_folder import check_policy_folder
+
         if not self.agents:
             raise ValueError("agents must name at least one agent")
         for spec in self.agents:
             check_agent_spec(spec)
+            if spec.startswith("ppo="):
+                try:
+                    check_policy_folder(spec[4:], self.trust_pickle is True)
+                except ValueError as exc:
+                    raise ValueError(f"agent {spec!r}: {exc}") from None
         if len(set(self.agents)) != len(self.agents):
             raise ValueError(f"agents must not repeat, got {list(self.agents)}")
         for name in ("episodes", "planner_iterations", "planner_pop_size"):
@@ -184,8 +198,12 @@ class EvaluationConfig:
             raise ValueError(f"planner_sync must be one of {SYNC_MODES}, got {self.planner_sync!r}")
 
     def to_json(self) -> dict[str, Any]:
+        """The stored form; ``trust_pickle`` only when set (so folders written before it
+        existed still resume)."""
         d = asdict(self)
         d["agents"] = list(self.agents)
+        if not self.trust_pickle:
+            del d["trust_pickle"]
         return d
 
 
@@ -266,9 +284,9 @@ def run_episode_record(config: EvaluationConfig, episode: int, spec: str) -> dic
                "sync": config.planner_sync,
                "separation_margin": config.planner_separation_margin,
                "timing": config.planner_timing}
-    key = (spec, *options.values())
+    key = (spec, *options.values(), config.trust_pickle)
     if key not in _AGENTS:
-        _AGENTS[key] = make_agent(spec, options)
+        _AGENTS[key] = make_agent(spec, options, config.trust_pickle)
     scenario = held_out_scenarios(config.preset, config.seed, [episode])[0]
     record = fly_episode(_AGENTS[key], config.preset, scenario, seed=episode,
                          trajectory=episode == 0)

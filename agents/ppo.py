@@ -6,13 +6,18 @@ reward normalisation; the statistics are saved with the model and loaded by
 :class:`PPOAgent`). :func:`train` reads a :class:`TrainConfig` (the ``uav-tw train`` flags
 are its fields) and writes into ``out``:
 
-- ``config.json`` (``{"engine": "sb3", **config}``), ``model.zip`` and ``vecnormalize.pkl``
-  (the final policy);
-- ``checkpoints/ppo_<steps>_steps.zip`` with ``checkpoints/ppo_vecnormalize_<steps>_steps.pkl``
-  every ``checkpoint_every`` steps (``resume=True`` continues from the last one);
-- ``best/model.zip`` and ``best/vecnormalize.pkl``: the policy that did best on the
-  held-out evaluation scenarios (:func:`evaluation_score`: on-time success first, then
-  the share of UAVs inside their window, then the distance from the window centre);
+- ``config.json`` (``{"engine": "sb3", **config}``) and the final policy: ``model.zip``,
+  ``policy.json`` and ``vecnormalize.npz`` (:mod:`agents.policy_folder`: data formats,
+  loaded without unpickling);
+- ``checkpoints/step_<steps>.pt`` (:mod:`agents.ppo_checkpoint`): the whole training
+  state, taken between a PPO update and the next rollout whenever ``checkpoint_every``
+  steps or ``checkpoint_minutes`` of wall time have passed since the last one, and when
+  training ends; written atomically, the newest two kept;
+- ``best/`` (``model.zip``, ``policy.json``, ``vecnormalize.npz`` and ``score.json``):
+  the policy that did best on the held-out evaluation scenarios
+  (:func:`evaluation_score`: on-time success first, then the share of UAVs inside their
+  window, then the distance from the window centre), replaced as a whole folder; its
+  score is also kept in every checkpoint;
 - ``held_out.json``: the final and the best policy on the held-out scenarios
   (:func:`write_held_out_report`), which ``uav-tw train`` prints when it ends;
 - ``tb/``: TensorBoard logs: the hyperparameters, SB3's losses, per-flight means of every
@@ -20,17 +25,30 @@ are its fields) and writes into ``out``:
   distance from the window centre, success rate, arrival spread and flight-time error,
   and agent-steps per second.
 
+**Resuming.** ``train(..., resume=True)`` (``uav-tw train --resume``) continues from the
+newest readable checkpoint (an unreadable newest one gives way to the one before, with a
+message) and ends where an uninterrupted run ends: the same steps, the same number of
+updates and, on the same machine and thread count, the same weights. A run killed
+before its first checkpoint restarts from scratch. A finished run is extended by a
+larger ``total_steps``; the settings in :attr:`TrainConfig.resume_may_change` may also
+change; the others (``preset``, ``reward``, ``gamma``, ``normalize_reward``,
+``n_scenarios``, ``net_arch``, ``seed``, ``eval_seed``, ``eval_episodes``) define the
+learning problem, the state a checkpoint holds or what ``best/`` is ranked on, and are
+refused. With ``lr_schedule="linear"`` a larger ``total_steps`` stretches the schedule
+over the new total (the step size resumes at ``learning_rate * (1 - steps / total)``).
+
 Steps are SB3 timesteps: one per slot per step, so one per UAV per step, counting the
 idle slots of UAVs that have already ended (see :mod:`agents.sb3_vec_env`).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -69,7 +87,11 @@ class TrainConfig(PPOSettings):
     :param eval_every: steps between evaluations on the held-out scenarios.
     :param eval_episodes: held-out episodes per evaluation.
     :param eval_seed: seed of the held-out scenarios (disjoint from ``seed``'s stream).
-    :param checkpoint_every: steps between checkpoints.
+    :param checkpoint_every: steps between checkpoints (taken between a PPO update and
+        the next rollout; also when ``checkpoint_minutes`` have passed).
+    :param checkpoint_minutes: wall-time minutes between checkpoints (whichever of this
+        and ``checkpoint_every`` comes first), so that a kill loses at most this much
+        plus one rollout and update.
     :param torch_threads: ``torch.set_num_threads`` (1 is fastest for small MLPs here).
     """
 
@@ -81,11 +103,21 @@ class TrainConfig(PPOSettings):
     eval_every: int = 250_000
     eval_episodes: int = 50
     eval_seed: int = 1_000_003
+    checkpoint_minutes: float = 3.0
+
+    resume_may_change: ClassVar[tuple[str, ...]] = (
+        "total_steps", "n_steps", "batch_size", "n_epochs", "learning_rate", "lr_schedule",
+        "gae_lambda", "clip_range", "ent_coef", "eval_every", "checkpoint_every",
+        "checkpoint_minutes", "torch_threads",
+    )
 
     def __post_init__(self) -> None:
         self._validate(("total_steps", "n_scenarios", "n_steps", "batch_size", "n_epochs",
                         "eval_every", "eval_episodes", "checkpoint_every", "torch_threads"),
                        ("seed", "eval_seed"))
+        m = self.checkpoint_minutes
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0 < m < math.inf:
+            raise ValueError(f"checkpoint_minutes must be a finite number > 0, got {m!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got"
                              f" {self.lr_schedule!r}")
@@ -185,24 +217,20 @@ class PPOAgent(PolicyAgent):
         self.obs_size = int(model.observation_space.shape[0])
 
     @classmethod
-    def load(cls, path: str | Path) -> PPOAgent:
-        """Load ``path/model.zip`` and ``path/vecnormalize.pkl`` (a training ``--out`` or
-        its ``best/``).
+    def load(cls, path: str | Path, trust_pickle: bool = False) -> PPOAgent:
+        """Load a policy folder (a training ``--out`` or its ``best/``) without
+        unpickling anything (:func:`agents.policy_folder.load_policy`).
 
+        :param trust_pickle: also load a folder of the older pickled format
+            (``vecnormalize.pkl``), which runs whatever code its files carry: only for
+            folders from a source you trust.
         :raises FileNotFoundError: a missing model or statistics file, naming it.
+        :raises UnsafePolicyError: (a ``ValueError``) a folder that would need
+            unpickling, without ``trust_pickle``.
         """
-        import pickle
+        from .policy_folder import load_policy
 
-        from stable_baselines3 import PPO
-
-        path = Path(path)
-        for name in ("model.zip", "vecnormalize.pkl"):
-            if not (path / name).is_file():
-                raise FileNotFoundError(f"{path / name} not found: not a trained PPO folder")
-        model = PPO.load(path / "model.zip", device="cpu")
-        with (path / "vecnormalize.pkl").open("rb") as f:
-            vn = pickle.load(f)
-        return cls(model, vn.obs_rms, vn.clip_obs, vn.epsilon)
+        return cls(*load_policy(path, trust_pickle))
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         o = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
@@ -218,11 +246,16 @@ class PPOAgent(PolicyAgent):
 # --------------------------------------------------------------------------- training
 
 
-def _callbacks(config: TrainConfig, out: Path, n_slots: int):
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+def _callbacks(config: TrainConfig, out: Path, raw, trainer: dict[str, Any]):
+    """SB3 callbacks of a run: telemetry with the held-out evaluations (``best/``) and
+    the checkpoints. ``trainer`` is the bookkeeping kept in checkpoints (``last_eval``:
+    steps of the last evaluation; ``best``: the best score so far and its steps)."""
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
     from stable_baselines3.common.logger import HParam
 
+    from . import ppo_checkpoint
     from .evaluate import held_out_scenarios
+    from .policy_folder import replace_folder, write_atomic, write_policy_folder
 
     scenarios = held_out_scenarios(config.preset, config.eval_seed,
                                    range(config.eval_episodes))
@@ -232,15 +265,12 @@ def _callbacks(config: TrainConfig, out: Path, n_slots: int):
 
         def __init__(self) -> None:
             super().__init__()
-            self.best: tuple[float, float, float] | None = None
-            self.last_eval = 0
             self.t0 = time.perf_counter()
             self.steps0 = 0
 
         def _on_training_start(self) -> None:
             self.t0 = time.perf_counter()
             self.steps0 = self.num_timesteps
-            self.last_eval = self.num_timesteps
             hp = {k: (str(v) if isinstance(v, (tuple, list)) else v)
                   for k, v in config.to_json().items()}
             self.logger.record("hparams", HParam(hp, {"eval/on_time_rate": 0.0,
@@ -253,8 +283,8 @@ def _callbacks(config: TrainConfig, out: Path, n_slots: int):
                 if ep is not None and "parts" in ep:
                     for name, value in ep["parts"].items():
                         self.logger.record_mean(f"reward_parts/{name}", value)
-            if self.num_timesteps - self.last_eval >= config.eval_every:
-                self.last_eval = self.num_timesteps
+            if self.num_timesteps - trainer["last_eval"] >= config.eval_every:
+                trainer["last_eval"] = self.num_timesteps
                 self._evaluate()
             return True
 
@@ -268,87 +298,128 @@ def _callbacks(config: TrainConfig, out: Path, n_slots: int):
             result = evaluate_policy_episodes(agent, config.preset, scenarios)
             for k, v in result.items():
                 self.logger.record(f"eval/{k}", v)
-            score = evaluation_score(result)
-            if self.best is None or score > self.best:
-                self.best = score
-                best = out / "best"
-                best.mkdir(parents=True, exist_ok=True)
-                self.model.save(best / "model.zip")
-                vn.save(str(best / "vecnormalize.pkl"))
+            score = list(evaluation_score(result))
+            best = trainer["best"]
+            if best is None or score > best["score"]:
+                trainer["best"] = {"score": score, "steps": self.num_timesteps}
+                staging = out / "best.new"
+                write_policy_folder(staging, self.model, vn, config.learning_rate,
+                                    config.lr_schedule, config.clip_range)
+                write_atomic(staging / "score.json", lambda tmp: tmp.write_text(json.dumps(
+                    {**trainer["best"], "result": result}, indent=2) + "\n"))
+                replace_folder(staging, out / "best")
 
-    ckpt = CheckpointCallback(
-        save_freq=max(config.checkpoint_every // n_slots, 1),
-        save_path=str(out / "checkpoints"), name_prefix="ppo", save_vecnormalize=True,
-    )
-    return CallbackList([ckpt, Telemetry()])
+    class Checkpoints(BaseCallback):
+        """A checkpoint between an update and the next rollout, when due."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.last_steps = trainer["checkpoint_steps"]
+            self.last_time = time.monotonic()
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_start(self) -> None:
+            steps = self.model.num_timesteps
+            due = (steps - self.last_steps >= config.checkpoint_every
+                   or time.monotonic() - self.last_time >= 60 * config.checkpoint_minutes)
+            if steps > self.last_steps and due:
+                self.save()
+
+        def save(self) -> None:
+            self.last_steps = trainer["checkpoint_steps"] = self.model.num_timesteps
+            self.last_time = time.monotonic()
+            state = ppo_checkpoint.capture(self.model, self.model.get_vec_normalize_env(),
+                                           raw, trainer)
+            ppo_checkpoint.write_checkpoint(out / "checkpoints", state)
+
+    checkpoints = Checkpoints()
+    return CallbackList([checkpoints, Telemetry()]), checkpoints
 
 
-def _last_checkpoint(out: Path) -> tuple[Path, Path, int] | None:
-    found = []
-    for p in (out / "checkpoints").glob("ppo_*_steps.zip"):
-        try:
-            steps = int(p.stem.split("_")[1])
-        except (IndexError, ValueError):
-            continue
-        stats = out / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.pkl"
-        if stats.is_file():
-            found.append((steps, p, stats))
-    if not found:
+def _stored_best(out: Path) -> dict[str, Any] | None:
+    """``best/score.json``'s score and steps, or ``None`` (no readable one)."""
+    try:
+        d = json.loads((out / "best" / "score.json").read_text())
+        return {"score": [float(x) for x in d["score"]], "steps": int(d["steps"])}
+    except (OSError, ValueError, KeyError, TypeError):
         return None
-    steps, model, stats = max(found)
-    return model, stats, steps
 
 
 def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
-          progress: bool = True) -> Path:
-    """Train (or, with ``resume``, continue) PPO into ``out``; returns ``out``.
+          progress: bool = True, say=print) -> Path:
+    """Train (or, with ``resume``, continue) PPO into ``out``; returns ``out``. See the
+    module docstring for what ``resume`` does; ``say`` gets its one-line messages.
 
     :raises FileExistsError: ``out`` already holds a run and ``resume`` is not set.
-    :raises FileNotFoundError: ``resume`` on a folder with no checkpoint.
-    :raises ValueError: ``resume`` with a config that differs from the stored one in
-        anything but ``total_steps`` (which may grow, to train longer).
+    :raises FileNotFoundError: ``resume`` on a folder that holds no run.
+    :raises ValueError: ``resume`` with a setting that may not change (named), a
+        ``total_steps`` below the stored one, a folder of checkpoints in the older
+        pickled format, or checkpoints none of which is readable.
     """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from . import ppo_checkpoint
+    from .policy_folder import recover_folder, write_policy_folder
     from .sb3_vec_env import UAVVecEnv
 
     out = Path(out)
     torch.set_num_threads(config.torch_threads)
     config.check_run_folder(out, resume, "sb3", "model.zip")
+    found = None
     if resume:
-        last = _last_checkpoint(out)
-        if last is None:
-            raise FileNotFoundError(f"--resume {out}: no checkpoint in {out / 'checkpoints'}")
+        stored = TrainConfig.from_json(json.loads((out / "config.json").read_text()))
+        if config.total_steps < stored.total_steps:
+            raise ValueError(f"--resume {out}: total_steps may only grow, stored"
+                             f" {stored.total_steps}, given {config.total_steps}")
+        if ppo_checkpoint.legacy_checkpoints(out / "checkpoints"):
+            raise ValueError(
+                f"--resume {out}: its checkpoints (ppo_<steps>_steps.zip) are in the older"
+                " pickled format, which this version does not load (loading runs their"
+                " code); train into another --out")
+        found = ppo_checkpoint.load_latest(out / "checkpoints", say)
+        if found is None:
+            say(f"no checkpoint in {out / 'checkpoints'} yet: training {out} from scratch")
+        recover_folder(out / "best")
     config.write_config(out, "sb3")
     raw = UAVVecEnv(config.n_scenarios, config=config.preset, seed=config.seed,
                     reward=config.reward_weights())
-    if resume:
-        model_path, stats_path, done_steps = last
-        venv = VecNormalize.load(str(stats_path), raw)
-        model = PPO.load(model_path, env=venv, device="cpu",
-                         tensorboard_log=str(out / "tb"))
+    venv = VecNormalize(raw, norm_obs=True, norm_reward=config.normalize_reward,
+                        gamma=config.gamma)
+    model = PPO(
+        "MlpPolicy", venv, n_steps=config.n_steps, batch_size=config.batch_size,
+        n_epochs=config.n_epochs, learning_rate=config.learning_rate_schedule(),
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda, clip_range=config.clip_range,
+        ent_coef=config.ent_coef, seed=config.seed, device="cpu",
+        policy_kwargs={"net_arch": list(config.net_arch)},
+        tensorboard_log=str(out / "tb"), verbose=0,
+    )
+    trainer: dict[str, Any] = {"last_eval": 0, "best": None, "checkpoint_steps": 0}
+    if found is not None:
+        path, state = found
+        trainer = ppo_checkpoint.restore(state, model, venv, raw)
+        say(f"resuming {out} from {path.name} ({model.num_timesteps:,} steps,"
+            f" {model._n_updates} updates)")
+    on_disk = _stored_best(out)
+    if on_disk is not None and (trainer["best"] is None
+                                or on_disk["score"] > trainer["best"]["score"]):
+        trainer["best"] = on_disk  # a best/ from after the checkpoint stays unless beaten
+    remaining = config.total_steps - model.num_timesteps
+    if remaining > 0:
+        callback, checkpoints = _callbacks(config, out, raw, trainer)
+        model.learn(remaining, callback=callback, progress_bar=progress,
+                    reset_num_timesteps=found is None, tb_log_name="ppo")
+        if model.num_timesteps > trainer["checkpoint_steps"]:
+            checkpoints.save()
     else:
-        done_steps = 0
-        venv = VecNormalize(raw, norm_obs=True, norm_reward=config.normalize_reward,
-                            gamma=config.gamma)
-        model = PPO(
-            "MlpPolicy", venv, n_steps=config.n_steps, batch_size=config.batch_size,
-            n_epochs=config.n_epochs, learning_rate=config.learning_rate_schedule(),
-            gamma=config.gamma,
-            gae_lambda=config.gae_lambda, clip_range=config.clip_range,
-            ent_coef=config.ent_coef, seed=config.seed, device="cpu",
-            policy_kwargs={"net_arch": list(config.net_arch)},
-            tensorboard_log=str(out / "tb"), verbose=0,
-        )
-    remaining = max(config.total_steps - done_steps, 0)
-    if remaining:
-        model.learn(remaining, callback=_callbacks(config, out, raw.num_envs),
-                    progress_bar=progress, reset_num_timesteps=not resume,
-                    tb_log_name="ppo")
-    model.save(out / "model.zip")
-    venv.save(str(out / "vecnormalize.pkl"))
+        say(f"{out} is already trained to {model.num_timesteps:,} steps; pass a larger"
+            " --total-steps to train longer")
+    write_policy_folder(out, model, venv, config.learning_rate, config.lr_schedule,
+                        config.clip_range)
     write_held_out_report(config, out)
     return out
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 __all__ = ["PPOSettings"]
 
@@ -16,7 +16,13 @@ __all__ = ["PPOSettings"]
 class PPOSettings:
     """Base of the frozen dataclasses of PPO settings: the fields both engines have, with
     one default each (each subclass documents them in its own words and adds its own
-    fields). Subclasses call :meth:`_validate` from ``__post_init__``."""
+    fields). Subclasses call :meth:`_validate` from ``__post_init__``.
+
+    ``resume_may_change`` names the fields a ``--resume`` may give other values than the
+    stored run (they do not change the learning problem); every other field must match.
+    """
+
+    resume_may_change: ClassVar[tuple[str, ...]] = ("total_steps",)
 
     preset: str = "paper"
     total_steps: int = 5_000_000
@@ -77,7 +83,8 @@ class PPOSettings:
         """Check that ``out`` can take this run: a new run needs a folder with no
         ``config.json`` and no final ``final`` output; ``resume`` needs the
         ``config.json`` of a run of the same ``engine`` whose config equals this one but
-        for ``total_steps`` (which may grow, to train longer).
+        for the fields in ``resume_may_change`` (``total_steps`` may grow, to train
+        longer).
 
         :raises FileExistsError: a new run into a folder that holds one.
         :raises FileNotFoundError: ``resume`` with no ``config.json``.
@@ -87,7 +94,8 @@ class PPOSettings:
         if not resume:
             if cfg_path.exists() or (out / final).exists():
                 raise FileExistsError(
-                    f"{out} already holds a training run; use --resume or another --out"
+                    f"{out} already holds a training run; use --resume to continue it (or"
+                    " to restart it when it has no checkpoint yet) or another --out"
                 )
             return
         if not cfg_path.is_file():
@@ -96,10 +104,13 @@ class PPOSettings:
         if stored_json.get("engine", "sb3") != engine:
             raise ValueError(f"--resume {out}: that run was not trained with --engine {engine}")
         stored = type(self).from_json(stored_json)
-        if replace(stored, total_steps=self.total_steps) != self:
+        if replace(stored, **{k: getattr(self, k) for k in self.resume_may_change}) != self:
             given = self.to_json()
-            diff = {k: (v, given[k]) for k, v in stored.to_json().items() if given[k] != v}
-            raise ValueError(f"--resume {out}: the stored config differs (stored, given): {diff}")
+            diff = {k: (v, given[k]) for k, v in stored.to_json().items()
+                    if given[k] != v and k not in self.resume_may_change}
+            raise ValueError(
+                f"--resume {out}: settings that cannot change on resume differ (stored,"
+                f" given): {diff}; only {', '.join(self.resume_may_change)} may change")
 
     def write_config(self, out: Path, engine: str) -> None:
         """Write ``out/config.json``: ``{"engine": engine, **to_json()}``."""

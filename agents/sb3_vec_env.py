@@ -32,6 +32,11 @@ sharing). All conversions between the batched world and SB3 live in this module.
 - **Seeding.** ``seed(s)`` (what ``PPO(seed=...)`` calls) seeds the generator at the
   next ``reset()``; the same seed gives the same scenarios and, with the same actions, the
   same trajectories.
+- **State.** ``get_state()`` returns everything the adapter's future depends on, as
+  numpy arrays and JSON values (the batched core's arrays, the estimated arrival times,
+  the scenario generator's state, the per-slot episode sums); ``set_state`` on an
+  adapter built with the same ``n_scenarios`` and scenario config continues from it bit
+  for bit (what the trainer's checkpoints restore, :mod:`agents.ppo_checkpoint`).
 
 The hot path (``step_wait``) is numpy over all ``B * U`` slots; Python touches only the
 slots that end (their ``infos``) and the scenarios that reset (drawing a new scenario is
@@ -98,6 +103,53 @@ class UAVVecEnv(VecEnv):
 
     def _draw(self, k: int):
         return [self.config.sample(self.rng) for _ in range(k)]
+
+    # ------------------------------------------------------------------ state
+    def get_state(self) -> dict[str, Any]:
+        """``{"arrays": {name: ndarray}, "rng": dict, "any_waiver": bool}``: every array of
+        the batched core (its dynamic state and the loaded scenarios' data), the estimated
+        arrival times, the per-slot episode sums (copies) and the generator's state. The
+        core's ``Scenario`` objects are not part of it: the adapter resets scenarios only
+        to newly drawn ones."""
+        core = self.batch.core
+        arrays = {f"core.{k}": v.copy() for k, v in vars(core).items()
+                  if isinstance(v, np.ndarray)}
+        arrays.update({"eta": self.batch.eta.copy(), "returns": self._returns.copy(),
+                       "lengths": self._lengths.copy(), "parts": self._parts.copy()})
+        return {"arrays": arrays, "rng": self.rng.bit_generator.state,
+                "any_waiver": bool(core._any_waiver)}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`get_state` of an adapter with the same ``n_scenarios`` and
+        scenario config.
+
+        :raises ValueError: a state of another shape or generator, naming the entry.
+        """
+        core = self.batch.core
+        arrays = state["arrays"]
+        mine = self.get_state()["arrays"]
+        if set(arrays) != set(mine):
+            raise ValueError(f"state: arrays {sorted(set(arrays) ^ set(mine))} do not match"
+                             " this adapter")
+        for name, value in arrays.items():
+            value = np.asarray(value)
+            same_shape = value.shape == mine[name].shape or name == "core.peaks"
+            if not same_shape or value.dtype != mine[name].dtype:
+                raise ValueError(f"state: {name} is {value.dtype}{list(value.shape)}, this"
+                                 f" adapter has {mine[name].dtype}{list(mine[name].shape)}")
+        if state["rng"].get("bit_generator") != type(self.rng.bit_generator).__name__:
+            raise ValueError(f"state: rng is a {state['rng'].get('bit_generator')} state")
+        for name, value in arrays.items():
+            if name.startswith("core."):
+                setattr(core, name[5:], np.array(value))
+        self.batch.eta = np.array(arrays["eta"])
+        self._returns[:] = arrays["returns"]
+        self._lengths[:] = arrays["lengths"]
+        self._parts[:] = arrays["parts"]
+        core._any_waiver = bool(state["any_waiver"])
+        self.rng.bit_generator.state = state["rng"]
+        self._reset_seeds()
+        self._actions = None
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> np.ndarray:

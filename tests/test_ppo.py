@@ -1,4 +1,6 @@
-"""uav-tw train: artefacts, resume, bad input; PPOAgent save/load round trip."""
+"""uav-tw train: artefacts, checkpoints and resume (after a kill, from scratch, a truncated
+checkpoint, extending a finished run, best/ kept), bad input; PPOAgent loading (round
+trip, and refusing folders that would need unpickling)."""
 
 from __future__ import annotations
 
@@ -27,10 +29,11 @@ def trained(tmp_path_factory):
 
 
 def test_train_writes_every_artefact(trained):
-    for name in ("config.json", "model.zip", "vecnormalize.pkl", "best/model.zip",
-                 "best/vecnormalize.pkl", "checkpoints/ppo_512_steps.zip",
-                 "checkpoints/ppo_vecnormalize_512_steps.pkl"):
+    for name in ("config.json", "model.zip", "policy.json", "vecnormalize.npz",
+                 "best/model.zip", "best/policy.json", "best/vecnormalize.npz",
+                 "best/score.json", "checkpoints/step_512.pt", "checkpoints/step_1024.pt"):
         assert (trained / name).is_file(), name
+    assert not list(trained.rglob("*.pkl")) and not list(trained.rglob("*.tmp"))
     assert any((trained / "tb").rglob("events.out.tfevents.*"))
     cfg = json.loads((trained / "config.json").read_text())
     assert cfg["total_steps"] == 1024 and cfg["n_scenarios"] == 2
@@ -63,19 +66,134 @@ def test_train_prints_the_held_out_figures(tmp_path, capsys):
     assert "final  on-time success" in text and "UAVs inside their window" in text
 
 
-def test_resume_continues_from_the_last_checkpoint(trained, tmp_path):
+def _final(folder):
+    """num_timesteps, n_updates and the weights of the policy in ``folder``."""
+    from agents.policy_folder import load_model
+
+    model = load_model(folder)
+    return model.num_timesteps, model._n_updates, model.policy.state_dict()
+
+
+def _same_run(a, b):
+    import torch
+
+    (steps_a, updates_a, w_a), (steps_b, updates_b, w_b) = _final(a), _final(b)
+    assert (steps_a, updates_a) == (steps_b, updates_b)
+    assert w_a.keys() == w_b.keys()
+    for k in w_a:  # bit for bit: same machine, same thread count
+        assert torch.equal(w_a[k], w_b[k]), k
+
+
+def test_a_killed_run_resumes_to_where_an_uninterrupted_one_ends(trained, tmp_path,
+                                                                  monkeypatch, capsys):
+    """Killed right after its first checkpoint (512 steps, between the first update and
+    the second rollout), the run resumes to the same 1024 steps, 2 updates and weights
+    as the uninterrupted ``trained``."""
+    from agents import ppo_checkpoint
+
+    write = ppo_checkpoint.write_checkpoint
+
+    def write_then_die(folder, state):
+        write(folder, state)
+        raise KeyboardInterrupt("killed")
+
+    monkeypatch.setattr(ppo_checkpoint, "write_checkpoint", write_then_die)
+    run = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        main(["train", *TINY, "--out", str(run)])
+    monkeypatch.undo()
+    assert [p.name for p in (run / "checkpoints").iterdir()] == ["step_512.pt"]
+    assert main(["train", *TINY, "--out", str(run)]) == 2  # a new run would overwrite it
+    assert "use --resume to continue it" in capsys.readouterr().err
+    assert main(["train", *TINY, "--out", str(run), "--resume"]) == 0
+    text = capsys.readouterr().out
+    assert "resuming" in text and "(512 steps, 1 updates)" in text
+    assert _final(trained)[:2] == (1024, 2)
+    _same_run(run, trained)
+
+
+def test_a_run_killed_before_its_first_checkpoint_restarts_with_resume(trained, tmp_path,
+                                                                       capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text((trained / "config.json").read_text())  # all it left
+    assert main(["train", *TINY, "--out", str(run), "--resume"]) == 0
+    assert "training" in capsys.readouterr().out  # "... from scratch"
+    _same_run(run, trained)
+
+
+def test_a_truncated_newest_checkpoint_falls_back_to_the_one_before(trained, tmp_path,
+                                                                    capsys):
     import shutil
 
     run = tmp_path / "run"
     shutil.copytree(trained, run)
-    (run / "model.zip").unlink()
-    assert main(["train", *[a if a != "1024" else "2048" for a in TINY], "--out", str(run),
-                 "--resume"]) == 0
-    steps = sorted(int(p.stem.split("_")[1]) for p in (run / "checkpoints").glob("ppo_*.zip"))
-    assert steps[-1] == 2048 and 1024 in steps
-    from stable_baselines3 import PPO
+    newest = run / "checkpoints" / "step_1024.pt"
+    newest.write_bytes(newest.read_bytes()[:5000])  # what a kill inside a save would leave
+    assert main(["train", *TINY, "--out", str(run), "--resume"]) == 0
+    text = capsys.readouterr().out
+    assert f"checkpoint {newest} is unreadable" in text and "falling back" in text
+    assert "resuming" in text and "from step_512.pt" in text
+    _same_run(run, trained)
 
-    assert PPO.load(run / "model.zip").num_timesteps == 2048
+
+def test_a_finished_run_is_extended_by_a_larger_total(trained, tmp_path, capsys):
+    """1024 steps, then --resume --total-steps 2048: the same as 2048 from the start."""
+    import shutil
+
+    longer = [a if a != "1024" else "2048" for a in TINY]
+    straight = tmp_path / "straight"
+    assert main(["train", *longer, "--out", str(straight)]) == 0
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    assert main(["train", *TINY, "--out", str(run), "--resume"]) == 0  # nothing left to do
+    assert "already trained to 1,024 steps" in capsys.readouterr().out
+    assert main(["train", *longer, "--out", str(run), "--resume"]) == 0
+    assert _final(straight)[:2] == (2048, 4)
+    _same_run(run, straight)
+    assert json.loads((run / "config.json").read_text())["total_steps"] == 2048
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == [
+        "step_1536.pt", "step_2048.pt"]  # the newest two
+
+
+def test_resume_refuses_what_changes_the_learning_problem(trained, tmp_path, capsys):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    assert main(["train", *TINY, "--gamma", "0.9", "--seed", "4", "--out", str(run),
+                 "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "'gamma': (0.99, 0.9)" in err and "'seed': (0, 4)" in err
+    assert "only total_steps, n_steps" in err
+    shrink = [a if a != "1024" else "512" for a in TINY]
+    assert main(["train", *shrink, "--out", str(run), "--resume"]) == 2
+    assert "total_steps may only grow, stored 1024, given 512" in capsys.readouterr().err
+
+
+def test_best_keeps_its_score_across_a_resume(trained, tmp_path):
+    """best/ from before a resume is replaced only by a better evaluation."""
+    import shutil
+
+    import torch
+
+    from agents import ppo_checkpoint
+
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    state = torch.load(run / "checkpoints" / "step_1024.pt", weights_only=True)
+    kept = json.loads((run / "best" / "score.json").read_text())
+    assert json.loads(state["trainer"])["best"] == {k: kept[k] for k in ("score", "steps")}
+    # a best/ that no evaluation of this run can beat (on-time success 200%)
+    kept["score"] = [2.0, 2.0, 0.0]
+    (run / "best" / "score.json").write_text(json.dumps(kept))
+    before = (run / "best" / "model.zip").read_bytes()
+    longer = [a if a != "1024" else "2048" for a in TINY]
+    assert main(["train", *longer, "--out", str(run), "--resume"]) == 0
+    assert (run / "best" / "model.zip").read_bytes() == before
+    newest = ppo_checkpoint.checkpoint_files(run / "checkpoints")[-1][1]
+    best = json.loads(torch.load(newest, weights_only=True)["trainer"])["best"]
+    assert best["score"] == [2.0, 2.0, 0.0]
 
 
 def test_ppo_agent_round_trip_gives_identical_actions(trained):

@@ -84,6 +84,35 @@ def test_seed_gives_identical_rollouts():
     assert not np.array_equal(a[0], c[0])
 
 
+def test_set_state_continues_bit_for_bit_across_resets():
+    """An adapter given another's get_state() steps on identically, through crashes and
+    the auto-resets that draw new scenarios from the restored generator."""
+    cfg = make_config("paper", max_steps=15)
+    a = UAVVecEnv(2, config=cfg, seed=3)
+    a.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(9):
+        a.step(rng.uniform(-1, 1, (8, 3)))
+    b = UAVVecEnv(2, config=cfg, seed=99)  # another seed: other scenarios until restored
+    b.reset()
+    b.set_state(a.get_state())
+    resets = 0
+    for _ in range(40):
+        act = rng.uniform(-1, 1, (8, 3))
+        oa, ra, da, ia = a.step(act)
+        ob, rb, db, ib = b.step(act)
+        np.testing.assert_array_equal(oa, ob)
+        np.testing.assert_array_equal(ra, rb)
+        np.testing.assert_array_equal(da, db)
+        assert [i.get("episode", {}).get("r") for i in ia] == [
+            i.get("episode", {}).get("r") for i in ib]
+        resets += int(da.all())
+    assert resets >= 2  # max_steps 15 in 40 steps: new scenarios were drawn
+    np.testing.assert_array_equal(a.batch.core.goals, b.batch.core.goals)
+    with pytest.raises(ValueError, match=r"state: core\.\w+ is float64\[2.*has float64\[3"):
+        UAVVecEnv(3, config=cfg, seed=0).set_state(a.get_state())
+
+
 def test_same_trajectories_as_the_pettingzoo_env():
     vec = UAVVecEnv(1, seed=5)
     vec.seed(5)
