@@ -368,18 +368,24 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
 
     out = Path(out)
     torch.set_num_threads(config.torch_threads)
-    config.check_run_folder(out, resume, "sb3", "model.zip")
+    try:
+        config.check_run_folder(out, resume, "sb3", "model.zip")
+    except FileExistsError as exc:
+        raise FileExistsError(f"{exc} (--resume continues from its last checkpoint, or"
+                              " restarts it when it was stopped before its first)") from None
     found = None
     if resume:
         stored = TrainConfig.from_json(json.loads((out / "config.json").read_text()))
         if config.total_steps < stored.total_steps:
             raise ValueError(f"--resume {out}: total_steps may only grow, stored"
                              f" {stored.total_steps}, given {config.total_steps}")
-        if ppo_checkpoint.legacy_checkpoints(out / "checkpoints"):
+        legacy = ppo_checkpoint.legacy_checkpoints(out / "checkpoints") + [
+            p for p in (out / "vecnormalize.pkl",) if p.exists()]
+        if legacy:
             raise ValueError(
-                f"--resume {out}: its checkpoints (ppo_<steps>_steps.zip) are in the older"
-                " pickled format, which this version does not load (loading runs their"
-                " code); train into another --out")
+                f"--resume {out}: it was written in the older pickled format ({legacy[0]}),"
+                " which this version does not resume (loading runs the files' code); train"
+                " into another --out")
         found = ppo_checkpoint.load_latest(out / "checkpoints", say)
         if found is None:
             say(f"no checkpoint in {out / 'checkpoints'} yet: training {out} from scratch")

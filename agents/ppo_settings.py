@@ -94,8 +94,7 @@ class PPOSettings:
         if not resume:
             if cfg_path.exists() or (out / final).exists():
                 raise FileExistsError(
-                    f"{out} already holds a training run; use --resume to continue it (or"
-                    " to restart it when it has no checkpoint yet) or another --out"
+                    f"{out} already holds a training run; use --resume or another --out"
                 )
             return
         if not cfg_path.is_file():
@@ -109,8 +108,9 @@ class PPOSettings:
             diff = {k: (v, given[k]) for k, v in stored.to_json().items()
                     if given[k] != v and k not in self.resume_may_change}
             raise ValueError(
-                f"--resume {out}: settings that cannot change on resume differ (stored,"
-                f" given): {diff}; only {', '.join(self.resume_may_change)} may change")
+                f"--resume {out}: the stored config differs in settings that cannot change"
+                f" on resume (stored, given): {diff}; only"
+                f" {', '.join(self.resume_may_change)} may change")
 
     def write_config(self, out: Path, engine: str) -> None:
         """Write ``out/config.json``: ``{"engine": engine, **to_json()}``."""

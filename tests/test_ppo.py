@@ -104,7 +104,7 @@ def test_a_killed_run_resumes_to_where_an_uninterrupted_one_ends(trained, tmp_pa
     monkeypatch.undo()
     assert [p.name for p in (run / "checkpoints").iterdir()] == ["step_512.pt"]
     assert main(["train", *TINY, "--out", str(run)]) == 2  # a new run would overwrite it
-    assert "use --resume to continue it" in capsys.readouterr().err
+    assert "use --resume or another --out (--resume continues" in capsys.readouterr().err
     assert main(["train", *TINY, "--out", str(run), "--resume"]) == 0
     text = capsys.readouterr().out
     assert "resuming" in text and "(512 steps, 1 updates)" in text
@@ -169,6 +169,9 @@ def test_resume_refuses_what_changes_the_learning_problem(trained, tmp_path, cap
     shrink = [a if a != "1024" else "512" for a in TINY]
     assert main(["train", *shrink, "--out", str(run), "--resume"]) == 2
     assert "total_steps may only grow, stored 1024, given 512" in capsys.readouterr().err
+    (run / "checkpoints" / "ppo_512_steps.zip").write_bytes(b"")  # an older version's
+    assert main(["train", *TINY, "--out", str(run), "--resume"]) == 2
+    assert "written in the older pickled format" in capsys.readouterr().err
 
 
 def test_best_keeps_its_score_across_a_resume(trained, tmp_path):
@@ -235,7 +238,9 @@ def test_incompatible_model_is_refused(trained):
     ("field", "value", "message"),
     [("n_steps", 2.5, "n_steps must be an integer"), ("seed", True, "seed must be an integer"),
      ("net_arch", (), "net_arch must be positive"), ("preset", "x", "preset must be one of"),
-     ("learning_rate", 0.0, "learning_rate must be > 0")],
+     ("learning_rate", 0.0, "learning_rate must be > 0"),
+     ("checkpoint_minutes", 0.0, "checkpoint_minutes must be a finite number > 0"),
+     ("checkpoint_minutes", float("inf"), "checkpoint_minutes must be a finite number > 0")],
 )
 def test_train_config_validation(field, value, message):
     with pytest.raises(ValueError, match=message):
