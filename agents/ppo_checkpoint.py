@@ -48,6 +48,8 @@ KEEP = 2
 """Checkpoints kept: the newest and, as a fallback, the one before."""
 
 _NAME = re.compile(r"step_(\d+)\.pt")
+_ENTRIES = {"num_timesteps", "n_updates", "episode_num", "policy", "optimizer", "rollout",
+            "ep_info_buffer", "vecnormalize", "env", "rng", "trainer"}
 
 
 def _tensors(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -160,6 +162,8 @@ def write_checkpoint(folder: Path, state: dict[str, Any]) -> Path:
     write_atomic(path, lambda tmp: torch.save(state, tmp))
     for _, old in checkpoint_files(folder)[:-KEEP]:
         old.unlink(missing_ok=True)
+    for stale in folder.glob("step_*.pt.tmp"):  # left by a kill inside an earlier save
+        stale.unlink(missing_ok=True)
     return path
 
 
@@ -180,6 +184,9 @@ def load_latest(folder: Path, say: Callable[[str], None] = print
             state = torch.load(path, map_location="cpu", weights_only=True)
             if not isinstance(state, dict) or state.get("format") != FORMAT:
                 raise ValueError(f"format is not {FORMAT!r}")
+            missing = sorted(_ENTRIES - set(state))
+            if missing:
+                raise ValueError(f"entries {missing} missing")
         except Exception as exc:  # any unreadable file falls back to the one before
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             errors.append(f"{path.name}: {reason}")

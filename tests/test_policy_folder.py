@@ -19,9 +19,9 @@ from agents.cli import main
 from agents.policy_folder import UnsafePolicyError
 from agents.ppo import PPOAgent
 
-TINY = ["--total-steps", "512", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
+TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
         "256", "--n-epochs", "1", "--eval-every", "512", "--eval-episodes", "1",
-        "--no-progress"]
+        "--checkpoint-every", "512", "--no-progress"]
 OBS = np.random.default_rng(0).uniform(-1, 1, (5, 28)).astype(np.float32)
 
 
@@ -160,3 +160,34 @@ def test_doctored_statistics_and_metadata_are_refused(trained, tmp_path):
     (folder / "policy.json").write_text(json.dumps({**meta, "clip_obs": "x"}))
     with pytest.raises(ValueError, match="clip_obs must be a finite number"):
         PPOAgent.load(folder)
+
+
+def test_evaluate_loads_a_trained_folder_without_any_opt_in(trained, tmp_path, capsys):
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--agents", f"ppo={trained}", "--episodes", "1", "--workers",
+                 "1", "--out", str(out), "--no-figures"]) == 0
+    assert "trust_pickle" not in json.loads((out / "config.json").read_text())
+    assert "ppo=" in (out / "comparison.md").read_text()
+    capsys.readouterr()
+
+
+def test_a_checkpoint_with_missing_entries_gives_way_to_the_one_before(trained, tmp_path):
+    import torch
+
+    from agents import ppo_checkpoint
+
+    folder = tmp_path / "checkpoints"
+    shutil.copytree(trained / "checkpoints", folder)
+    (newest_steps, newest), (older_steps, _) = reversed(
+        ppo_checkpoint.checkpoint_files(folder))
+    state = torch.load(newest, weights_only=True)
+    del state["optimizer"]
+    torch.save(state, newest)
+    said = []
+    path, state = ppo_checkpoint.load_latest(folder, said.append)
+    assert state["num_timesteps"] == older_steps < newest_steps
+    assert said == [f"checkpoint {newest} is unreadable (entries ['optimizer'] missing);"
+                    " falling back to the one before"]
+    path.write_bytes(b"")
+    with pytest.raises(ValueError, match="no readable checkpoint in"):
+        ppo_checkpoint.load_latest(folder, said.append)
