@@ -87,8 +87,8 @@ class TrainConfig(PPOSettings):
     :param eval_every: steps between evaluations on the held-out scenarios.
     :param eval_episodes: held-out episodes per evaluation.
     :param eval_seed: seed of the held-out scenarios (disjoint from ``seed``'s stream).
-    :param checkpoint_every: steps between checkpoints (taken between a PPO update and
-        the next rollout; also when ``checkpoint_minutes`` have passed).
+    :param checkpoint_every: steps between checkpoints (sb3: or ``checkpoint_minutes``,
+        whichever comes first; taken between a PPO update and the next rollout).
     :param checkpoint_minutes: wall-time minutes between checkpoints (whichever of this
         and ``checkpoint_every`` comes first), so that a kill loses at most this much
         plus one rollout and update.
