@@ -26,7 +26,7 @@ Outputs: ``comparison.md`` and ``comparison.csv`` (one row per agent, on-time su
 first with its 95% Wilson interval), ``comparison.png`` (box plots of every arrived UAV's
 arrival minus its window centre, with the window shaded, and of the path length; the
 on-time success of each agent in the title) and ``trajectories_<agent>.png`` (the
-first episode's flown paths in 3D).
+first episode's flown paths: 3D, top view and clearance, a cross where a UAV failed).
 """
 
 from __future__ import annotations
@@ -395,8 +395,9 @@ def write_outputs(records, config: EvaluationConfig, out: str | Path,
 
 
 def _figures(records, agents, config, out: Path) -> dict[str, Path]:
-    from baselines.figures import plot_paths
-    from uav_timewindow_env.rendering import require_matplotlib
+    from baselines.figures import path_rows_figure
+    from uav_timewindow_env.core import STATUS_NAMES
+    from uav_timewindow_env.rendering import FAILED_STATUSES, require_matplotlib
 
     plt = require_matplotlib()
     written = {}
@@ -411,7 +412,7 @@ def _figures(records, agents, config, out: Path) -> dict[str, Path]:
     if half and min(half) == max(half):
         a.axhspan(-half[0], half[0], color="tab:green", alpha=0.15,
                   label=f"the window (+-{half[0]:g} s)")
-        a.legend(loc="upper right", fontsize=8)
+        a.legend(loc="best", fontsize=8)
     a.boxplot([o if o else [np.nan] for o in offsets], tick_labels=labels)
     a.set_title("arrival time minus window centre (arrived UAVs)")
     a.set_ylabel("seconds")
@@ -428,16 +429,19 @@ def _figures(records, agents, config, out: Path) -> dict[str, Path]:
     fig.savefig(written["comparison.png"], dpi=120)
     plt.close(fig)
     scenario = held_out_scenarios(config.preset, config.seed, [0])[0]
+    failures = [STATUS_NAMES[c] for c in FAILED_STATUSES]
     for spec, label in zip(agents, labels, strict=True):
         rec = next((r for r in records if r["agent"] == spec and "trajectory" in r), None)
         if rec is None:
             continue
-        fig = plt.figure(figsize=(6, 5), constrained_layout=True)
-        ax = fig.add_subplot(projection="3d")
         paths = np.transpose(np.asarray(rec["trajectory"]), (1, 0, 2))
-        plot_paths(ax, scenario, paths, f"{label}, episode 0: {', '.join(rec['statuses'])}")
+        fig = path_rows_figure(
+            scenario, [(paths, label)],
+            f"{label}: the flown paths of held-out episode 0 (seed {config.seed})",
+            failed=[[s in failures for s in rec["statuses"]]],
+            names=[f"UAV {i + 1}: {s}" for i, s in enumerate(rec["statuses"])])
         name = f"trajectories_{label.replace(':', '_')}.png"
-        fig.savefig(out / name, dpi=110)
+        fig.savefig(out / name, dpi=100)
         plt.close(fig)
         written[name] = out / name
     return written

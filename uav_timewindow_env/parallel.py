@@ -285,9 +285,9 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
 
         if self._renderer is None:
             self._renderer = Renderer(interactive=self.render_mode == "human")
-        frame = self._renderer.draw(
-            self.scenario, np.array(self._trails), self._batch.core.status[0]
-        )
+        core = self._batch.core
+        frame = self._renderer.draw(self.scenario, np.array(self._trails), core.status[0],
+                                    self.possible_agents, core.arrival_time[0])
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:

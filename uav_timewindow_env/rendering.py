@@ -1,8 +1,11 @@
 """Rendering with matplotlib (imported lazily; install the ``plot`` extra).
 
-:class:`Renderer` draws the terrain surface, the paths flown so far, the goal slots and
-the UAVs into one 3D figure, and returns ``(H, W, 3)`` uint8 frames. :func:`save_gif`
-writes frames as an animated GIF with Pillow (a matplotlib dependency).
+:class:`Renderer` draws the terrain surface (in greys, so that every UAV's colour stands
+out), the paths flown so far, each UAV's start (o), goal slot (*), current position (^)
+and, where it failed (crashed, collided or left the box), a cross (X), all in that UAV's
+colour (:func:`uav_colour`, shared with the planners' figures), with a legend that names
+every UAV and its status; it returns ``(H, W, 3)`` uint8 frames. :func:`save_gif` writes
+frames as an animated GIF with Pillow (a matplotlib dependency).
 """
 
 from __future__ import annotations
@@ -12,13 +15,24 @@ from pathlib import Path
 
 import numpy as np
 
-from .core import ARRIVED, FLYING, TIMEOUT
+from .core import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, STATUS_NAMES, TIMEOUT
 from .scenario import Scenario
 
-__all__ = ["Renderer", "require_matplotlib", "save_gif"]
+__all__ = ["FAILED_STATUSES", "TERRAIN_CMAP", "UAV_COLOURS", "Renderer", "require_matplotlib",
+           "save_gif", "uav_colour"]
 
-_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
-            "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+#: The UAVs' colours, by index (matplotlib's tab10; repeats after ten UAVs).
+UAV_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+               "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+#: The terrain's colour map: greys, against which every colour of UAV_COLOURS shows.
+TERRAIN_CMAP = "Greys"
+#: Statuses drawn as a failure (a cross where the UAV ended).
+FAILED_STATUSES = (CRASHED, COLLIDED, OUT_OF_BOUNDS)
+
+
+def uav_colour(i: int) -> str:
+    """The colour of UAV ``i`` in every figure and frame."""
+    return UAV_COLOURS[i % len(UAV_COLOURS)]
 
 
 def require_matplotlib(interactive: bool = False):
@@ -44,7 +58,7 @@ class Renderer:
     :param size: figure size in pixels ``(width, height)``.
     """
 
-    def __init__(self, interactive: bool = False, size: tuple[int, int] = (640, 480)):
+    def __init__(self, interactive: bool = False, size: tuple[int, int] = (800, 520)):
         self._plt = require_matplotlib(interactive)
         self.interactive = interactive
         dpi = 100
@@ -55,50 +69,100 @@ class Renderer:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
 
             FigureCanvasAgg(self.fig)
-        self.ax = self.fig.add_subplot(projection="3d")
+        # the 3D view on the left, the legend in the column on the right; paths and
+        # markers drawn above the terrain (computed_zorder off), so none hides behind it
+        self.ax = self.fig.add_axes((0.0, 0.05, 0.72, 0.86), projection="3d",
+                                    computed_zorder=False)
         self._scenario: Scenario | None = None
+        self._names: list[str] = []
         self._lines: list = []
         self._heads = None
+        self._failed: list = []
+        self._legend = None
 
-    def _setup(self, scenario: Scenario) -> None:
+    def _setup(self, scenario: Scenario, names: Sequence[str]) -> None:
+        from matplotlib.lines import Line2D
+
         ax = self.ax
         ax.clear()
+        self._failed = []
         lo, hi = scenario.lower, scenario.upper
         gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 50), np.linspace(lo[1], hi[1], 50))
         gz = scenario.terrain.height(gx, gy)
-        ax.plot_surface(gx, gy, gz, cmap="terrain", alpha=0.55, linewidth=0, antialiased=False)
+        ax.plot_surface(gx, gy, gz, cmap=TERRAIN_CMAP, vmin=lo[2] - 0.3 * (hi[2] - lo[2]),
+                        vmax=hi[2], alpha=0.45, linewidth=0, antialiased=False, zorder=1)
         n = scenario.n_uavs
-        colours = [_COLOURS[i % len(_COLOURS)] for i in range(n)]
-        ax.scatter(*scenario.starts.T, c=colours, marker="o", s=25, depthshade=False)
-        ax.scatter(*scenario.goals.T, c=colours, marker="*", s=80, depthshade=False)
-        self._lines = [ax.plot([], [], [], color=colours[i], lw=1.8)[0] for i in range(n)]
-        self._heads = ax.scatter(*scenario.starts.T, c=colours, marker="^", s=40,
-                                 depthshade=False)
+        colours = [uav_colour(i) for i in range(n)]
+        self._lines = [ax.plot([], [], [], color=colours[i], lw=2.2, label=names[i],
+                               zorder=3, gid=f"path {i}")[0] for i in range(n)]
+        for i in range(n):  # one artist per marker: its colour stays its UAV's
+            ax.scatter(*scenario.starts[i], color=colours[i], marker="o", s=45,
+                       edgecolors="black", linewidths=0.6, depthshade=False, zorder=4,
+                       gid=f"start {i}")
+            ax.scatter(*scenario.goals[i], color=colours[i], marker="*", s=220,
+                       edgecolors="black", linewidths=0.6, depthshade=False, zorder=4,
+                       gid=f"goal {i}")
+        self._heads = ax.scatter(*scenario.starts.T, c=colours, marker="^", s=60,
+                                 edgecolors="black", linewidths=0.6, depthshade=False,
+                                 zorder=5, gid="now")
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_zlim(lo[2], hi[2])
         ax.set_xlabel("x")
         ax.set_ylabel("y")
         ax.set_zlabel("z")
+        grey = {"color": "0.55", "markeredgecolor": "black", "linestyle": "none"}
+        self._keys = [Line2D([], [], marker="o", markersize=7, label="start", **grey),
+                      Line2D([], [], marker="*", markersize=13, label="goal slot", **grey),
+                      Line2D([], [], marker="^", markersize=8, label="now", **grey),
+                      Line2D([], [], marker="X", markersize=10, label="failed here", **grey)]
         self._scenario = scenario
+        self._names = list(names)
 
-    def draw(self, scenario: Scenario, trails: np.ndarray, status: np.ndarray) -> np.ndarray:
+    def draw(self, scenario: Scenario, trails: np.ndarray, status: np.ndarray,
+             names: Sequence[str] | None = None,
+             arrival_times: np.ndarray | None = None) -> np.ndarray:
         """Draw and return the frame.
 
         :param trails: ``(T, U, 3)`` positions so far.
-        :param status: ``(U,)`` status codes (the title counts arrivals and failures).
+        :param status: ``(U,)`` status codes (the legend gives each UAV's, the title
+            counts arrivals and failures; a failed UAV gets a cross where it ended).
+        :param names: the UAVs' names in the legend (default ``uav_0``, ``uav_1``, ...).
+        :param arrival_times: ``(U,)`` arrival times (NaN: not arrived), shown in the
+            legend.
         """
-        if self._scenario is not scenario:
-            self._setup(scenario)
+        names = [f"uav_{i}" for i in range(scenario.n_uavs)] if names is None else names
+        if self._scenario is not scenario or list(names) != self._names:
+            self._setup(scenario, names)
         for i, line in enumerate(self._lines):
             line.set_data_3d(trails[:, i, 0], trails[:, i, 1], trails[:, i, 2])
         last = trails[-1]
         self._heads._offsets3d = (last[:, 0], last[:, 1], last[:, 2])
+        failed = np.flatnonzero(np.isin(status, FAILED_STATUSES))
+        for cross in self._failed:
+            cross.remove()
+        self._failed = [self.ax.scatter(*last[i], color=uav_colour(i), marker="X", s=170,
+                                        edgecolors="black", linewidths=0.8,
+                                        depthshade=False, zorder=6, gid=f"failed {i}")
+                        for i in failed]
+        labels = []
+        for i, name in enumerate(self._names):
+            text = f"{name}: {STATUS_NAMES[int(status[i])]}"
+            if arrival_times is not None and np.isfinite(arrival_times[i]):
+                text += f" at {arrival_times[i]:.1f} s"
+            labels.append(text)
+        if self._legend is not None:
+            self._legend.remove()
+        self._legend = self.fig.legend(
+            [*self._lines, *self._keys], [*labels, *(k.get_label() for k in self._keys)],
+            loc="center left", bbox_to_anchor=(0.71, 0.5), fontsize=9, frameon=False)
         flying = int(np.sum((status == FLYING) | (status == TIMEOUT)))
         arrived = int(np.sum(status == ARRIVED))
-        failed = status.size - flying - arrived
         t = (trails.shape[0] - 1) * scenario.dt
-        self.ax.set_title(f"t = {t:.1f} s   arrived {arrived}  flying {flying}  failed {failed}")
+        w = scenario.windows
+        window = (f"   arrival window {w[0, 0]:.1f}-{w[0, 1]:.1f} s" if np.all(w == w[0]) else "")
+        self.ax.set_title(f"t = {t:.1f} s{window}\narrived {arrived}   flying {flying}"
+                          f"   failed {failed.size}", fontsize=10)
         self.fig.canvas.draw()
         if self.interactive:
             self.fig.canvas.flush_events()
