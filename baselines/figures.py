@@ -113,16 +113,29 @@ def _history_figure(records, algorithms, key: str, ylabel: str, title: str, capt
 def fitness_figure(records, algorithms: Sequence[str], config):
     """Figure 3: the fitness (Eq 10) of each UAV's best path per generation (run 0)."""
     if config.protocol == "paper":
+        what = "Fitness of the path each UAV's optimiser holds as best"
         why = ("the paper protocol re-scores every UAV's paths each generation against the"
                " other UAVs' current paths and the adjusted speeds")
     else:
+        what = "Fitness of each UAV's path in the best joint plan"
         why = "the joint protocol ranks whole plans by the sum of the UAVs' costs"
-    caption = (f"Best = the lowest penalised cost (fitness + 100 x violations) of that"
-               f" generation; {why}, so the cost moves and a UAV's curve can rise.")
+    caption = (f"Best = the lowest penalised cost ({_penalty_text()}) of that generation;"
+               f" {why}, so the cost moves and a UAV's curve can rise.")
     return _history_figure(
         records, algorithms, "fitness_history", "fitness (Eq 10)",
-        f"Fitness of the path each UAV's optimiser holds as best, per generation\n"
-        f"({scene_label(config)})", caption)
+        f"{what}, per generation\n({scene_label(config)})", caption)
+
+
+def _penalty_text() -> str:
+    """The penalised cost the sweeps use (:class:`PenaltyWeights`' defaults), in words."""
+    from dataclasses import astuple
+
+    from .problem import PenaltyWeights
+
+    weights = set(astuple(PenaltyWeights()))
+    if len(weights) == 1:
+        return f"fitness + {weights.pop():g} x violations"
+    return "fitness + weighted violations"
 
 
 def flight_time_figure(records, algorithms: Sequence[str], config):
