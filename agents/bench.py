@@ -113,7 +113,7 @@ class FloorEnv(ParallelEnv):
     def __init__(self, config: Any = "paper") -> None:
         from uav_timewindow_env import REWARD_PARTS, parallel_env
 
-        ours = parallel_env(config=config)
+        ours = parallel_env(preset=config)
         self.possible_agents = list(ours.possible_agents)
         self.observation_spaces = dict(ours.observation_spaces)
         self.action_spaces = dict(ours.action_spaces)
@@ -191,7 +191,7 @@ def _gymnasium_steps(config: Any, seconds: float, seed: int) -> tuple[int, float
 
     from uav_timewindow_env import GYM_ID
 
-    env = gymnasium.make(GYM_ID, config=config)
+    env = gymnasium.make(GYM_ID, preset=config)
     multi = env.unwrapped.multi
     rng = np.random.default_rng(seed)
     shape = env.action_space.shape
@@ -239,7 +239,7 @@ def _sb3_steps(config, n_scenarios: int, seconds: float, seed: int,
                threads: int | None = None) -> tuple[int, float]:
     from .sb3_vec_env import UAVVecEnv
 
-    venv = UAVVecEnv(n_scenarios, config=config, seed=seed, threads=threads)
+    venv = UAVVecEnv(n_scenarios, preset=config, seed=seed, threads=threads)
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1.0, 1.0, size=(16, venv.num_envs, 3)).astype(np.float32)
     venv.reset()
@@ -314,7 +314,7 @@ _START = """
 import time
 t0 = time.perf_counter()
 import uav_timewindow_env as U
-env = U.parallel_env(config={preset!r})
+env = U.parallel_env(preset={preset!r})
 env.reset(seed=0)
 env.step({{a: [0.0, 0.0, 0.0] for a in env.agents}})
 print("START", time.perf_counter() - t0, U.__file__)
@@ -375,7 +375,7 @@ def bench_env(
     rows.append(EnvRow("floor: a ParallelEnv with our API contract, no physics",
                        _rate(_parallel_env_steps(FloorEnv(config), seconds, seed))))
     rows.append(EnvRow("PettingZoo env (parallel_env)", _rate(_parallel_env_steps(
-        parallel_env(config=config), seconds, seed))))
+        parallel_env(preset=config), seconds, seed))))
     rows.append(EnvRow("Gymnasium view (gymnasium.make)",
                        _rate(_gymnasium_steps(config, seconds, seed))))
     for b in batch_sizes:

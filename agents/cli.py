@@ -307,7 +307,7 @@ def _render(args: argparse.Namespace) -> int:
 
     from .reference import StraightLineAgent, run_episode
 
-    env = parallel_env(config=args.preset, render_mode="rgb_array")
+    env = parallel_env(preset=args.preset, render_mode="rgb_array")
     frames = []
     infos = run_episode(env, StraightLineAgent(), seed=args.seed,
                         on_step=lambda e: frames.append(e.render()))

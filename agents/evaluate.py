@@ -219,7 +219,7 @@ def fly_episode(agent: Any, preset: str, scenario, seed: int | None = None,
 
     from .reference import run_episode
 
-    env = parallel_env(config=preset)
+    env = parallel_env(preset=preset)
     timed = _Timed(agent)
     trail: list[np.ndarray] = []
     last = run_episode(env, timed, seed=seed, options={"scenario": scenario},

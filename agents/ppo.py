@@ -322,7 +322,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
         if last is None:
             raise FileNotFoundError(f"--resume {out}: no checkpoint in {out / 'checkpoints'}")
     config.write_config(out, "sb3")
-    raw = UAVVecEnv(config.n_scenarios, config=config.preset, seed=config.seed,
+    raw = UAVVecEnv(config.n_scenarios, preset=config.preset, seed=config.seed,
                     reward=config.reward_weights())
     if resume:
         model_path, stats_path, done_steps = last

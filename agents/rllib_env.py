@@ -54,7 +54,7 @@ class RLlibUAVEnv(ParallelPettingZooEnv):
 
         kwargs = dict(config or {})
         preset = kwargs.pop("preset", "paper")
-        super().__init__(parallel_env(config=preset, **kwargs))
+        super().__init__(parallel_env(preset=preset, **kwargs))
 
     def step(self, action_dict):
         obs, rewards, terminateds, truncateds, infos = self.par_env.step(action_dict)

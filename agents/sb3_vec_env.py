@@ -52,6 +52,7 @@ from uav_timewindow_env import BatchedEnv, RewardWeights, ScenarioConfig, make_c
 from uav_timewindow_env.core import ARRIVED, STATUS_NAMES
 from uav_timewindow_env.observations import estimated_arrival, observe
 from uav_timewindow_env.rewards import window_distance
+from uav_timewindow_env.scenario import preset_argument
 
 __all__ = ["UAVVecEnv"]
 
@@ -60,7 +61,8 @@ class UAVVecEnv(VecEnv):
     """``B`` scenarios x ``U`` UAVs as ``B * U`` SB3 slots (see the module docstring).
 
     :param n_scenarios: ``B``.
-    :param config: preset name or :class:`ScenarioConfig` the scenarios are drawn from.
+    :param preset: preset name or :class:`ScenarioConfig` the scenarios are drawn from
+        (``config=``: its deprecated alias).
     :param reward: reward weights.
     :param seed: seed of the scenario generator (``seed()`` overrides it at reset).
     :param threads: numba threads of the batched kernels (``BatchedEnv(threads=...)``);
@@ -71,16 +73,18 @@ class UAVVecEnv(VecEnv):
     def __init__(
         self,
         n_scenarios: int = 16,
-        config: str | ScenarioConfig = "paper",
+        preset: str | ScenarioConfig = "paper",
         reward: RewardWeights | None = None,
         seed: int | None = None,
         threads: int | None = None,
+        *,
+        config: str | ScenarioConfig | None = None,
     ) -> None:
         if isinstance(n_scenarios, bool) or not isinstance(n_scenarios, (int, np.integer)) or (
             n_scenarios < 1
         ):
             raise ValueError(f"n_scenarios must be an integer >= 1, got {n_scenarios!r}")
-        self.config = make_config(config)
+        self.config = make_config(preset_argument(preset, config))
         self.rng = np.random.default_rng(seed)
         self.batch = BatchedEnv(self._draw(int(n_scenarios)), reward, threads)
         self.n_scenarios = int(n_scenarios)

@@ -60,6 +60,6 @@ def make_supersuit_vec_env(n_envs: int = 16, config: str = "paper"):
         raise ImportError("the SuperSuit route needs supersuit: pip install supersuit") from exc
     from uav_timewindow_env import parallel_env
 
-    env = ss.black_death_v3(EndTogether(parallel_env(config=config)))
+    env = ss.black_death_v3(EndTogether(parallel_env(preset=config)))
     venv = ss.pettingzoo_env_to_vec_env_v1(env)
     return ss.concat_vec_envs_v1(venv, n_envs, num_cpus=0, base_class="stable_baselines3")

@@ -165,6 +165,17 @@ def as_bounds(lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+def _seeded_rng(seed: Any) -> np.random.Generator:
+    """``numpy.random.default_rng(seed)``, its refusals raised as errors naming ``seed``."""
+    if isinstance(seed, bool):
+        raise ValueError(f"seed must be None, an integer >= 0 or a numpy Generator, got {seed!r}")
+    try:
+        return np.random.default_rng(seed)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"seed must be None, an integer >= 0 or a numpy Generator, got"
+                         f" {seed!r} ({exc})") from None
+
+
 def check_costs(costs: Any, x: np.ndarray, *, source: str, exact: bool) -> np.ndarray:
     """Costs as a float64 ``(k,)`` array for the batch ``x``: ``k == len(x)`` if ``exact``,
     else ``k <= len(x)`` (a truncated batch). NaN rows raise, naming the first."""
@@ -250,7 +261,7 @@ class Optimizer:
             raise ValueError(f"unknown parameter {unknown[0]!r} (= {params[unknown[0]]!r}) "
                              f"for algorithm {self.name!r}; valid parameters: {valid}")
         self.params: dict[str, Any] = {**self.defaults, **params}
-        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self.rng = seed if isinstance(seed, np.random.Generator) else _seeded_rng(seed)
         self.X = np.empty((0, self.dim))  # population, set by the first iteration
         self.f = np.empty(0)  # its costs
         self._n_evals = 0

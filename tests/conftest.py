@@ -77,7 +77,7 @@ def build_scenario(
 
 def env_for(scenario: Scenario, **kwargs: Any):
     """A PettingZoo env reset onto ``scenario``; returns ``(env, obs, infos)``."""
-    env = U.parallel_env(config="random", n_uavs=scenario.n_uavs, **kwargs)
+    env = U.parallel_env(preset="random", n_uavs=scenario.n_uavs, **kwargs)
     obs, infos = env.reset(options={"scenario": scenario})
     return env, obs, infos
 

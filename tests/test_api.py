@@ -23,21 +23,21 @@ PRESETS = ["paper", "random"]
 
 @pytest.mark.parametrize("preset", PRESETS)
 def test_parallel_api_test(preset):
-    parallel_api_test(U.parallel_env(config=preset), num_cycles=200)
+    parallel_api_test(U.parallel_env(preset=preset), num_cycles=200)
 
 
 @pytest.mark.parametrize("preset", PRESETS)
 def test_parallel_seed_test(preset):
-    parallel_seed_test(lambda: U.parallel_env(config=preset), num_cycles=200)
+    parallel_seed_test(lambda: U.parallel_env(preset=preset), num_cycles=200)
 
 
 @pytest.mark.parametrize("preset", PRESETS)
 def test_aec_api_test(preset):
-    api_test(parallel_to_aec(U.parallel_env(config=preset)), num_cycles=200)
+    api_test(parallel_to_aec(U.parallel_env(preset=preset)), num_cycles=200)
 
 
 def test_aec_env_factory_api_test():
-    env = U.env(config="random", n_uavs=3)
+    env = U.env(preset="random", n_uavs=3)
     api_test(env, num_cycles=100)
     assert U.uav_timewindow_v0.raw_env is U.UAVTimeWindowParallelEnv
 
@@ -46,7 +46,7 @@ def test_aec_env_factory_api_test():
 
 
 def run_episodes(seed: int, preset: str, n_episodes: int = 3):
-    env = U.parallel_env(config=preset)
+    env = U.parallel_env(preset=preset)
     rng = np.random.default_rng(seed + 1000)
     record = []
     for ep in range(n_episodes):
@@ -85,7 +85,7 @@ def test_equal_outputs_helper_detects_differences(equal_outputs):
 
 @pytest.mark.parametrize("preset", PRESETS)
 def test_different_seeds_different_terrains(preset):
-    env = U.parallel_env(config=preset)
+    env = U.parallel_env(preset=preset)
     terrains = []
     for seed in range(5):
         env.reset(seed=seed)
@@ -102,7 +102,7 @@ def test_different_seeds_different_terrains(preset):
 
 
 def test_reset_without_seed_continues_the_stream():
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     env.reset(seed=9)
     first = env.scenario
     env.reset()
@@ -118,7 +118,7 @@ def test_reset_without_seed_continues_the_stream():
 
 
 def test_spaces_are_stable_objects_and_match_observations():
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     for a in env.possible_agents:
         assert env.observation_space(a) is env.observation_space(a)
         assert env.action_space(a) is env.action_space(a)
@@ -137,7 +137,7 @@ def test_spaces_are_stable_objects_and_match_observations():
 
 
 def test_state_is_concatenated_observations():
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     obs, _ = env.reset(seed=0)
     st = env.state()
     assert st.shape == env.state_space.shape == (4 * 28,)
@@ -162,7 +162,7 @@ def test_gymnasium_check_env():
 def test_sb3_check_env():
     from stable_baselines3.common.env_checker import check_env
 
-    env = gymnasium.make(U.GYM_ID, config="random")
+    env = gymnasium.make(U.GYM_ID, preset="random")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped, warn=True)
@@ -201,7 +201,7 @@ def test_gym_view_episode_semantics():
     obs, info = env.reset(seed=4)
     assert obs.shape == env.observation_space.shape == (4 * 28,)
     assert set(info["agents"]) == set(env.multi.possible_agents)
-    multi = U.parallel_env(config="paper")
+    multi = U.parallel_env(preset="paper")
     mobs, _ = multi.reset(seed=4)
     assert np.array_equal(obs, np.concatenate([mobs[a] for a in multi.possible_agents]))
     rng = np.random.default_rng(0)
@@ -237,7 +237,7 @@ def test_gym_view_truncation():
 
 
 def test_env_and_scenario_pickle_and_step_identically(equal_outputs):
-    env = U.parallel_env(config="random")
+    env = U.parallel_env(preset="random")
     env.reset(seed=3)
     rng = np.random.default_rng(1)
     for _ in range(3):
@@ -259,7 +259,7 @@ def test_env_and_scenario_pickle_and_step_identically(equal_outputs):
 
 
 def test_fresh_env_pickles_before_reset():
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     clone = pickle.loads(pickle.dumps(env))
     a = env.reset(seed=2)
     b = clone.reset(seed=2)

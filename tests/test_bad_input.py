@@ -17,7 +17,7 @@ from uav_timewindow_env.graph import complete_graph
 
 @pytest.fixture
 def env():
-    e = U.parallel_env(config="paper")
+    e = U.parallel_env(preset="paper")
     e.reset(seed=0)
     return e
 
@@ -82,7 +82,7 @@ def test_actions_not_a_dict(env):
 
 
 def test_step_after_episode_ended():
-    e = U.parallel_env(config="paper", max_steps=1)
+    e = U.parallel_env(preset="paper", max_steps=1)
     e.reset(seed=0)
     e.step(good(e))
     assert e.agents == []
@@ -91,7 +91,7 @@ def test_step_after_episode_ended():
 
 
 def test_step_before_reset():
-    e = U.parallel_env(config="paper")
+    e = U.parallel_env(preset="paper")
     with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
         e.step({a: np.zeros(3) for a in e.possible_agents})
     with pytest.raises(RuntimeError, match="before the first reset"):
@@ -298,16 +298,16 @@ def test_unknown_preset():
     with pytest.raises(ValueError, match=r"unknown preset 'mars'"):
         make_config("mars")
     with pytest.raises(ValueError, match=r"unknown preset 'mars'"):
-        U.parallel_env(config="mars")
+        U.parallel_env(preset="mars")
     with pytest.raises(ValueError, match=r"unknown preset 'mars'"):
-        gymnasium.make(U.GYM_ID, config="mars")
+        gymnasium.make(U.GYM_ID, preset="mars")
 
 
 def test_unknown_override_field():
     with pytest.raises(ValueError, match=r"unknown ScenarioConfig field\(s\) \['wind'\]"):
         make_config("paper", wind=3.0)
     with pytest.raises(ValueError, match=r"unknown ScenarioConfig field\(s\) \['wind'\]"):
-        U.parallel_env(config="random", wind=3.0)
+        U.parallel_env(preset="random", wind=3.0)
 
 
 def test_paper_preset_fixed_uav_count():
@@ -316,10 +316,10 @@ def test_paper_preset_fixed_uav_count():
 
 
 def test_bad_config_type_and_render_mode():
-    with pytest.raises(TypeError, match="config must be a preset name or a ScenarioConfig"):
-        U.parallel_env(config=3)
+    with pytest.raises(TypeError, match="preset must be a preset name or a ScenarioConfig"):
+        U.parallel_env(preset=3)
     with pytest.raises(ValueError, match="render_mode must be None or one of"):
-        U.parallel_env(config="paper", render_mode="ascii")
+        U.parallel_env(preset="paper", render_mode="ascii")
 
 
 def test_bad_config_fields():
@@ -339,14 +339,14 @@ def test_impossible_terrain():
     cfg = make_config("paper", terrain=tc)
     with pytest.raises(RuntimeError, match="n_peaks=60"):
         cfg.sample(np.random.default_rng(0))
-    e = U.parallel_env(config=cfg)
+    e = U.parallel_env(preset=cfg)
     with pytest.raises(RuntimeError, match="n_peaks=60"):
         e.reset(seed=0)
 
 
 def test_impossible_starts():
-    cfg = make_config("random", n_uavs=40, max_tries=50)
-    with pytest.raises(RuntimeError, match="n_uavs=40"):
+    cfg = make_config("random", n_uavs=20, max_tries=19)  # 19 draws cannot give 20 starts
+    with pytest.raises(RuntimeError, match="n_uavs=20"):
         cfg.sample(np.random.default_rng(0))
 
 
@@ -368,7 +368,7 @@ def test_bad_terrain_config(kwargs, match):
 
 
 def test_reset_scenario_wrong_type_and_size(make_scenario):
-    e = U.parallel_env(config="paper")
+    e = U.parallel_env(preset="paper")
     with pytest.raises(TypeError, match=r"options\['scenario'\] must be a Scenario"):
         e.reset(options={"scenario": "paper"})
     one = make_scenario([[10.0, 50.0, 20.0]], [[40.0, 50.0, 20.0]])
@@ -382,7 +382,7 @@ def paper_with_complete_graph():
 
 
 def test_reset_scenario_with_other_graph_degree_rejected():
-    e = U.parallel_env(config="paper")
+    e = U.parallel_env(preset="paper")
     e.reset(seed=0)
     with pytest.raises(ValueError, match="out-degree"):
         e.reset(options={"scenario": paper_with_complete_graph()})
@@ -398,8 +398,208 @@ def test_env_usable_after_rejected_first_reset():
     scenario (out-degree 3) before checking it, so every later valid reset failed with
     "scenario graph has largest out-degree 1, this core was built for 3".
     """
-    e = U.parallel_env(config="paper")
+    e = U.parallel_env(preset="paper")
     with pytest.raises(ValueError, match="out-degree"):
         e.reset(options={"scenario": paper_with_complete_graph()})
     obs, _ = e.reset(seed=1)
     assert obs["uav_0"].shape == (28,)
+
+
+# ------------------------------------------------------------------ input at the edges (issue 13)
+
+
+def test_goal_slots_closer_than_safe_distance_refused():
+    # 8 slots on the radius-5 circle are 3.827 apart, below the safe distance of 4
+    want = (r"goal_slot_radius=5 puts the n_uavs=8 goal slots 3\.827 apart, below"
+            r" safe_distance=4; use goal_slot_radius >= 5\.226")
+    with pytest.raises(ValueError, match=want):
+        make_config("random", n_uavs=8, goal_slot_radius=5.0)
+    with pytest.raises(ValueError, match="goal_slot_radius=5 puts the n_uavs=32"):
+        U.parallel_env("random", n_uavs=32, goal_slot_radius=5.0)
+
+
+@pytest.mark.parametrize("n_uavs, radius", [(4, 5.0), (7, 5.0), (8, 5.226), (12, 7.727),
+                                            (32, 20.405)])
+def test_default_slot_radius_widens_with_n_uavs(n_uavs, radius):
+    cfg = make_config("random", n_uavs=n_uavs, n_peaks=0, min_start_goal_distance=20.0)
+    assert cfg.slot_radius == pytest.approx(radius, abs=1e-3)
+    s = cfg.sample(np.random.default_rng(0))
+    d = np.linalg.norm(s.goals[:, None] - s.goals[None], axis=-1)
+    d[np.diag_indices(n_uavs)] = np.inf
+    assert d.min() >= s.limits.safe_distance - 1e-9
+
+
+def test_slot_circle_outside_the_box_refused():
+    with pytest.raises(ValueError, match=r"goal slot radius 76\.4.*n_uavs=120.*outside the box"):
+        make_config("random", n_uavs=120)
+    with pytest.raises(ValueError, match=r"goal slot radius .*outside the box"):
+        make_config("paper", goal=(50.0, 3.0, 50.0))
+
+
+def test_zero_slot_radius_still_allowed_for_many_uavs():
+    assert make_config("random", n_uavs=12, goal_slot_radius=0.0).slot_radius == 0.0
+
+
+@pytest.mark.parametrize("kwargs, want", [
+    ({"dt": 1e-9}, r"max_steps=2,000,000,000 \(derived: 2 \* latest window end at least 1"
+                   r" / dt=1e-09\) exceeds MAX_STEPS=1,000,000"),
+    ({"windows": ((0.0, 1e9),) * 4}, r"max_steps=2,000,000,000 \(derived: 2 \* latest window"
+                                     r" end 1e\+09 / dt=1\) exceeds MAX_STEPS"),
+    ({"window_center": 1e9}, r"max_steps=2,000,000,002 .*exceeds MAX_STEPS"),
+    ({"max_steps": 10**7}, r"max_steps=10,000,000 \(given\) exceeds MAX_STEPS"),
+])
+def test_max_steps_bounded(kwargs, want):
+    with pytest.raises(ValueError, match=want):
+        make_config("paper", **kwargs)
+
+
+def test_max_steps_bounded_at_sample_time():
+    # a derived window found only when sampling: dt small enough for the config check
+    cfg = make_config("paper", dt=3e-6)
+    with pytest.raises(ValueError, match=r"max_steps=[\d,]+ \(derived: 2 \* latest window end"
+                                         r" [\d.]+ / dt=3e-06\) exceeds MAX_STEPS"):
+        cfg.sample(np.random.default_rng(0))
+
+
+def test_scenario_max_steps_bounded(make_scenario):
+    with pytest.raises(ValueError, match=r"max_steps=2,000,000 \(given\) exceeds MAX_STEPS"):
+        make_scenario([[10.0, 50.0, 20.0]], [[40.0, 50.0, 20.0]], max_steps=2_000_000)
+
+
+@pytest.mark.parametrize("options", ["str", 3, ["scenario"]])
+def test_options_not_a_dict(options):
+    e = U.parallel_env("paper")
+    with pytest.raises(TypeError, match="options must be a dict or None, got"):
+        e.reset(seed=0, options=options)
+    g = gymnasium.make(U.GYM_ID)
+    with pytest.raises(TypeError, match="options must be a dict or None, got"):
+        g.reset(seed=0, options=options)
+
+
+@pytest.mark.parametrize("field", ["n_uavs", "max_steps", "max_tries"])
+def test_bool_is_not_an_integer(field):
+    with pytest.raises(ValueError, match=f"{field} must be an integer >= 1.*got True"):
+        make_config("random", **{field: True})
+    with pytest.raises(ValueError, match=f"{field} must be an integer >= 1.*got True"):
+        U.parallel_env("random", **{field: True})
+    with pytest.raises(ValueError, match=f"{field} must be an integer >= 1.*got True"):
+        gymnasium.make(U.GYM_ID, preset="random", **{field: True})
+
+
+@pytest.mark.parametrize("seed", [np.int64(3), np.int32(3), np.uint8(3)])
+def test_numpy_integer_seeds_accepted(seed):
+    e = U.parallel_env("paper")
+    want, _ = e.reset(seed=3)
+    got, _ = e.reset(seed=seed)
+    assert all(np.array_equal(want[a], got[a]) for a in want)
+    g = gymnasium.make(U.GYM_ID)
+    want_g, _ = g.reset(seed=3)
+    got_g, _ = g.reset(seed=seed)
+    assert np.array_equal(want_g, got_g)
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "3", True])
+def test_bad_reset_seeds(seed):
+    with pytest.raises(ValueError, match="seed must be None or an integer >= 0, got"):
+        U.parallel_env("paper").reset(seed=seed)
+    with pytest.raises(ValueError, match="seed must be None or an integer >= 0, got"):
+        gymnasium.make(U.GYM_ID).reset(seed=seed)
+
+
+@pytest.mark.parametrize("seed", [-1, 2.5, "x", True])
+def test_minimize_bad_seed_names_seed(seed):
+    from baselines.minimize import minimize
+
+    with pytest.raises(ValueError, match="seed must be None, an integer >= 0 or a numpy"
+                                         " Generator, got"):
+        minimize(lambda x: (x**2).sum(axis=1), np.full(2, -1.0), np.full(2, 1.0), seed=seed,
+                 max_iters=2)
+
+
+def test_batched_env_mixed_uav_counts():
+    rng = np.random.default_rng(0)
+    four = make_config("paper").sample(rng)
+    six = make_config("random", n_uavs=6).sample(rng)
+    with pytest.raises(ValueError, match=r"scenarios\[1\] has n_uavs=6, the batch has n_uavs=4"):
+        U.BatchedEnv([four, six])
+    b = U.BatchedEnv([four, four])
+    with pytest.raises(ValueError, match=r"scenarios\[0\] has n_uavs=6, the batch has n_uavs=4"):
+        b.reset([1], [six])
+    with pytest.raises(TypeError, match=r"scenarios\[1\] must be a Scenario, got str"):
+        U.BatchedEnv([four, "paper"])
+    # a mixed graph degree is refused before any slot changes
+    with pytest.raises(ValueError, match=r"scenarios\[1\] has a communication graph of largest"
+                                         r" out-degree 3, the batch has 1"):
+        U.BatchedEnv([four, paper_with_complete_graph()])
+
+
+@pytest.mark.parametrize("index, want", [
+    ([5], r"index must hold slots in \[0, 2\] \(n_envs=3\), got \[5\]"),
+    ([-1], r"index must hold slots in \[0, 2\] \(n_envs=3\), got \[-1\]"),
+    ([0.5], r"index must be a 1-D sequence of integer slot numbers, got \[0\.5\]"),
+    ([[0, 1]], "index must be a 1-D sequence of integer slot numbers"),
+])
+def test_batched_env_bad_reset_index(batch, index, want):
+    pos = batch.core.pos.copy()
+    with pytest.raises(ValueError, match=want):
+        batch.reset(index)
+    assert np.array_equal(batch.core.pos, pos)
+
+
+def test_goal_below_the_box_names_the_goal():
+    with pytest.raises(ValueError, match=r"goal=\[50\.0, 50\.0, -5\.0\] lies outside the box"
+                                         r" lower=\[0\.0, 0\.0, 0\.0\]"):
+        make_config("paper", goal=(50.0, 50.0, -5.0))
+    with pytest.raises(ValueError, match=r"starts\[1\]=\[10\.0, 90\.0, 120\.0\] lies outside"):
+        make_config("paper", starts=((10.0, 10.0, 10.0), (10.0, 90.0, 120.0),
+                                     (90.0, 10.0, 10.0), (90.0, 90.0, 10.0)))
+
+
+def test_positional_preset_as_the_docstring_shows():
+    from uav_timewindow_env import uav_timewindow_v0
+
+    e = U.parallel_env("random", n_uavs=6)
+    assert e.config.name == "random" and len(e.possible_agents) == 6
+    assert uav_timewindow_v0.env("random", n_uavs=3).possible_agents == [
+        "uav_0", "uav_1", "uav_2"]
+
+
+def test_config_keyword_is_a_deprecated_alias_of_preset():
+    with pytest.warns(DeprecationWarning, match="config= is deprecated; use preset="):
+        e = U.parallel_env(config="random", n_uavs=5)
+    assert e.config == U.parallel_env(preset="random", n_uavs=5).config
+    with pytest.warns(DeprecationWarning, match="config= is deprecated"):
+        g = gymnasium.make(U.GYM_ID, config="random")
+    assert g.unwrapped.multi.config.name == "random"
+    with pytest.raises(TypeError, match="give preset= or its deprecated alias config=, not"):
+        U.parallel_env(preset="random", config="paper")
+
+
+BAD_VALUES = {"complex": np.array([0.5 + 1j, 0.0, 0.0]), "strings": np.array(["0.5", "0", "0"]),
+              "string": "0.5"}
+
+
+@pytest.mark.parametrize("kind", list(BAD_VALUES))
+def test_complex_or_string_actions_refused(env, kind):
+    acts = good(env)
+    acts["uav_1"] = BAD_VALUES[kind]
+    with pytest.raises(ValueError, match=r"actions\['uav_1'\] must be numeric \(real floats or"
+                                         r" integers\), got dtype"):
+        env.step(acts)
+    assert env.core.steps[0] == 0
+
+
+@pytest.mark.parametrize("dtype", [complex, str])
+def test_gym_and_batched_refuse_non_real_actions(batch, dtype):
+    g = gymnasium.make(U.GYM_ID).unwrapped
+    g.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be numeric \(real floats or integers\)"):
+        g.step(np.zeros(12).astype(dtype))
+    with pytest.raises(ValueError, match=r"actions must be numeric .*of shape \(3, 4, 3\)"):
+        batch.step(np.zeros((3, 4, 3)).astype(dtype))
+    assert batch.core.steps.tolist() == [0, 0, 0]
+
+
+def test_integer_actions_still_accepted(env):
+    env.step({a: np.array([1, 0, -1]) for a in env.agents})
+    assert env.core.steps[0] == 1

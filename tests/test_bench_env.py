@@ -66,7 +66,7 @@ def test_agents_are_counted_before_each_step():
 def test_the_floor_env_passes_the_parallel_api_test_and_keeps_our_info_contract():
     floor = bench.FloorEnv("paper")
     parallel_api_test(floor, num_cycles=300)
-    ours = parallel_env(config="paper")
+    ours = parallel_env(preset="paper")
     assert floor.possible_agents == ours.possible_agents
     for a in ours.possible_agents:
         assert floor.observation_space(a) == ours.observation_space(a)

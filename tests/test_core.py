@@ -66,7 +66,7 @@ def test_fitness_eqs_10_11_with_custom_weights(make_scenario, make_env, same_act
     mile = 3 * 3.0 * 0.5
     assert infos["uav_0"]["fitness"] == pytest.approx(k * mile + (1 - k) * oil * mile, rel=1e-12)
     # and through a preset config
-    env2 = U.parallel_env(config="paper", mile_weight=0.8, oil_per_mile=4.0)
+    env2 = U.parallel_env(preset="paper", mile_weight=0.8, oil_per_mile=4.0)
     env2.reset(seed=0)
     _, _, _, _, infos2 = env2.step(same_actions(env2.agents, [0.0, 0.0, -1.0]))
     for info in infos2.values():
@@ -297,7 +297,7 @@ def test_dive_onto_flat_ground_crashes_just_below_zero(make_scenario, make_env, 
 @pytest.mark.parametrize("preset", ["paper", "random"])
 def test_every_episode_ends_by_max_steps(preset):
     rng = np.random.default_rng(4)
-    env = U.parallel_env(config=preset)
+    env = U.parallel_env(preset=preset)
     for seed in range(4):
         env.reset(seed=seed)
         steps = 0
@@ -310,7 +310,7 @@ def test_every_episode_ends_by_max_steps(preset):
 
 
 def test_truncation_through_preset(same_actions):
-    env = U.parallel_env(config="paper", max_steps=3)
+    env = U.parallel_env(preset="paper", max_steps=3)
     env.reset(seed=0)
     for _ in range(3):
         _, _, terms, truncs, infos = env.step(same_actions(env.agents, [0.0, 0.0, -1.0]))
@@ -332,7 +332,7 @@ def test_reset_with_scenario_flies_exactly_that_scenario(make_scenario):
         windows=[[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]],
         max_steps=33,
     )
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     env.reset(seed=0, options={"scenario": s})
     assert env.scenario is s
     core = env.core
@@ -350,7 +350,7 @@ def test_reset_with_scenario_flies_exactly_that_scenario(make_scenario):
 def test_infos_always_hold_all_keys(same_actions):
     rng = np.random.default_rng(0)
     for preset in ("paper", "random"):
-        env = U.parallel_env(config=preset)
+        env = U.parallel_env(preset=preset)
         _, infos = env.reset(seed=1)
         assert set(infos) == set(env.possible_agents)
         for info in infos.values():
@@ -388,7 +388,7 @@ def test_reset_restores_state_after_episode(make_scenario, make_env, same_action
 def test_straight_line_agent_arrives_in_window_on_flat_paper(seed, flat_terrain):
     from dataclasses import replace
 
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     env.reset(seed=seed)
     s = replace(env.scenario, terrain=flat_terrain())
     infos = run_episode(env, StraightLineAgent(), options={"scenario": s})
@@ -409,7 +409,7 @@ def test_straight_line_agent_on_constructed_flat_scenario(make_scenario):
         windows=[[30.0, 33.0], [30.0, 33.0]],
         max_steps=80,
     )
-    env = U.parallel_env(config="random", n_uavs=2)
+    env = U.parallel_env(preset="random", n_uavs=2)
     infos = run_episode(env, StraightLineAgent(), options={"scenario": s})
     for a in env.possible_agents:
         assert infos[a]["status"] == "arrived"
@@ -426,7 +426,7 @@ ACTIONS = arrays(np.float32, st.tuples(st.integers(1, 30), st.just(4), st.just(3
 @given(seed=st.integers(0, 2**31 - 1), preset=st.sampled_from(["paper", "random"]),
        actions=ACTIONS)
 def test_pettingzoo_and_batched_give_identical_trajectories(seed, preset, actions):
-    env = U.parallel_env(config=preset)
+    env = U.parallel_env(preset=preset)
     obs, _ = env.reset(seed=seed)
     batch = U.BatchedEnv([env.scenario])
     bobs = batch.reset()

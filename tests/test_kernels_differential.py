@@ -156,7 +156,7 @@ STAGGERED = U.make_config("random", windows=((20.0, 22.0), (24.0, 27.0), (30.0, 
                                              (36.0, 40.0)), n_peaks=9)
 WAIVED = U.make_config("random", goal_slot_radius=0.0, n_peaks=3)
 CROWDED = U.make_config(
-    "random", goal_slot_radius=1.5,
+    "random", goal_slot_radius=None,  # 4.24: adjacent slots safe_distance apart
     limits=U.UAVLimits(collision_distance=3.0, safe_distance=6.0, min_turn_radius=0.0),
 )
 

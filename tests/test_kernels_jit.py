@@ -19,7 +19,7 @@ EPISODE = """
 import sys
 import numpy as np
 import uav_timewindow_env as U
-env = U.parallel_env(config="paper")
+env = U.parallel_env(preset="paper")
 obs, _ = env.reset(seed=3)
 rng = np.random.default_rng(3)
 seen = {"obs0": np.stack([obs[a] for a in env.possible_agents])}
@@ -94,7 +94,7 @@ import warnings
 warnings.simplefilter("always")
 import numpy as np
 import uav_timewindow_env as U
-env = U.parallel_env(config="paper")
+env = U.parallel_env(preset="paper")
 env.reset(seed=1)
 total = 0.0
 for _ in range(5):

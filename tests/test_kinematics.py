@@ -30,7 +30,7 @@ def one_uav_env(make_scenario, limits=None, dt=1.0, start=(50.0, 50.0, 50.0), he
         limits=limits,
         dt=dt,
     )
-    env = U.parallel_env(config="random", n_uavs=1)
+    env = U.parallel_env(preset="random", n_uavs=1)
     env.reset(options={"scenario": s})
     return env
 
@@ -184,7 +184,7 @@ def check_episode(env, actions: np.ndarray, max_steps: int = 150) -> int:
                    elements=ACTION_VALUE),
 )
 def test_limits_hold_default_limits(seed, preset, actions):
-    env = U.parallel_env(config=preset)
+    env = U.parallel_env(preset=preset)
     env.reset(seed=seed)
     assert check_episode(env, actions) >= 1
 
@@ -198,7 +198,7 @@ def test_limits_hold_default_limits(seed, preset, actions):
 )
 def test_limits_hold_random_limits(seed, preset, ld, actions):
     lim, dt = ld
-    env = U.parallel_env(config=preset, limits=lim, dt=dt, n_peaks=3)
+    env = U.parallel_env(preset=preset, limits=lim, dt=dt, n_peaks=3)
     env.reset(seed=seed)
     assert check_episode(env, actions) >= 1
 
@@ -210,7 +210,7 @@ def test_limits_hold_random_limits(seed, preset, ld, actions):
     speed=st.sampled_from([-1.0, 1.0]),
 )
 def test_limits_hold_constant_extreme_actions(seed, turn, climb, speed):
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     env.reset(seed=seed)
     actions = np.array([[[turn, climb, speed]] * 4], dtype=np.float32)
     assert check_episode(env, actions) >= 1

@@ -85,7 +85,7 @@ def flat_runs():
     scenario = flat_scenario()
     runs = []
     for seed in range(30):
-        env = U.parallel_env(config="paper")
+        env = U.parallel_env(preset="paper")
         agent = PlannerAgent("gwo", **FLAT_BUDGET)
         env.reset(options={"scenario": scenario})
         agent.reset(env, seed=seed)
@@ -101,7 +101,7 @@ def flat_runs():
 
 @pytest.mark.parametrize("algorithm", sorted(OPTIMIZERS))
 def test_every_algorithm_flies_a_paper_episode(algorithm):
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     agent = PlannerAgent(algorithm, **SMALL_BUDGET)
     assert isinstance(agent, Agent)
     last = run_episode(env, agent, seed=1)
@@ -115,7 +115,7 @@ def test_every_algorithm_flies_a_paper_episode(algorithm):
 
 
 def test_actions_are_keyed_by_the_live_agents_and_in_the_box():
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     agent = PlannerAgent("pso", **SMALL_BUDGET)
     obs, _ = env.reset(seed=2)
     agent.reset(env, seed=2)
@@ -160,7 +160,7 @@ def test_tracks_the_plan_on_the_paper_preset():
     limit = 2.0 * U.UAVLimits().min_turn_radius
     for sync in ("paper", "consensus"):
         for seed in (0, 1):
-            env = U.parallel_env(config="paper")
+            env = U.parallel_env(preset="paper")
             agent = PlannerAgent("gwo", sync=sync, **SMALL_BUDGET)
             pos, times, live, _, progress = fly(env, agent, seed)
             dev = deviations(agent, pos, times, live)
@@ -172,7 +172,7 @@ def test_tracks_the_plan_on_the_paper_preset():
 
 def test_same_seed_same_actions():
     def actions(seed):
-        env = U.parallel_env(config="paper")
+        env = U.parallel_env(preset="paper")
         agent = PlannerAgent("gwo", **SMALL_BUDGET)
         _, _, _, acts, _ = fly(env, agent, seed)
         return np.concatenate([np.stack(list(a.values())) for a in acts])
@@ -224,7 +224,7 @@ def test_separation_margin_plans_with_a_larger_safe_distance(monkeypatch):
         return real(scenario, algorithm, **kw)
 
     monkeypatch.setattr(pa, "plan_paths", spy)
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     env.reset(seed=4)
     flown = env.unwrapped.scenario
     PlannerAgent("gwo", separation_margin=2.5, **SMALL_BUDGET).reset(env, seed=0)
@@ -239,7 +239,7 @@ def test_separation_margin_plans_with_a_larger_safe_distance(monkeypatch):
 
 
 def test_window_timing_reaches_the_arrival_sphere_at_the_window_centre():
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     env.reset(seed=4)
     s = env.unwrapped.scenario
     plain = PlannerAgent("gwo", sync="consensus", **SMALL_BUDGET)

@@ -85,7 +85,7 @@ def test_ppo_agent_round_trip_gives_identical_actions(trained):
     np.testing.assert_array_equal(a.act_array(obs), b.act_array(obs))
     assert np.all(np.abs(a.act_array(obs)) <= 1.0)
     # it flies a whole episode of the paper preset
-    env = parallel_env(config="paper")
+    env = parallel_env(preset="paper")
     infos = run_episode(env, a, seed=3)
     assert set(infos) == set(env.possible_agents)
     assert all(i["status"] != "flying" for i in infos.values())
@@ -107,7 +107,7 @@ def test_bad_train_input(trained, tmp_path, capsys):
 
 def test_incompatible_model_is_refused(trained):
     agent = PPOAgent.load(trained)
-    env = parallel_env(config="paper", graph="complete")  # 3 neighbours: 43 entries
+    env = parallel_env(preset="paper", graph="complete")  # 3 neighbours: 43 entries
     env.reset(seed=0)
     with pytest.raises(ValueError, match="trained on observations of size 28"):
         agent.reset(env)

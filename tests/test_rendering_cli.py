@@ -14,7 +14,7 @@ from uav_timewindow_env.rendering import save_gif
 
 
 def test_rgb_array_render_frames():
-    env = U.parallel_env(config="paper", render_mode="rgb_array")
+    env = U.parallel_env(preset="paper", render_mode="rgb_array")
     env.reset(seed=0)
     first = env.render()
     assert isinstance(first, np.ndarray)
@@ -43,11 +43,11 @@ def test_gym_view_renders():
 
 
 def test_render_without_mode_returns_none_and_before_reset_raises():
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="without a render_mode"):
         assert env.render() is None
-    env2 = U.parallel_env(config="paper", render_mode="rgb_array")
+    env2 = U.parallel_env(preset="paper", render_mode="rgb_array")
     with pytest.raises(RuntimeError, match="before reset"):
         env2.render()
 

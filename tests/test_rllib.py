@@ -72,7 +72,7 @@ def test_mixed_last_step_ends_the_episode(seed):
     step's own flags are mixed, so Ray's rule (all of that step's terminateds, all of its
     truncateds) would say neither; ours ends the episode as truncated, and a loop that
     follows the MultiAgentEnv contract (step until ``__all__``) stops right there."""
-    k, _, _ = _dive(parallel_env(config="paper"), seed)
+    k, _, _ = _dive(parallel_env(preset="paper"), seed)
     env = RLlibUAVEnv({"preset": "paper", "max_steps": k})
     steps, terminateds, truncateds = _dive(env, seed)
     assert steps == k and not env.par_env.agents
@@ -139,7 +139,7 @@ def test_train_writes_checkpoint_resume_and_evaluate_loads_it(tmp_path, local_ra
     assert int(rows2[-1].split(",")[1]) >= done + 200
 
     agent = RLlibAgent.load(out)
-    env = parallel_env(config="paper")
+    env = parallel_env(preset="paper")
     obs, _ = env.reset(seed=0)
     agent.reset(env)
     a1, a2 = agent.act(obs), agent.act(obs)
@@ -187,7 +187,7 @@ def test_agent_refuses_wrong_observation_size(tmp_path, local_ray):
     assert main(["train", *TINY, "--total-steps", "1", "--out", str(out)]) == 0
     agent = RLlibAgent.load(out)
     with pytest.raises(ValueError, match="observations of size"):
-        agent.reset(parallel_env(config="paper", graph="complete"))
+        agent.reset(parallel_env(preset="paper", graph="complete"))
     with pytest.raises(FileNotFoundError, match="no RLlib checkpoint"):
         RLlibAgent.load(tmp_path)
 

@@ -29,7 +29,7 @@ def test_spaces_shapes_and_dtypes_follow_the_vecenv_contract():
 
 
 def test_truncation_sets_timelimit_and_terminal_observation_then_auto_resets():
-    env = UAVVecEnv(2, config=make_config("paper", max_steps=3), seed=1)
+    env = UAVVecEnv(2, preset=make_config("paper", max_steps=3), seed=1)
     env.reset()
     level = np.tile([0.0, 0.0, 0.0], (8, 1))
     for _ in range(2):
@@ -88,7 +88,7 @@ def test_same_trajectories_as_the_pettingzoo_env():
     vec = UAVVecEnv(1, seed=5)
     vec.seed(5)
     vobs = vec.reset()
-    pz = parallel_env(config="paper")
+    pz = parallel_env(preset="paper")
     pobs, _ = pz.reset(options={"scenario": vec.batch.core.scenarios[0]})
     agents = pz.possible_agents
     np.testing.assert_array_equal(vobs, np.stack([pobs[a] for a in agents]))

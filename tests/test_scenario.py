@@ -158,13 +158,13 @@ def test_graphs_and_observation_sizes():
     assert idx.tolist() == [[1], [2], [3], [0]] and valid.all()
     s = make_config("paper", graph="complete").sample(np.random.default_rng(0))
     assert np.array_equal(s.adjacency, comp)
-    env = U.parallel_env(config="paper")
+    env = U.parallel_env(preset="paper")
     assert env.observation_space("uav_0").shape == (28,)
-    env_c = U.parallel_env(config="paper", graph="complete")
+    env_c = U.parallel_env(preset="paper", graph="complete")
     assert env_c.observation_space("uav_0").shape == (20 + 8 * 3,)
     obs, _ = env_c.reset(seed=0)
     assert obs["uav_0"].shape == (44,)
-    env_r = U.parallel_env(config="random", n_uavs=6)
+    env_r = U.parallel_env(preset="random", n_uavs=6)
     assert env_r.possible_agents == [f"uav_{i}" for i in range(6)]
     obs, _ = env_r.reset(seed=0)
     assert len(obs) == 6
@@ -175,7 +175,7 @@ def test_custom_balanced_graph_accepted():
     cfg = make_config("paper", graph=g)
     s = cfg.sample(np.random.default_rng(0))
     assert np.array_equal(s.adjacency, np.array(g, dtype=float))
-    env = U.parallel_env(config=cfg)
+    env = U.parallel_env(preset=cfg)
     obs, _ = env.reset(seed=0)
     assert obs["uav_0"].shape == (20 + 8 * 2,)
 

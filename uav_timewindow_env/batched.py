@@ -28,14 +28,22 @@ def check_actions(actions: object, shape: tuple[int, ...], name: str = "actions"
     """Validate actions as they enter: right shape, finite; then clip into ``[-1, 1]``.
 
     Finite values outside the action box are clipped (as SB3 and Gymnasium wrappers do);
-    NaN and infinity are errors, never clipped.
+    NaN and infinity are errors, never clipped. Only real numbers (floats, integers) are
+    actions (booleans count as 0 and 1): strings, complex numbers and other objects are
+    refused, never parsed or cast.
 
-    :raises ValueError: wrong shape or a non-finite entry, naming ``name`` and the value.
+    :raises ValueError: not real numbers, the wrong shape or a non-finite entry, naming
+        ``name`` and the value.
     """
     try:
-        a = np.asarray(actions, dtype=np.float64)
+        raw = np.asarray(actions)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be numeric, got {actions!r}") from exc
+    if raw.dtype.kind not in "biuf":
+        shown = f": {actions!r}" if raw.size <= 12 else f" of shape {raw.shape}"
+        raise ValueError(f"{name} must be numeric (real floats or integers), got dtype"
+                         f" {raw.dtype}{shown}")
+    a = raw.astype(np.float64, copy=False)
     if a.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {a.shape}: {actions!r}")
     finite = np.isfinite(a)

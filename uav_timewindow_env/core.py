@@ -111,6 +111,7 @@ class BatchedCore:
     def __init__(self, scenarios: Sequence[Scenario], threads: int | None = None) -> None:
         if len(scenarios) < 1:
             raise ValueError("scenarios must hold at least one Scenario")
+        self._check_scenarios(scenarios, "scenarios", scenarios[0])
         self.threads = None if threads is None else check_threads(threads)
         self.n_envs = len(scenarios)
         self.n_uavs = scenarios[0].n_uavs
@@ -152,6 +153,36 @@ class BatchedCore:
         self.steps = np.zeros(b, dtype=np.int64)
         self.reset()
 
+    @staticmethod
+    def _check_scenarios(scenarios: Sequence[Scenario], name: str, like: Scenario) -> None:
+        """Every entry a :class:`Scenario` with ``like``'s number of UAVs and graph degree."""
+        if not isinstance(like, Scenario):
+            raise TypeError(f"{name}[0] must be a Scenario, got {type(like).__name__}")
+        degree = neighbour_table(like.adjacency)[0].shape[1]
+        for k, s in enumerate(scenarios):
+            if not isinstance(s, Scenario):
+                raise TypeError(f"{name}[{k}] must be a Scenario, got {type(s).__name__}")
+            if s.n_uavs != like.n_uavs:
+                raise ValueError(f"{name}[{k}] has n_uavs={s.n_uavs}, the batch has"
+                                 f" n_uavs={like.n_uavs}; every slot needs the same count")
+            if s.adjacency is not like.adjacency:
+                d = neighbour_table(s.adjacency)[0].shape[1]
+                if d != degree:
+                    raise ValueError(f"{name}[{k}] has a communication graph of largest"
+                                     f" out-degree {d}, the batch has {degree}")
+
+    def _check_index(self, index: Sequence[int] | np.ndarray) -> np.ndarray:
+        idx = np.asarray(index)
+        if idx.size == 0:
+            return idx.astype(np.intp).reshape(-1)
+        if idx.ndim != 1 or idx.dtype.kind not in "iu":
+            raise ValueError(f"index must be a 1-D sequence of integer slot numbers, got"
+                             f" {index!r}")
+        if idx.min() < 0 or idx.max() >= self.n_envs:
+            raise ValueError(f"index must hold slots in [0, {self.n_envs - 1}] (n_envs="
+                             f"{self.n_envs}), got {idx.tolist()}")
+        return idx.astype(np.intp, copy=False)
+
     def _alloc_peaks(self, n_peaks: int) -> None:
         old = getattr(self, "peaks", None)
         self.peaks = np.zeros((self.n_envs, n_peaks, 5))
@@ -169,17 +200,15 @@ class BatchedCore:
         :param index: slots to reset; ``None`` means all.
         :param scenarios: one new scenario per reset slot; ``None`` keeps each slot's own.
         """
-        idx = np.arange(self.n_envs) if index is None else np.asarray(index, dtype=np.intp)
+        idx = np.arange(self.n_envs) if index is None else self._check_index(index)
         if scenarios is not None:
             if len(scenarios) != idx.size:
                 raise ValueError(
                     f"scenarios has {len(scenarios)} entries for {idx.size} reset slots"
                 )
+            if idx.size:
+                self._check_scenarios(scenarios, "scenarios", self.scenarios[0])
             for i, s in zip(idx, scenarios, strict=True):
-                if s.n_uavs != self.n_uavs:
-                    raise ValueError(
-                        f"scenario has n_uavs={s.n_uavs}, this core was built for {self.n_uavs}"
-                    )
                 self.scenarios[int(i)] = s
         for i in idx:
             s = self.scenarios[int(i)]

@@ -14,7 +14,8 @@ from .core import ARRIVED, FLYING, STATUS_NAMES
 from .graph import make_adjacency, neighbour_table
 from .observations import observation_size
 from .rewards import RewardWeights
-from .scenario import Scenario, ScenarioConfig, make_config
+from .scenario import Scenario, ScenarioConfig, make_config, preset_argument
+from .validation import check_seed
 
 __all__ = ["UAVTimeWindowParallelEnv"]
 
@@ -73,7 +74,8 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
     lateness so far, ``max(0, t - hi)``), ``status`` and ``reward_parts``.
 
     ## Arguments
-    :param config: a preset name (``"paper"``, ``"random"``) or a :class:`ScenarioConfig`.
+    :param preset: a preset name (``"paper"``, ``"random"``) or a :class:`ScenarioConfig`
+        to start from (as :func:`make_config`'s); ``config=`` is its deprecated alias.
     :param reward: :class:`RewardWeights`; default weights when ``None``.
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
     :param overrides: fields of :class:`ScenarioConfig` (and ``n_uavs``, ``n_peaks``)
@@ -92,16 +94,19 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
 
     def __init__(
         self,
-        config: str | ScenarioConfig = "paper",
+        preset: str | ScenarioConfig = "paper",
         reward: RewardWeights | None = None,
         render_mode: str | None = None,
+        *,
+        config: str | ScenarioConfig | None = None,
         **overrides: Any,
     ) -> None:
-        if not isinstance(config, (str, ScenarioConfig)):
+        preset = preset_argument(preset, config)
+        if not isinstance(preset, (str, ScenarioConfig)):
             raise TypeError(
-                f"config must be a preset name or a ScenarioConfig, got {type(config).__name__}"
+                f"preset must be a preset name or a ScenarioConfig, got {type(preset).__name__}"
             )
-        config = make_config(config, **overrides)
+        config = make_config(preset, **overrides)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']},"
@@ -159,6 +164,9 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         """Start an episode. ``options={"scenario": s}`` flies the given scenario; other
         option keys are ignored."""
+        seed = check_seed(seed)
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {options!r}")
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         scenario = (options or {}).get("scenario")
@@ -206,10 +214,11 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         core = self._batch.core
         rows = [self._index[a] for a in live]
         try:
-            stacked = np.array([actions[a] for a in live], dtype=np.float64)
+            stacked = np.array([actions[a] for a in live])
         except (TypeError, ValueError):
             stacked = None
-        if stacked is None or stacked.shape != (len(live), 3) or not np.isfinite(stacked).all():
+        if (stacked is None or stacked.dtype.kind not in "biuf"
+                or stacked.shape != (len(live), 3) or not np.isfinite(stacked).all()):
             for a in live:  # find the culprit and raise its error
                 check_actions(actions[a], (3,), f"actions[{a!r}]")
         joint = np.zeros((1, core.n_uavs, 3))

@@ -12,6 +12,12 @@ Three frozen, validated dataclasses:
 
 Presets (:func:`make_config`): ``paper`` (Section 4 of the paper) and ``random``.
 
+Limits on what a recipe may build (each refused with a ``ValueError`` naming the field):
+an episode is at most :data:`MAX_STEPS` steps (a tiny ``dt`` or a huge window end would
+otherwise build billions), and adjacent goal slots lie at least ``safe_distance`` apart
+(the default slot radius widens with ``n_uavs`` to keep them so, see
+:func:`min_slot_radius`).
+
 Our reading of the paper's Table 2, which is garbled (a minimum velocity of 100 above a
 maximum velocity of 3, a maximum turning angle of 100 and a "downthrust" angle of 0.5):
 
@@ -35,6 +41,7 @@ safe distance          20              4           20 m between 4 UAVs convergin
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -42,21 +49,50 @@ import numpy as np
 
 from .graph import make_adjacency, validate_adjacency
 from .terrain import Terrain, TerrainConfig
-from .validation import non_negative, positive
+from .validation import integer, non_negative, positive
 
 __all__ = [
+    "DEFAULT_SLOT_RADIUS",
+    "MAX_STEPS",
     "PRESETS",
     "Scenario",
     "ScenarioConfig",
     "UAVLimits",
     "goal_slots",
     "make_config",
+    "min_slot_radius",
+    "preset_argument",
 ]
 
 PRESETS = ("paper", "random")
 
 PAPER_STARTS = ((10.0, 10.0, 10.0), (10.0, 90.0, 10.0), (90.0, 10.0, 10.0), (90.0, 90.0, 10.0))
 PAPER_GOAL = (50.0, 50.0, 50.0)
+
+#: The longest episode a scenario may have, in steps (``max_steps``, given or derived).
+MAX_STEPS = 1_000_000
+
+#: The goal-slot radius when ``ScenarioConfig.goal_slot_radius`` is ``None`` and
+#: ``n_uavs`` is small enough (up to 7 UAVs at the default ``safe_distance`` of 4).
+DEFAULT_SLOT_RADIUS = 5.0
+
+
+def _check_max_steps(max_steps: int, why: str) -> None:
+    if max_steps > MAX_STEPS:
+        raise ValueError(
+            f"max_steps={max_steps:,} ({why}) exceeds MAX_STEPS={MAX_STEPS:,}; use a larger"
+            " dt, an earlier window or an explicit max_steps"
+        )
+
+
+def min_slot_radius(n_uavs: int, safe_distance: float) -> float:
+    """The smallest radius at which ``n_uavs`` slots evenly spaced on a circle lie at
+    least ``safe_distance`` apart: ``safe_distance / (2 sin(pi / n_uavs))`` (0 for one
+    UAV). Below it, UAVs arriving at neighbouring slots break separation by construction.
+    """
+    if n_uavs < 2:
+        return 0.0
+    return safe_distance / (2.0 * math.sin(math.pi / n_uavs))
 
 
 def _check_fitness_weights(mile_weight: float, oil_per_mile: float) -> None:
@@ -206,8 +242,8 @@ class Scenario:
         set_(self, "adjacency", adj)
         positive("dt", self.dt)
         set_(self, "dt", float(self.dt))
-        if not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {self.max_steps!r}")
+        integer("max_steps", self.max_steps, 1)
+        _check_max_steps(int(self.max_steps), "given")
         set_(self, "max_steps", int(self.max_steps))
         positive("arrival_radius", self.arrival_radius)
         non_negative("separation_waiver_radius", self.separation_waiver_radius)
@@ -283,6 +319,14 @@ class Scenario:
     __hash__ = None  # type: ignore[assignment]
 
 
+def _check_inside(name: str, point: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+    if np.any(point < lower) or np.any(point > upper):
+        raise ValueError(
+            f"{name}={point.tolist()} lies outside the box lower={lower.tolist()},"
+            f" upper={upper.tolist()}"
+        )
+
+
 def goal_slots(goal: np.ndarray, starts: np.ndarray, radius: float) -> np.ndarray:
     """Goal slots: ``U`` points evenly spaced on a horizontal circle around ``goal``.
 
@@ -319,6 +363,11 @@ class ScenarioConfig:
     :param goal: fixed common goal; ``None`` draws one in the central half of the box.
     :param goal_slot_radius: radius of the circle of goal slots around the common goal;
         0 puts every UAV on the goal (the paper, literally) and waives separation there.
+        ``None`` (the default): :data:`DEFAULT_SLOT_RADIUS` (5), widened for many UAVs to
+        :func:`min_slot_radius` so that adjacent slots lie ``safe_distance`` apart (5.23
+        for 8 UAVs, 7.73 for 12). A radius > 0 that puts adjacent slots closer than
+        ``safe_distance`` is refused, and so is a slot circle that leaves the box (for a
+        drawn goal: wider than a quarter of the box).
     :param lower: lower box corner.
     :param upper: upper box corner.
     :param terrain: how the terrain is drawn.
@@ -326,7 +375,8 @@ class ScenarioConfig:
     :param graph: ``"ring"`` (balanced directed ring), ``"complete"``, or an adjacency
         matrix as nested tuples.
     :param dt: time step in seconds.
-    :param max_steps: truncation; ``None`` gives ``ceil(2 * latest window end / dt)``.
+    :param max_steps: truncation; ``None`` gives ``ceil(2 * latest window end / dt)``. At
+        most :data:`MAX_STEPS`, given or derived.
     :param arrival_radius: arrival distance to the slot.
     :param window_center: ``T*`` of the common window; ``None`` derives it as
         ``window_margin * d_max / v_mid`` with ``d_max`` the longest straight distance from a
@@ -347,7 +397,7 @@ class ScenarioConfig:
     n_uavs: int = 4
     starts: tuple[tuple[float, float, float], ...] | None = PAPER_STARTS
     goal: tuple[float, float, float] | None = PAPER_GOAL
-    goal_slot_radius: float = 5.0
+    goal_slot_radius: float | None = None
     lower: tuple[float, float, float] = (0.0, 0.0, 0.0)
     upper: tuple[float, float, float] = (100.0, 100.0, 100.0)
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
@@ -367,8 +417,7 @@ class ScenarioConfig:
     oil_per_mile: float = 1.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n_uavs, (int, np.integer)) or self.n_uavs < 1:
-            raise ValueError(f"n_uavs must be an integer >= 1, got {self.n_uavs!r}")
+        integer("n_uavs", self.n_uavs, 1)
         lower = _array(self.lower, "lower", (3,))
         upper = _array(self.upper, "upper", (3,))
         if np.any(lower >= upper):
@@ -379,19 +428,20 @@ class ScenarioConfig:
                 raise ValueError(
                     f"starts must have shape (n_uavs, 3) = ({self.n_uavs}, 3), got {starts.shape}"
                 )
+            for i, p in enumerate(_array(starts, "starts", starts.shape)):
+                _check_inside(f"starts[{i}]", p, lower, upper)
         if self.goal is not None:
-            _array(self.goal, "goal", (3,))
-        non_negative("goal_slot_radius", self.goal_slot_radius)
+            _check_inside("goal", _array(self.goal, "goal", (3,)), lower, upper)
         if not isinstance(self.terrain, TerrainConfig):
             raise TypeError(f"terrain must be a TerrainConfig, got {type(self.terrain).__name__}")
         if not isinstance(self.limits, UAVLimits):
             raise TypeError(f"limits must be a UAVLimits, got {type(self.limits).__name__}")
+        self._check_slot_radius(lower, upper)
         make_adjacency(self.graph, self.n_uavs)
         positive("dt", self.dt)
-        if self.max_steps is not None and (
-            not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1
-        ):
-            raise ValueError(f"max_steps must be an integer >= 1 or None, got {self.max_steps!r}")
+        integer("max_steps", self.max_steps, 1, allow_none=True)
+        if self.max_steps is not None:
+            _check_max_steps(int(self.max_steps), "given")
         positive("arrival_radius", self.arrival_radius)
         if self.window_center is not None:
             positive("window_center", self.window_center)
@@ -407,9 +457,51 @@ class ScenarioConfig:
         if not (math.isfinite(zlo) and math.isfinite(zhi) and zlo <= zhi):
             raise ValueError(f"start_z_range must be finite with low <= high, got {(zlo, zhi)}")
         non_negative("min_start_goal_distance", self.min_start_goal_distance)
-        if not isinstance(self.max_tries, (int, np.integer)) or self.max_tries < 1:
-            raise ValueError(f"max_tries must be an integer >= 1, got {self.max_tries!r}")
+        integer("max_tries", self.max_tries, 1)
         _check_fitness_weights(self.mile_weight, self.oil_per_mile)
+        if self.max_steps is None:  # the derived max_steps, where the window is known now
+            if self.windows is not None:
+                hi = float(np.max(np.array(self.windows, dtype=np.float64)[:, 1]))
+            else:  # a derived T* is unknown before sampling, but hi >= tol
+                hi = (self.window_center or 0.0) + self.window_tolerance
+            at_least = "" if self.windows is not None or self.window_center else "at least "
+            _check_max_steps(math.ceil(2.0 * hi / self.dt), f"derived: 2 * latest window end"
+                             f" {at_least}{hi:g} / dt={self.dt:g}")
+
+    @property
+    def slot_radius(self) -> float:
+        """The goal-slot radius this recipe uses (see ``goal_slot_radius``)."""
+        if self.goal_slot_radius is None:
+            return max(DEFAULT_SLOT_RADIUS,
+                       min_slot_radius(self.n_uavs, self.limits.safe_distance))
+        return float(self.goal_slot_radius)
+
+    def _check_slot_radius(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        if self.goal_slot_radius is not None:
+            non_negative("goal_slot_radius", self.goal_slot_radius)
+        radius = self.slot_radius
+        if radius == 0 or self.n_uavs < 2:
+            return
+        need = min_slot_radius(self.n_uavs, self.limits.safe_distance)
+        if radius < need * (1.0 - 1e-12):
+            gap = 2.0 * radius * math.sin(math.pi / self.n_uavs)
+            raise ValueError(
+                f"goal_slot_radius={radius:g} puts the n_uavs={self.n_uavs} goal slots"
+                f" {gap:.3f} apart, below safe_distance={self.limits.safe_distance:g}; use"
+                f" goal_slot_radius >= {need:.3f}, None (widened as needed) or 0 (all slots"
+                " on the goal, separation waived there)"
+            )
+        if self.goal is not None:
+            g = np.array(self.goal, dtype=np.float64)
+            fits = np.all(g[:2] - radius >= lower[:2]) and np.all(g[:2] + radius <= upper[:2])
+        else:  # a drawn goal lies in the box's central half
+            fits = radius <= 0.25 * float(np.min(upper[:2] - lower[:2]))
+        if not fits:
+            raise ValueError(
+                f"goal slot radius {radius:.3f} (n_uavs={self.n_uavs}, safe_distance="
+                f"{self.limits.safe_distance:g}) puts goal slots outside the box; use fewer"
+                " UAVs, a smaller safe_distance or a larger box"
+            )
 
     def sample(self, rng: np.random.Generator) -> Scenario:
         """Draw one scenario; every random number comes from ``rng``."""
@@ -417,7 +509,7 @@ class ScenarioConfig:
         upper = np.array(self.upper, dtype=np.float64)
         goal = self._draw_goal(rng, lower, upper)
         starts = self._draw_starts(rng, lower, upper, goal)
-        slots = goal_slots(goal, starts, self.goal_slot_radius)
+        slots = goal_slots(goal, starts, self.slot_radius)
         terrain = self.terrain.sample(
             rng, lower, upper, np.concatenate([starts, slots]), self.limits.min_height
         )
@@ -425,8 +517,10 @@ class ScenarioConfig:
         rel = slots - starts
         max_steps = self.max_steps
         if max_steps is None:
-            max_steps = math.ceil(2.0 * float(windows[:, 1].max()) / self.dt)
-        waiver = self.limits.safe_distance if self.goal_slot_radius == 0 else 0.0
+            hi = float(windows[:, 1].max())
+            max_steps = math.ceil(2.0 * hi / self.dt)
+            _check_max_steps(max_steps, f"derived: 2 * latest window end {hi:g} / dt={self.dt:g}")
+        waiver = self.limits.safe_distance if self.slot_radius == 0 else 0.0
         return Scenario(
             lower=lower,
             upper=upper,
@@ -536,3 +630,17 @@ def make_config(
         terrain = overrides.get("terrain", cfg.terrain)
         overrides["terrain"] = replace(terrain, n_peaks=n_peaks)
     return replace(cfg, **overrides) if overrides else cfg
+
+
+def preset_argument(preset: Any, config: Any = None, stacklevel: int = 3) -> Any:
+    """The env constructors' ``preset`` argument, with ``config=`` as its deprecated
+    spelling (the env's keyword before 0.2; the CLI, ``make_config`` and the trainers
+    always said ``preset``). ``config`` given: a ``DeprecationWarning``, and its value."""
+    if config is None:
+        return preset
+    if preset != "paper":
+        raise TypeError(f"give preset= or its deprecated alias config=, not both (preset="
+                        f"{preset!r}, config={config!r})")
+    warnings.warn("config= is deprecated; use preset= (a preset name or a ScenarioConfig)",
+                  DeprecationWarning, stacklevel=stacklevel)
+    return config

@@ -21,7 +21,8 @@ from gymnasium import spaces
 from .batched import check_actions
 from .parallel import UAVTimeWindowParallelEnv
 from .rewards import RewardWeights
-from .scenario import ScenarioConfig
+from .scenario import ScenarioConfig, preset_argument
+from .validation import check_seed
 
 __all__ = ["UAVTimeWindowEnv"]
 
@@ -29,7 +30,7 @@ __all__ = ["UAVTimeWindowEnv"]
 class UAVTimeWindowEnv(gym.Env):
     """Joint observation and action over all UAVs; arguments as the PettingZoo env's.
 
-    :param config: a preset name or a :class:`ScenarioConfig`.
+    :param preset: a preset name or a :class:`ScenarioConfig` (``config=``: deprecated alias).
     :param reward: :class:`RewardWeights`.
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
     :param overrides: :class:`ScenarioConfig` fields (and ``n_uavs``, ``n_peaks``).
@@ -39,12 +40,15 @@ class UAVTimeWindowEnv(gym.Env):
 
     def __init__(
         self,
-        config: str | ScenarioConfig = "paper",
+        preset: str | ScenarioConfig = "paper",
         reward: RewardWeights | None = None,
         render_mode: str | None = None,
+        *,
+        config: str | ScenarioConfig | None = None,
         **overrides: Any,
     ) -> None:
-        self.multi = UAVTimeWindowParallelEnv(config, reward, render_mode, **overrides)
+        preset = preset_argument(preset, config)
+        self.multi = UAVTimeWindowParallelEnv(preset, reward, render_mode, **overrides)
         self.render_mode = render_mode
         agents = self.multi.possible_agents
         obs_size = self.multi.observation_space(agents[0]).shape[0]
@@ -59,6 +63,9 @@ class UAVTimeWindowEnv(gym.Env):
         return self.multi.scenario
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        seed = check_seed(seed)  # numpy integers too, which Gymnasium's seeding refuses
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {options!r}")
         super().reset(seed=seed)
         obs, infos = self.multi.reset(seed=seed, options=options)
         for i, a in enumerate(self.multi.possible_agents):

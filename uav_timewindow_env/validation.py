@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["check_non_negative_fields", "non_negative", "positive"]
+__all__ = ["check_non_negative_fields", "check_seed", "integer", "non_negative", "positive"]
 
 
 def _is_number(value: Any) -> bool:
@@ -25,6 +25,26 @@ def non_negative(name: str, value: Any) -> None:
     """``value`` must be a finite number >= 0."""
     if not (_is_number(value) and math.isfinite(value) and value >= 0):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def integer(name: str, value: Any, minimum: int, *, allow_none: bool = False) -> None:
+    """``value`` must be an integer (Python or numpy, never a bool) ``>= minimum``; with
+    ``allow_none``, ``None`` passes too."""
+    if allow_none and value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        extra = " or None" if allow_none else ""
+        raise ValueError(f"{name} must be an integer >= {minimum}{extra}, got {value!r}")
+
+
+def check_seed(seed: Any) -> int | None:
+    """A reset seed as it enters: ``None`` or an integer >= 0 (numpy integers accepted and
+    returned as ``int``, which is what Gymnasium's seeding takes)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+    return int(seed)
 
 
 def check_non_negative_fields(obj: Any, label: str, skip: tuple[str, ...] = ()) -> None:
