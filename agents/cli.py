@@ -4,7 +4,14 @@ Subcommands: ``reproduce`` (the paper's Table 3 and Figures 3-6), ``plan`` (one 
 one algorithm, its paths and curves), ``render`` (fly one episode with the straight-line
 agent and write a GIF), ``train`` (PPO with SB3 or, ``--engine rllib``, RLlib),
 ``evaluate`` (every agent on the same held-out scenarios) and ``bench
-env|rl|optimizers``. Every command that writes files prints where.
+env|rl|optimizers|soak``. Every command that writes files prints where.
+
+Every option's help says its default (and its choices, in the usage metavar or the
+text). Bad input ends the command with one line on stderr,
+``uav-tw COMMAND: error: ...``, exit status 2 and nothing written: an argument argparse
+refuses, an ``--out`` that names an existing file or lies under one, ``plan --algorithm``
+with more than one algorithm (``plan`` plans one; ``reproduce --algorithms`` runs several),
+``train`` without its extra (the message names it).
 """
 
 from __future__ import annotations
@@ -61,7 +68,10 @@ def _runner_counts(text: str) -> tuple[int, ...]:
 
 
 def _positive_int(text: str) -> int:
-    value = _non_negative_int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
     return value
@@ -81,6 +91,16 @@ def _algorithms(text: str) -> tuple[str, ...]:
     return names
 
 
+def _one_algorithm(text: str) -> tuple[str, ...]:
+    names = _algorithms(text)
+    if len(names) > 1:
+        raise argparse.ArgumentTypeError(
+            f"plan takes one algorithm, got {text!r}; run plan once per algorithm, or"
+            f" reproduce --algorithms {','.join(names)} --runs 1 to compare them"
+        )
+    return names
+
+
 def _agent_specs(text: str) -> tuple[str, ...]:
     from .evaluate import check_agent_spec
 
@@ -93,12 +113,37 @@ def _agent_specs(text: str) -> tuple[str, ...]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+class _Parser(argparse.ArgumentParser):
+    """``argparse`` with one-line errors (``PROG: error: MESSAGE``, exit 2) and every
+    option's default in its help (:class:`_HelpFormatter`)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Appends ``(default: X)`` to every option's help that does not say its default
+    already (tuples shown comma-separated, as they are typed)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or action.default is argparse.SUPPRESS or not action.option_strings:
+            return text
+        shown = "none" if action.default is None else _show(action.default)
+        return f"{text} (default: {shown.replace('%', '%%')})"
+
+
 def _config_helps(cls) -> dict[str, str]:
     import re
 
     doc = cls.__doc__ or ""
-    found = re.findall(r":param (\w+): ([^:]+?)(?=\n\s*:param|\n\s*$|$)", doc, re.S)
-    return {name: " ".join(text.split()) for name, text in found}
+    found = re.findall(r":param (\w+): (.+?)(?=\n\s*:param|\n\s*$|\Z)", doc, re.S)
+    roles = re.compile(r":\w+:`~?(?:[\w.]*\.)?(\w+)`")  # :class:`~a.B` -> B
+    return {name: roles.sub(r"\1", " ".join(text.split())) for name, text in found}
 
 
 def _add_train_flags(parser: argparse.ArgumentParser) -> None:
@@ -127,21 +172,30 @@ def _add_train_flags(parser: argparse.ArgumentParser) -> None:
     for name, (default, owners, text) in seen.items():
         flag = "--" + name.replace("_", "-")
         only = "" if len(owners) == len(engines) else f"{owners[0]} only; "
-        kwargs: dict = {"help": f"{text} ({only}default {_show(default)})"}
+        kwargs: dict = {"help": f"{text} ({only}default: {_show(default)})"}
         if only:
             kwargs["default"] = argparse.SUPPRESS
         else:
             kwargs["default"] = default
+        if name == "preset":
+            from uav_timewindow_env.scenario import PRESETS
+
+            kwargs["choices"] = PRESETS
         if isinstance(default, bool):
             parser.add_argument(flag, type=_bool, metavar="BOOL", **kwargs)
         elif isinstance(default, tuple):
             parser.add_argument(flag, type=_int_tuple, metavar="N,N", **kwargs)
         else:
             kind = type(default)
-            parser.add_argument(flag, type=_non_negative_int if kind is int else kind, **kwargs)
+            if kind is int:  # seeds and counts of remote workers may be 0, the rest >= 1
+                kind = (_non_negative_int if name.endswith("seed") or name.startswith("num_")
+                        else _positive_int)
+            parser.add_argument(flag, type=kind, **kwargs)
 
 
 def _show(default: object) -> str:
+    if default == "":
+        return '""'
     return ",".join(map(str, default)) if isinstance(default, tuple) else str(default)
 
 
@@ -163,14 +217,35 @@ def _int_tuple(text: str) -> tuple[int, ...]:
     return values
 
 
+def _add_planning_flags(parser: argparse.ArgumentParser) -> None:
+    """The planner settings ``reproduce`` and ``plan`` share (budget, protocol, sync)."""
+    from baselines.experiment import EQUAL_EVALS
+    from baselines.planner import SYNC_MODES
+
+    parser.add_argument("--budget", choices=("paper", "equal-evals"), default="paper",
+                        help="paper: Table 1 (100 individuals, 100 generations);"
+                             " equal-evals: the same evaluations for every algorithm")
+    parser.add_argument("--evals", type=_positive_int, default=EQUAL_EVALS,
+                        help="evaluations per UAV of the equal-evals budget")
+    parser.add_argument("--iterations", type=_positive_int, default=100,
+                        help="generations of the paper budget")
+    parser.add_argument("--pop-size", type=_positive_int, default=100,
+                        help="individuals per UAV of the paper budget (Table 1: 100)")
+    parser.add_argument("--protocol", choices=("paper", "joint"), default="paper",
+                        help="paper: one iteration per UAV per generation, then the time"
+                             " adjustment (Section 3.3); joint: one optimiser over all UAVs")
+    parser.add_argument("--sync", choices=SYNC_MODES, default="paper",
+                        help="the time adjustment: the paper's literal rule or consensus")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    from baselines.experiment import ALGORITHMS, EQUAL_EVALS
+    from baselines.experiment import ALGORITHMS
     from baselines.planner import SYNC_MODES
     from uav_timewindow_env.scenario import PRESETS
 
     from .planner_agent import TIMINGS
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="uav-tw",
         description="Multi-UAV path planning with time windows: env, planners, PPO.",
     )
@@ -179,27 +254,20 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="the paper's Table 3 and Figures 3-6 (resumable)")
     rep.add_argument("--runs", type=_positive_int, default=20,
                      help="random scenarios (the paper: 400)")
-    rep.add_argument("--algorithms", type=_algorithms, default=ALGORITHMS,
+    rep.add_argument("--algorithms", type=_algorithms, default=ALGORITHMS, metavar="A,A",
                      help="comma-separated, from gwo,wpa,pso,afsa,ga")
-    rep.add_argument("--budget", choices=("paper", "equal-evals"), default="paper",
-                     help="paper: Table 1 (100 individuals, 100 generations);"
-                          " equal-evals: the same evaluations for every algorithm")
-    rep.add_argument("--evals", type=_positive_int, default=EQUAL_EVALS,
-                     help="evaluations per UAV of the equal-evals budget")
-    rep.add_argument("--iterations", type=_positive_int, default=100,
-                     help="generations of the paper budget")
-    rep.add_argument("--pop-size", type=_positive_int, default=100)
-    rep.add_argument("--protocol", choices=("paper", "joint"), default="paper")
-    rep.add_argument("--sync", choices=SYNC_MODES, default="paper",
-                     help="the time adjustment: the paper's literal rule or consensus")
+    _add_planning_flags(rep)
     rep.add_argument("--workers", type=_positive_int, default=None,
                      help="processes (default: all cores)")
     rep.add_argument("--backend", choices=("local", "ray"), default="local",
                     help="local: a process pool; ray: Ray tasks (the ray extra)")
     rep.add_argument("--ray-address", default=None,
                     help="an existing Ray cluster (default: start a local instance)")
-    rep.add_argument("--seed", type=_non_negative_int, default=0)
-    rep.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output folder")
+    rep.add_argument("--seed", type=_non_negative_int, default=0,
+                     help="sweep seed: run r draws its scenario and planner from"
+                          " SeedSequence([seed, r])")
+    rep.add_argument("--out", type=Path, default=Path("runs/reproduce"),
+                     help="output folder (resumed when it holds the same sweep)")
     rep.add_argument("--no-figures", action="store_true", help="tables only")
 
     tr = sub.add_parser("train", help="train shared-policy PPO (SB3 or RLlib) on the env")
@@ -215,45 +283,45 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     ev = sub.add_parser("evaluate", help="every agent on the same held-out scenarios")
-    ev.add_argument("--agents", type=_agent_specs,
+    ev.add_argument("--agents", type=_agent_specs, metavar="A,A",
                     default=("straight", "random", "gwo", "wpa", "pso", "afsa", "ga"),
                     help="comma-separated: straight, random, gwo, wpa, pso, afsa, ga, ppo=DIR,"
                          " rllib=DIR")
-    ev.add_argument("--episodes", type=_positive_int, default=100)
+    ev.add_argument("--episodes", type=_positive_int, default=100,
+                    help="held-out scenarios, each flown by every agent")
     ev.add_argument("--seed", type=_non_negative_int, default=2024,
                     help="seed of the held-out scenarios")
-    ev.add_argument("--preset", choices=PRESETS, default="paper")
+    ev.add_argument("--preset", choices=PRESETS, default="paper",
+                    help="scenario preset (the env's preset=)")
     ev.add_argument("--planner-iterations", type=_positive_int, default=100,
                     help="generations of the planner agents (Table 1: 100)")
-    ev.add_argument("--planner-pop-size", type=_positive_int, default=100)
+    ev.add_argument("--planner-pop-size", type=_positive_int, default=100,
+                    help="individuals per UAV of the planner agents (Table 1: 100)")
     ev.add_argument("--planner-sync", choices=SYNC_MODES, default="consensus",
                     help="the planners' time adjustment (the paper's literal rule leaves"
                          " them at v_min, late)")
     ev.add_argument("--planner-separation-margin", type=_non_negative_float,
                     default=1.5,
-                    help="added to the safe distance when the planner agents plan (default"
-                         " %(default)s)")
+                    help="added to the safe distance when the planner agents plan")
     ev.add_argument("--planner-timing", choices=TIMINGS, default="window",
                     help="plan: fly the plan's speeds; window: re-time each planned path to"
-                         " arrive at its window's centre (default %(default)s)")
+                         " arrive at its window's centre")
     ev.add_argument("--workers", type=_positive_int, default=None,
                     help="processes (default: all cores)")
     ev.add_argument("--backend", choices=("local", "ray"), default="local",
                     help="local: a process pool; ray: Ray tasks (the ray extra)")
     ev.add_argument("--ray-address", default=None,
                     help="an existing Ray cluster (default: start a local instance)")
-    ev.add_argument("--out", type=Path, default=Path("runs/evaluate"), help="output folder")
-    ev.add_argument("--no-figures", action="store_true")
+    ev.add_argument("--out", type=Path, default=Path("runs/evaluate"),
+                    help="output folder (resumed when it holds the same evaluation)")
+    ev.add_argument("--no-figures", action="store_true", help="tables only")
 
     pl = sub.add_parser("plan", help="plan one scenario with one algorithm and plot it")
-    pl.add_argument("--algorithm", type=_algorithms, default=("gwo",))
-    pl.add_argument("--seed", type=_non_negative_int, default=0, help="scenario and planner seed")
-    pl.add_argument("--budget", choices=("paper", "equal-evals"), default="paper")
-    pl.add_argument("--evals", type=_positive_int, default=EQUAL_EVALS)
-    pl.add_argument("--iterations", type=_positive_int, default=100)
-    pl.add_argument("--pop-size", type=_positive_int, default=100)
-    pl.add_argument("--protocol", choices=("paper", "joint"), default="paper")
-    pl.add_argument("--sync", choices=SYNC_MODES, default="paper")
+    pl.add_argument("--algorithm", type=_one_algorithm, default=("gwo",), metavar="NAME",
+                    help="one of gwo,wpa,pso,afsa,ga (reproduce --algorithms runs several)")
+    pl.add_argument("--seed", type=_non_negative_int, default=0,
+                    help="scenario and planner seed (run 0 of reproduce --seed SEED)")
+    _add_planning_flags(pl)
     pl.add_argument("--out", type=Path, default=Path("runs/plan"), help="output folder")
 
     render = sub.add_parser("render", help="fly one episode (straight-line agent) to a GIF")
@@ -265,13 +333,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="target", required=True, metavar="TARGET")
     benv = bench_sub.add_parser("env", help="env agent-steps/s next to MPE2")
-    benv.add_argument("--preset", choices=PRESETS, default="paper")
+    benv.add_argument("--preset", choices=PRESETS, default="paper", help="scenario preset")
     benv.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement")
-    benv.add_argument("--batch-sizes", type=_batch_sizes, default=(1, 64, 1024))
-    benv.add_argument("--seed", type=_non_negative_int, default=0)
+    benv.add_argument("--batch-sizes", type=_batch_sizes, default=(1, 64, 1024), metavar="N,N",
+                      help="comma-separated BatchedEnv batch sizes, one row each")
+    benv.add_argument("--seed", type=_non_negative_int, default=0,
+                      help="seed of the scenarios and the random actions")
     benv.add_argument("--threads", type=_positive_int, default=1,
                       help="numba threads for extra parallel-kernel rows (B >= 256) and torch"
-                           " threads for VMAS (default 1: serial kernels only)")
+                           " threads for VMAS (default: 1, serial kernels only)")
     benv.add_argument("--sb3-scenarios", type=_positive_int, default=16,
                       help="scenarios of the SB3 adapter row")
     benv.add_argument("--vmas-envs", type=_positive_int, default=1024,
@@ -284,20 +354,30 @@ def build_parser() -> argparse.ArgumentParser:
     brl.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
                      help="sb3: our adapter next to SuperSuit; rllib: RLlib PPO with"
                           " --env-runners next to our adapter (the rllib extra)")
-    brl.add_argument("--env-runners", type=_runner_counts, default=(0, 2),
+    brl.add_argument("--env-runners", type=_runner_counts, default=(0, 2), metavar="N,N",
                      help="rllib: comma-separated remote env runner counts")
     brl.add_argument("--ray-address", default=None,
                      help="rllib: an existing Ray cluster (default: start a local instance)")
-    brl.add_argument("--seed", type=_non_negative_int, default=0)
+    brl.add_argument("--seed", type=_non_negative_int, default=0, help="PPO and scenario seed")
     bopt = bench_sub.add_parser(
         "optimizers", help="our five optimisers next to pyswarms, niapy and pymoo"
     )
     bopt.add_argument("--evals", type=_positive_int, default=10_000, help="budget per run")
-    bopt.add_argument("--pop-size", type=_positive_int, default=100)
+    bopt.add_argument("--pop-size", type=_positive_int, default=100, help="population size")
     bopt.add_argument("--seeds", type=_positive_int, default=5, help="runs per entry (median)")
     bopt.add_argument("--problems", default="path,rastrigin30",
                       help="comma-separated: path, rastrigin30")
     bopt.add_argument("--no-peers", action="store_true", help="only our optimisers")
+    bsoak = bench_sub.add_parser(
+        "soak", help="random UAV-steps through BatchedEnv and the PettingZoo env, every"
+                     " observation, reward and kinematic limit checked (exit 1 on a violation)"
+    )
+    bsoak.add_argument("--batched-steps", type=_non_negative_int, default=1_000_000,
+                       help="UAV-steps through BatchedEnv (0 skips the phase)")
+    bsoak.add_argument("--env-steps", type=_non_negative_int, default=20_000,
+                       help="UAV-steps through the PettingZoo env (0 skips the phase)")
+    bsoak.add_argument("--seed", type=_non_negative_int, default=0,
+                       help="seed of the scenarios and the random actions")
     return parser
 
 
@@ -398,7 +478,12 @@ def _train(args: argparse.Namespace) -> int:
             names_out = ("config.json", "model.zip", "vecnormalize.pkl", "best", "checkpoints",
                          "tb", "held_out.json")
             _print_held_out(out)
-    except (ValueError, FileExistsError, FileNotFoundError, ImportError) as exc:
+    except ImportError as exc:  # torch or SB3 (or Ray) not installed: name the extra
+        extra = "rllib" if args.engine == "rllib" else "rl"
+        print(f"uav-tw train: error: {exc}; --engine {args.engine} needs the {extra} extra:"
+              f' pip install -e ".[{extra}]"', file=sys.stderr)
+        return 2
+    except (ValueError, FileExistsError, FileNotFoundError) as exc:
         print(f"uav-tw train: error: {exc}", file=sys.stderr)
         return 2
     for name in names_out:
@@ -472,6 +557,12 @@ def _bench_rllib(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.target == "soak":
+        from .soak import format_soak_report, run_soak
+
+        report = run_soak({"batched": args.batched_steps, "env": args.env_steps}, args.seed)
+        print(format_soak_report(report))
+        return 0 if report.ok else 1
     if args.target == "rl" and args.engine == "rllib":
         return _bench_rllib(args)
     if args.target == "rl":
@@ -528,8 +619,26 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _out_problem(out: Path, is_file: bool) -> str | None:
+    """Why ``--out`` cannot be written (``None`` when it can): a folder ``out`` must not be
+    an existing file, a file ``out`` not an existing folder, and nothing above it a file."""
+    if is_file and out.is_dir():
+        return f"--out {out} is a folder; name the file to write"
+    if not is_file and out.exists() and not out.is_dir():
+        return f"--out {out} is an existing file, not a folder; name a folder"
+    for parent in out.parents:
+        if parent.exists() and not parent.is_dir():
+            return f"--out {out} lies under {parent}, which is a file, not a folder"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "out", None) is not None:
+        problem = _out_problem(args.out, is_file=args.command == "render")
+        if problem:
+            print(f"uav-tw {args.command}: error: {problem}", file=sys.stderr)
+            return 2
     if args.command == "reproduce":
         return _reproduce(args)
     if args.command == "plan":
