@@ -181,6 +181,10 @@ def _add_train_flags(parser: argparse.ArgumentParser) -> None:
             from uav_timewindow_env.scenario import PRESETS
 
             kwargs["choices"] = PRESETS
+        elif name == "lr_schedule":
+            from .ppo import LR_SCHEDULES
+
+            kwargs["choices"] = LR_SCHEDULES
         if isinstance(default, bool):
             parser.add_argument(flag, type=_bool, metavar="BOOL", **kwargs)
         elif isinstance(default, tuple):

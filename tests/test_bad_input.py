@@ -486,6 +486,12 @@ def test_bool_is_not_an_integer(field):
         gymnasium.make(U.GYM_ID, preset="random", **{field: True})
 
 
+@pytest.mark.parametrize("field, minimum", [("n_peaks", 0), ("max_tries", 1)])
+def test_terrain_bool_is_not_an_integer(field, minimum):
+    with pytest.raises(ValueError, match=f"{field} must be an integer >= {minimum}, got True"):
+        TerrainConfig(**{field: True})
+
+
 @pytest.mark.parametrize("seed", [np.int64(3), np.int32(3), np.uint8(3)])
 def test_numpy_integer_seeds_accepted(seed):
     e = U.parallel_env("paper")

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
+from .validation import integer
 
 __all__ = ["Terrain", "TerrainConfig", "terrain_height"]
 
@@ -145,8 +146,7 @@ class TerrainConfig:
     max_tries: int = 200
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n_peaks, (int, np.integer)) or self.n_peaks < 0:
-            raise ValueError(f"n_peaks must be an integer >= 0, got {self.n_peaks!r}")
+        integer("n_peaks", self.n_peaks, 0)
         for name in ("height_range", "spread_range"):
             lo, hi = getattr(self, name)
             if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
@@ -161,8 +161,7 @@ class TerrainConfig:
             raise ValueError(f"margin must be >= 0, got {self.margin}")
         if not (np.isfinite(self.keep_clear_radius) and self.keep_clear_radius >= 0):
             raise ValueError(f"keep_clear_radius must be >= 0, got {self.keep_clear_radius}")
-        if not isinstance(self.max_tries, (int, np.integer)) or self.max_tries < 1:
-            raise ValueError(f"max_tries must be an integer >= 1, got {self.max_tries!r}")
+        integer("max_tries", self.max_tries, 1)
 
     def sample(
         self,
