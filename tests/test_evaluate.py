@@ -48,7 +48,7 @@ def test_every_agent_flies_the_same_scenarios_and_resume_redoes_nothing(tmp_path
         (["evaluate", "--agents", "straight,nope"], "unknown agent 'nope'"),
         (["evaluate", "--agents", "ppo=/nonexistent/dir"], "model.zip not found"),
         (["evaluate", "--agents", "rllib=/nonexistent/dir"], "no RLlib checkpoint"),
-        (["evaluate", "--episodes", "-3"], "expected an integer >= 0"),
+        (["evaluate", "--episodes", "-3"], "expected an integer >= 1, got -3"),
         (["evaluate", "--episodes", "0"], "expected an integer >= 1"),
     ],
 )
