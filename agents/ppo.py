@@ -391,7 +391,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
             say(f"no checkpoint in {out / 'checkpoints'} yet: training {out} from scratch")
         recover_folder(out / "best")
     config.write_config(out, "sb3")
-    raw = UAVVecEnv(config.n_scenarios, config=config.preset, seed=config.seed,
+    raw = UAVVecEnv(config.n_scenarios, preset=config.preset, seed=config.seed,
                     reward=config.reward_weights())
     venv = VecNormalize(raw, norm_obs=True, norm_reward=config.normalize_reward,
                         gamma=config.gamma)
