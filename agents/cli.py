@@ -528,16 +528,31 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupted(command: str, argv: list[str], exc) -> int:
+    """The one line after a sweep stopped by SIGINT/SIGTERM: what is kept, how to resume."""
+    import shlex
+
+    print(f"uav-tw {command}: {exc}; {exc.kept} of {exc.total} records kept in {exc.path};"
+          f" resume with: uav-tw {shlex.join(argv)}", file=sys.stderr)
+    return exc.exit_code
+
+
 def main(argv: list[str] | None = None) -> int:
+    from baselines.worker_pool import SweepInterrupted
+
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    if args.command == "reproduce":
-        return _reproduce(args)
+    try:
+        if args.command == "reproduce":
+            return _reproduce(args)
+        if args.command == "evaluate":
+            return _evaluate(args)
+    except SweepInterrupted as exc:
+        return _interrupted(args.command, argv, exc)
     if args.command == "plan":
         return _plan(args)
     if args.command == "train":
         return _train(args)
-    if args.command == "evaluate":
-        return _evaluate(args)
     if args.command == "render":
         return _render(args)
     if args.command == "bench":

@@ -4,8 +4,9 @@ Every agent flies the same held-out scenarios (episode ``k`` is
 ``make_config(preset).sample`` from ``SeedSequence([seed, k])``: the same terrain, starts
 and windows for everyone) in the PettingZoo env, acting deterministically (the random
 agent is seeded per episode). Results are appended one JSON line per (episode, agent) to
-``DIR/episodes.jsonl`` as they finish and resume like ``uav-tw reproduce``
-(:mod:`baselines.experiment`). Agent specs: ``straight``, ``random``, an optimiser name
+``DIR/episodes.jsonl`` as they finish and resume (or extend to more episodes) like
+``uav-tw reproduce`` (:mod:`baselines.sweep`; the file's identity also holds a fingerprint
+of every ``ppo=DIR``/``rllib=DIR`` model). Agent specs: ``straight``, ``random``, an optimiser name
 (``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a :class:`~agents.planner_agent.PlannerAgent`),
 ``ppo=DIR`` (a :class:`~agents.ppo.PPOAgent` trained into ``DIR``) and ``rllib=DIR`` (an
 :class:`~agents.rllib_ppo.RLlibAgent` trained with ``uav-tw train --engine rllib``).
@@ -40,9 +41,10 @@ from typing import Any
 
 import numpy as np
 
-from baselines.experiment import backend_map, run_resumable
 from baselines.minimize import OPTIMIZERS
 from baselines.planner import SYNC_MODES
+from baselines.results_store import RecordSchema, fingerprint_files
+from baselines.sweep import Sweep, backend_map, run_resumable
 from baselines.time_sync import flight_time_error, flight_time_spread
 from uav_timewindow_env.metrics import on_time_success, timing_summary, wilson_interval
 from uav_timewindow_env.validation import non_negative
@@ -50,10 +52,13 @@ from uav_timewindow_env.validation import non_negative
 from .planner_agent import TIMINGS
 
 __all__ = [
+    "EPISODE_SCHEMA",
     "EvaluationConfig",
+    "evaluation_sweep",
     "fly_episode",
     "held_out_scenarios",
     "make_agent",
+    "model_fingerprint",
     "run_evaluation",
 ]
 
@@ -134,7 +139,7 @@ def make_agent(spec: str, planner_options: dict[str, Any]):
 
 @dataclass(frozen=True)
 class EvaluationConfig:
-    """The arguments that define an evaluation (stored in ``DIR/config.json``).
+    """The arguments that define an evaluation (copied to ``DIR/config.json``).
 
     :param agents: agent specs.
     :param episodes: held-out episodes per agent.
@@ -281,17 +286,67 @@ def _task(args):
                               episode, spec)
 
 
+#: The fields of an ``episodes.jsonl`` record (:func:`run_episode_record`); episode 0
+#: also keeps its ``trajectory`` for the figures.
+EPISODE_SCHEMA = RecordSchema(
+    fields={
+        "episode": "int", "agent": "str", "on_time": "bool", "in_window": "int",
+        "centre_error": "number?", "success": "bool", "arrived": "int", "failed": "int",
+        "separation_violation": "bool", "window_violations": "int",
+        "arrival_spread": "number?", "flight_time_error": "number?",
+        "path_length": "number", "fitness": "number", "statuses": "list",
+        "arrival_times": "list", "windows": "list", "min_separations": "list",
+        "compute_time": "number",
+    },
+    key=("episode", "agent"),
+)
+
+
+def model_fingerprint(spec: str) -> str | None:
+    """A fingerprint of the model files an agent spec loads (``None`` for a named
+    agent): for ``ppo=DIR`` every file directly in ``DIR`` (model, normalisation
+    statistics, config; not its ``checkpoints/``, ``best/`` or logs), for ``rllib=DIR``
+    every file of the checkpoint's policy module. An evaluation resumed after the model
+    changed is refused."""
+    kind, sep, folder = spec.partition("=")
+    if not sep:
+        return None
+    root = Path(folder)
+    if kind == "rllib":
+        from .rllib_ppo import _module_dir
+
+        root = _module_dir(root) or root
+        files = [p for p in root.rglob("*") if p.is_file()]
+    else:
+        files = [p for p in root.iterdir() if p.is_file()]
+    return fingerprint_files(files, root)
+
+
+def evaluation_sweep(config: EvaluationConfig) -> Sweep:
+    """The resumable sweep of ``config``: its identity holds the scenario preset's config
+    and :func:`model_fingerprint` of every ``ppo=``/``rllib=`` agent."""
+    from uav_timewindow_env import make_config
+
+    models = {spec: model_fingerprint(spec) for spec in config.agents if "=" in spec}
+    return Sweep(
+        command="evaluate", config=config.to_json(), extent="episodes",
+        file_name="episodes.jsonl", schema=EPISODE_SCHEMA,
+        tasks=[(k, a) for k in range(config.episodes) for a in config.agents],
+        tasks_hint=f"--episodes {config.episodes} asks for episode 0-{config.episodes - 1}"
+                   f" of {', '.join(config.agents)}",
+        extra={"scenario": asdict(make_config(config.preset)), "models": models},
+    )
+
+
 def run_evaluation(config: EvaluationConfig, out: str | Path, *, workers: int | None = None,
                    progress: bool = True, backend: str = "local",
                    ray_address: str | None = None) -> list[dict[str, Any]]:
-    """Run (or resume) the evaluation into ``out``; returns every record (``backend`` and
-    ``ray_address`` as in :func:`baselines.experiment.run_experiment`)."""
-    keys = [(k, a) for k in range(config.episodes) for a in config.agents]
-    return run_resumable(
-        Path(out), config.to_json(), "episodes.jsonl", ("episode", "agent"), keys, _task,
-        workers=workers, progress=progress, label="episodes",
-        map_tasks=backend_map(backend, _task, ray_address, workers),
-    )
+    """Run (or resume, or extend to more episodes) the evaluation into ``out``; returns
+    every record (:func:`evaluation_sweep`; ``backend`` and ``ray_address`` as in
+    :func:`baselines.experiment.run_experiment`)."""
+    return run_resumable(Path(out), evaluation_sweep(config), _task, workers=workers,
+                         progress=progress, label="episodes",
+                         map_tasks=backend_map(backend, _task, ray_address, workers))
 
 
 # --------------------------------------------------------------------------- outputs

@@ -2,14 +2,15 @@
 
 Each *run* draws one ``paper`` scenario (random mountains) from
 ``SeedSequence([seed, run])``; every algorithm plans that same scenario (so comparisons
-are paired), seeded by ``SeedSequence([seed, run, crc32(name)])``. Runs go to a process
-pool; the parent appends one JSON line per (run, algorithm) to ``DIR/runs.jsonl`` as each
-finishes (one ``write`` of a whole line, flushed and fsynced), so a killed sweep loses at
-most the runs in flight. A rerun with the same arguments reads the file, skips every
-(run, algorithm) already there and runs the rest; a last line cut short by a kill is
-reported and dropped (that run is redone); a corrupt line elsewhere is an error naming
-its line number. ``DIR/config.json`` holds the arguments; resuming with different ones is
-refused. The tables depend only on the set of lines, not their order.
+are paired), seeded by ``SeedSequence([seed, run, crc32(name)])``. The sweep is resumable
+(:func:`baselines.sweep.run_resumable`): runs go to a process pool (or Ray), the parent
+appends one JSON line per (run, algorithm) to ``DIR/runs.jsonl`` as each finishes, under a
+header naming the sweep (seed, budget, protocol, sync, algorithms, every other argument
+but ``runs``, the scenario config, the package version), so a killed sweep loses at most
+the runs in flight; a rerun with the same arguments runs only what is missing, one with a
+larger ``runs`` only the new runs; a line of another sweep, a repeated or out-of-range
+(run, algorithm) or a malformed line is refused naming its line number (a last line cut
+short by a kill is dropped and redone). The tables depend only on the set of lines, not their order.
 
 Outputs (see :func:`write_outputs`): ``table3.md``/``table3.csv`` (the paper's form plus
 median, std, spread, path length, violation rate and wall time, next to the paper's own
@@ -20,13 +21,8 @@ the figures ``fig3_fitness.png``, ``fig4_flight_time.png``, ``fig5_paths.png``,
 
 from __future__ import annotations
 
-import json
-import os
-import sys
-import time
 import zlib
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -37,16 +33,16 @@ from uav_timewindow_env.scenario import make_config
 
 from .minimize import OPTIMIZERS
 from .planner import PAPER_BUDGET, SYNC_MODES, plan
+from .results_store import RecordSchema, read_results
+from .sweep import Sweep, backend_map, run_resumable
 
 __all__ = [
     "ALGORITHMS",
     "PAPER_TABLE3",
+    "RUN_SCHEMA",
     "ExperimentConfig",
-    "Progress",
-    "append_record",
     "load_runs",
     "run_experiment",
-    "run_resumable",
     "summarise",
     "write_outputs",
 ]
@@ -67,7 +63,7 @@ HISTORY_RUNS = 1  # runs whose per-generation histories and paths are kept (for 
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """The arguments that define a sweep (stored in ``DIR/config.json``).
+    """The arguments that define a sweep (copied to ``DIR/config.json``).
 
     :param runs: number of random scenarios.
     :param algorithms: optimiser names.
@@ -168,74 +164,28 @@ def _task(args: tuple[dict[str, Any], int, str]) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- the file
 
+#: The fields of a ``runs.jsonl`` record (:func:`run_one`); ``run`` 0 also keeps
+#: ``fitness_history``, ``time_history`` and ``paths`` for the figures.
+RUN_SCHEMA = RecordSchema(
+    fields={
+        "run": "int", "algorithm": "str", "flight_time_error": "number",
+        "arrival_spread": "number", "flight_times": "list", "speeds": "list",
+        "miles": "list", "fitness": "list", "violations": "list", "feasible": "bool",
+        "n_evals": "int", "generations": "int", "wall_time": "number",
+    },
+    key=("run", "algorithm"),
+)
 
-def load_runs(
-    path: Path, *, repair: bool = False, keys: tuple[str, ...] = ("run", "algorithm")
-) -> list[dict[str, Any]]:
-    """Read a results file of JSON lines (``runs.jsonl``).
+
+def load_runs(path: Path, *, repair: bool = False) -> list[dict[str, Any]]:
+    """Read and check a ``runs.jsonl`` (:func:`baselines.results_store.read_results`
+    against its own header).
 
     :param repair: drop (and truncate away) a last line cut short by a kill; otherwise
         such a line is an error too.
-    :param keys: fields every record must have.
-    :raises ValueError: a corrupt line, naming its line number.
+    :raises ValueError: a line that does not belong, naming its number.
     """
-    if not path.exists():
-        return []
-    data = path.read_bytes()
-    records = []
-    lines = data.split(b"\n")
-    complete = lines[:-1]
-    tail = lines[-1]
-    for number, line in enumerate(complete, start=1):
-        if not line.strip():
-            continue
-        try:
-            rec = json.loads(line)
-            if not isinstance(rec, dict) or any(k not in rec for k in keys):
-                raise ValueError(f"not a record with {', '.join(keys)}")
-        except ValueError as exc:
-            raise ValueError(f"{path}: line {number} is corrupt ({exc}): {line[:80]!r}") from None
-        records.append(rec)
-    if tail.strip():
-        number = len(complete) + 1
-        if not repair:
-            raise ValueError(f"{path}: line {number} is incomplete (an interrupted write)")
-        print(f"{path}: line {number} is incomplete (an interrupted write); dropping it",
-              file=sys.stderr)
-        with path.open("r+b") as f:
-            f.truncate(len(data) - len(tail))
-    return records
-
-
-def append_record(f, record: dict[str, Any]) -> None:
-    """Append one record as one line: a single write, flushed and fsynced."""
-    f.write(json.dumps(record, separators=(",", ":")) + "\n")
-    f.flush()
-    os.fsync(f.fileno())
-
-
-class Progress:
-    """A one-line progress bar on stderr: done/total, elapsed, time left."""
-
-    def __init__(self, total: int, label: str, stream=None) -> None:
-        self.total, self.label, self.done = total, label, 0
-        self.stream = sys.stderr if stream is None else stream
-        self.start = time.perf_counter()
-
-    def update(self, n: int = 1) -> None:
-        self.done += n
-        elapsed = time.perf_counter() - self.start
-        left = elapsed / self.done * (self.total - self.done) if self.done else 0.0
-        width = 30
-        filled = int(width * self.done / max(self.total, 1))
-        bar = "#" * filled + "-" * (width - filled)
-        self.stream.write(
-            f"\r{self.label} [{bar}] {self.done}/{self.total}  {elapsed:6.1f}s elapsed"
-            f"  {left:6.1f}s left"
-        )
-        if self.done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
+    return read_results(Path(path), RUN_SCHEMA, repair=repair)
 
 
 def run_experiment(
@@ -247,99 +197,28 @@ def run_experiment(
     backend: str = "local",
     ray_address: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run (or resume) the sweep into ``out``; returns every record.
+    """Run (or resume, or extend to more runs) the sweep into ``out``; returns every
+    record (:func:`baselines.sweep.run_resumable`).
 
     :param workers: processes of the local pool (default: all cores); 1 runs in this
         process; with ``backend="ray"``, the CPUs of a local Ray instance.
     :param backend: ``"local"`` (a process pool) or ``"ray"`` (Ray tasks,
         :mod:`baselines.ray_backend`); both append to the same resumable file.
     :param ray_address: the Ray cluster (``None``: start a local instance).
+    :raises ValueError: ``out`` holds another sweep or a bad line, or is in use.
+    :raises baselines.worker_pool.SweepInterrupted: SIGINT or SIGTERM.
     """
-    keys = [(run, alg) for run in range(config.runs) for alg in config.algorithms]
-    return run_resumable(
-        Path(out), config.to_json(), "runs.jsonl", ("run", "algorithm"), keys, _task,
-        workers=workers, progress=progress, label="runs",
-        map_tasks=backend_map(backend, _task, ray_address, workers),
+    sweep = Sweep(
+        command="reproduce", config=config.to_json(), extent="runs",
+        file_name="runs.jsonl", schema=RUN_SCHEMA,
+        tasks=[(run, alg) for run in range(config.runs) for alg in config.algorithms],
+        tasks_hint=f"--runs {config.runs} asks for run 0-{config.runs - 1} of"
+                   f" {', '.join(config.algorithms)}",
+        extra={"scenario": asdict(make_config("paper"))},
     )
-
-
-BACKENDS = ("local", "ray")
-
-
-def backend_map(backend: str, task, ray_address: str | None, workers: int | None):
-    """The executor for ``backend`` (``None``: the local process pool)."""
-    if backend == "local":
-        return None
-    if backend == "ray":
-        from .ray_backend import ray_map
-
-        return ray_map(task, ray_address, workers)
-    raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-
-
-def run_resumable(
-    out: Path,
-    wanted: dict[str, Any],
-    file_name: str,
-    key_fields: tuple[str, str],
-    keys: Sequence[tuple],
-    task: Callable[[tuple], dict[str, Any]],
-    *,
-    workers: int | None,
-    progress: bool,
-    label: str,
-    map_tasks: Callable[[Iterable[tuple]], Iterable[dict]] | None = None,
-) -> list[dict[str, Any]]:
-    """The resumable sweep behind ``reproduce`` and ``evaluate``.
-
-    ``out/config.json`` holds ``wanted`` (a rerun with other arguments is refused);
-    ``out/file_name`` gets one JSON line per finished task, keyed by ``key_fields``; the
-    tasks ``(wanted, *key)`` for the ``keys`` not yet in the file run on a process pool
-    (or ``map_tasks``) and are appended as they finish.
-    """
-    out.mkdir(parents=True, exist_ok=True)
-    cfg_path = out / "config.json"
-    if cfg_path.exists():
-        found = json.loads(cfg_path.read_text())
-        if found != wanted:
-            diff = {k: (found.get(k), v) for k, v in wanted.items() if found.get(k) != v}
-            raise ValueError(
-                f"{out} holds a sweep with other arguments (stored, asked): {diff}; use"
-                " another --out or the same arguments to resume"
-            )
-    else:
-        cfg_path.write_text(json.dumps(wanted, indent=2) + "\n")
-    path = out / file_name
-    records = load_runs(path, repair=True, keys=key_fields)
-    done = {tuple(r[k] for k in key_fields) for r in records}
-    tasks = [(wanted, *key) for key in keys if tuple(key) not in done]
-    bar = Progress(len(tasks), label) if progress and tasks else None
-    if tasks:
-        with path.open("a", encoding="utf-8") as f:
-            for record in _execute(task, tasks, workers, map_tasks):
-                append_record(f, record)
-                records.append(record)
-                if bar is not None:
-                    bar.update()
-    return records
-
-
-def _execute(task, tasks, workers, map_tasks):
-    if map_tasks is not None:
-        yield from map_tasks(tasks)
-        return
-    if workers is None:
-        workers = os.cpu_count() or 1
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    if workers == 1 or len(tasks) == 1:
-        for t in tasks:
-            yield task(t)
-        return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(task, t) for t in tasks]
-        for fut in as_completed(futures):
-            yield fut.result()
+    return run_resumable(Path(out), sweep, _task, workers=workers, progress=progress,
+                         label="runs", map_tasks=backend_map(backend, _task, ray_address,
+                                                             workers))
 
 
 # --------------------------------------------------------------------------- the tables

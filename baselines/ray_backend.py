@@ -1,12 +1,14 @@
 """Running the sweeps' tasks as Ray tasks (``--backend ray``).
 
-:func:`ray_map` is an executor for :func:`baselines.experiment.run_resumable`: it submits
+:func:`ray_map` is an executor for :func:`baselines.sweep.run_resumable`: it submits
 every task to a Ray cluster (``address`` given: an existing cluster, e.g.
 ``ray://head:10001`` or ``auto``; ``None``: a local Ray instance started for the sweep)
 and yields the records as they finish, so the parent appends them to the same resumable
 file in the same order-independent form as the local process pool. A sweep can therefore
-be started with one backend, killed, and finished with the other. Ray is imported only
-here, lazily (the ``ray`` extra).
+be started with one backend, killed, and finished with the other. However the executor is
+left (done, an exception such as the sweep's SIGINT/SIGTERM, closed early), the tasks not
+yet collected are cancelled, and a Ray instance it started is shut down. Ray is imported
+only here, lazily (the ``ray`` extra).
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 __all__ = ["ray_map", "start_ray"]
+
+_WAIT_SECONDS = 0.5
 
 
 def start_ray(address: str | None = None, num_cpus: int | None = None) -> bool:
@@ -48,13 +52,18 @@ def ray_map(task: Callable[[tuple], dict[str, Any]], address: str | None = None,
         if not tasks:
             return
         started = start_ray(address, num_cpus)
+        pending: list = []
         try:
             remote = ray.remote(task)
             pending = [remote.remote(t) for t in tasks]
             while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                yield ray.get(done[0])
+                # a timeout, so that a signal handler gets to run in this thread
+                done, pending = ray.wait(pending, num_returns=1, timeout=_WAIT_SECONDS)
+                for ref in done:
+                    yield ray.get(ref)
         finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
             if started:
                 ray.shutdown()
 

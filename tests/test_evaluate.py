@@ -20,7 +20,7 @@ def test_evaluate_writes_every_output(tmp_path, capsys):
                  "comparison.png", "trajectories_straight.png", "trajectories_random.png",
                  "trajectories_ga.png"):
         assert (out / name).stat().st_size > 0, name
-    lines = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
+    lines = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()[1:]]
     assert sorted((r["episode"], r["agent"]) for r in lines) == sorted(
         (k, a) for k in range(2) for a in ("straight", "random", "ga"))
     table = (out / "comparison.md").read_text()
@@ -62,8 +62,8 @@ def test_bad_evaluate_input(argv, message, capsys):
 def test_evaluate_refuses_other_arguments_in_the_same_folder(tmp_path):
     run_evaluation(EvaluationConfig(agents=("straight",), episodes=1), tmp_path, workers=1,
                    progress=False)
-    with pytest.raises(ValueError, match="other arguments"):
-        run_evaluation(EvaluationConfig(agents=("straight",), episodes=2), tmp_path,
+    with pytest.raises(ValueError, match=r"other arguments: seed \(stored 2024, asked 7\)"):
+        run_evaluation(EvaluationConfig(agents=("straight",), episodes=1, seed=7), tmp_path,
                        workers=1, progress=False)
 
 

@@ -1,4 +1,7 @@
-"""uav-tw reproduce: every output written, resume after a kill, corrupt files reported."""
+"""uav-tw reproduce: every output written, resume after a kill, corrupt files reported.
+
+The results file's identity, its refused lines, the folder lock and extending a sweep are
+in ``test_results_store.py``; signals in ``test_interrupts.py``."""
 
 from __future__ import annotations
 
@@ -39,7 +42,9 @@ def test_reproduce_writes_every_output(tmp_path, capsys):
                  "fig6_boxplots.png"):
         assert (out / name).stat().st_size > 0, name
     lines = (out / "runs.jsonl").read_text().splitlines()
-    assert len(lines) == 2 * 3
+    assert len(lines) == 1 + 2 * 3  # the header, then one line per (run, algorithm)
+    assert json.loads(lines[0])["identity"]["command"] == "reproduce"
+    assert not (out / "sweep.lock").exists()  # released
     table = (out / "table3.md").read_text()
     assert "| gwo | 2 |" in table and "The paper's Table 3" in table
     assert (out / "fig3_fitness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -79,13 +84,16 @@ def test_interrupted_last_line_is_dropped_and_redone(tmp_path, capsys):
     resumed = run_experiment(cfg, out, workers=1, progress=False)
     assert "line 2 is incomplete" in capsys.readouterr().err
     assert _rows(resumed, cfg.algorithms) == _rows(full, cfg.algorithms)
-    assert len(path.read_text().splitlines()) == 2
+    assert len(path.read_text().splitlines()) == 3
 
 
 def test_corrupt_line_is_reported_with_its_number(tmp_path):
+    cfg = ExperimentConfig(runs=2, algorithms=("ga",), iterations=2, pop_size=8)
+    run_experiment(cfg, tmp_path, workers=1, progress=False)
     path = tmp_path / "runs.jsonl"
-    path.write_text('{"run": 0, "algorithm": "ga"}\nnot json\n{"run": 1, "algorithm": "ga"}\n')
-    with pytest.raises(ValueError, match="line 2 is corrupt"):
+    head, first, second = path.read_text().splitlines(keepends=True)
+    path.write_text(head + first + "not json\n" + second)
+    with pytest.raises(ValueError, match="line 3 is corrupt"):
         load_runs(path, repair=True)
 
 
@@ -103,7 +111,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_table(tmp_path):
     runs = out / "runs.jsonl"
     deadline = time.time() + 120
     while time.time() < deadline:
-        if runs.exists() and runs.read_text().count("\n") >= 2:
+        if runs.exists() and runs.read_text().count("\n") >= 3:  # the header and 2 records
             break
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)

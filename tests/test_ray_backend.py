@@ -26,7 +26,7 @@ def test_ray_backend_gives_the_local_table_and_resumes_a_local_sweep(tmp_path):
     path = tmp_path / "mixed" / "runs.jsonl"
     run_experiment(CFG, tmp_path / "mixed", workers=1, progress=False)
     lines = path.read_text().splitlines(keepends=True)
-    path.write_text(lines[0] + lines[1] + lines[2][:30])
+    path.write_text(lines[0] + lines[1] + lines[2] + lines[3][:30])  # lines[0]: the header
     resumed = run_experiment(CFG, tmp_path / "mixed", workers=2, progress=False,
                              backend="ray")
     keys = [(r["run"], r["algorithm"]) for r in load_runs(path)]

@@ -1,0 +1,181 @@
+"""Running a sweep's tasks on local worker processes, and stopping them on a signal.
+
+- :func:`run_local` runs the tasks in this process (one worker) or on a
+  ``ProcessPoolExecutor`` and yields the results as they finish. However it is left
+  (exhausted, an exception, closed early), nothing pending runs on: queued tasks are
+  cancelled and the workers are killed, never waited for.
+- :func:`die_with_parent` is the pool's initializer: on Linux the worker asks the kernel
+  for SIGKILL when its parent dies (``prctl(PR_SET_PDEATHSIG)`` through ctypes); elsewhere
+  a daemon thread watches the parent pid and exits the worker when it changes. So a
+  ``kill -9`` of the sweep leaves no worker behind. Workers ignore SIGINT: a terminal's
+  Ctrl-C reaches the whole process group, and the parent decides what stops.
+- :class:`StopSignals` turns the first SIGINT or SIGTERM in the main thread into
+  :class:`SweepInterrupted`, except inside :meth:`StopSignals.deferred` (writing a record),
+  where it is raised as that block ends; a second signal exits the process at once
+  (``os._exit``, status ``128 + signal``), so cleaning up can never hang. A signal that
+  was ignored when the sweep began (``nohup``, a background job) stays ignored.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
+from typing import Any
+
+__all__ = ["StopSignals", "SweepInterrupted", "die_with_parent", "run_local"]
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+_WATCH_SECONDS = 0.5  # how often the portable watch looks at the parent pid
+
+
+class SweepInterrupted(Exception):
+    """A sweep stopped by SIGINT or SIGTERM; what finished is kept.
+
+    :param signum: the signal.
+    """
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        self.exit_code = 128 + signum  # the shell's convention: 130 for SIGINT
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+
+
+def die_with_parent(parent: int) -> None:
+    """Pool initializer: end this worker when the sweep's process (pid ``parent``) ends.
+
+    The worker's own parent is ``parent`` (fork, spawn) or a fork server that exits with
+    it (forkserver); the signal, or the watch, follows that process."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's handler (fork)
+    ppid = os.getppid()
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.name == "posix" and (ppid == 1 or not _alive(parent)):
+        os._exit(1)  # the parent died before the signal was armed
+    if not armed:
+        threading.Thread(target=_watch_parent, args=(ppid,), daemon=True,
+                         name="watch-parent").start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _watch_parent(ppid: int) -> None:
+    while os.getppid() == ppid:
+        time.sleep(_WATCH_SECONDS)
+    os._exit(1)
+
+
+def run_local(task: Callable[[Any], dict[str, Any]], tasks: Sequence[Any],
+              workers: int | None) -> Iterator[dict[str, Any]]:
+    """Yield ``task(t)`` for every ``t`` in ``tasks``, in the order they finish.
+
+    :param workers: processes (``None``: all cores); 1 (or a single task) runs them here.
+    :raises ValueError: ``workers < 1``.
+    """
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if workers == 1 or len(tasks) <= 1:
+        for t in tasks:
+            yield task(t)
+        return
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
+                               initializer=die_with_parent, initargs=(os.getpid(),))
+    finished = False
+    try:
+        pending: set[Future] = {pool.submit(task, t) for t in tasks}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                yield fut.result()
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _stop_pool(pool)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what is queued and kill the workers; returns once they are gone."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        try:
+            p.kill()
+        except (OSError, ValueError):  # already gone or already closed
+            pass
+    for p in procs:
+        p.join(timeout=5)
+    pool.shutdown(wait=True)  # the manager thread ends once the workers are dead
+
+
+class StopSignals:
+    """A context manager: SIGINT or SIGTERM raise :class:`SweepInterrupted` (see the
+    module docstring). Installed only in the main thread (elsewhere it does nothing)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._deferring = False
+        self._pending = False
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                old = signal.getsignal(s)
+                if old is signal.SIG_IGN:
+                    continue
+                self._old[s] = old
+                signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, old in self._old.items():
+            signal.signal(s, old)
+        self._old.clear()
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.signum is not None:
+            os.write(2, f"\n{signal.Signals(signum).name} again: stopping at once\n".encode())
+            os._exit(128 + self.signum)
+        self.signum = signum
+        if self._deferring:
+            self._pending = True
+            return
+        raise SweepInterrupted(signum)
+
+    @contextmanager
+    def deferred(self) -> Iterator[None]:
+        """A block a signal does not cut short (it raises when the block ends)."""
+        self._deferring = True
+        try:
+            yield
+        finally:
+            self._deferring = False
+            if self._pending:
+                self._pending = False
+                raise SweepInterrupted(self.signum)  # type: ignore[arg-type]
