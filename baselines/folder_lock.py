@@ -68,13 +68,16 @@ class FolderLock:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
+            except BlockingIOError:
                 owner = self._owner_text(_read_all(fd))
                 os.close(fd)
                 raise FolderLocked(
                     f"{self.path.parent} is in use by {owner}: wait for it to finish, or use"
                     " another --out"
                 ) from None
+            except OSError as exc:  # e.g. a file system without locks
+                os.close(fd)
+                raise ValueError(f"{self.path}: cannot take the lock ({exc})") from None
             try:  # the file may have been removed (and re-created) by its last owner
                 same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:

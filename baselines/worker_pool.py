@@ -25,7 +25,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from typing import Any
 
@@ -47,16 +47,19 @@ class SweepInterrupted(Exception):
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
 
 
-def die_with_parent(parent: int) -> None:
+def die_with_parent(parent: int, use_prctl: bool = True) -> None:
     """Pool initializer: end this worker when the sweep's process (pid ``parent``) ends.
 
     The worker's own parent is ``parent`` (fork, spawn) or a fork server that exits with
-    it (forkserver); the signal, or the watch, follows that process."""
+    it (forkserver); the signal, or the watch, follows that process.
+
+    :param use_prctl: on Linux, use the parent-death signal (``False``: the portable watch
+        instead, to test it)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's handler (fork)
     ppid = os.getppid()
     armed = False
-    if sys.platform.startswith("linux"):
+    if use_prctl and sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(None, use_errno=True)
             armed = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
@@ -104,11 +107,9 @@ def run_local(task: Callable[[Any], dict[str, Any]], tasks: Sequence[Any],
                                initializer=die_with_parent, initargs=(os.getpid(),))
     finished = False
     try:
-        pending: set[Future] = {pool.submit(task, t) for t in tasks}
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                yield fut.result()
+        futures = [pool.submit(task, t) for t in tasks]
+        for fut in as_completed(futures):  # a signal handler may raise in its wait
+            yield fut.result()
         finished = True
     finally:
         if finished:

@@ -157,6 +157,8 @@ def test_extending_runs_only_the_missing_runs(tmp_path, capsys):
 
     assert rows(out) == rows(tmp_path / "fresh")
     assert "over 3 runs" in (out / "table3.md").read_text()
+    assert "| gwo | 3 |" in (out / "table3.md").read_text()
+    assert "| gwo | ga | 3 |" in (out / "stats.md").read_text()  # the same records
     # fewer runs than the file holds: refused, naming the first line beyond
     capsys.readouterr()
     assert main([*args, "--runs", "2", "--out", str(out)]) == 2
