@@ -14,6 +14,8 @@
   where it is raised as that block ends; a second signal exits the process at once
   (``os._exit``, status ``128 + signal``), so cleaning up can never hang. A signal that
   was ignored when the sweep began (``nohup``, a background job) stays ignored.
+  :func:`signals_deferred` defers them around a wait in an extension that cannot take an
+  exception from a handler (Ray's).
 """
 
 from __future__ import annotations
@@ -26,10 +28,11 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from typing import Any
 
-__all__ = ["StopSignals", "SweepInterrupted", "die_with_parent", "run_local"]
+__all__ = ["StopSignals", "SweepInterrupted", "die_with_parent", "run_local",
+           "signals_deferred"]
 
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 _WATCH_SECONDS = 0.5  # how often the portable watch looks at the parent pid
@@ -143,8 +146,10 @@ class StopSignals:
         self._deferring = False
         self._pending = False
         self._old: dict[int, Any] = {}
+        self._outer: StopSignals | None = None
 
     def __enter__(self) -> StopSignals:
+        global _ACTIVE
         if threading.current_thread() is threading.main_thread():
             for s in self.SIGNALS:
                 old = signal.getsignal(s)
@@ -152,11 +157,15 @@ class StopSignals:
                     continue
                 self._old[s] = old
                 signal.signal(s, self._handle)
+            self._outer, _ACTIVE = _ACTIVE, self
         return self
 
     def __exit__(self, *exc: object) -> None:
+        global _ACTIVE
         for s, old in self._old.items():
             signal.signal(s, old)
+        if _ACTIVE is self:
+            _ACTIVE = self._outer
         self._old.clear()
 
     def _handle(self, signum: int, frame: object) -> None:
@@ -180,3 +189,13 @@ class StopSignals:
             if self._pending:
                 self._pending = False
                 raise SweepInterrupted(self.signum)  # type: ignore[arg-type]
+
+
+_ACTIVE: StopSignals | None = None  # the innermost StopSignals in force
+
+
+def signals_deferred() -> AbstractContextManager[None]:
+    """:meth:`StopSignals.deferred` of the :class:`StopSignals` in force (nothing if none):
+    for a wait inside a C extension that cannot take an exception from a signal handler
+    (Ray's ``ray.wait``)."""
+    return _ACTIVE.deferred() if _ACTIVE is not None else nullcontext()

@@ -1,6 +1,7 @@
-"""Signals to a running reproduce/evaluate, sent to a real subprocess: Ctrl-C and SIGTERM
-stop it within seconds with one line saying how to resume, what finished is kept, a
-second Ctrl-C does not hang it, and no worker outlives its parent (SIGKILL included)."""
+"""Signals to a running reproduce/evaluate (local pool, and Ray), sent to a real
+subprocess: Ctrl-C and SIGTERM stop it within seconds with one line saying how to resume,
+what finished is kept, a second Ctrl-C does not hang it, and no worker outlives its
+parent (SIGKILL included)."""
 
 from __future__ import annotations
 
@@ -206,3 +207,19 @@ def test_the_initializer_ends_the_worker_with_its_parent(tmp_path, how):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     _assert_all_gone([child], within=5.0)
+
+
+def test_sigterm_stops_a_sweep_on_ray(tmp_path):
+    """Ray's core replaces SIGTERM's handler with one that aborts (before: exit -6, a
+    stack dump, no resume line), and a handler's exception inside ``ray.wait`` came out
+    as a SystemError."""
+    pytest.importorskip("ray")
+    out = tmp_path / "rep"
+    argv = [*REPRODUCE, "--workers", "2", "--backend", "ray", "--out", str(out)]
+    proc = _start(argv)
+    _wait_for_records(proc, out / "runs.jsonl")
+    code, err, seconds = _stop(proc, lambda: os.kill(proc.pid, signal.SIGTERM))
+    assert code == 143, err[-3000:]
+    assert seconds < STOP_SECONDS
+    _check_message(err, "reproduce", argv, "SIGTERM", out / "runs.jsonl",
+                   len(load_runs(out / "runs.jsonl")))
