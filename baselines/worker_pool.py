@@ -12,7 +12,7 @@
 - :class:`StopSignals` turns the first SIGINT or SIGTERM in the main thread into
   :class:`SweepInterrupted`, except inside :meth:`StopSignals.deferred` (writing a record),
   where it is raised as that block ends; a second signal exits the process at once
-  (``os._exit``, status ``128 + signal``), so cleaning up can never hang. A signal that
+  (``os._exit``, status ``128 +`` the first signal), so cleaning up can never hang. A signal that
   was ignored when the sweep began (``nohup``, a background job) stays ignored.
   :func:`signals_deferred` defers them around a wait in an extension that cannot take an
   exception from a handler (Ray's).
@@ -29,6 +29,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import AbstractContextManager, contextmanager, nullcontext
+from pathlib import Path
 from typing import Any
 
 __all__ = ["StopSignals", "SweepInterrupted", "die_with_parent", "run_local",
@@ -47,6 +48,10 @@ class SweepInterrupted(Exception):
     def __init__(self, signum: int) -> None:
         self.signum = signum
         self.exit_code = 128 + signum  # the shell's convention: 130 for SIGINT
+        # set by baselines.sweep.run_resumable: records in the file, tasks, the file
+        self.kept: int = 0
+        self.total: int = 0
+        self.path: Path | None = None
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
 
 

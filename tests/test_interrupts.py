@@ -223,3 +223,23 @@ def test_sigterm_stops_a_sweep_on_ray(tmp_path):
     assert seconds < STOP_SECONDS
     _check_message(err, "reproduce", argv, "SIGTERM", out / "runs.jsonl",
                    len(load_runs(out / "runs.jsonl")))
+
+
+def test_a_signal_never_cuts_a_record_short():
+    """Inside ``deferred`` (a record being written) the signal waits for the block's end;
+    outside it is raised at once; the handlers are put back afterwards."""
+    from baselines.worker_pool import StopSignals, SweepInterrupted
+
+    before = signal.getsignal(signal.SIGTERM)
+    steps = []
+    with pytest.raises(SweepInterrupted) as exc, StopSignals() as stop:
+        with stop.deferred():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+            steps.append("written")
+        steps.append("not reached")
+    assert steps == ["written"] and exc.value.exit_code == 143
+    with pytest.raises(SweepInterrupted), StopSignals():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1)
+    assert signal.getsignal(signal.SIGTERM) is before
