@@ -265,3 +265,18 @@ def test_the_lock_is_released_on_an_exception(tmp_path):
     with FolderLock(tmp_path, "again"):  # free again
         with pytest.raises(ValueError, match=f"in use by pid {os.getpid()}"):
             FolderLock(tmp_path, "third").acquire()
+
+
+def test_an_rllib_fingerprint_covers_the_policy_module_only(tmp_path):
+    from agents.rllib_ppo import _MODULE_PATH
+
+    run = tmp_path / "rl"
+    module = run.joinpath("checkpoint", *_MODULE_PATH)
+    module.mkdir(parents=True)
+    (run / "checkpoint" / "rllib_checkpoint.json").write_text("{}")
+    (module / "module_state.pt").write_bytes(b"weights v1")
+    first = model_fingerprint(f"rllib={run}")
+    (run / "progress.csv").write_text("iteration\n1\n")  # not the policy
+    assert model_fingerprint(f"rllib={run}") == first
+    (module / "module_state.pt").write_bytes(b"weights v2")
+    assert model_fingerprint(f"rllib={run}") != first

@@ -152,7 +152,7 @@ def test_train_writes_checkpoint_resume_and_evaluate_loads_it(tmp_path, local_ra
                  "--workers", "1", "--out", str(ev), "--no-figures"]) == 0
     table = (ev / "comparison.md").read_text()
     assert f"rllib={out}" in table or "rllib" in table
-    records = [json.loads(x) for x in (ev / "episodes.jsonl").read_text().splitlines()]
+    records = [json.loads(x) for x in (ev / "episodes.jsonl").read_text().splitlines()[1:]]
     assert sorted({r["agent"] for r in records}) == sorted(["straight", f"rllib={out}"])
     # the rllib row carries the headline: on-time success with its interval
     row = next(ln for ln in table.splitlines() if ln.startswith(f"| rllib={out} |"))
