@@ -6,8 +6,9 @@ and windows for everyone) in the PettingZoo env, acting deterministically (the r
 agent is seeded per episode). Results are appended one JSON line per (episode, agent) to
 ``DIR/episodes.jsonl`` as they finish and resume (or extend to more episodes) like
 ``uav-tw reproduce`` (:mod:`baselines.sweep`; the file's identity also holds a fingerprint
-of every ``ppo=DIR``/``rllib=DIR`` model). Agent specs: ``straight``, ``random``, an optimiser name
-(``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a :class:`~agents.planner_agent.PlannerAgent`),
+of every ``ppo=DIR``/``rllib=DIR`` model). Agent specs: ``straight``, ``random``, an
+optimiser name (``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a
+:class:`~agents.planner_agent.PlannerAgent`),
 ``ppo=DIR`` (a :class:`~agents.ppo.PPOAgent` trained into ``DIR``) and ``rllib=DIR`` (an
 :class:`~agents.rllib_ppo.RLlibAgent` trained with ``uav-tw train --engine rllib``).
 

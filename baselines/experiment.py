@@ -10,7 +10,8 @@ but ``runs``, the scenario config, the package version), so a killed sweep loses
 the runs in flight; a rerun with the same arguments runs only what is missing, one with a
 larger ``runs`` only the new runs; a line of another sweep, a repeated or out-of-range
 (run, algorithm) or a malformed line is refused naming its line number (a last line cut
-short by a kill is dropped and redone). The tables depend only on the set of lines, not their order.
+short by a kill is dropped and redone). The tables depend only on the set of lines, not
+their order.
 
 Outputs (see :func:`write_outputs`): ``table3.md``/``table3.csv`` (the paper's form plus
 median, std, spread, path length, violation rate and wall time, next to the paper's own
