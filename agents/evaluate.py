@@ -353,7 +353,7 @@ def evaluation_sweep(config: EvaluationConfig) -> Sweep:
         tasks=[(k, a) for k in range(config.episodes) for a in config.agents],
         tasks_hint=f"--episodes {config.episodes} asks for episode 0-{config.episodes - 1}"
                    f" of {', '.join(config.agents)}",
-        extra={"scenario": asdict(make_config(config.preset)), "models": models},
+        extra={"scenario_config": asdict(make_config(config.preset)), "models": models},
     )
 
 

@@ -308,7 +308,7 @@ def run_experiment(
         tasks=[(run, alg) for run in range(config.runs) for alg in config.algorithms],
         tasks_hint=f"--runs {config.runs} asks for run 0-{config.runs - 1} of"
                    f" {', '.join(config.algorithms)}",
-        extra={"scenario": asdict(make_config("paper"))},
+        extra={"scenario_config": asdict(make_config("paper"))},
     )
     return run_resumable(Path(out), sweep, _task, workers=workers, progress=progress,
                          label="runs", map_tasks=backend_map(backend, _task, ray_address,

@@ -83,6 +83,9 @@ class Sweep:
         """Everything that decides a record's value, as JSON reads it back (lists, not
         tuples)."""
         args = {k: v for k, v in self.config.items() if k != self.extent}
+        clash = sorted(set(args) & set(self.extra))
+        if clash:  # an extra entry would silently replace an argument
+            raise ValueError(f"sweep identity: extra entries {clash} shadow arguments")
         return json.loads(json.dumps(
             {"command": self.command, "version": __version__, **args, **self.extra}))
 

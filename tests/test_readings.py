@@ -328,7 +328,7 @@ def test_readings_command_runs_each_reading_and_writes_the_sensitivity_table(tmp
         assert (out / name / "table3.md").exists() and (out / name / "stats.md").exists()
         stored = json.loads((out / name / "config.json").read_text())
         assert stored["scenario"] == "fixed" and stored["n_waypoints"] == 2
-        assert len((out / name / "runs.jsonl").read_text().splitlines()) == 2 * 4
+        assert len((out / name / "runs.jsonl").read_text().splitlines()) == 1 + 2 * 4  # header
     table = (out / "sensitivity.md").read_text()
     assert all(f"| {n} | 2 | wpa (paper's GWO) |" in table for n in names)
     assert "| the paper | 400 | GWO | 0.017 | 0.213 | 2.57 | 0.0453 |" in table

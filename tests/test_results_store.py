@@ -131,9 +131,9 @@ def test_the_header_holds_the_identity(tmp_path):
     head = json.loads((tmp_path / "runs.jsonl").read_text().splitlines()[0])
     ident = head["identity"]
     assert {"command", "version", "seed", "budget", "protocol", "sync", "algorithms",
-            "scenario"} <= set(ident)
+            "scenario_config"} <= set(ident)
     assert "runs" not in ident  # the extent: extending keeps the identity
-    assert ident["scenario"]["limits"]["safe_distance"] == 4.0
+    assert ident["scenario_config"]["limits"]["safe_distance"] == 4.0
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["runs"] == 2 and config["sweep"] == head["sweep"]
 
@@ -187,7 +187,8 @@ def test_a_changed_model_is_refused(tmp_path):
     model = tmp_path / "ppo_run"
     (model / "checkpoints").mkdir(parents=True)
     (model / "model.zip").write_bytes(b"weights v1")
-    (model / "vecnormalize.pkl").write_bytes(b"stats")
+    (model / "policy.json").write_text("{}")  # the safe format's files (only their bytes count)
+    (model / "vecnormalize.npz").write_bytes(b"stats")
     first = model_fingerprint(f"ppo={model}")
     (model / "checkpoints" / "ppo_8_steps.zip").write_bytes(b"a checkpoint")
     assert model_fingerprint(f"ppo={model}") == first  # only the files it loads count
