@@ -28,8 +28,10 @@ vector stacks all UAVs' vectors in UAV order. A UAV flies its path at one consta
   ``sum max(0, d_safe - |p_i(t) - p_j(t)|)`` over the other UAVs ``j`` (their paths and
   speeds given), pairs near their own slots exempt as in the env.
 
-**Computation** (for speed; every term equals the plain computation above, bit for bit:
-the same floating-point operations run for every sample that can contribute).
+**Computation**: one compiled kernel per :meth:`PathProblem.evaluate` call scores every
+row (:func:`baselines.cost_kernels.path_costs`; the numpy version it replaced is the
+oracle of ``tests/test_cost_kernels.py``). Every term equals the plain computation above,
+bit for bit: the same floating-point operations run for every sample that can contribute.
 Terrain: each sample is first compared with an upper bound on the ground (per cell of a
 50 x 50 grid over the box, see ``_GroundBound``); one that clears the bound by ``H_min``
 contributes exactly 0 and skips the terrain model. Separation, three exact filters and
@@ -39,9 +41,9 @@ flown is skipped for every candidate (:meth:`Traffic.start_gap`); (2) each remai
 is tested at its middle sample against every other UAV: a (candidate, UAV ``j``, block)
 whose distance there exceeds ``d_safe`` plus what both can move in 2 samples (plus 1e-6)
 has no sample closer than ``d_safe`` and is skipped; (3) the samples of the triples left
-are computed and their deficits summed in the plain order. The other UAVs' sampled
-flights are cached per path and speed, and the last few traffics whole
-(:meth:`PathProblem.traffic`).
+are computed and their deficits summed in the plain order (per candidate: other UAV, then
+time). The other UAVs' sampled flights are cached per path and speed, and the last few
+traffics whole (:meth:`PathProblem.traffic`).
 
 **Several UAVs in one call.** ``evaluate`` takes one UAV index per row and a
 :class:`Traffic` whose flights name their owners; each row is then scored exactly as a
@@ -66,6 +68,8 @@ import numpy as np
 from uav_timewindow_env.scenario import Scenario
 from uav_timewindow_env.validation import check_non_negative_fields
 
+from . import cost_kernels
+
 __all__ = [
     "CONSTRAINT_TERMS",
     "PathCost",
@@ -76,14 +80,13 @@ __all__ = [
 ]
 
 #: Samples per block of the separation term's coarse test (odd).
-_BLOCK = 5
+_BLOCK = cost_kernels.BLOCK
 #: Sampled flights a problem keeps (:meth:`PathProblem.traffic`).
 _FLIGHT_CACHE = 64
 #: Whole traffics a problem keeps (:meth:`PathProblem.traffic`).
 _TRAFFIC_CACHE = 8
-#: Widening of the conservative tests against rounding (far above float64's error on
-#: coordinates of the order of 100, far below any distance that matters).
-_MARGIN = 1e-6
+#: Widening of the conservative tests against rounding (see :mod:`.cost_kernels`).
+_MARGIN = cost_kernels.MARGIN
 
 CONSTRAINT_TERMS = ("terrain", "turn", "climb", "radius", "bounds", "window", "separation")
 
@@ -237,6 +240,16 @@ class PathProblem:
         self._fractions = np.arange(1, self.samples + 1) / self.samples
         self.time_step = scenario.dt / 2.0
         self._ground_bound = _GroundBound(scenario.terrain, scenario.lower, scenario.upper)
+        values = {"v_min": lim.v_min, "v_max": lim.v_max, "max_turn": lim.max_turn,
+                  "tan_climb": self._tan_climb, "min_turn_radius": lim.min_turn_radius,
+                  "min_height": lim.min_height, "safe_distance": lim.safe_distance,
+                  "arrival_radius": scenario.arrival_radius,
+                  "waiver_radius": scenario.separation_waiver_radius,
+                  "fitness_rate": self._fitness_rate, "time_step": self.time_step}
+        self._limits = np.array([values[k] for k in cost_kernels.LIMITS], dtype=np.float64)
+        self._weights = np.array([getattr(self.penalties, t) for t in CONSTRAINT_TERMS],
+                                 dtype=np.float64)
+        self._no_gaps = np.zeros((1, 0, 0))
         self._flights: dict[tuple[bytes, float], tuple[np.ndarray, float]] = {}
         self._traffics: dict[tuple, Traffic] = {}
 
@@ -244,10 +257,7 @@ class PathProblem:
     def decode(self, uav: int | np.ndarray, x: np.ndarray) -> np.ndarray:
         """``(N, dim)`` decision vectors of UAV ``uav`` (an int, or ``(N,)`` UAV indices,
         one per row) -> ``(N, n_waypoints + 2, 3)`` paths."""
-        if not (type(x) is np.ndarray and x.ndim == 2 and x.dtype == np.float64):
-            x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        if x.shape[1] != self.dim:
-            raise ValueError(f"decision vectors must have {self.dim} entries, got {x.shape}")
+        x = self._rows(x)
         n = x.shape[0]
         s = self.scenario
         pts = np.empty((n, self.n_waypoints + 2, 3))
@@ -283,48 +293,66 @@ class PathProblem:
             :class:`Traffic` prepared once by :meth:`traffic`, for separation (a row is not
             separated from a flight its own UAV owns).
         """
-        uav = self._check_uav(uav, np.shape(x)[0] if np.ndim(x) == 2 else 1)
-        pts = self.decode(uav, x)
-        n = pts.shape[0]
+        n = np.shape(x)[0] if np.ndim(x) == 2 else 1
+        uav = self._check_uav(uav, n)
+        x = self._rows(x)
+        n = x.shape[0]
+        rows = np.full(n, uav, dtype=np.intp) if isinstance(uav, int) else uav
+        on_time = speed is None
+        if on_time:
+            speed = np.zeros(n)
+        else:
+            speed = np.asarray(speed, dtype=np.float64)
+            speed = np.full(n, speed) if speed.ndim == 0 else np.ascontiguousarray(
+                np.broadcast_to(speed, (n,)))
+        traffic = others if isinstance(others, Traffic) else self.traffic(others)
+        gaps, gap_row = self._start_gaps(traffic, rows, speed, on_time)
+        out = np.empty((len(cost_kernels.TERMS), n))
+        b = self._ground_bound
         s = self.scenario
-        lim = s.limits
-        seg = pts[:, 1:] - pts[:, :-1]  # (N, S, 3)
-        seg_len = np.sqrt((seg * seg).sum(-1))
-        mile = seg_len.sum(-1)
-        horiz = np.sqrt(seg[..., 0] ** 2 + seg[..., 1] ** 2)  # (N, S)
-
-        terrain = self._terrain(pts, seg)
-
-        a, b = seg[:, :-1, :2], seg[:, 1:, :2]
-        la, lb = horiz[:, :-1], horiz[:, 1:]
-        cos_phi = (a * b).sum(-1) / np.maximum(la * lb, 1e-12)
-        phi = np.arccos(np.minimum(np.maximum(cos_phi, -1.0, out=cos_phi), 1.0, out=cos_phi))
-        phi = np.where((la > 1e-12) & (lb > 1e-12), phi, 0.0)
-        turn = np.maximum(phi - lim.max_turn, 0.0).sum(-1)
-        climb = np.maximum(np.abs(seg[..., 2]) - self._tan_climb * horiz, 0.0).sum(-1)
-        need = lim.min_turn_radius * np.tan(np.minimum(phi, np.pi - 1e-6) / 2.0)
-        radius = np.maximum(need - 0.5 * np.minimum(la, lb), 0.0).sum(-1)
-        way = pts[:, 1:-1]
-        bounds = (np.maximum(s.lower - way, 0.0) + np.maximum(way - s.upper, 0.0)).sum((1, 2))
-        lo, hi = s.windows[uav].T
-        to_sphere = np.maximum(mile - s.arrival_radius, 0.0)
-        window = (np.maximum(to_sphere / lim.v_max - hi, 0.0)
-                  + np.maximum(lo - to_sphere / lim.v_min, 0.0))
-
-        if speed is None:
-            speed = self.on_time_speed(uav, mile)
-        speed = np.asarray(speed, dtype=np.float64)
-        speed = np.full(n, speed) if speed.ndim == 0 else np.broadcast_to(speed, (n,))
-        separation = self._separation(uav, pts, seg, seg_len, speed, mile, others)
-
-        fitness = self._fitness_rate * mile
-        w = self.penalties
-        total = (
-            fitness + w.terrain * terrain + w.turn * turn + w.climb * climb + w.radius * radius
-            + w.bounds * bounds + w.window * window + w.separation * separation
+        cost_kernels.path_costs(
+            x, rows, speed, on_time, s.starts, s.goals, s.windows, s.lower, s.upper,
+            self._fractions, b.bound, b.slope, b.shift, b.cells, s.terrain.base_height,
+            s.terrain.peaks, self._limits, self._weights, traffic.times,
+            traffic.positions, traffic.ends, traffic.goals, traffic.step_move,
+            traffic.owners, gaps, gap_row, out,
         )
-        return PathCost(mile, fitness, terrain, turn, climb, radius, bounds, window,
-                        separation, total)
+        return PathCost(*out)
+
+    def _rows(self, x) -> np.ndarray:
+        """``x`` as a C-contiguous float64 ``(N, dim)`` array."""
+        if not (type(x) is np.ndarray and x.ndim == 2 and x.dtype == np.float64):
+            x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        if x.shape[1] != self.dim:
+            raise ValueError(f"decision vectors must have {self.dim} entries, got {x.shape}")
+        return np.ascontiguousarray(x)
+
+    def _start_gaps(self, traffic: Traffic, rows: np.ndarray, speed: np.ndarray,
+                    on_time: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Filter 1's start gaps ``(G, J, nb)`` of the UAVs among ``rows`` (each with the
+        top speed of its rows; ``v_max`` for on-time speeds) and each row's index ``g``."""
+        n_j = traffic.ends.size
+        if n_j == 0 or rows.size == 0:
+            return self._no_gaps, np.zeros(rows.size, dtype=np.intp)
+        lo, hi = int(rows[0]), int(rows[-1])
+        if lo == hi and (rows == lo).all():
+            ids, inv = np.array([lo]), np.zeros(rows.size, dtype=np.intp)
+        else:
+            ids, inv = np.unique(rows, return_inverse=True)
+        if on_time:
+            v_top = np.full(ids.size, self.scenario.limits.v_max)
+        elif ids.size == 1:
+            v_top = np.array([speed.max()])
+        else:
+            v_top = np.full(ids.size, -np.inf)
+            np.maximum.at(v_top, inv, speed)
+        starts = self.scenario.starts
+        if ids.size == 1:
+            gaps = traffic.start_gap(starts[ids[0]], float(v_top[0]))[None]
+        else:
+            gaps = np.stack([traffic.start_gap(starts[u], float(v))
+                             for u, v in zip(ids, v_top, strict=True)])
+        return gaps, inv.astype(np.intp, copy=False)
 
     def _check_uav(self, uav, n: int) -> int | np.ndarray:
         """An int UAV index, or ``(n,)`` indices, each in ``[0, n_uavs)``."""
@@ -464,124 +492,6 @@ class PathProblem:
         self._flights[key] = hit
         return hit
 
-    def _terrain(self, pts: np.ndarray, seg: np.ndarray) -> np.ndarray:
-        """Eq 6 term: samples far enough above a bound on the ground skip the terrain."""
-        n = pts.shape[0]
-        lim = self.scenario.limits
-        # (3, N, S, m): coordinate-major, each segment's samples in order
-        samples = np.ascontiguousarray(seg.transpose(2, 0, 1))[..., None] * self._fractions
-        samples += np.ascontiguousarray(pts[:, :-1].transpose(2, 0, 1))[..., None]
-        samples = samples.reshape(3, n, seg.shape[1] * self.samples)
-        sx, sy, sz = samples
-        # exactly 0 where z - ground >= min_height surely holds; the rest exactly as Eq 6
-        need = ~(sz - self._ground_bound(samples[:2]) >= lim.min_height)
-        viol = np.zeros(sz.shape)
-        if need.any():
-            ground = self.scenario.terrain.height(sx[need], sy[need])
-            viol[need] = np.maximum(lim.min_height - (sz[need] - ground), 0.0)
-        terrain = viol.sum(-1)
-        terrain /= self.samples
-        return terrain
-
-    def _separation(self, uav, pts, seg, seg_len, speed, mile, others) -> np.ndarray:
-        n = pts.shape[0]
-        traffic = others if isinstance(others, Traffic) else self.traffic(others)
-        n_j = traffic.ends.size
-        if n_j == 0 or n == 0:
-            return np.zeros(n)
-        scen = self.scenario
-        t_own = mile / speed
-        their_end = traffic.ends
-        times = traffic.times
-        # separation only counts while both fly: no need to sample past either end
-        k = int(times.searchsorted(float(t_own.max()), side="right"))
-        safe = scen.limits.safe_distance
-        cum = seg_len.cumsum(axis=1)
-        cum -= seg_len  # as path_positions
-        div = np.maximum(seg_len, 1e-300)
-
-        # The time grid in blocks of B samples. Filter 1, for all candidates of a UAV at
-        # once: a block where UAV j is farther from this UAV's start than safe + what its
-        # fastest candidate can have flown holds no sample closer than safe
-        # (Traffic.start_gap). A flight the candidate's own UAV owns is never tested.
-        bsz, h = _BLOCK, _BLOCK // 2
-        nb = -(-k // bsz)
-        own_flight = traffic.owners[None, :] == (uav if isinstance(uav, int) else uav[:, None])
-        if isinstance(uav, int):
-            gap = traffic.start_gap(scen.starts[uav], float(speed.max()))
-            maybe = (gap[:, :nb] <= safe + _MARGIN)[None]  # (1, J, nb)
-        else:
-            ids, inv = np.unique(uav, return_inverse=True)
-            v_top = np.full(ids.size, -np.inf)
-            np.maximum.at(v_top, inv, speed)
-            gaps = np.stack([traffic.start_gap(scen.starts[u], float(v))
-                             for u, v in zip(ids, v_top, strict=True)])
-            maybe = (gaps[:, :, :nb] <= safe + _MARGIN)[inv]  # (N, J, nb)
-        maybe = maybe & ~own_flight[:, :, None]
-        cols = maybe.any(axis=(0, 1)).nonzero()[0]
-        if cols.size == 0:
-            return np.zeros(n)
-        # Filter 2, per (candidate, UAV j, block): the block's middle sample r. Within
-        # h = B // 2 samples of r, candidate n moves at most h * v_n * dt_s and UAV j at
-        # most h * step_move_j, so a block whose middle is farther apart than safe + both
-        # (plus 1e-6 for rounding) has no sample closer than safe.
-        first = cols * bsz
-        rep = np.minimum(first + h, k - 1)
-        frac = speed[:, None, None] * times[rep][None, None, :] - cum[:, :, None]
-        frac /= div[:, :, None]
-        np.minimum(np.maximum(frac, 0.0, out=frac), 1.0, out=frac)  # clip, (N, S, nc)
-        own = pts[:, 0, :, None] + np.swapaxes(seg, 1, 2) @ frac  # (N, 3, nc)
-        theirs = np.ascontiguousarray(np.swapaxes(traffic.positions[:, rep, :], 1, 2))
-        dx = own[:, None, 0, :] - theirs[None, :, 0, :]  # (N, J, nc)
-        d2 = dx * dx
-        dx = own[:, None, 1, :] - theirs[None, :, 1, :]
-        d2 += dx * dx
-        dx = own[:, None, 2, :] - theirs[None, :, 2, :]
-        d2 += dx * dx
-        reach = safe + h * (speed[:, None] * self.time_step + traffic.step_move[None, :]) + 1e-6
-        live = (times[first][None, :] <= their_end[:, None])[None] & maybe[:, :, cols]
-        live = live & (times[first][None, :] <= t_own[:, None])[:, None, :]
-        near = (d2 < (reach * reach)[:, :, None]) & live  # (N, J, nc)
-        t_n, t_j, t_b = np.nonzero(near)
-        if t_n.size == 0:
-            return np.zeros(n)
-        t_b = cols[t_b]
-
-        # Exact: every sample of the (candidate, other UAV, block) triples that passed,
-        # computed as path_positions does
-        kk = t_b[:, None] * bsz + np.arange(bsz)  # (M, B)
-        inside = kk < k
-        kc = np.minimum(kk, k - 1)
-        s = speed[t_n][:, None] * times[kc]
-        frac = (s[:, :, None] - cum[t_n][:, None, :]) / div[t_n][:, None, :]
-        np.minimum(np.maximum(frac, 0.0, out=frac), 1.0, out=frac)
-        own = pts[t_n, :1, :] + frac @ seg[t_n]  # (M, B, 3)
-        theirs = traffic.positions[t_j[:, None], kc]  # (M, B, 3)
-        dx = own[..., 0] - theirs[..., 0]  # (M, B)
-        d2 = dx * dx
-        dx = own[..., 1] - theirs[..., 1]
-        d2 += dx * dx
-        dx = own[..., 2] - theirs[..., 2]
-        d2 += dx * dx
-        close = (d2 < safe * safe) & inside
-        if not close.any():
-            return np.zeros(n)
-        c_m, c_b = np.nonzero(close)
-        c_n, c_j, c_k = t_n[c_m], t_j[c_m], kk[c_m, c_b]
-        ok = (times[c_k] <= t_own[c_n]) & (times[c_k] <= their_end[c_j])
-        waive = scen.separation_waiver_radius
-        if waive > 0:
-            goals = traffic.goals
-            own_goal = scen.goals[uav] if isinstance(uav, int) else scen.goals[uav[c_n]]
-            near_own = ((own[c_m, c_b] - own_goal) ** 2).sum(-1) <= waive**2
-            near_j = ((traffic.positions[c_j, c_k] - goals[c_j]) ** 2).sum(-1) <= waive**2
-            ok &= ~(near_own & near_j)
-        deficit = safe - np.sqrt(d2[c_m[ok], c_b[ok]])
-        c_n, c_j, c_k = c_n[ok], c_j[ok], c_k[ok]
-        # sum each candidate's deficits in (j, k) order, as one pass over (N, J, K) would
-        order = np.argsort((c_n * n_j + c_j) * (nb * bsz) + c_k, kind="stable")
-        return np.bincount(c_n[order], weights=deficit[order], minlength=n)
-
 
 class _GroundBound:
     """An upper bound on the terrain height: the box's xy split into cells, each bounded
@@ -608,22 +518,8 @@ class _GroundBound:
         bound[1:-1, 1:-1] = top + 1e-6 * (1.0 + np.abs(top))
         self.bound = bound.reshape(-1)
         # cell index + 1 = (x - lo) * scale + 1 = x * slope + shift
-        self._slope = self.scale.copy()
-        self._shift = 1.0 - self.lo * self.scale
-
-    def __call__(self, xy: np.ndarray) -> np.ndarray:
-        """The bound at points ``xy``, shape ``(2, ...)``: x then y."""
-        # cell 0 and cells + 1 lie outside the box (fmax/fmin also send NaN there); a point
-        # on a cell edge may land in either cell (each bound covers its enlarged cell)
-        shape = (2,) + (1,) * (xy.ndim - 1)
-        c = xy * self._slope.reshape(shape)
-        c += self._shift.reshape(shape)
-        np.fmax(c, 0.0, out=c)
-        np.fmin(c, self.cells + 1, out=c)
-        ix, iy = c.astype(np.intp)
-        ix *= self.cells + 2
-        ix += iy
-        return self.bound[ix]
+        self.slope = self.scale.copy()
+        self.shift = 1.0 - self.lo * self.scale
 
 
 def _length(points: np.ndarray) -> float:

@@ -1,0 +1,335 @@
+"""The compiled kernel (numba) of the planners' batched path cost, and its helpers.
+
+Its spec is :mod:`baselines.problem`'s docstring (the cost terms, the pruning and the
+penalty scheme); :meth:`PathProblem.evaluate <baselines.problem.PathProblem.evaluate>`
+validates the input and calls :func:`path_costs` once per call, for every row at once.
+This module is the only copy of that arithmetic in the package;
+``tests/numpy_cost_oracle.py`` keeps the numpy version it replaced and
+``tests/test_cost_kernels.py`` holds the two to 1e-12 on recorded calls of every
+optimiser (in practice they agree to the bit, see below).
+
+Conventions as in :mod:`uav_timewindow_env.kernels` (whose decorator and Eq 1 kernel,
+``terrain_height``, these reuse): arrays in, a preallocated array out; ``fastmath`` off;
+numpy's division semantics; compiled code cached on disk. The caller passes C-contiguous
+float64 (and intp) arrays, so there is one compiled specialisation.
+
+The floating-point operations are those of the numpy computation, in its order, so
+that the terms agree to the bit: sums over a row follow numpy's pairwise summation
+(:func:`_row_sum`), ``max``/``min`` numpy's ``maximum``/``minimum`` (a NaN propagates),
+and a position on a polyline is ``P_0 + sum_k frac_k seg_k`` accumulated with fused
+multiply-adds in segment order (:func:`_fma`), which is what the BLAS ``matmul`` behind
+:func:`baselines.problem.path_positions` computes on x86-64 with FMA. Under
+``NUMBA_DISABLE_JIT=1`` the fused multiply-add is computed exactly with fractions (same
+value, slowly).
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+from numba import config
+
+from uav_timewindow_env.kernels import _kernel, terrain_height
+
+__all__ = ["LIMITS", "TERMS", "path_costs"]
+
+#: The rows of ``path_costs``'s output, in order.
+TERMS = ("mile", "fitness", "terrain", "turn", "climb", "radius", "bounds", "window",
+         "separation", "total")
+#: The entries of its ``limits`` argument, in order.
+LIMITS = ("v_min", "v_max", "max_turn", "tan_climb", "min_turn_radius", "min_height",
+          "safe_distance", "arrival_radius", "waiver_radius", "fitness_rate", "time_step")
+
+#: Samples per block of the separation term's coarse test (odd); see problem.py.
+BLOCK = 5
+#: Widening of the conservative tests against rounding (far above float64's error on
+#: coordinates of the order of 100, far below any distance that matters).
+MARGIN = 1e-6
+
+if config.DISABLE_JIT:  # plain Python: an intrinsic cannot run, fractions are exact
+
+    def _fma(a, b, c):
+        """``a * b + c`` rounded once."""
+        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+            return a * b + c
+        return float(Fraction(a) * Fraction(b) + Fraction(c))
+
+else:
+    from llvmlite import ir
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def _fma_intrinsic(typingctx, a, b, c):
+        """LLVM's ``llvm.fma.f64``: ``a * b + c`` rounded once."""
+        sig = types.float64(types.float64, types.float64, types.float64)
+
+        def codegen(context, builder, signature, args):
+            f64 = ir.DoubleType()
+            fn = cgutils.get_or_insert_function(builder.module,
+                                                ir.FunctionType(f64, [f64, f64, f64]),
+                                                "llvm.fma.f64")
+            return builder.call(fn, args)
+
+        return sig, codegen
+
+    @_kernel
+    def _fma(a, b, c):
+        """``a * b + c`` rounded once."""
+        return _fma_intrinsic(a, b, c)
+
+
+@_kernel
+def _max(a, b):
+    """``numpy.maximum`` of two floats (``a`` when it is NaN)."""
+    return a if (a >= b or a != a) else b
+
+
+@_kernel
+def _min(a, b):
+    """``numpy.minimum`` of two floats (``a`` when it is NaN)."""
+    return a if (a <= b or a != a) else b
+
+
+@_kernel
+def _row_sum(a, n):
+    """``numpy.sum`` of ``a[:n]`` (contiguous): pairwise, 8 partial sums per block of at
+    most 128, as numpy's reduction does."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[0], a[1], a[2], a[3]
+        r4, r5, r6, r7 = a[4], a[5], a[6], a[7]
+        i = 8
+        while i < n - (n % 8):
+            r0 += a[i]
+            r1 += a[i + 1]
+            r2 += a[i + 2]
+            r3 += a[i + 3]
+            r4 += a[i + 4]
+            r5 += a[i + 5]
+            r6 += a[i + 6]
+            r7 += a[i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _row_sum(a, n2) + _row_sum(a[n2:], n - n2)
+
+
+@_kernel
+def _dist2(p, q):
+    """Squared distance of two points ``(3,)``, summed x, y, z."""
+    dx = p[0] - q[0]
+    d2 = dx * dx
+    dx = p[1] - q[1]
+    d2 += dx * dx
+    dx = p[2] - q[2]
+    d2 += dx * dx
+    return d2
+
+
+@_kernel
+def _position(pts, seg, cum, div, s, out):
+    """Where a polyline is at arc length ``s`` (``path_positions``): ``out`` ``(3,)``."""
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for i in range(seg.shape[0]):
+        f = _min(_max((s - cum[i]) / div[i], 0.0), 1.0)
+        a0 = _fma(f, seg[i, 0], a0)
+        a1 = _fma(f, seg[i, 1], a1)
+        a2 = _fma(f, seg[i, 2], a2)
+    out[0] = pts[0, 0] + a0
+    out[1] = pts[0, 1] + a1
+    out[2] = pts[0, 2] + a2
+
+
+@_kernel
+def _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks, min_height, buf):
+    """Eq 6 term of one path; a sample that clears the ground bound by ``min_height``
+    contributes exactly 0 without the terrain model."""
+    m = fractions.shape[0]
+    top = cells + 1.0
+    width = cells + 2
+    for i in range(seg.shape[0]):
+        for q in range(m):
+            f = fractions[q]
+            x = seg[i, 0] * f + pts[i, 0]
+            y = seg[i, 1] * f + pts[i, 1]
+            z = seg[i, 2] * f + pts[i, 2]
+            # cell of the bound (numpy: fmax(c, 0), fmin(c, cells + 1), truncate)
+            cx = x * slope[0] + shift[0]
+            cy = y * slope[1] + shift[1]
+            cx = cx if cx >= 0.0 else 0.0  # NaN -> 0, as fmax
+            cy = cy if cy >= 0.0 else 0.0
+            cx = cx if cx <= top else top
+            cy = cy if cy <= top else top
+            v = 0.0
+            if not (z - bound[int(cx) * width + int(cy)] >= min_height):
+                v = _max(min_height - (z - terrain_height(x, y, base, peaks)), 0.0)
+            buf[i * m + q] = v
+    return _row_sum(buf, seg.shape[0] * m) / m
+
+
+@_kernel
+def _separation(row_uav, pts, seg, cum, div, speed, t_own, goal, lim, times, positions,
+                ends, their_goals, step_move, owners, gaps, own):
+    """Eqs 7-9 term of one path flown at ``speed`` against the traffic (module
+    docstring of :mod:`baselines.problem`: the three exact filters, then the samples
+    left, summed in (flight, sample) order)."""
+    safe = lim[6]
+    waive = lim[8]
+    step = lim[10]
+    h = BLOCK // 2
+    n_k = times.shape[0]
+    total = 0.0
+    for j in range(ends.shape[0]):
+        if owners[j] == row_uav:
+            continue
+        end_j = ends[j]
+        reach = safe + h * (speed * step + step_move[j]) + 1e-6
+        for b in range(gaps.shape[1]):
+            first = b * BLOCK
+            if first >= n_k or times[first] > t_own or times[first] > end_j:
+                break
+            if not (gaps[j, b] <= safe + MARGIN):  # filter 1 (Traffic.start_gap)
+                continue
+            last = first
+            while (last + 1 < min(first + BLOCK, n_k) and times[last + 1] <= t_own
+                   and times[last + 1] <= end_j):
+                last += 1
+            # filter 2: the block's middle sample; no sample of the block is within h
+            # samples' moves of it
+            rep = min(first + h, last)
+            _position(pts, seg, cum, div, speed * times[rep], own)
+            if not (_dist2(own, positions[j, rep]) < reach * reach):
+                continue
+            for kk in range(first, last + 1):  # exact
+                _position(pts, seg, cum, div, speed * times[kk], own)
+                d2 = _dist2(own, positions[j, kk])
+                if not (d2 < safe * safe):
+                    continue
+                if (waive > 0.0 and _dist2(own, goal) <= waive * waive
+                        and _dist2(positions[j, kk], their_goals[j]) <= waive * waive):
+                    continue  # both near their own slots
+                total += safe - math.sqrt(d2)
+    return total
+
+
+@_kernel
+def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fractions,
+               bound, slope, shift, cells, base, peaks, lim, weights, times, positions,
+               ends, their_goals, step_move, owners, gaps, gap_row, out):
+    """Every cost term of ``N`` candidate paths (:mod:`baselines.problem`'s docstring).
+
+    :param x: ``(N, 3 W)`` decision vectors; ``uav`` ``(N,)`` their UAVs.
+    :param speed: ``(N,)`` speeds; ignored where ``on_time`` (each row then flies at its
+        on-time speed).
+    :param starts: ``(U, 3)``; ``goals`` ``(U, 3)``; ``windows`` ``(U, 2)``; ``lower``,
+        ``upper`` ``(3,)`` the box.
+    :param fractions: ``(m,)`` terrain sample fractions; ``bound`` the flattened ground
+        bound of ``cells + 2`` squared cells, ``slope``, ``shift`` ``(2,)`` its cell map;
+        ``base``, ``peaks`` ``(P, 5)`` the terrain (Eq 1).
+    :param lim: the scalars of :data:`LIMITS`; ``weights`` ``(7,)`` the penalty weights
+        in :data:`baselines.problem.CONSTRAINT_TERMS` order.
+    :param times: ``(K,)``, ``positions`` ``(J, K, 3)``, ``ends``, ``step_move``,
+        ``owners`` ``(J,)``, ``their_goals`` ``(J, 3)``: the traffic;
+        ``gaps`` ``(G, J, nb)`` the start gaps of filter 1 and ``gap_row`` ``(N,)`` each
+        row's index into them.
+    :param out: ``(10, N)``, rows :data:`TERMS`.
+    """
+    n = x.shape[0]
+    w = x.shape[1] // 3
+    s = w + 1
+    v_min, v_max, max_turn, tan_climb = lim[0], lim[1], lim[2], lim[3]
+    r_min, min_height, radius_r = lim[4], lim[5], lim[7]
+    pts = np.empty((s + 1, 3))
+    seg = np.empty((s, 3))
+    seg_len = np.empty(s)
+    horiz = np.empty(s)
+    cum = np.empty(s)
+    div = np.empty(s)
+    phi = np.empty(max(s - 1, 1))
+    terms = np.empty(max(s, 3 * w))
+    buf = np.empty(s * fractions.shape[0])
+    own = np.empty(3)
+    for r in range(n):
+        u = uav[r]
+        for c in range(3):
+            pts[0, c] = starts[u, c]
+            pts[s, c] = goals[u, c]
+        for k in range(w):
+            for c in range(3):
+                pts[k + 1, c] = x[r, 3 * k + c]
+        for i in range(s):
+            for c in range(3):
+                seg[i, c] = pts[i + 1, c] - pts[i, c]
+            seg_len[i] = math.sqrt(seg[i, 0] * seg[i, 0] + seg[i, 1] * seg[i, 1]
+                                   + seg[i, 2] * seg[i, 2])
+            horiz[i] = math.sqrt(seg[i, 0] * seg[i, 0] + seg[i, 1] * seg[i, 1])
+        mile = _row_sum(seg_len, s)
+        terrain = _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks,
+                           min_height, buf)
+        # turn (Eq 2) and the fillet (Eq 4) at each waypoint
+        for i in range(s - 1):
+            la, lb = horiz[i], horiz[i + 1]
+            cos_phi = (seg[i, 0] * seg[i + 1, 0] + seg[i, 1] * seg[i + 1, 1]) / _max(
+                la * lb, 1e-12)
+            p = math.acos(_min(_max(cos_phi, -1.0), 1.0))
+            phi[i] = p if (la > 1e-12 and lb > 1e-12) else 0.0
+        for i in range(s - 1):
+            terms[i] = _max(phi[i] - max_turn, 0.0)
+        turn = _row_sum(terms, s - 1)
+        for i in range(s):
+            terms[i] = _max(abs(seg[i, 2]) - tan_climb * horiz[i], 0.0)
+        climb = _row_sum(terms, s)
+        for i in range(s - 1):
+            need = r_min * math.tan(_min(phi[i], np.pi - 1e-6) / 2.0)
+            terms[i] = _max(need - 0.5 * _min(horiz[i], horiz[i + 1]), 0.0)
+        radius = _row_sum(terms, s - 1)
+        for k in range(w):
+            for c in range(3):
+                v = pts[k + 1, c]
+                terms[3 * k + c] = _max(lower[c] - v, 0.0) + _max(v - upper[c], 0.0)
+        bounds = _row_sum(terms, 3 * w)
+        lo, hi = windows[u, 0], windows[u, 1]
+        to_sphere = _max(mile - radius_r, 0.0)
+        window = _max(to_sphere / v_max - hi, 0.0) + _max(lo - to_sphere / v_min, 0.0)
+        if on_time:
+            v = _min(_max(to_sphere / (0.5 * (lo + hi)), v_min), v_max)
+        else:
+            v = speed[r]
+        separation = 0.0
+        if ends.shape[0] > 0:
+            acc = 0.0
+            for i in range(s):
+                acc += seg_len[i]
+                cum[i] = acc - seg_len[i]
+                div[i] = _max(seg_len[i], 1e-300)
+            separation = _separation(u, pts, seg, cum, div, v, mile / v, goals[u], lim,
+                                     times, positions, ends, their_goals, step_move,
+                                     owners, gaps[gap_row[r]], own)
+        fitness = lim[9] * mile
+        out[0, r] = mile
+        out[1, r] = fitness
+        out[2, r] = terrain
+        out[3, r] = turn
+        out[4, r] = climb
+        out[5, r] = radius
+        out[6, r] = bounds
+        out[7, r] = window
+        out[8, r] = separation
+        out[9, r] = (fitness + weights[0] * terrain + weights[1] * turn + weights[2] * climb
+                     + weights[3] * radius + weights[4] * bounds + weights[5] * window
+                     + weights[6] * separation)

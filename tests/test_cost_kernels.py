@@ -1,0 +1,134 @@
+"""The compiled path cost (``baselines/cost_kernels.py``) against the numpy cost it
+replaced (``tests/numpy_cost_oracle.py``), on calls recorded from every optimiser's
+planning, and the kernel run as plain Python (``NUMBA_DISABLE_JIT=1``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from baselines import planner
+from baselines.minimize import OPTIMIZERS
+from baselines.problem import PathCost, PathProblem, Traffic
+from tests import numpy_cost_oracle as oracle
+from uav_timewindow_env import make_config
+
+TERMS = [f.name for f in dataclasses.fields(PathCost)]
+
+
+def assert_terms_equal(got: PathCost, want: PathCost, what: str) -> None:
+    for name in TERMS:
+        np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0,
+                                   atol=1e-12, err_msg=f"{what}: {name}")
+
+
+def record_calls(monkeypatch, algorithm: str, waiver: float, protocol: str = "paper"):
+    """Every ``PathProblem.evaluate`` call of a short planning run: its arguments (copied)
+    and the compiled result."""
+    calls = []
+    compiled = PathProblem.evaluate
+
+    def recording(self, uav, x, speed=None, others=()):
+        got = compiled(self, uav, x, speed, others)
+        calls.append((self, np.copy(uav), np.array(x, copy=True),
+                      None if speed is None else np.array(speed, copy=True), others,
+                      PathCost(*(getattr(got, t).copy() for t in TERMS))))
+        return got  # (the joint protocol's caller then adds its own separation to it)
+
+    monkeypatch.setattr(PathProblem, "evaluate", recording)
+    s = make_config("paper").sample(np.random.default_rng(11))
+    s = dataclasses.replace(s, separation_waiver_radius=waiver)
+    planner.plan(s, algorithm, protocol=protocol, pop_size=12, iterations=4, seed=2)
+    monkeypatch.undo()
+    return calls
+
+
+@pytest.mark.parametrize("waiver", [0.0, 6.0])
+@pytest.mark.parametrize("algorithm", sorted(OPTIMIZERS))
+def test_every_term_equals_the_numpy_cost_on_recorded_calls(monkeypatch, algorithm, waiver):
+    calls = record_calls(monkeypatch, algorithm, waiver)
+    assert len(calls) >= 5
+    seen = {"multi": 0, "single": 0, "separation": 0, "terrain": 0}
+    for n, (problem, uav, x, speed, others, got) in enumerate(calls):
+        uav = int(uav) if uav.ndim == 0 else uav
+        assert_terms_equal(got, oracle.evaluate(problem, uav, x, speed, others),
+                           f"call {n}")
+        seen["separation"] += int((got.separation > 0).sum())
+        seen["terrain"] += int((got.terrain > 0).sum())
+        if isinstance(uav, int):
+            seen["single"] += 1
+            continue
+        seen["multi"] += 1
+        # each UAV's rows as a call of its own (a single-UAV call), the same traffic
+        for u in np.unique(uav):
+            rows = uav == u
+            alone = problem.evaluate(int(u), x[rows], None if speed is None else speed[rows],
+                                     others)
+            assert_terms_equal(alone, oracle.evaluate(problem, int(u), x[rows],
+                                                      None if speed is None else speed[rows],
+                                                      others), f"call {n}, UAV {u}")
+            seen["single"] += 1
+    assert seen["multi"] > 0 and seen["single"] > 0
+    assert seen["separation"] > 0 and seen["terrain"] > 0  # both pruned terms exercised
+
+
+def test_on_time_speeds_pairs_and_the_joint_protocol_equal_the_numpy_cost(monkeypatch):
+    calls = record_calls(monkeypatch, "gwo", 6.0, protocol="joint")
+    assert calls
+    for n, (problem, uav, x, speed, others, got) in enumerate(calls):
+        assert speed is None and not isinstance(others, Traffic)
+        assert_terms_equal(got, oracle.evaluate(problem, int(uav), x, speed, others),
+                           f"joint call {n}")
+    # on-time speeds against (path, speed) pairs, for the UAV's own flight among them too
+    problem = calls[0][0]
+    rng = np.random.default_rng(4)
+    pairs = [(problem.decode(j, problem.straight_line(j)[None])[0] + [1.0, 0.0, 0.0], 2.0)
+             for j in range(4)]
+    x = np.clip(problem.straight_line(1) + rng.normal(0, 3.0, (40, problem.dim)),
+                problem.lower, problem.upper)
+    got = problem.evaluate(1, x, None, pairs)
+    assert (got.separation > 0).any()
+    assert_terms_equal(got, oracle.evaluate(problem, 1, x, None, pairs), "pairs")
+
+
+# one multi-UAV call against a traffic close to every UAV; prints its terms
+CALL = """
+import json, sys
+import numpy as np
+from numba import config
+from baselines.problem import PathProblem
+from uav_timewindow_env import make_config
+p = PathProblem(make_config("paper").sample(np.random.default_rng(5)))
+rng = np.random.default_rng(6)
+flights = [(p.decode((j + 1) % 4, p.straight_line((j + 1) % 4)[None])[0] + [1.5, 0, 0], 2.0)
+           for j in range(4)]
+traffic = p.traffic(flights, owners=range(4))
+x = np.concatenate([np.clip(p.straight_line(i) + rng.normal(0, 3.0, (5, p.dim)), p.lower,
+                            p.upper) for i in range(4)])
+c = p.evaluate(np.repeat(np.arange(4), 5), x, rng.uniform(1.5, 2.5, 20), traffic)
+print("JIT", not config.DISABLE_JIT)
+print("TERMS", json.dumps({k: v.tolist() for k, v in vars(c).items()}))
+"""
+
+
+def test_the_kernel_runs_as_python_with_jit_disabled():
+    def run(**env: str) -> tuple[str, dict]:
+        res = subprocess.run([sys.executable, "-c", CALL], capture_output=True, text=True,
+                             timeout=600, env={**os.environ, **env})
+        assert res.returncode == 0, res.stderr
+        return res.stdout.split("JIT ")[1].split()[0], json.loads(
+            res.stdout.split("TERMS", 1)[1])
+
+    flag_jit, jit = run()
+    flag_python, python = run(NUMBA_DISABLE_JIT="1")
+    assert (flag_jit, flag_python) == ("True", "False")
+    assert sum(v > 0 for v in jit["separation"]) > 0
+    for name in TERMS:
+        np.testing.assert_allclose(python[name], jit[name], rtol=0, atol=1e-12,
+                                   err_msg=name)
