@@ -146,7 +146,11 @@ def _position(pts, seg, cum, div, s, out):
     a1 = 0.0
     a2 = 0.0
     for i in range(seg.shape[0]):
-        f = _min(_max((s - cum[i]) / div[i], 0.0), 1.0)
+        ahead = s - cum[i]
+        if ahead <= 0.0:  # frac <= 0 clips to (-)0: adding 0 * seg changes nothing
+            continue
+        # frac >= 1 clips to 1 (a / b >= 1 when a >= b > 0); else the division
+        f = 1.0 if ahead >= div[i] else _min(_max(ahead / div[i], 0.0), 1.0)
         a0 = _fma(f, seg[i, 0], a0)
         a1 = _fma(f, seg[i, 1], a1)
         a2 = _fma(f, seg[i, 2], a2)
@@ -203,7 +207,7 @@ def _separation(row_uav, pts, seg, cum, div, speed, t_own, goal, lim, times, pos
             first = b * BLOCK
             if first >= n_k or times[first] > t_own or times[first] > end_j:
                 break
-            if not (gaps[j, b] <= safe + MARGIN):  # filter 1 (Traffic.start_gap)
+            if not (gaps[j, b] <= safe + MARGIN):  # filter 1 (_start_gaps)
                 continue
             last = first
             while (last + 1 < min(first + BLOCK, n_k) and times[last + 1] <= t_own
@@ -228,9 +232,45 @@ def _separation(row_uav, pts, seg, cum, div, speed, t_own, goal, lim, times, pos
 
 
 @_kernel
+def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
+    """Filter 1 of the separation term: ``(U, J, nb)``, for every UAV ``u`` with rows and
+    every block of ``BLOCK`` samples, the least over the block's samples of
+    ``|p_j(t_k) - start_u| - v_u t_k``, ``v_u`` the top speed of ``u``'s rows (``v_max``
+    for on-time speeds). A UAV that left ``start_u`` at time 0 no faster than ``v_u`` is
+    within ``v_u t`` of it at time ``t``, so none of its samples in the block is closer
+    to flight ``j`` than that."""
+    n_u = starts.shape[0]
+    n_j = ends.shape[0]
+    n_k = times.shape[0]
+    nb = -(-n_k // BLOCK)
+    v_top = np.full(n_u, -np.inf)
+    for r in range(x.shape[0]):
+        v = lim[1] if on_time else speed[r]
+        v_top[uav[r]] = v if (v != v or not (v <= v_top[uav[r]])) else v_top[uav[r]]
+    gaps = np.full((n_u, n_j, nb), np.inf)
+    if n_j == 0:
+        return gaps
+    for u in range(n_u):
+        if v_top[u] == -np.inf:  # no rows of this UAV
+            continue
+        for j in range(n_j):
+            for k in range(n_k):
+                dx = positions[j, k, 0] - starts[u, 0]
+                d2 = dx * dx
+                dx = positions[j, k, 1] - starts[u, 1]
+                d2 += dx * dx
+                dx = positions[j, k, 2] - starts[u, 2]
+                d2 += dx * dx
+                g = math.sqrt(d2) - v_top[u] * times[k]
+                if not (g >= gaps[u, j, k // BLOCK]):  # the min (NaN propagates)
+                    gaps[u, j, k // BLOCK] = g
+    return gaps
+
+
+@_kernel
 def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fractions,
                bound, slope, shift, cells, base, peaks, lim, weights, times, positions,
-               ends, their_goals, step_move, owners, gaps, gap_row, out):
+               ends, their_goals, step_move, owners, out):
     """Every cost term of ``N`` candidate paths (:mod:`baselines.problem`'s docstring).
 
     :param x: ``(N, 3 W)`` decision vectors; ``uav`` ``(N,)`` their UAVs.
@@ -244,9 +284,7 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
     :param lim: the scalars of :data:`LIMITS`; ``weights`` ``(7,)`` the penalty weights
         in :data:`baselines.problem.CONSTRAINT_TERMS` order.
     :param times: ``(K,)``, ``positions`` ``(J, K, 3)``, ``ends``, ``step_move``,
-        ``owners`` ``(J,)``, ``their_goals`` ``(J, 3)``: the traffic;
-        ``gaps`` ``(G, J, nb)`` the start gaps of filter 1 and ``gap_row`` ``(N,)`` each
-        row's index into them.
+        ``owners`` ``(J,)``, ``their_goals`` ``(J, 3)``: the traffic.
     :param out: ``(10, N)``, rows :data:`TERMS`.
     """
     n = x.shape[0]
@@ -264,6 +302,7 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
     terms = np.empty(max(s, 3 * w))
     buf = np.empty(s * fractions.shape[0])
     own = np.empty(3)
+    gaps = _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends)
     for r in range(n):
         u = uav[r]
         for c in range(3):
@@ -319,7 +358,7 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
                 div[i] = _max(seg_len[i], 1e-300)
             separation = _separation(u, pts, seg, cum, div, v, mile / v, goals[u], lim,
                                      times, positions, ends, their_goals, step_move,
-                                     owners, gaps[gap_row[r]], own)
+                                     owners, gaps[u], own)
         fitness = lim[9] * mile
         out[0, r] = mile
         out[1, r] = fitness

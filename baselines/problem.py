@@ -37,7 +37,7 @@ Terrain: each sample is first compared with an upper bound on the ground (per ce
 contributes exactly 0 and skips the terrain model. Separation, three exact filters and
 then the samples that remain: (1) per call, a block of 5 samples where UAV ``j`` is
 farther from this UAV's start than ``d_safe`` plus what its fastest candidate can have
-flown is skipped for every candidate (:meth:`Traffic.start_gap`); (2) each remaining block
+flown is skipped for every candidate (one pass over the traffic per call); (2) each remaining block
 is tested at its middle sample against every other UAV: a (candidate, UAV ``j``, block)
 whose distance there exceeds ``d_safe`` plus what both can move in 2 samples (plus 1e-6)
 has no sample closer than ``d_safe`` and is skipped; (3) the samples of the triples left
@@ -61,7 +61,7 @@ box). A feasible path costs exactly its fitness.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -175,29 +175,10 @@ class Traffic:
     goals: np.ndarray
     step_move: np.ndarray
     owners: np.ndarray | None = None
-    _gaps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.owners is None:
             object.__setattr__(self, "owners", np.full(self.ends.size, -1, dtype=np.intp))
-
-    def start_gap(self, start: np.ndarray, v_max: float) -> np.ndarray:
-        """``(J, ceil(K / B))``: per block of ``B = _BLOCK`` samples, the least over its
-        samples of ``|p_j(t_k) - start| - v_max t_k``.
-
-        A UAV that left ``start`` at time 0 at a speed of at most ``v_max`` is within
-        ``v_max t`` of it at time ``t``, so none of its samples in a block is closer to
-        UAV ``j`` than this. Cached per start and speed (a traffic serves many calls)."""
-        key = (start.tobytes(), float(v_max))
-        hit = self._gaps.get(key)
-        if hit is None:
-            k = self.times.size
-            nb = -(-k // _BLOCK)
-            d = self.positions - start
-            gap = np.full((self.ends.size, nb * _BLOCK), np.inf)
-            gap[:, :k] = np.sqrt((d * d).sum(-1)) - v_max * self.times
-            hit = self._gaps[key] = gap.reshape(-1, nb, _BLOCK).min(-1)
-        return hit
 
 
 class PathProblem:
@@ -249,7 +230,6 @@ class PathProblem:
         self._limits = np.array([values[k] for k in cost_kernels.LIMITS], dtype=np.float64)
         self._weights = np.array([getattr(self.penalties, t) for t in CONSTRAINT_TERMS],
                                  dtype=np.float64)
-        self._no_gaps = np.zeros((1, 0, 0))
         self._flights: dict[tuple[bytes, float], tuple[np.ndarray, float]] = {}
         self._traffics: dict[tuple, Traffic] = {}
 
@@ -306,7 +286,6 @@ class PathProblem:
             speed = np.full(n, speed) if speed.ndim == 0 else np.ascontiguousarray(
                 np.broadcast_to(speed, (n,)))
         traffic = others if isinstance(others, Traffic) else self.traffic(others)
-        gaps, gap_row = self._start_gaps(traffic, rows, speed, on_time)
         out = np.empty((len(cost_kernels.TERMS), n))
         b = self._ground_bound
         s = self.scenario
@@ -315,7 +294,7 @@ class PathProblem:
             self._fractions, b.bound, b.slope, b.shift, b.cells, s.terrain.base_height,
             s.terrain.peaks, self._limits, self._weights, traffic.times,
             traffic.positions, traffic.ends, traffic.goals, traffic.step_move,
-            traffic.owners, gaps, gap_row, out,
+            traffic.owners, out,
         )
         return PathCost(*out)
 
@@ -326,33 +305,6 @@ class PathProblem:
         if x.shape[1] != self.dim:
             raise ValueError(f"decision vectors must have {self.dim} entries, got {x.shape}")
         return np.ascontiguousarray(x)
-
-    def _start_gaps(self, traffic: Traffic, rows: np.ndarray, speed: np.ndarray,
-                    on_time: bool) -> tuple[np.ndarray, np.ndarray]:
-        """Filter 1's start gaps ``(G, J, nb)`` of the UAVs among ``rows`` (each with the
-        top speed of its rows; ``v_max`` for on-time speeds) and each row's index ``g``."""
-        n_j = traffic.ends.size
-        if n_j == 0 or rows.size == 0:
-            return self._no_gaps, np.zeros(rows.size, dtype=np.intp)
-        lo, hi = int(rows[0]), int(rows[-1])
-        if lo == hi and (rows == lo).all():
-            ids, inv = np.array([lo]), np.zeros(rows.size, dtype=np.intp)
-        else:
-            ids, inv = np.unique(rows, return_inverse=True)
-        if on_time:
-            v_top = np.full(ids.size, self.scenario.limits.v_max)
-        elif ids.size == 1:
-            v_top = np.array([speed.max()])
-        else:
-            v_top = np.full(ids.size, -np.inf)
-            np.maximum.at(v_top, inv, speed)
-        starts = self.scenario.starts
-        if ids.size == 1:
-            gaps = traffic.start_gap(starts[ids[0]], float(v_top[0]))[None]
-        else:
-            gaps = np.stack([traffic.start_gap(starts[u], float(v))
-                             for u, v in zip(ids, v_top, strict=True)])
-        return gaps, inv.astype(np.intp, copy=False)
 
     def _check_uav(self, uav, n: int) -> int | np.ndarray:
         """An int UAV index, or ``(n,)`` indices, each in ``[0, n_uavs)``."""

@@ -116,13 +116,13 @@ def _separation(self: PathProblem, uav, pts, seg, seg_len, speed, mile, others) 
     nb = -(-k // bsz)
     own_flight = traffic.owners[None, :] == (uav if isinstance(uav, int) else uav[:, None])
     if isinstance(uav, int):
-        gap = traffic.start_gap(scen.starts[uav], float(speed.max()))
+        gap = _start_gap(traffic, scen.starts[uav], float(speed.max()))
         maybe = (gap[:, :nb] <= safe + _MARGIN)[None]  # (1, J, nb)
     else:
         ids, inv = np.unique(uav, return_inverse=True)
         v_top = np.full(ids.size, -np.inf)
         np.maximum.at(v_top, inv, speed)
-        gaps = np.stack([traffic.start_gap(scen.starts[u], float(v))
+        gaps = np.stack([_start_gap(traffic, scen.starts[u], float(v))
                          for u, v in zip(ids, v_top, strict=True)])
         maybe = (gaps[:, :, :nb] <= safe + _MARGIN)[inv]  # (N, J, nb)
     maybe = maybe & ~own_flight[:, :, None]
@@ -206,3 +206,17 @@ def _ground_bound(self, xy: np.ndarray) -> np.ndarray:
     ix += iy
     return self.bound[ix]
 
+
+def _start_gap(self: Traffic, start: np.ndarray, v_max: float) -> np.ndarray:
+    """``(J, ceil(K / B))``: per block of ``B = _BLOCK`` samples, the least over its
+    samples of ``|p_j(t_k) - start| - v_max t_k``.
+
+    A UAV that left ``start`` at time 0 at a speed of at most ``v_max`` is within
+    ``v_max t`` of it at time ``t``, so none of its samples in a block is closer to
+    UAV ``j`` than this."""
+    k = self.times.size
+    nb = -(-k // _BLOCK)
+    d = self.positions - start
+    gap = np.full((self.ends.size, nb * _BLOCK), np.inf)
+    gap[:, :k] = np.sqrt((d * d).sum(-1)) - v_max * self.times
+    return gap.reshape(-1, nb, _BLOCK).min(-1)
