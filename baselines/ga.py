@@ -7,6 +7,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from . import variation_kernels
 from .optimizer import Batches, Optimizer
 
 __all__ = ["GA"]
@@ -144,51 +145,20 @@ class GA(Optimizer):
         """The two children of each pair, and whether the pair was crossed in any variable."""
         rng = self.rng
         k, d = p1.shape
-        eta1 = self.eta_c + 1.0
         cross_pair = rng.random(k) < self.p_c
         cross_var = rng.random((k, d)) < 0.5
-        u_all = rng.random((k, d))
-        swap_all = rng.random((k, d)) < 0.5
-        y1_all = np.minimum(p1, p2)
-        y2_all = np.maximum(p1, p2)
-        diff_all = y2_all - y1_all
-        do = cross_pair[:, None] & cross_var & (diff_all > 1e-14)
-        rows, cols = np.nonzero(do)  # only the crossed variables are computed
-        u, swap = u_all[rows, cols], swap_all[rows, cols]
-        y1, y2, diff = y1_all[rows, cols], y2_all[rows, cols], diff_all[rows, cols]
-        lo, hi = self.lower[cols], self.upper[cols]
-        # the spread factor towards the lower bound (row 0) and the upper bound (row 1)
-        beta = np.stack([y1 - lo, hi - y2])
-        beta *= 2.0
-        beta /= diff
-        beta += 1.0
-        alpha = 2.0 - beta ** (-eta1)
-        ua = u * alpha
-        inner = np.where(u <= 1.0 / alpha, ua, 1.0 / np.maximum(2.0 - ua, 1e-300))
-        bq = inner ** (1.0 / eta1)
-        mid = 0.5 * (y1 + y2)
-        ch_lo = np.minimum(np.maximum(mid - 0.5 * bq[0] * diff, lo), hi)
-        ch_hi = np.minimum(np.maximum(mid + 0.5 * bq[1] * diff, lo), hi)
-        c1, c2 = p1.copy(), p2.copy()
-        c1[rows, cols] = np.where(swap, ch_hi, ch_lo)
-        c2[rows, cols] = np.where(swap, ch_lo, ch_hi)
-        return c1, c2, do.any(1)
+        u = rng.random((k, d))
+        swap = rng.random((k, d)) < 0.5
+        c1, c2 = np.empty_like(p1), np.empty_like(p2)
+        crossed = np.empty(k, dtype=bool)
+        variation_kernels.sbx(p1, p2, self.lower, self.upper, self.eta_c, cross_pair,
+                              cross_var, u, swap, c1, c2, crossed)
+        return c1, c2, crossed
 
     def _mutate(self, y: np.ndarray, mutate: np.ndarray) -> np.ndarray:
         """Polynomial mutation of the entries where ``mutate`` is True (a copy)."""
-        eta1 = self.eta_m + 1.0
-        rows, cols = np.nonzero(mutate)
-        u = self.rng.random(rows.size)
-        lo, hi = self.lower[cols], self.upper[cols]
-        span = hi - lo
-        v = y[rows, cols]
-        d1 = (v - lo) / span
-        d2 = (hi - v) / span
-        low_val = 2.0 * u + (1.0 - 2.0 * u) * (1.0 - d1) ** eta1
-        high_val = 2.0 * (1.0 - u) + 2.0 * (u - 0.5) * (1.0 - d2) ** eta1
-        dq = np.where(u < 0.5,
-                      np.maximum(low_val, 0.0) ** (1.0 / eta1) - 1.0,
-                      1.0 - np.maximum(high_val, 0.0) ** (1.0 / eta1))
-        out = y.copy()
-        out[rows, cols] = v + dq * span
+        u = self.rng.random(int(np.count_nonzero(mutate)))
+        out = np.empty_like(y)
+        variation_kernels.polynomial_mutation(y, mutate, u, self.lower, self.upper,
+                                              self.eta_m, out)
         return out

@@ -1,6 +1,7 @@
 """The compiled path cost (``baselines/cost_kernels.py``) against the numpy cost it
 replaced (``tests/numpy_cost_oracle.py``), on calls recorded from every optimiser's
-planning, and the kernel run as plain Python (``NUMBA_DISABLE_JIT=1``)."""
+planning, and the kernels (with the GA's, ``baselines/variation_kernels.py``) run as
+plain Python (``NUMBA_DISABLE_JIT=1``)."""
 
 from __future__ import annotations
 
@@ -112,12 +113,18 @@ traffic = p.traffic(flights, owners=range(4))
 x = np.concatenate([np.clip(p.straight_line(i) + rng.normal(0, 3.0, (5, p.dim)), p.lower,
                             p.upper) for i in range(4)])
 c = p.evaluate(np.repeat(np.arange(4), 5), x, rng.uniform(1.5, 2.5, 20), traffic)
+terms = {k: v.tolist() for k, v in vars(c).items()}
+# the GA's SBX and mutation kernels (baselines/variation_kernels.py) on a small problem
+from baselines import minimize
+ga = minimize(lambda x: ((x - 0.3) ** 2).sum(1), np.zeros(6), np.ones(6), algorithm="ga",
+              pop_size=10, max_evals=200, seed=1)
+terms["ga_x"] = ga.x.tolist()
 print("JIT", not config.DISABLE_JIT)
-print("TERMS", json.dumps({k: v.tolist() for k, v in vars(c).items()}))
+print("TERMS", json.dumps(terms))
 """
 
 
-def test_the_kernel_runs_as_python_with_jit_disabled():
+def test_the_kernels_run_as_python_with_jit_disabled():
     def run(**env: str) -> tuple[str, dict]:
         res = subprocess.run([sys.executable, "-c", CALL], capture_output=True, text=True,
                              timeout=600, env={**os.environ, **env})
@@ -129,6 +136,6 @@ def test_the_kernel_runs_as_python_with_jit_disabled():
     flag_python, python = run(NUMBA_DISABLE_JIT="1")
     assert (flag_jit, flag_python) == ("True", "False")
     assert sum(v > 0 for v in jit["separation"]) > 0
-    for name in TERMS:
+    for name in [*TERMS, "ga_x"]:
         np.testing.assert_allclose(python[name], jit[name], rtol=0, atol=1e-12,
                                    err_msg=name)
