@@ -260,7 +260,8 @@ def _group_costs(problem, uavs, batches, speeds, traffic) -> list[np.ndarray]:
     sizes = [b.shape[0] for b in batches]
     idx = np.repeat(np.asarray(uavs, dtype=np.intp), sizes)
     total = problem.cost(idx, np.concatenate(batches), speeds[idx], traffic)
-    return np.split(total, np.cumsum(sizes)[:-1])
+    ends = np.cumsum(sizes).tolist()
+    return [total[e - k:e] for e, k in zip(ends, sizes, strict=True)]
 
 
 def _best_terms(problem, opts, best, speeds):

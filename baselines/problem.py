@@ -283,8 +283,10 @@ class PathProblem:
             speed = np.zeros(n)
         else:
             speed = np.asarray(speed, dtype=np.float64)
-            speed = np.full(n, speed) if speed.ndim == 0 else np.ascontiguousarray(
-                np.broadcast_to(speed, (n,)))
+            if speed.ndim == 0:
+                speed = np.full(n, speed)
+            elif not (speed.shape == (n,) and speed.flags.c_contiguous):
+                speed = np.ascontiguousarray(np.broadcast_to(speed, (n,)))
         traffic = others if isinstance(others, Traffic) else self.traffic(others)
         out = np.empty((len(cost_kernels.TERMS), n))
         b = self._ground_bound
