@@ -277,7 +277,11 @@ class PathProblem:
         uav = self._check_uav(uav, n)
         x = self._rows(x)
         n = x.shape[0]
-        rows = np.full(n, uav, dtype=np.intp) if isinstance(uav, int) else uav
+        if isinstance(uav, int):
+            rows = np.full(n, uav, dtype=np.intp)
+        else:
+            rows = np.ascontiguousarray(uav)
+            rows = rows if rows.flags.writeable else rows.copy()
         on_time = speed is None
         if on_time:
             speed = np.zeros(n)
@@ -287,16 +291,22 @@ class PathProblem:
                 speed = np.full(n, speed)
             elif not (speed.shape == (n,) and speed.flags.c_contiguous):
                 speed = np.ascontiguousarray(np.broadcast_to(speed, (n,)))
+        if not speed.flags.writeable:
+            speed = speed.copy()
         traffic = others if isinstance(others, Traffic) else self.traffic(others)
+        # one compiled specialisation: the traffic's arrays C-contiguous and read-only (as
+        # traffic() makes them), the rest C-contiguous and writable
+        flights = [_read_only(a, t) for a, t in (
+            (traffic.times, np.float64), (traffic.positions, np.float64),
+            (traffic.ends, np.float64), (traffic.goals, np.float64),
+            (traffic.step_move, np.float64), (traffic.owners, np.intp))]
         out = np.empty((len(cost_kernels.TERMS), n))
         b = self._ground_bound
         s = self.scenario
         cost_kernels.path_costs(
             x, rows, speed, on_time, s.starts, s.goals, s.windows, s.lower, s.upper,
             self._fractions, b.bound, b.slope, b.shift, b.cells, s.terrain.base_height,
-            s.terrain.peaks, self._limits, self._weights, traffic.times,
-            traffic.positions, traffic.ends, traffic.goals, traffic.step_move,
-            traffic.owners, out,
+            s.terrain.peaks, self._limits, self._weights, *flights, out,
         )
         return PathCost(*out)
 
@@ -306,7 +316,8 @@ class PathProblem:
             x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         if x.shape[1] != self.dim:
             raise ValueError(f"decision vectors must have {self.dim} entries, got {x.shape}")
-        return np.ascontiguousarray(x)
+        x = np.ascontiguousarray(x)
+        return x if x.flags.writeable else x.copy()
 
     def _check_uav(self, uav, n: int) -> int | np.ndarray:
         """An int UAV index, or ``(n,)`` indices, each in ``[0, n_uavs)``."""
@@ -474,6 +485,15 @@ class _GroundBound:
         # cell index + 1 = (x - lo) * scale + 1 = x * slope + shift
         self.slope = self.scale.copy()
         self.shift = 1.0 - self.lo * self.scale
+
+
+def _read_only(a: np.ndarray, dtype) -> np.ndarray:
+    """``a`` as a C-contiguous read-only array of ``dtype`` (a view where it can be)."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    if a.flags.writeable:
+        a = a.view()
+        a.setflags(write=False)
+    return a
 
 
 def _length(points: np.ndarray) -> float:
