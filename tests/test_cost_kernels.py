@@ -139,3 +139,28 @@ def test_the_kernels_run_as_python_with_jit_disabled():
     for name in [*TERMS, "ga_x"]:
         np.testing.assert_allclose(python[name], jit[name], rtol=0, atol=1e-12,
                                    err_msg=name)
+
+
+def test_one_compiled_specialisation_whatever_the_arrays():
+    """A read-only ``x`` or speed, strided UAV indices and a user-built (writable)
+    Traffic are handed to the kernel as the arrays ``traffic()`` and the optimisers make:
+    no second compilation, and the same terms."""
+    from baselines import cost_kernels
+
+    p = PathProblem(make_config("paper").sample(np.random.default_rng(0)))
+    flights = [(p.decode(j, p.straight_line(j)[None])[0], 2.0) for j in range(4)]
+    built = p.traffic(flights, owners=range(4))
+    rng = np.random.default_rng(1)
+    x = np.clip(p.straight_line(0) + rng.normal(0, 3.0, (20, p.dim)), p.lower, p.upper)
+    want = p.evaluate(0, x, 2.0, built)
+    frozen_x = x.copy()
+    frozen_x.setflags(write=False)
+    frozen_speed = np.full(20, 2.0)
+    frozen_speed.setflags(write=False)
+    user = Traffic(times=np.array(built.times), positions=np.array(built.positions),
+                   ends=np.array(built.ends), goals=np.array(built.goals),
+                   step_move=np.array(built.step_move), owners=np.array(built.owners))
+    got = p.evaluate(np.zeros(40, dtype=np.int64)[::2], frozen_x, frozen_speed, user)
+    for name in TERMS:
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    assert len(cost_kernels.path_costs.signatures) == 1
