@@ -6,12 +6,13 @@ validates the input and calls :func:`path_costs` once per call, for every row at
 This module is the only copy of that arithmetic in the package;
 ``tests/numpy_cost_oracle.py`` keeps the numpy version it replaced and
 ``tests/test_cost_kernels.py`` holds the two to 1e-12 on recorded calls of every
-optimiser (in practice they agree to the bit, see below).
+optimiser (on x86-64 with FMA they agree to the bit, see below).
 
 Conventions as in :mod:`uav_timewindow_env.kernels` (whose decorator and Eq 1 kernel,
 ``terrain_height``, these reuse): arrays in, a preallocated array out; ``fastmath`` off;
 numpy's division semantics; compiled code cached on disk. The caller passes C-contiguous
-float64 (and intp) arrays, so there is one compiled specialisation.
+float64 (and intp) arrays, the traffic's read-only and the rest writable, so there is one
+compiled specialisation (``PathProblem.evaluate`` sees to it).
 
 The floating-point operations are those of the numpy computation, in its order, so
 that the terms agree to the bit: sums over a row follow numpy's pairwise summation

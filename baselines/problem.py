@@ -50,7 +50,8 @@ traffics whole (:meth:`PathProblem.traffic`).
 call of its own UAV against the flights it does not own (test:
 ``test_rows_of_several_uavs_in_one_call_match_their_own_calls``). The paper protocol
 scores all UAVs' batches so (:mod:`baselines.planner`), which divides the number of calls
-(each with a fixed cost of ~120 us) by about the number of UAVs.
+(each with a fixed cost: ~0.1 ms for a call of 4 rows on the loaded 2-core machine,
+against ~1.3 ms for the numpy cost measured alongside) by about the number of UAVs.
 
 **Penalty scheme** (one, the same for every algorithm): ``cost = fitness + sum_c w_c *
 violation_c`` with the static weights of :class:`PenaltyWeights` (default 100 for every
