@@ -12,10 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .core import CRASHED, OUT_OF_BOUNDS, TIMEOUT, BatchedCore, StepEvents
-from .observations import estimated_arrival, observation_size, observe
-from .rewards import REWARD_PARTS, RewardWeights, reward_arrays
+from .observations import LOOKAHEAD, estimated_arrival, observation_size, observe
+from .rewards import REWARD_PARTS, RewardWeights, _weight_vector, reward_arrays
 from .scenario import Scenario
+from .threads import use_parallel
 
 __all__ = ["BatchedEnv", "StepOutput", "check_actions"]
 
@@ -125,23 +127,73 @@ class BatchedEnv:
 
         :raises ValueError: wrong shape or a non-finite action, naming ``actions``.
         """
-        core = self.core
-        actions = check_actions(actions, (core.n_envs, core.n_uavs, 3))
-        failed_before = _FAILED[core.status]
-        dist_prev, eta_prev = core.goal_dist, self.eta
-        events = core.step(actions)
-        self._refresh()
-        parts, reward = reward_arrays(
-            core, events, self.reward_weights, dist_prev, core.goal_dist, eta_prev, self.eta,
-            failed_before,
-        )
-        terminated = events.terminated
-        truncated = events.active & ~terminated & events.truncated[:, None]
+        obs, reward, parts, ends, events = self._advance(self._checked(actions))
         return StepOutput(
-            obs=self.observe(),
+            obs=obs,
             reward=reward,
             parts=dict(zip(REWARD_PARTS, parts, strict=True)),
-            terminated=terminated,
-            truncated=truncated,
+            terminated=ends[0],
+            truncated=ends[1],
             events=events,
         )
+
+    def _checked(self, actions: object) -> np.ndarray:
+        """``actions`` as C-contiguous float64 of shape ``(B, U, 3)``, all finite, or the
+        error of :func:`check_actions`; the kernels clip them into ``[-1, 1]``."""
+        shape = (self.core.n_envs, self.core.n_uavs, 3)
+        try:
+            a = np.ascontiguousarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != shape or not np.isfinite(a).all():
+            a = check_actions(actions, shape)  # raises, naming the bad value
+        return a
+
+    def _kernel_settings(self) -> tuple[np.ndarray, bool, bool]:
+        """The reward weights as the kernels read them (kept while ``reward_weights`` is
+        the same object)."""
+        w = self.reward_weights
+        if getattr(self, "_settings_of", None) is not w:
+            self._settings = (_weight_vector(w), w.window_target == "centre",
+                              w.window_estimate == "speed")
+            self._settings_of = w
+        return self._settings
+
+    def _advance(self, actions: np.ndarray):
+        """Step checked actions (:meth:`_checked`): ``(obs, reward, parts (8, B, U), ends
+        (2, B, U) terminated and truncated, events)``. The serial kernels run as one call
+        (:func:`.kernels.step_env`); the parallel ones as four."""
+        core = self.core
+        b, u = core.n_envs, core.n_uavs
+        prev, dist_prev, eta_prev = core.pos, core.goal_dist, self.eta
+        weights, centre, speed_estimate = self._kernel_settings()
+        if use_parallel(b, core.threads):
+            failed_before = _FAILED[core.status]
+            events = core.step(actions)
+            self._refresh()
+            parts, reward = reward_arrays(
+                core, events, self.reward_weights, dist_prev, core.goal_dist, eta_prev,
+                self.eta, failed_before,
+            )
+            ends = np.empty((2, b, u), dtype=bool)
+            np.logical_or(events.terminated, False, out=ends[0])
+            np.logical_and(events.active & ~ends[0], events.truncated[:, None], out=ends[1])
+            return self.observe(), reward, parts, ends, events
+        new = core._next_arrays()
+        eta = np.empty((b, u))
+        parts = np.empty((len(REWARD_PARTS), b, u))
+        reward = np.empty((b, u))
+        ends = np.empty((2, b, u), dtype=bool)
+        obs = np.empty((b, u, self.obs_size), dtype=np.float32)
+        kernels.step_env(
+            actions, core.goals, core.windows, core.lower, core.upper, core.base_height,
+            core.peaks, core._limits, core.neighbours, core.neighbour_valid, LOOKAHEAD,
+            weights, core._any_waiver, centre, speed_estimate,
+            prev, core.psi, core.gamma, core.speed, core.status, core.arrival_time,
+            core.path_length, core.clearance, dist_prev, core.min_clearance,
+            core.min_separation, core.time, core.steps, eta_prev,
+            *new, eta, parts, reward, ends, obs,
+        )
+        events = core._commit(prev, *new)
+        self.eta = eta
+        return obs, reward, parts, ends, events

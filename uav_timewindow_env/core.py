@@ -123,12 +123,10 @@ class BatchedCore:
         self.upper = np.zeros((b, 1, 3))
         self.goals = np.zeros((b, u, 3))
         self.windows = np.zeros((b, u, 2))
-        for name in (
-            "dt", "v_min", "v_max", "max_turn", "max_climb", "min_turn_radius", "min_height",
-            "safe_distance", "collision_distance", "arrival_radius", "waiver_radius",
-            "max_steps", "fitness_rate",
-        ):
-            setattr(self, name, np.zeros((b, 1)))
+        # the limit columns are views of one block, which the fused step kernel reads
+        self._limits = np.zeros((len(kernels.LIMITS), b, 1))
+        for name, column in zip(kernels.LIMITS, self._limits, strict=True):
+            setattr(self, name, column)
         self._loaded: list[Scenario | None] = [None] * b
         self.starts = np.zeros((b, u, 3))
         self.start_psi = np.zeros((b, u))
@@ -286,17 +284,11 @@ class BatchedCore:
         if actions.shape != (b, u, 3):
             raise ValueError(f"actions must have shape {(b, u, 3)}, got {actions.shape}")
         prev = self.pos
-        # the (B, U) outputs in two blocks (few allocations: at B = 1 they add up)
-        floats = np.empty((12, b, u))
+        new = self._next_arrays()
+        new_pos, floats, flags, status, time, steps, truncated = new
         (psi, gamma, speed, arrival_time, path_length, clearance, goal_dist, min_clearance,
          min_separation, step_length, step_clearance, step_separation) = floats
-        flags = np.empty((5, b, u), dtype=bool)
         active, arrived, crashed, collided, out_of_bounds = flags
-        new_pos = np.empty((b, u, 3))
-        status = np.empty((b, u), dtype=np.int8)
-        time = np.empty(b)
-        steps = np.empty(b, dtype=np.int64)
-        truncated = np.empty(b, dtype=bool)
         step_world = (kernels.step_world_parallel if use_parallel(b, self.threads)
                       else kernels.step_world)
         step_world(
@@ -312,11 +304,28 @@ class BatchedCore:
             active, step_length, step_clearance, step_separation, arrived, crashed, collided,
             out_of_bounds, truncated,
         )
-        self.pos, self.psi, self.gamma, self.speed = new_pos, psi, gamma, speed
-        self.status, self.arrival_time, self.path_length = status, arrival_time, path_length
-        self.clearance, self.goal_dist = clearance, goal_dist
-        self.min_clearance, self.min_separation = min_clearance, min_separation
-        self.time, self.steps = time, steps
+        return self._commit(prev, *new)
+
+    def _next_arrays(self) -> tuple[np.ndarray, ...]:
+        """Fresh arrays for the state after a step and for its events (see
+        :func:`.kernels.step_env` for the blocks): ``new_pos``, ``floats`` ``(12, B, U)``,
+        ``flags`` ``(5, B, U)``, ``status``, ``time``, ``steps``, ``truncated``. Few
+        allocations: at ``B = 1`` they add up."""
+        b, u = self.n_envs, self.n_uavs
+        return (np.empty((b, u, 3)), np.empty((12, b, u)), np.empty((5, b, u), dtype=bool),
+                np.empty((b, u), dtype=np.int8), np.empty(b), np.empty(b, dtype=np.int64),
+                np.empty(b, dtype=bool))
+
+    def _commit(self, prev: np.ndarray, new_pos: np.ndarray, floats: np.ndarray,
+                flags: np.ndarray, status: np.ndarray, time: np.ndarray, steps: np.ndarray,
+                truncated: np.ndarray) -> StepEvents:
+        """Make the arrays of :meth:`_next_arrays`, written by a step kernel, the state;
+        the step's events."""
+        (self.psi, self.gamma, self.speed, self.arrival_time, self.path_length,
+         self.clearance, self.goal_dist, self.min_clearance, self.min_separation,
+         step_length, step_clearance, step_separation) = floats
+        active, arrived, crashed, collided, out_of_bounds = flags
+        self.pos, self.status, self.time, self.steps = new_pos, status, time, steps
         return StepEvents(
             active=active,
             prev_pos=prev,

@@ -39,6 +39,7 @@ __all__ = [
     "COLLIDED",
     "CRASHED",
     "FLYING",
+    "LIMITS",
     "OUT_OF_BOUNDS",
     "TIMEOUT",
     "estimated_arrival",
@@ -47,6 +48,7 @@ __all__ = [
     "observe_parallel",
     "reward_parts",
     "reward_parts_parallel",
+    "step_env",
     "step_world",
     "step_world_parallel",
     "sync_potentials",
@@ -101,6 +103,16 @@ def _parallel_twin(kernel, name):
 
 
 # ---------------------------------------------------------------------- kinematics
+
+
+@_kernel
+def saturate(x):
+    """``x`` clipped to ``[-1, 1]`` (NaN stays NaN, as with ``np.clip``)."""
+    if x < -1.0:
+        return -1.0
+    if x > 1.0:
+        return 1.0
+    return x
 
 
 @_kernel
@@ -289,7 +301,8 @@ def step_world(
                 arrived[b, u] = False
                 continue
             p_psi, p_gamma, p_speed, dx, dy, dz = integrate(
-                actions[b, u, 0], actions[b, u, 1], actions[b, u, 2], psi[b, u], t_dt,
+                saturate(actions[b, u, 0]), saturate(actions[b, u, 1]),
+                saturate(actions[b, u, 2]), psi[b, u], t_dt,
                 v_min[b, 0], v_max[b, 0], max_turn[b, 0], max_climb[b, 0],
                 min_turn_radius[b, 0],
             )
@@ -370,16 +383,6 @@ def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_ti
                 out[b, u] = time[b] + to_go / speed[b, u]
             else:
                 out[b, u] = math.nan
-
-
-@_kernel
-def saturate(x):
-    """``x`` clipped to ``[-1, 1]`` (NaN stays NaN, as with ``np.clip``)."""
-    if x < -1.0:
-        return -1.0
-    if x > 1.0:
-        return 1.0
-    return x
 
 
 @_kernel
@@ -632,3 +635,70 @@ def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length,
 
 
 reward_parts_parallel = _parallel_twin(reward_parts, "reward_parts_parallel")
+
+
+# ---------------------------------------------------------------------- the whole step
+
+# the (B, 1) limit columns of BatchedCore, in the order of its ``_limits`` block
+LIMITS = ("dt", "v_min", "v_max", "max_turn", "max_climb", "min_turn_radius", "min_height",
+          "safe_distance", "collision_distance", "arrival_radius", "waiver_radius",
+          "max_steps", "fitness_rate")
+
+
+@_kernel
+def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, neighbours,
+             neighbour_valid, lookahead, weights, any_waiver, centre_target, speed_estimate,
+             pos, psi, gamma, speed, status, arrival_time, path_length, clearance, goal_dist,
+             min_clearance, min_separation, time, steps, eta,
+             new_pos, floats, flags, new_status, new_time, new_steps, truncated, new_eta,
+             parts, total, ends, obs):
+    """One call for all of :meth:`~uav_timewindow_env.BatchedEnv.step` after the action
+    check: :func:`step_world`, :func:`estimated_arrival` of the new state,
+    :func:`reward_parts` and :func:`observe`, in that order, on the serial kernels (one
+    dispatch instead of four; the numbers are theirs).
+
+    ``limits`` ``(13, B, 1)``: the columns named by :data:`LIMITS`. ``floats``
+    ``(12, B, U)``: the next ``psi``, ``gamma``, ``speed``, ``arrival_time``,
+    ``path_length``, ``clearance``, ``goal_dist``, ``min_clearance``, ``min_separation``
+    and the step's ``step_length``, ``clearance``, ``min_separation``; ``flags``
+    ``(5, B, U)``: ``active``, ``arrived``, ``crashed``, ``collided``, ``out_of_bounds``;
+    ``ends`` ``(2, B, U)``: terminated, truncated per UAV. ``eta`` is the estimate before
+    the step, ``new_eta`` after it.
+    """
+    n_envs, n_uavs = psi.shape
+    dt = limits[0]
+    v_min = limits[1]
+    v_max = limits[2]
+    arrival_radius = limits[9]
+    failed_before = np.empty((n_envs, n_uavs), dtype=np.bool_)
+    for b in range(n_envs):
+        for u in range(n_uavs):
+            code = status[b, u]
+            failed_before[b, u] = CRASHED <= code <= OUT_OF_BOUNDS
+    step_world(
+        actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, limits[3],
+        limits[4], limits[5], limits[8], arrival_radius, limits[10], limits[11], any_waiver,
+        pos, psi, gamma, speed, status, arrival_time, path_length, clearance, min_clearance,
+        min_separation, time, steps,
+        new_pos, floats[0], floats[1], floats[2], new_status, floats[3], floats[4],
+        floats[5], floats[6], floats[7], floats[8], new_time, new_steps,
+        flags[0], floats[9], floats[10], floats[11], flags[1], flags[2], flags[3], flags[4],
+        truncated,
+    )
+    estimated_arrival(new_time, floats[6], arrival_radius, floats[2], new_status, floats[3],
+                      new_eta)
+    reward_parts(
+        flags[0], flags[1], flags[2], flags[3], flags[4], floats[9], floats[10], floats[11],
+        goal_dist, floats[6], eta, new_eta, failed_before, new_time, windows, dt, v_min,
+        v_max, limits[6], limits[7], arrival_radius, limits[12], weights, centre_target,
+        speed_estimate, parts, total,
+    )
+    for b in range(n_envs):
+        for u in range(n_uavs):
+            ended = flags[1, b, u] or flags[2, b, u] or flags[3, b, u] or flags[4, b, u]
+            ends[0, b, u] = ended
+            ends[1, b, u] = flags[0, b, u] and not ended and truncated[b]
+    observe(new_eta, new_pos, floats[0], floats[1], floats[2], new_status, floats[5],
+            floats[6], new_time, goals, windows, lower, upper, base_height, peaks, dt, v_min,
+            v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
+            lookahead, obs)
