@@ -40,12 +40,16 @@ __all__ = [
     "CRASHED",
     "FLYING",
     "LIMITS",
+    "NEED_MORE",
     "OUT_OF_BOUNDS",
+    "PLACED",
     "TIMEOUT",
+    "add_peak_if_clear",
     "estimated_arrival",
     "integrate_many",
     "observe",
     "observe_parallel",
+    "place_peaks",
     "reward_parts",
     "reward_parts_parallel",
     "step_env",
@@ -173,6 +177,63 @@ def terrain_heights(x, y, base, peaks, out):
     for n in range(x.shape[0]):
         for m in range(x.shape[1]):
             out[n, m] = terrain_height(x[n, m], y[n, m], base[n], peaks[n])
+
+
+@_kernel
+def add_peak_if_clear(x, y, peak, current, ceiling):
+    """Add the terrain of ``peak`` ``(1, 5)`` to the heights ``current`` at the points
+    ``x``, ``y`` (all ``(M,)``) if every sum stays at most ``ceiling``; whether it did
+    (``current`` is left as it was when not)."""
+    n_points = x.shape[0]
+    total = np.empty(n_points)
+    for m in range(n_points):
+        h = current[m] + terrain_height(x[m], y[m], 0.0, peak)
+        if not h <= ceiling[m]:
+            return False
+        total[m] = h
+    current[:] = total
+    return True
+
+
+PLACED = -1  # place_peaks: every peak placed
+NEED_MORE = -2  # place_peaks: the uniform numbers ran out before it was done
+
+
+@_kernel
+def place_peaks(uniform, box, ranges, max_tries, x, y, current, ceiling, peaks, used):
+    """:meth:`~uav_timewindow_env.TerrainConfig.sample`'s tries, in its order: peak after
+    peak, each try drawn from the next 5 of ``uniform`` (numbers in ``[0, 1)``: centre x,
+    centre y, height, spread x, spread y, each ``lo + (hi - lo) u``) and kept when
+    :func:`add_peak_if_clear` keeps it, up to ``max_tries`` tries a peak.
+
+    :param box: ``(2, 2)`` the centres' lower and upper corner (x, y).
+    :param ranges: ``(2, 2)`` the height range and the spread range.
+    :param peaks: ``(P, 5)`` out: the peaks placed. ``used[0]`` out: numbers consumed.
+    :returns: :data:`PLACED`, :data:`NEED_MORE`, or the index of the peak that found no
+        place in ``max_tries`` tries.
+    """
+    k = 0
+    for j in range(peaks.shape[0]):
+        placed = False
+        for _ in range(max_tries):
+            if k + 5 > uniform.shape[0]:
+                used[0] = k
+                return NEED_MORE
+            peak = peaks[j : j + 1]
+            peak[0, 0] = box[0, 0] + (box[1, 0] - box[0, 0]) * uniform[k]
+            peak[0, 1] = box[0, 1] + (box[1, 1] - box[0, 1]) * uniform[k + 1]
+            peak[0, 2] = ranges[0, 0] + (ranges[0, 1] - ranges[0, 0]) * uniform[k + 2]
+            peak[0, 3] = ranges[1, 0] + (ranges[1, 1] - ranges[1, 0]) * uniform[k + 3]
+            peak[0, 4] = ranges[1, 0] + (ranges[1, 1] - ranges[1, 0]) * uniform[k + 4]
+            k += 5
+            if add_peak_if_clear(x, y, peak, current, ceiling):
+                placed = True
+                break
+        if not placed:
+            used[0] = k
+            return j
+    used[0] = k
+    return PLACED
 
 
 # ---------------------------------------------------------------------- world step

@@ -129,6 +129,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._batch: BatchedEnv | None = None
         self._obs: np.ndarray | None = None
+        self._live_rows: list[tuple[str, int]] = []  # (agent, core row) of self.agents
         self._trails: list[np.ndarray] = []
         self._renderer = None
 
@@ -183,6 +184,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
             self._batch = BatchedEnv([scenario], self.reward_weights)
         obs = self._batch.reset(None, [scenario])[0]
         self.agents = self.possible_agents[:]
+        self._live_rows = list(zip(self.agents, range(len(self.agents))))
         self._obs = obs
         self._trails = [self._batch.core.pos[0].copy()]
         zeros = [dict.fromkeys(self._batch.reward_parts, 0.0) for _ in self.agents]
@@ -192,79 +194,104 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if self._batch is None:
             raise RuntimeError("step() called before reset(); call reset() first")
-        if not self.agents:
+        live = self.agents
+        if not live:
             raise RuntimeError("step() called after the episode ended; call reset() first")
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict keyed by agent, got {type(actions).__name__}")
-        unknown = [a for a in actions if a not in self._index]
-        if unknown:
-            raise KeyError(f"unknown agent(s) {unknown} in actions; agents are {self.agents}")
-        live = self.agents
-        missing = [a for a in live if a not in actions]
-        if missing:
-            raise KeyError(f"actions are missing live agent(s) {missing}")
-        core = self._batch.core
-        rows = [self._index[a] for a in live]
         try:
-            stacked = np.array([actions[a] for a in live], dtype=np.float64)
+            given = [actions[a] for a in live]
+        except KeyError:
+            given = None
+        if given is None or len(actions) != len(live):  # keys of ended agents are ignored
+            unknown = [a for a in actions if a not in self._index]
+            if unknown:
+                raise KeyError(
+                    f"unknown agent(s) {unknown} in actions; agents are {self.agents}")
+            missing = [a for a in live if a not in actions]
+            if missing:
+                raise KeyError(f"actions are missing live agent(s) {missing}")
+        try:
+            stacked = np.array(given, dtype=np.float64)
         except (TypeError, ValueError):
             stacked = None
         if stacked is None or stacked.shape != (len(live), 3) or not np.isfinite(stacked).all():
             for a in live:  # find the culprit and raise its error
                 check_actions(actions[a], (3,), f"actions[{a!r}]")
-        joint = np.zeros((1, core.n_uavs, 3))
-        joint[0, rows] = np.clip(stacked, -1.0, 1.0)
-        out = self._batch.step(joint)
-        self._obs = out.obs[0]
+        batch = self._batch
+        core = batch.core
+        n = core.n_uavs
+        pairs = self._live_rows
+        if len(live) == n:
+            joint = stacked.reshape(1, n, 3)
+        else:  # the actions of UAVs no longer flying are ignored
+            joint = np.zeros((1, n, 3))
+            joint[0, [i for _, i in pairs]] = stacked
+        obs, reward, parts, ends, _ = batch._advance(joint)  # clipped into [-1, 1] there
+        self._obs = obs = obs[0]
         if self.render_mode is not None:
             self._trails.append(core.pos[0].copy())
-        names = self._batch.reward_parts
-        parts = np.stack([out.parts[n][0] for n in names], axis=1).tolist()
-        reward = out.reward[0].tolist()
-        term = out.terminated[0].tolist()
-        trunc = out.truncated[0].tolist()
-        all_infos = self._infos([dict(zip(names, p, strict=True)) for p in parts])
-        obs = {a: self._obs[i] for a, i in zip(live, rows, strict=True)}
-        rewards = {a: reward[i] for a, i in zip(live, rows, strict=True)}
-        terms = {a: term[i] for a, i in zip(live, rows, strict=True)}
-        truncs = {a: trunc[i] for a, i in zip(live, rows, strict=True)}
-        infos = {a: all_infos[i] for a, i in zip(live, rows, strict=True)}
+        reward = reward[0].tolist()
+        term = ends[0, 0].tolist()
+        trunc = ends[1, 0].tolist()
+        infos = self._info_dicts(pairs, parts[:, 0].T.tolist())
+        if len(live) == n:
+            obs_out = dict(zip(live, obs))
+            rewards = dict(zip(live, reward))
+            terms = dict(zip(live, term))
+            truncs = dict(zip(live, trunc))
+        else:
+            obs_out = {a: obs[i] for a, i in pairs}
+            rewards = {a: reward[i] for a, i in pairs}
+            terms = {a: term[i] for a, i in pairs}
+            truncs = {a: trunc[i] for a, i in pairs}
         status = core.status[0].tolist()
-        self.agents = [a for a, i in zip(live, rows, strict=True) if status[i] == FLYING]
+        self._live_rows = [(a, i) for a, i in pairs if status[i] == FLYING]
+        self.agents = [a for a, _ in self._live_rows]
         if self.render_mode == "human":
             self.render()
-        return obs, rewards, terms, truncs, infos
+        return obs_out, rewards, terms, truncs, infos
 
     def _infos(self, reward_parts: list[dict[str, float]]) -> list[dict[str, Any]]:
         """The info dict of every UAV (see the class docstring), from the core's state."""
+        rows = [[p[k] for k in self._batch.reward_parts] for p in reward_parts]
+        pairs = list(zip(self.possible_agents, range(len(rows))))
+        return list(self._info_dicts(pairs, rows).values())
+
+    def _info_dicts(self, pairs: list[tuple[str, int]], parts: list[list[float]]
+                    ) -> dict[str, dict[str, Any]]:
+        """The info dicts of the UAVs ``pairs`` ``[(agent, core row), ...]`` (see the class
+        docstring), ``parts[row]`` their reward parts in ``REWARD_PARTS`` order."""
         core = self._batch.core
+        names = self._batch.reward_parts
         status = core.status[0].tolist()
         arrival = core.arrival_time[0].tolist()
-        lo = core.windows[0, :, 0].tolist()
-        hi = core.windows[0, :, 1].tolist()
+        windows = core.windows[0].tolist()
         path = core.path_length[0].tolist()
-        fitness = core.fitness[0].tolist()
+        rate = float(core.fitness_rate[0, 0])
         clearance = core.min_clearance[0].tolist()
         separation = core.min_separation[0].tolist()
         now = float(core.time[0])
-        infos = []
-        for i, code in enumerate(status):
+        infos = {}
+        for a, i in pairs:
+            code = status[i]
+            lo, hi = windows[i]
             if code == ARRIVED:
                 when = arrival[i]
-                violation = max(lo[i] - when, 0.0) + max(when - hi[i], 0.0)
+                violation = max(lo - when, 0.0) + max(when - hi, 0.0)
             else:  # not arrived (yet): the lateness so far
                 when = None
-                violation = max(now - hi[i], 0.0)
-            infos.append({
+                violation = max(now - hi, 0.0)
+            infos[a] = {
                 "arrival_time": when,
                 "path_length": path[i],
-                "fitness": fitness[i],
+                "fitness": rate * path[i],
                 "min_clearance": clearance[i],
                 "min_separation": separation[i],
                 "window_violation": violation,
                 "status": STATUS_NAMES[code],
-                "reward_parts": reward_parts[i],
-            })
+                "reward_parts": dict(zip(names, parts[i], strict=True)),
+            }
         return infos
 
     def state(self) -> np.ndarray:

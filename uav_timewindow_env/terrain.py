@@ -48,8 +48,12 @@ def terrain_height(
         raise ValueError(f"x and y must have the same shape (..., M), got {x.shape}, {y.shape}")
     if peaks.ndim < 2 or peaks.shape[-1] != 5:
         raise ValueError(f"peaks must have shape (..., P, 5), got {peaks.shape}")
-    lead = np.broadcast_shapes(x.shape[:-1], peaks.shape[:-2], base.shape)
     m, p = x.shape[-1], peaks.shape[-2]
+    if x.ndim == 1 and peaks.ndim == 2 and base.ndim == 0:  # one terrain: no broadcasting
+        out = np.empty((1, m))
+        kernels.terrain_heights(_row(x), _row(y), _row(base), _row(peaks), out)
+        return out[0]
+    lead = np.broadcast_shapes(x.shape[:-1], peaks.shape[:-2], base.shape)
     out = np.empty((*lead, m))
     kernels.terrain_heights(
         _rows(x, lead, (m,)), _rows(y, lead, (m,)), _rows(base, lead, ()),
@@ -63,6 +67,13 @@ def _rows(a: np.ndarray, lead: tuple[int, ...], tail: tuple[int, ...]) -> np.nda
     C-contiguous array (so that the kernel has one compiled specialisation)."""
     a = np.broadcast_to(a, (*lead, *tail)).reshape(math.prod(lead), *tail)
     return np.require(a, requirements=("C", "W"))
+
+
+def _row(a: np.ndarray) -> np.ndarray:
+    """``a`` with a leading axis of 1, writable and C-contiguous (see :func:`_rows`)."""
+    if not (a.flags.c_contiguous and a.flags.writeable):
+        a = np.array(a)
+    return a[None]
 
 
 def _frozen_array(value: object, name: str, shape_tail: tuple[int, ...]) -> np.ndarray:
@@ -188,29 +199,38 @@ class TerrainConfig:
                 f"terrain base_height={self.base_height} leaves less than min_height={min_height}"
                 f" below a start or goal (lowest z {keep_clear[:, 2].min()})"
             )
-        accepted: list[np.ndarray] = []
         current = np.full(px.shape, self.base_height)
-        lo_xy = lower[:2] + self.margin
-        hi_xy = upper[:2] - self.margin
-        for j in range(self.n_peaks):
-            for _ in range(self.max_tries):
-                centre = rng.uniform(lo_xy, hi_xy)
-                height = rng.uniform(*self.height_range)
-                spread = rng.uniform(self.spread_range[0], self.spread_range[1], size=2)
-                row = np.array([centre[0], centre[1], height, spread[0], spread[1]])
-                bump = terrain_height(px, py, 0.0, row[None, :])
-                if np.all(current + bump <= ceiling):
-                    current = current + bump
-                    accepted.append(row)
-                    break
-            else:
-                raise RuntimeError(
-                    f"could not place peak {j + 1} of n_peaks={self.n_peaks} clear of the starts"
-                    f" and goals in max_tries={self.max_tries} draws; lower n_peaks,"
-                    f" height_range={self.height_range} or keep_clear_radius="
-                    f"{self.keep_clear_radius}"
-                )
-        peaks = np.array(accepted, dtype=np.float64).reshape(-1, 5)
+        px, py = np.ascontiguousarray(px), np.ascontiguousarray(py)
+        box = np.array([lower[:2] + self.margin, upper[:2] - self.margin])
+        ranges = np.array([self.height_range, self.spread_range], dtype=np.float64)
+        peaks = np.empty((self.n_peaks, 5))
+        used = np.zeros(1, dtype=np.int64)
+        # Every try takes 5 uniform numbers in a fixed order: the centre's x and y, the
+        # height, the two spreads. The kernel reads them from a block drawn ahead; the
+        # generator is then set to where the tries actually used took it, so it ends
+        # exactly where drawing them one by one would (Generator.uniform(lo, hi) is
+        # lo + (hi - lo) * random(), the same double).
+        bitgen = rng.bit_generator
+        before = bitgen.state
+        most = 5 * self.n_peaks * self.max_tries
+        size = min(most, 5 * self.n_peaks * 4)
+        while True:
+            code = kernels.place_peaks(rng.random(size), box, ranges, self.max_tries, px, py,
+                                       current, ceiling, peaks, used)
+            if code != kernels.NEED_MORE or size == most:
+                break
+            bitgen.state = before
+            current[:] = self.base_height
+            size = min(most, 4 * size)
+        bitgen.state = before
+        rng.random(int(used[0]))
+        if code != kernels.PLACED:
+            raise RuntimeError(
+                f"could not place peak {code + 1} of n_peaks={self.n_peaks} clear of the starts"
+                f" and goals in max_tries={self.max_tries} draws; lower n_peaks,"
+                f" height_range={self.height_range} or keep_clear_radius="
+                f"{self.keep_clear_radius}"
+            )
         return Terrain(base_height=self.base_height, peaks=peaks)
 
 
