@@ -184,7 +184,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
             self._batch = BatchedEnv([scenario], self.reward_weights)
         obs = self._batch.reset(None, [scenario])[0]
         self.agents = self.possible_agents[:]
-        self._live_rows = list(zip(self.agents, range(len(self.agents))))
+        self._live_rows = [(a, i) for i, a in enumerate(self.agents)]
         self._obs = obs
         self._trails = [self._batch.core.pos[0].copy()]
         zeros = [dict.fromkeys(self._batch.reward_parts, 0.0) for _ in self.agents]
@@ -236,10 +236,10 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         trunc = ends[1, 0].tolist()
         infos = self._info_dicts(pairs, parts[:, 0].T.tolist())
         if len(live) == n:
-            obs_out = dict(zip(live, obs))
-            rewards = dict(zip(live, reward))
-            terms = dict(zip(live, term))
-            truncs = dict(zip(live, trunc))
+            obs_out = dict(zip(live, obs, strict=True))
+            rewards = dict(zip(live, reward, strict=True))
+            terms = dict(zip(live, term, strict=True))
+            truncs = dict(zip(live, trunc, strict=True))
         else:
             obs_out = {a: obs[i] for a, i in pairs}
             rewards = {a: reward[i] for a, i in pairs}
