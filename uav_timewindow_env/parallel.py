@@ -255,7 +255,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
     def _infos(self, reward_parts: list[dict[str, float]]) -> list[dict[str, Any]]:
         """The info dict of every UAV (see the class docstring), from the core's state."""
         rows = [[p[k] for k in self._batch.reward_parts] for p in reward_parts]
-        pairs = list(zip(self.possible_agents, range(len(rows))))
+        pairs = [(a, i) for i, a in enumerate(self.possible_agents)]
         return list(self._info_dicts(pairs, rows).values())
 
     def _info_dicts(self, pairs: list[tuple[str, int]], parts: list[list[float]]
