@@ -184,20 +184,21 @@ class BatchedCore:
             if self._loaded[int(i)] is not s:
                 self._load(int(i), s)
         self._any_waiver = bool(np.any(self.waiver_radius > 0))
-        # the dynamic state, for all reset slots at once
-        self.pos[idx] = self.starts[idx]
-        self.psi[idx] = self.start_psi[idx]
-        self.gamma[idx] = 0.0
-        self.speed[idx] = self.start_speed[idx]
-        self.status[idx] = FLYING
-        self.arrival_time[idx] = np.nan
-        self.path_length[idx] = 0.0
-        self.clearance[idx] = self.start_clearance[idx]
-        self.min_clearance[idx] = self.start_clearance[idx]
-        self.goal_dist[idx] = self.start_goal_dist[idx]
-        self.min_separation[idx] = np.inf
-        self.time[idx] = 0.0
-        self.steps[idx] = 0
+        # the dynamic state, for all reset slots at once (a slice when all: no gather)
+        sel = slice(None) if index is None else idx
+        self.pos[sel] = self.starts[sel]
+        self.psi[sel] = self.start_psi[sel]
+        self.gamma[sel] = 0.0
+        self.speed[sel] = self.start_speed[sel]
+        self.status[sel] = FLYING
+        self.arrival_time[sel] = np.nan
+        self.path_length[sel] = 0.0
+        self.clearance[sel] = self.start_clearance[sel]
+        self.min_clearance[sel] = self.start_clearance[sel]
+        self.goal_dist[sel] = self.start_goal_dist[sel]
+        self.min_separation[sel] = np.inf
+        self.time[sel] = 0.0
+        self.steps[sel] = 0
 
     def _load(self, i: int, s: Scenario) -> None:
         """Copy scenario ``s``'s static data into slot ``i``."""

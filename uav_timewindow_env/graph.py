@@ -59,7 +59,7 @@ def validate_adjacency(a: np.ndarray, n: int) -> None:
         raise ValueError(f"graph must have a zero diagonal, got diagonal {np.diag(a).tolist()}")
     out_deg = a.sum(axis=1)
     in_deg = a.sum(axis=0)
-    if not np.allclose(out_deg, in_deg):
+    if not np.all(np.abs(out_deg - in_deg) <= 1e-8 + 1e-5 * np.abs(in_deg)):  # allclose
         raise ValueError(
             f"graph must be balanced (in-degree == out-degree per node): out-degrees"
             f" {out_deg.tolist()}, in-degrees {in_deg.tolist()}"
@@ -76,10 +76,8 @@ def neighbour_table(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = a.shape[0]
     mask = a != 0
     k = int(mask.sum(axis=1).max()) if n else 0
-    idx = np.tile(np.arange(n)[:, None], (1, k))
-    valid = np.zeros((n, k), dtype=bool)
-    for i in range(n):
-        nbrs = np.flatnonzero(mask[i])
-        idx[i, : nbrs.size] = nbrs
-        valid[i, : nbrs.size] = True
+    # each row's neighbours first, in increasing order (a stable sort of "not a neighbour")
+    order = np.argsort(~mask, axis=1, kind="stable")[:, :k]
+    valid = np.take_along_axis(mask, order, axis=1)
+    idx = np.where(valid, order, np.arange(n)[:, None])
     return idx, valid

@@ -223,7 +223,7 @@ class Scenario:
             for i in np.flatnonzero(~inside):
                 raise ValueError(f"{name}[{i}]={pts[i].tolist()} lies outside the box")
             ground = self.terrain.height(pts[:, 0], pts[:, 1])
-            for i in range(pts.shape[0]):
+            for i in np.flatnonzero(pts[:, 2] - ground <= max(lim.min_height, 0.0)):
                 if pts[i, 2] <= ground[i]:
                     raise ValueError(
                         f"{name}[{i}]={pts[i].tolist()} is inside a mountain (terrain height"
@@ -235,7 +235,7 @@ class Scenario:
                         f" terrain, below min_height={lim.min_height}"
                     )
         w = self.windows
-        for i in range(w.shape[0]):
+        for i in np.flatnonzero(~((0 <= w[:, 0]) & (w[:, 0] <= w[:, 1]))):
             if not (0 <= w[i, 0] <= w[i, 1]):
                 raise ValueError(f"windows[{i}]={w[i].tolist()} must satisfy 0 <= lo <= hi")
         bad = (self.start_speeds < lim.v_min) | (self.start_speeds > lim.v_max)
@@ -460,7 +460,7 @@ class ScenarioConfig:
             if earliest <= latest:
                 t_star = min(max(t_star, earliest), latest)
         lo = max(0.0, t_star - self.window_tolerance)
-        return np.tile([lo, t_star + self.window_tolerance], (self.n_uavs, 1))
+        return np.array([[lo, t_star + self.window_tolerance]] * self.n_uavs)
 
     def _draw_goal(self, rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray):
         if self.goal is not None:

@@ -15,6 +15,7 @@ form, with one spread per axis and peak:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -236,7 +237,14 @@ class TerrainConfig:
 
 def _clear_probes(points: np.ndarray, radius: float) -> np.ndarray:
     """Probe points: each point itself and two rings (radius/2, radius) of 8 around it."""
+    return points[:, None, :2] + _probe_offsets(float(radius))[None, :, :]
+
+
+@functools.lru_cache(maxsize=16)
+def _probe_offsets(radius: float) -> np.ndarray:
+    """``(17, 2)`` offsets of :func:`_clear_probes` (read-only: shared)."""
     angles = np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False)
     ring = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
     offsets = np.concatenate([np.zeros((1, 2)), 0.5 * radius * ring, radius * ring])
-    return points[:, None, :2] + offsets[None, :, :]
+    offsets.setflags(write=False)
+    return offsets
