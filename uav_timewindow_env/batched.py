@@ -179,21 +179,15 @@ class BatchedEnv:
             np.logical_or(events.terminated, False, out=ends[0])
             np.logical_and(events.active & ~ends[0], events.truncated[:, None], out=ends[1])
             return self.observe(), reward, parts, ends, events
-        new = core._next_arrays()
-        eta = np.empty((b, u))
-        parts = np.empty((len(REWARD_PARTS), b, u))
-        reward = np.empty((b, u))
-        ends = np.empty((2, b, u), dtype=bool)
+        new = core._next_arrays(14 + len(REWARD_PARTS), 7)
+        floats, flags = new[1], new[2]
         obs = np.empty((b, u, self.obs_size), dtype=np.float32)
         kernels.step_env(
             actions, core.goals, core.windows, core.lower, core.upper, core.base_height,
             core.peaks, core._limits, core.neighbours, core.neighbour_valid, LOOKAHEAD,
             weights, core._any_waiver, centre, speed_estimate,
-            prev, core.psi, core.gamma, core.speed, core.status, core.arrival_time,
-            core.path_length, core.clearance, dist_prev, core.min_clearance,
-            core.min_separation, core.time, core.steps, eta_prev,
-            *new, eta, parts, reward, ends, obs,
+            prev, core._state, core.status, core.time, core.steps, eta_prev, *new, obs,
         )
         events = core._commit(prev, *new)
-        self.eta = eta
-        return obs, reward, parts, ends, events
+        self.eta = floats[12]
+        return obs, floats[13], floats[14:], flags[5:], events

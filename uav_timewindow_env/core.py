@@ -105,7 +105,9 @@ class BatchedCore:
     slot now), ``path_length``, ``min_clearance``, ``min_separation``, ``time`` ``(B,)``,
     ``steps`` ``(B,)``. Scenario data are stored as arrays too (``goals``, ``windows``, the terrain
     ``peaks`` padded with flat peaks, the limits as ``(B, 1)`` columns, ``fitness_rate``
-    ``k + (1 - k) K`` of Eqs 10-11, the neighbour table).
+    ``k + (1 - k) K`` of Eqs 10-11, the neighbour table). Each step replaces the state
+    arrays by new ones; the ``(B, U)`` float ones are views of one block, which the fused
+    step kernel reads: change them in place (``reset`` does), never rebind them.
     """
 
     def __init__(self, scenarios: Sequence[Scenario], threads: int | None = None) -> None:
@@ -136,18 +138,14 @@ class BatchedCore:
         self.neighbours = np.zeros((b, u, self.n_neighbours), dtype=np.intp)
         self.neighbour_valid = np.zeros((b, u, self.n_neighbours), dtype=bool)
         self.pos = np.zeros((b, u, 3))
-        self.psi = np.zeros((b, u))
-        self.gamma = np.zeros((b, u))
-        self.speed = np.zeros((b, u))
         self.status = np.zeros((b, u), dtype=np.int8)
-        self.arrival_time = np.full((b, u), np.nan)
-        self.path_length = np.zeros((b, u))
-        self.clearance = np.zeros((b, u))
-        self.goal_dist = np.zeros((b, u))
-        self.min_clearance = np.full((b, u), np.inf)
-        self.min_separation = np.full((b, u), np.inf)
-        self.time = np.zeros(b)
-        self.steps = np.zeros(b, dtype=np.int64)
+        # the (B, U) float state: views of one block, as every step leaves them (_commit)
+        floats = np.zeros((12, b, u))
+        floats[3] = np.nan  # arrival_time
+        floats[7:9] = np.inf  # min_clearance, min_separation
+        self._commit(self.pos, self.pos, floats, np.zeros((5, b, u), dtype=bool),
+                     self.status, np.zeros(b), np.zeros(b, dtype=np.int64),
+                     np.zeros(b, dtype=bool))
         self.reset()
 
     def _alloc_peaks(self, n_peaks: int) -> None:
@@ -307,25 +305,27 @@ class BatchedCore:
         )
         return self._commit(prev, *new)
 
-    def _next_arrays(self) -> tuple[np.ndarray, ...]:
+    def _next_arrays(self, n_floats: int = 12, n_flags: int = 5) -> tuple[np.ndarray, ...]:
         """Fresh arrays for the state after a step and for its events (see
-        :func:`.kernels.step_env` for the blocks): ``new_pos``, ``floats`` ``(12, B, U)``,
-        ``flags`` ``(5, B, U)``, ``status``, ``time``, ``steps``, ``truncated``. Few
-        allocations: at ``B = 1`` they add up."""
+        :func:`.kernels.step_env` for the blocks): ``new_pos``, ``floats``
+        ``(n_floats, B, U)``, ``flags`` ``(n_flags, B, U)``, ``status``, ``time``,
+        ``steps``, ``truncated``. Few allocations: at ``B = 1`` they add up."""
         b, u = self.n_envs, self.n_uavs
-        return (np.empty((b, u, 3)), np.empty((12, b, u)), np.empty((5, b, u), dtype=bool),
-                np.empty((b, u), dtype=np.int8), np.empty(b), np.empty(b, dtype=np.int64),
-                np.empty(b, dtype=bool))
+        return (np.empty((b, u, 3)), np.empty((n_floats, b, u)),
+                np.empty((n_flags, b, u), dtype=bool), np.empty((b, u), dtype=np.int8),
+                np.empty(b), np.empty(b, dtype=np.int64), np.empty(b, dtype=bool))
 
     def _commit(self, prev: np.ndarray, new_pos: np.ndarray, floats: np.ndarray,
                 flags: np.ndarray, status: np.ndarray, time: np.ndarray, steps: np.ndarray,
                 truncated: np.ndarray) -> StepEvents:
         """Make the arrays of :meth:`_next_arrays`, written by a step kernel, the state;
-        the step's events."""
+        the step's events. The float state are views of ``floats``, which the fused step
+        kernel reads as one block (``_state``)."""
         (self.psi, self.gamma, self.speed, self.arrival_time, self.path_length,
          self.clearance, self.goal_dist, self.min_clearance, self.min_separation,
-         step_length, step_clearance, step_separation) = floats
-        active, arrived, crashed, collided, out_of_bounds = flags
+         step_length, step_clearance, step_separation) = floats[:12]
+        self._state = floats
+        active, arrived, crashed, collided, out_of_bounds = flags[:5]
         self.pos, self.status, self.time, self.steps = new_pos, status, time, steps
         return StepEvents(
             active=active,

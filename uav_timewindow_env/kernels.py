@@ -709,24 +709,24 @@ LIMITS = ("dt", "v_min", "v_max", "max_turn", "max_climb", "min_turn_radius", "m
 @_kernel
 def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, neighbours,
              neighbour_valid, lookahead, weights, any_waiver, centre_target, speed_estimate,
-             pos, psi, gamma, speed, status, arrival_time, path_length, clearance, goal_dist,
-             min_clearance, min_separation, time, steps, eta,
-             new_pos, floats, flags, new_status, new_time, new_steps, truncated, new_eta,
-             parts, total, ends, obs):
+             pos, state, status, time, steps, eta,
+             new_pos, floats, flags, new_status, new_time, new_steps, truncated, obs):
     """One call for all of :meth:`~uav_timewindow_env.BatchedEnv.step` after the action
     check: :func:`step_world`, :func:`estimated_arrival` of the new state,
     :func:`reward_parts` and :func:`observe`, in that order, on the serial kernels (one
-    dispatch instead of four; the numbers are theirs).
+    dispatch instead of four, and few arguments: at ``B = 1`` each costs; the numbers
+    are theirs).
 
-    ``limits`` ``(13, B, 1)``: the columns named by :data:`LIMITS`. ``floats``
-    ``(12, B, U)``: the next ``psi``, ``gamma``, ``speed``, ``arrival_time``,
-    ``path_length``, ``clearance``, ``goal_dist``, ``min_clearance``, ``min_separation``
-    and the step's ``step_length``, ``clearance``, ``min_separation``; ``flags``
-    ``(5, B, U)``: ``active``, ``arrived``, ``crashed``, ``collided``, ``out_of_bounds``;
-    ``ends`` ``(2, B, U)``: terminated, truncated per UAV. ``eta`` is the estimate before
-    the step, ``new_eta`` after it.
+    ``limits`` ``(13, B, 1)``: the columns named by :data:`LIMITS`. ``state``
+    ``(>= 9, B, U)``: ``psi``, ``gamma``, ``speed``, ``arrival_time``, ``path_length``,
+    ``clearance``, ``goal_dist``, ``min_clearance``, ``min_separation`` before the step;
+    ``eta`` the estimated arrival times before it. Out: ``floats`` ``(22, B, U)``, those
+    nine after the step, the step's ``step_length``, ``clearance``, ``min_separation``,
+    then ``eta``, the reward and the 8 reward parts after it; ``flags`` ``(7, B, U)``:
+    ``active``, ``arrived``, ``crashed``, ``collided``, ``out_of_bounds``, terminated,
+    truncated.
     """
-    n_envs, n_uavs = psi.shape
+    n_envs, n_uavs = status.shape
     dt = limits[0]
     v_min = limits[1]
     v_max = limits[2]
@@ -739,27 +739,27 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
     step_world(
         actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, limits[3],
         limits[4], limits[5], limits[8], arrival_radius, limits[10], limits[11], any_waiver,
-        pos, psi, gamma, speed, status, arrival_time, path_length, clearance, min_clearance,
-        min_separation, time, steps,
+        pos, state[0], state[1], state[2], status, state[3], state[4], state[5], state[7],
+        state[8], time, steps,
         new_pos, floats[0], floats[1], floats[2], new_status, floats[3], floats[4],
         floats[5], floats[6], floats[7], floats[8], new_time, new_steps,
         flags[0], floats[9], floats[10], floats[11], flags[1], flags[2], flags[3], flags[4],
         truncated,
     )
     estimated_arrival(new_time, floats[6], arrival_radius, floats[2], new_status, floats[3],
-                      new_eta)
+                      floats[12])
     reward_parts(
         flags[0], flags[1], flags[2], flags[3], flags[4], floats[9], floats[10], floats[11],
-        goal_dist, floats[6], eta, new_eta, failed_before, new_time, windows, dt, v_min,
+        state[6], floats[6], eta, floats[12], failed_before, new_time, windows, dt, v_min,
         v_max, limits[6], limits[7], arrival_radius, limits[12], weights, centre_target,
-        speed_estimate, parts, total,
+        speed_estimate, floats[14:22], floats[13],
     )
     for b in range(n_envs):
         for u in range(n_uavs):
             ended = flags[1, b, u] or flags[2, b, u] or flags[3, b, u] or flags[4, b, u]
-            ends[0, b, u] = ended
-            ends[1, b, u] = flags[0, b, u] and not ended and truncated[b]
-    observe(new_eta, new_pos, floats[0], floats[1], floats[2], new_status, floats[5],
+            flags[5, b, u] = ended
+            flags[6, b, u] = flags[0, b, u] and not ended and truncated[b]
+    observe(floats[12], new_pos, floats[0], floats[1], floats[2], new_status, floats[5],
             floats[6], new_time, goals, windows, lower, upper, base_height, peaks, dt, v_min,
             v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
             lookahead, obs)
