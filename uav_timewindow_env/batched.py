@@ -21,6 +21,12 @@ from .threads import use_parallel
 
 __all__ = ["BatchedEnv", "StepOutput", "check_actions"]
 
+# the rows of the blocks BatchedEnv._advance returns (the layout of kernels.step_env)
+STATE_ROWS = ("psi", "gamma", "speed", "arrival_time", "path_length", "clearance", "goal_dist",
+              "min_clearance", "min_separation")
+ETA_ROW, REWARD_ROW, PARTS_ROW = 12, 13, 14
+TERMINATED_ROW, TRUNCATED_ROW = 5, 6
+
 # status code -> failed (crashed, collided or out of the box)
 _FAILED = np.zeros(TIMEOUT + 1, dtype=bool)
 _FAILED[CRASHED : OUT_OF_BOUNDS + 1] = True
@@ -127,13 +133,13 @@ class BatchedEnv:
 
         :raises ValueError: wrong shape or a non-finite action, naming ``actions``.
         """
-        obs, reward, parts, ends, events = self._advance(self._checked(actions))
+        obs, floats, flags, events = self._advance(self._checked(actions))
         return StepOutput(
             obs=obs,
-            reward=reward,
-            parts=dict(zip(REWARD_PARTS, parts, strict=True)),
-            terminated=ends[0],
-            truncated=ends[1],
+            reward=floats[REWARD_ROW],
+            parts=dict(zip(REWARD_PARTS, floats[PARTS_ROW:], strict=True)),
+            terminated=flags[TERMINATED_ROW],
+            truncated=flags[TRUNCATED_ROW],
             events=events,
         )
 
@@ -160,13 +166,20 @@ class BatchedEnv:
         return self._settings
 
     def _advance(self, actions: np.ndarray):
-        """Step checked actions (:meth:`_checked`): ``(obs, reward, parts (8, B, U), ends
-        (2, B, U) terminated and truncated, events)``. The serial kernels run as one call
-        (:func:`.kernels.step_env`); the parallel ones as four."""
+        """Step checked actions (:meth:`_checked`): ``(obs, floats, flags, events)``,
+        ``floats`` ``(22, B, U)`` and ``flags`` ``(7, B, U)`` in the layout of
+        :func:`.kernels.step_env` (rows: :data:`STATE_ROWS`, the step's length,
+        clearance and separation, then :data:`ETA_ROW`, :data:`REWARD_ROW`, from
+        :data:`PARTS_ROW` the parts; flags ``active``, ``arrived``, ``crashed``,
+        ``collided``, ``out_of_bounds``, then :data:`TERMINATED_ROW`,
+        :data:`TRUNCATED_ROW`). The serial kernels run as one call; the parallel ones as
+        four, their results copied into the same layout."""
         core = self.core
         b, u = core.n_envs, core.n_uavs
         prev, dist_prev, eta_prev = core.pos, core.goal_dist, self.eta
         weights, centre, speed_estimate = self._kernel_settings()
+        new = core._next_arrays(PARTS_ROW + len(REWARD_PARTS), TRUNCATED_ROW + 1)
+        floats, flags = new[1], new[2]
         if use_parallel(b, core.threads):
             failed_before = _FAILED[core.status]
             events = core.step(actions)
@@ -175,12 +188,15 @@ class BatchedEnv:
                 core, events, self.reward_weights, dist_prev, core.goal_dist, eta_prev,
                 self.eta, failed_before,
             )
-            ends = np.empty((2, b, u), dtype=bool)
-            np.logical_or(events.terminated, False, out=ends[0])
-            np.logical_and(events.active & ~ends[0], events.truncated[:, None], out=ends[1])
-            return self.observe(), reward, parts, ends, events
-        new = core._next_arrays(14 + len(REWARD_PARTS), 7)
-        floats, flags = new[1], new[2]
+            floats[:ETA_ROW] = core._state
+            floats[ETA_ROW] = self.eta
+            floats[REWARD_ROW] = reward
+            floats[PARTS_ROW:] = parts
+            flags[:TERMINATED_ROW] = (events.active, events.arrived, events.crashed,
+                                      events.collided, events.out_of_bounds)
+            flags[TERMINATED_ROW] = events.terminated
+            flags[TRUNCATED_ROW] = events.active & ~events.terminated & events.truncated[:, None]
+            return self.observe(), floats, flags, events
         obs = np.empty((b, u, self.obs_size), dtype=np.float32)
         kernels.step_env(
             actions, core.goals, core.windows, core.lower, core.upper, core.base_height,
@@ -189,5 +205,5 @@ class BatchedEnv:
             prev, core._state, core.status, core.time, core.steps, eta_prev, *new, obs,
         )
         events = core._commit(prev, *new)
-        self.eta = floats[12]
-        return obs, floats[13], floats[14:], flags[5:], events
+        self.eta = floats[ETA_ROW]
+        return obs, floats, flags, events

@@ -9,14 +9,26 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from .batched import BatchedEnv, check_actions
+from .batched import (
+    PARTS_ROW,
+    REWARD_ROW,
+    STATE_ROWS,
+    TERMINATED_ROW,
+    BatchedEnv,
+    check_actions,
+)
 from .core import ARRIVED, FLYING, STATUS_NAMES
 from .graph import make_adjacency, neighbour_table
 from .observations import observation_size
-from .rewards import RewardWeights
+from .rewards import REWARD_PARTS, RewardWeights
 from .scenario import Scenario, ScenarioConfig, make_config
 
 __all__ = ["UAVTimeWindowParallelEnv"]
+
+# where the info values lie in a UAV's column of the step's float block
+_ARRIVAL, _PATH, _CLEARANCE, _SEPARATION = (
+    STATE_ROWS.index(n) for n in ("arrival_time", "path_length", "min_clearance",
+                                  "min_separation"))
 
 
 class UAVTimeWindowParallelEnv(ParallelEnv):
@@ -227,25 +239,18 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         else:  # the actions of UAVs no longer flying are ignored
             joint = np.zeros((1, n, 3))
             joint[0, [i for _, i in pairs]] = stacked
-        obs, reward, parts, ends, _ = batch._advance(joint)  # clipped into [-1, 1] there
+        obs, floats, flags, _ = batch._advance(joint)  # clipped into [-1, 1] there
         self._obs = obs = obs[0]
         if self.render_mode is not None:
             self._trails.append(core.pos[0].copy())
-        reward = reward[0].tolist()
-        term = ends[0, 0].tolist()
-        trunc = ends[1, 0].tolist()
-        infos = self._info_dicts(pairs, parts[:, 0].T.tolist())
-        if len(live) == n:
-            obs_out = dict(zip(live, obs, strict=True))
-            rewards = dict(zip(live, reward, strict=True))
-            terms = dict(zip(live, term, strict=True))
-            truncs = dict(zip(live, trunc, strict=True))
-        else:
-            obs_out = {a: obs[i] for a, i in pairs}
-            rewards = {a: reward[i] for a, i in pairs}
-            terms = {a: term[i] for a, i in pairs}
-            truncs = {a: trunc[i] for a, i in pairs}
+        values = floats[:, 0].T.tolist()  # per UAV, the rows of the layout (.batched)
+        ends = flags[TERMINATED_ROW:, 0].T.tolist()
         status = core.status[0].tolist()
+        infos = self._info_dicts(pairs, values, status)
+        obs_out = {a: obs[i] for a, i in pairs}
+        rewards = {a: values[i][REWARD_ROW] for a, i in pairs}
+        terms = {a: ends[i][0] for a, i in pairs}
+        truncs = {a: ends[i][1] for a, i in pairs}
         self._live_rows = [(a, i) for a, i in pairs if status[i] == FLYING]
         self.agents = [a for a, _ in self._live_rows]
         if self.render_mode == "human":
@@ -254,43 +259,43 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
 
     def _infos(self, reward_parts: list[dict[str, float]]) -> list[dict[str, Any]]:
         """The info dict of every UAV (see the class docstring), from the core's state."""
-        rows = [[p[k] for k in self._batch.reward_parts] for p in reward_parts]
-        pairs = [(a, i) for i, a in enumerate(self.possible_agents)]
-        return list(self._info_dicts(pairs, rows).values())
-
-    def _info_dicts(self, pairs: list[tuple[str, int]], parts: list[list[float]]
-                    ) -> dict[str, dict[str, Any]]:
-        """The info dicts of the UAVs ``pairs`` ``[(agent, core row), ...]`` (see the class
-        docstring), ``parts[row]`` their reward parts in ``REWARD_PARTS`` order."""
         core = self._batch.core
-        names = self._batch.reward_parts
-        status = core.status[0].tolist()
-        arrival = core.arrival_time[0].tolist()
+        values = np.zeros((PARTS_ROW + len(REWARD_PARTS), core.n_uavs))
+        values[: len(STATE_ROWS)] = core._state[: len(STATE_ROWS), 0]
+        values[PARTS_ROW:] = np.array([[p[k] for k in REWARD_PARTS] for p in reward_parts]).T
+        pairs = [(a, i) for i, a in enumerate(self.possible_agents)]
+        return list(self._info_dicts(pairs, values.T.tolist(), core.status[0].tolist())
+                    .values())
+
+    def _info_dicts(self, pairs: list[tuple[str, int]], values: list[list[float]],
+                    status: list[int]) -> dict[str, dict[str, Any]]:
+        """The info dicts of the UAVs ``pairs`` ``[(agent, core row), ...]`` (see the class
+        docstring); ``values[row]`` the UAV's column of the step's float block (the layout
+        of :meth:`BatchedEnv._advance`), ``status[row]`` its status code."""
+        core = self._batch.core
         windows = core.windows[0].tolist()
-        path = core.path_length[0].tolist()
         rate = float(core.fitness_rate[0, 0])
-        clearance = core.min_clearance[0].tolist()
-        separation = core.min_separation[0].tolist()
         now = float(core.time[0])
         infos = {}
         for a, i in pairs:
+            v = values[i]
             code = status[i]
             lo, hi = windows[i]
             if code == ARRIVED:
-                when = arrival[i]
+                when = v[_ARRIVAL]
                 violation = max(lo - when, 0.0) + max(when - hi, 0.0)
             else:  # not arrived (yet): the lateness so far
                 when = None
                 violation = max(now - hi, 0.0)
             infos[a] = {
                 "arrival_time": when,
-                "path_length": path[i],
-                "fitness": rate * path[i],
-                "min_clearance": clearance[i],
-                "min_separation": separation[i],
+                "path_length": v[_PATH],
+                "fitness": rate * v[_PATH],
+                "min_clearance": v[_CLEARANCE],
+                "min_separation": v[_SEPARATION],
                 "window_violation": violation,
                 "status": STATUS_NAMES[code],
-                "reward_parts": dict(zip(names, parts[i], strict=True)),
+                "reward_parts": dict(zip(REWARD_PARTS, v[PARTS_ROW:], strict=True)),
             }
         return infos
 
