@@ -149,6 +149,23 @@ def test_state_is_concatenated_observations():
 # ------------------------------------------------------------------ Gymnasium / SB3
 
 
+def test_returned_observations_are_the_users_to_keep():
+    env = U.parallel_env(config="paper")
+    rng = np.random.default_rng(4)
+    kept, copies = [], []
+    obs, _ = env.reset(seed=4)
+    for _ in range(3):
+        while env.agents:
+            kept.append(obs)
+            copies.append({a: o.copy() for a, o in obs.items()})
+            obs, *_ = env.step({a: rng.uniform(-1, 1, 3) for a in env.agents})
+        obs, _ = env.reset()
+    for got, want in zip(kept, copies, strict=True):  # later steps and resets wrote elsewhere
+        assert got.keys() == want.keys()
+        for a in got:
+            assert np.array_equal(got[a], want[a])
+
+
 def test_gymnasium_check_env():
     from gymnasium.utils.env_checker import check_env
 

@@ -79,12 +79,14 @@ def test_second_start_compiles_nothing(tmp_path):
         return json.loads(out.split("STATS", 1)[1])
 
     first = stats()
-    assert first["step_world"] == [0, 1]  # compiled, then written to the cache
+    assert first["step_env"] == [0, 1]  # compiled, then written to the cache
     assert any(p.endswith(".nbi") for _, _, files in os.walk(cache) for p in files)
     second = stats()
     assert sum(miss for _, miss in second.values()) == 0, second  # nothing compiled
-    for name in ("step_world", "observe", "reward_parts", "estimated_arrival",
-                 "terrain_heights"):
+    # what a scenario draw, a reset and a step call from Python (step_env calls the world
+    # step, eta, reward and observation kernels inside its compiled code)
+    for name in ("step_env", "observe", "estimated_arrival", "terrain_heights",
+                 "place_peaks"):
         assert second[name] == [1, 0], (name, second)
 
 

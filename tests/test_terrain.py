@@ -141,6 +141,61 @@ def test_terrain_sampling_is_deterministic_per_seed():
     assert a != c
 
 
+def one_by_one(tc: TerrainConfig, rng, lower, upper, keep, min_height):
+    """The draw as TerrainConfig.sample did it before its tries moved into a kernel: each
+    try drawn by its own Generator.uniform calls. ``(peaks, None)`` or ``(None, the index
+    of the peak that found no place)``."""
+    from uav_timewindow_env.terrain import _clear_probes, terrain_height
+
+    probes = _clear_probes(keep, tc.keep_clear_radius)
+    ceiling = np.repeat(keep[:, 2] - min_height, probes.shape[1])
+    px, py = probes[..., 0].reshape(-1), probes[..., 1].reshape(-1)
+    current = np.full(px.shape, tc.base_height)
+    lo_xy, hi_xy = lower[:2] + tc.margin, upper[:2] - tc.margin
+    accepted = []
+    for j in range(tc.n_peaks):
+        for _ in range(tc.max_tries):
+            centre = rng.uniform(lo_xy, hi_xy)
+            height = rng.uniform(*tc.height_range)
+            spread = rng.uniform(tc.spread_range[0], tc.spread_range[1], size=2)
+            row = np.array([centre[0], centre[1], height, spread[0], spread[1]])
+            bump = terrain_height(px, py, 0.0, row[None, :])
+            if np.all(current + bump <= ceiling):
+                current = current + bump
+                accepted.append(row)
+                break
+        else:
+            return None, j
+    return np.array(accepted).reshape(-1, 5), None
+
+
+@pytest.mark.parametrize("tc", [
+    TerrainConfig(),
+    TerrainConfig(n_peaks=0),
+    # crowded: many rejected tries (the kernel runs out of drawn numbers and draws more)
+    TerrainConfig(n_peaks=12, height_range=(40.0, 90.0), spread_range=(8.0, 16.0),
+                  keep_clear_radius=15.0),
+    # impossible within max_tries: fails, at the same peak
+    TerrainConfig(n_peaks=30, height_range=(200.0, 300.0), spread_range=(30.0, 40.0),
+                  max_tries=7),
+])
+def test_sampling_equals_one_try_at_a_time_and_leaves_the_generator_alike(tc):
+    keep = np.array([[10.0, 10.0, 10.0], [90.0, 90.0, 12.0], [50.0, 50.0, 50.0],
+                     [30.0, 70.0, 25.0]])
+    lower, upper = np.zeros(3), np.full(3, 100.0)
+    for seed in range(25):
+        ours, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+        want, failed = one_by_one(tc, ref, lower, upper, keep, 5.0)
+        if failed is None:
+            got = tc.sample(ours, lower, upper, keep, 5.0)
+            assert got.peaks.tobytes() == want.tobytes()  # bit for bit
+        else:
+            with pytest.raises(RuntimeError, match=f"could not place peak {failed + 1} of"):
+                tc.sample(ours, lower, upper, keep, 5.0)
+        assert ours.bit_generator.state == ref.bit_generator.state
+        assert ours.random() == ref.random()
+
+
 @pytest.mark.parametrize(
     "peaks, match",
     [

@@ -128,8 +128,9 @@ class BatchedEnv:
         return observe(self.core, self.eta)
 
     def step(self, actions: np.ndarray) -> StepOutput:
-        """Step every slot with ``actions`` ``(B, U, 3)``: checked (the shape, all finite)
-        and clipped into ``[-1, 1]`` by :func:`check_actions`.
+        """Step every slot with ``actions`` ``(B, U, 3)``: checked (the shape, all finite,
+        with the errors of :func:`check_actions`) and clipped into ``[-1, 1]`` (by the
+        step kernel, as :func:`check_actions` would).
 
         :raises ValueError: wrong shape or a non-finite action, naming ``actions``.
         """

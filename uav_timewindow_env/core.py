@@ -275,8 +275,9 @@ class BatchedCore:
         The state arrays are replaced by new ones (those held from before the step keep
         the old state: ``events.prev_pos`` is the old ``pos``).
 
-        :param actions: ``(B, U, 3)`` finite actions in ``[-1, 1]`` (the caller validates
-            the values; :meth:`BatchedEnv.step` does). The shape is checked here.
+        :param actions: ``(B, U, 3)`` finite actions (the caller validates the values;
+            :meth:`BatchedEnv.step` does); the kernel clips them into ``[-1, 1]``. The
+            shape is checked here.
         """
         b, u = self.n_envs, self.n_uavs
         actions = np.ascontiguousarray(actions, dtype=np.float64)

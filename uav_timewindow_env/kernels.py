@@ -22,7 +22,13 @@ which the serial kernels compile as ``range``; their ``*_parallel`` twins are th
 code compiled with ``parallel=True`` (compiled only when first called). Each scenario is
 computed on its own rows (per-scenario scratch rows, no reduction across the batch), so
 both give the same numbers to the bit. Which one runs, with how many threads, is
-:mod:`.threads`'s decision (the serial kernels by default).
+:mod:`.threads`'s decision (the serial kernels by default). With the serial kernels,
+``BatchedEnv.step`` makes one call, :func:`step_env`, which runs ``step_world``,
+``estimated_arrival``, ``reward_parts`` and ``observe`` in that order
+(at ``B = 1`` numba's cost per call and per argument is most of the time, so it takes
+few arguments: state, outputs and limits as blocks). :func:`place_peaks` places a
+random terrain's peaks (:class:`~uav_timewindow_env.TerrainConfig`) from uniform
+numbers drawn ahead.
 """
 
 from __future__ import annotations
