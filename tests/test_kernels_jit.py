@@ -83,10 +83,9 @@ def test_second_start_compiles_nothing(tmp_path):
     assert any(p.endswith(".nbi") for _, _, files in os.walk(cache) for p in files)
     second = stats()
     assert sum(miss for _, miss in second.values()) == 0, second  # nothing compiled
-    # what a scenario draw, a reset and a step call from Python (step_env calls the world
+    # what a scenario draw, BatchedEnv() and a step call from Python (step_env calls the world
     # step, eta, reward and observation kernels inside its compiled code)
-    for name in ("step_env", "observe", "estimated_arrival", "terrain_heights",
-                 "place_peaks"):
+    for name in ("step_env", "estimated_arrival", "terrain_heights", "place_peaks"):
         assert second[name] == [1, 0], (name, second)
 
 
