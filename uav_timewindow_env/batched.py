@@ -21,9 +21,8 @@ from .threads import use_parallel
 
 __all__ = ["BatchedEnv", "StepOutput", "check_actions"]
 
-# the rows of the blocks BatchedEnv._advance returns (the layout of kernels.step_env)
-STATE_ROWS = ("psi", "gamma", "speed", "arrival_time", "path_length", "clearance", "goal_dist",
-              "min_clearance", "min_separation")
+# the rows of the blocks BatchedEnv._advance returns (the layout of kernels.step_env),
+# after the core's STATE_ROWS and the step's length, clearance and separation
 ETA_ROW, REWARD_ROW, PARTS_ROW = 12, 13, 14
 TERMINATED_ROW, TRUNCATED_ROW = 5, 6
 
@@ -166,15 +165,16 @@ class BatchedEnv:
             self._settings_of = w
         return self._settings
 
-    def _advance(self, actions: np.ndarray):
+    def _advance(self, actions: np.ndarray, events: bool = True):
         """Step checked actions (:meth:`_checked`): ``(obs, floats, flags, events)``,
         ``floats`` ``(22, B, U)`` and ``flags`` ``(7, B, U)`` in the layout of
-        :func:`.kernels.step_env` (rows: :data:`STATE_ROWS`, the step's length,
+        :func:`.kernels.step_env` (rows: :data:`.core.STATE_ROWS`, the step's length,
         clearance and separation, then :data:`ETA_ROW`, :data:`REWARD_ROW`, from
         :data:`PARTS_ROW` the parts; flags ``active``, ``arrived``, ``crashed``,
         ``collided``, ``out_of_bounds``, then :data:`TERMINATED_ROW`,
         :data:`TRUNCATED_ROW`). The serial kernels run as one call; the parallel ones as
-        four, their results copied into the same layout."""
+        four, their results copied into the same layout. ``events=False``: no
+        :class:`StepEvents` (``None``; the PettingZoo env needs none)."""
         core = self.core
         b, u = core.n_envs, core.n_uavs
         prev, dist_prev, eta_prev = core.pos, core.goal_dist, self.eta
@@ -205,6 +205,5 @@ class BatchedEnv:
             weights, core._any_waiver, centre, speed_estimate,
             prev, core._state, core.status, core.time, core.steps, eta_prev, *new, obs,
         )
-        events = core._commit(prev, *new)
         self.eta = floats[ETA_ROW]
-        return obs, floats, flags, events
+        return obs, floats, flags, core._commit(prev, *new, events=events)

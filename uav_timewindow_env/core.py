@@ -46,6 +46,7 @@ __all__ = [
     "CRASHED",
     "FLYING",
     "OUT_OF_BOUNDS",
+    "STATE_ROWS",
     "STATUS_NAMES",
     "TIMEOUT",
     "BatchedCore",
@@ -53,8 +54,28 @@ __all__ = [
     "StepEvents",
 ]
 
+# the rows of the (B, U) float state in its block (BatchedCore._state; .kernels.step_env)
+STATE_ROWS = ("psi", "gamma", "speed", "arrival_time", "path_length", "clearance", "goal_dist",
+              "min_clearance", "min_separation")
+
 # status codes FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = 0 ... 5
 STATUS_NAMES = ("flying", "arrived", "crashed", "collided", "out_of_bounds", "timeout")
+
+
+def _state_row(row: int, doc: str) -> property:
+    """A ``(B, U)`` float state array of :class:`BatchedCore`: row ``row`` of its state
+    block. Assigning one replaces the block by a copy with that row set, so arrays held
+    from before keep their values (as after a step)."""
+
+    def get(self: BatchedCore) -> np.ndarray:
+        return self._state[row]
+
+    def set_(self: BatchedCore, value: np.ndarray) -> None:
+        state = self._state.copy()
+        state[row] = value
+        self._state = state
+
+    return property(get, set_, doc=doc)
 
 
 @dataclass
@@ -106,8 +127,8 @@ class BatchedCore:
     ``steps`` ``(B,)``. Scenario data are stored as arrays too (``goals``, ``windows``, the terrain
     ``peaks`` padded with flat peaks, the limits as ``(B, 1)`` columns, ``fitness_rate``
     ``k + (1 - k) K`` of Eqs 10-11, the neighbour table). Each step replaces the state
-    arrays by new ones; the ``(B, U)`` float ones are views of one block, which the fused
-    step kernel reads: change them in place (``reset`` does), never rebind them.
+    arrays by new ones; the ``(B, U)`` float ones are rows of one block, which the fused
+    step kernel reads (assigning one copies the block).
     """
 
     def __init__(self, scenarios: Sequence[Scenario], threads: int | None = None) -> None:
@@ -139,13 +160,9 @@ class BatchedCore:
         self.neighbour_valid = np.zeros((b, u, self.n_neighbours), dtype=bool)
         self.pos = np.zeros((b, u, 3))
         self.status = np.zeros((b, u), dtype=np.int8)
-        # the (B, U) float state: views of one block, as every step leaves them (_commit)
-        floats = np.zeros((12, b, u))
-        floats[3] = np.nan  # arrival_time
-        floats[7:9] = np.inf  # min_clearance, min_separation
-        self._commit(self.pos, self.pos, floats, np.zeros((5, b, u), dtype=bool),
-                     self.status, np.zeros(b), np.zeros(b, dtype=np.int64),
-                     np.zeros(b, dtype=bool))
+        self._state = np.zeros((12, b, u))  # the (B, U) float state (STATE_ROWS)
+        self.time = np.zeros(b)
+        self.steps = np.zeros(b, dtype=np.int64)
         self.reset()
 
     def _alloc_peaks(self, n_peaks: int) -> None:
@@ -318,16 +335,17 @@ class BatchedCore:
 
     def _commit(self, prev: np.ndarray, new_pos: np.ndarray, floats: np.ndarray,
                 flags: np.ndarray, status: np.ndarray, time: np.ndarray, steps: np.ndarray,
-                truncated: np.ndarray) -> StepEvents:
+                truncated: np.ndarray, events: bool = True) -> StepEvents | None:
         """Make the arrays of :meth:`_next_arrays`, written by a step kernel, the state;
-        the step's events. The float state are views of ``floats``, which the fused step
-        kernel reads as one block (``_state``)."""
-        (self.psi, self.gamma, self.speed, self.arrival_time, self.path_length,
-         self.clearance, self.goal_dist, self.min_clearance, self.min_separation,
-         step_length, step_clearance, step_separation) = floats[:12]
+        the step's events (``None`` with ``events=False``). The float state arrays are
+        rows of ``floats`` (:data:`STATE_ROWS`), which the fused step kernel reads as one
+        block."""
         self._state = floats
-        active, arrived, crashed, collided, out_of_bounds = flags[:5]
         self.pos, self.status, self.time, self.steps = new_pos, status, time, steps
+        if not events:
+            return None
+        step_length, step_clearance, step_separation = floats[9:12]
+        active, arrived, crashed, collided, out_of_bounds = flags[:5]
         return StepEvents(
             active=active,
             prev_pos=prev,
@@ -340,6 +358,17 @@ class BatchedCore:
             out_of_bounds=out_of_bounds,
             truncated=truncated,
         )
+
+    # the (B, U) float state: rows of the state block (a new block after every step)
+    psi = _state_row(0, "``(B, U)`` headings.")
+    gamma = _state_row(1, "``(B, U)`` climb angles.")
+    speed = _state_row(2, "``(B, U)`` speeds.")
+    arrival_time = _state_row(3, "``(B, U)`` arrival times (NaN until arrival).")
+    path_length = _state_row(4, "``(B, U)`` distance flown.")
+    clearance = _state_row(5, "``(B, U)`` height above the terrain now.")
+    goal_dist = _state_row(6, "``(B, U)`` straight distance to the slot now.")
+    min_clearance = _state_row(7, "``(B, U)`` lowest clearance so far.")
+    min_separation = _state_row(8, "``(B, U)`` closest approach to another UAV so far.")
 
 
 class CoreRows:

@@ -9,15 +9,8 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from .batched import (
-    PARTS_ROW,
-    REWARD_ROW,
-    STATE_ROWS,
-    TERMINATED_ROW,
-    BatchedEnv,
-    check_actions,
-)
-from .core import ARRIVED, FLYING, STATUS_NAMES
+from .batched import PARTS_ROW, REWARD_ROW, TERMINATED_ROW, BatchedEnv, check_actions
+from .core import ARRIVED, FLYING, STATE_ROWS, STATUS_NAMES
 from .graph import make_adjacency, neighbour_table
 from .observations import observation_size
 from .rewards import REWARD_PARTS, RewardWeights
@@ -239,7 +232,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         else:  # the actions of UAVs no longer flying are ignored
             joint = np.zeros((1, n, 3))
             joint[0, [i for _, i in pairs]] = stacked
-        obs, floats, flags, _ = batch._advance(joint)  # clipped into [-1, 1] there
+        obs, floats, flags, _ = batch._advance(joint, events=False)  # clipped there
         self._obs = obs = obs[0]
         if self.render_mode is not None:
             self._trails.append(core.pos[0].copy())
