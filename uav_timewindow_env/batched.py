@@ -12,12 +12,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .core import CRASHED, OUT_OF_BOUNDS, TIMEOUT, BatchedCore, StepEvents
-from .observations import estimated_arrival, observation_size, observe
-from .rewards import REWARD_PARTS, RewardWeights, reward_arrays
+from .observations import LOOKAHEAD, estimated_arrival, observation_size, observe
+from .rewards import REWARD_PARTS, RewardWeights, _weight_vector, reward_arrays
 from .scenario import Scenario
+from .threads import use_parallel
 
 __all__ = ["BatchedEnv", "StepOutput", "check_actions"]
+
+# the rows of the blocks BatchedEnv._advance returns (the layout of kernels.step_env),
+# after the core's STATE_ROWS and the step's length, clearance and separation
+ETA_ROW, REWARD_ROW, PARTS_ROW = 12, 13, 14
+TERMINATED_ROW, TRUNCATED_ROW = 5, 6
 
 # status code -> failed (crashed, collided or out of the box)
 _FAILED = np.zeros(TIMEOUT + 1, dtype=bool)
@@ -128,28 +135,83 @@ class BatchedEnv:
         return observe(self.core, self.eta)
 
     def step(self, actions: np.ndarray) -> StepOutput:
-        """Step every slot with ``actions`` ``(B, U, 3)``: checked (the shape, all finite)
-        and clipped into ``[-1, 1]`` by :func:`check_actions`.
+        """Step every slot with ``actions`` ``(B, U, 3)``: checked (the shape, all finite,
+        with the errors of :func:`check_actions`) and clipped into ``[-1, 1]`` (by the
+        step kernel, as :func:`check_actions` would).
 
         :raises ValueError: wrong shape or a non-finite action, naming ``actions``.
         """
-        core = self.core
-        actions = check_actions(actions, (core.n_envs, core.n_uavs, 3))
-        failed_before = _FAILED[core.status]
-        dist_prev, eta_prev = core.goal_dist, self.eta
-        events = core.step(actions)
-        self._refresh()
-        parts, reward = reward_arrays(
-            core, events, self.reward_weights, dist_prev, core.goal_dist, eta_prev, self.eta,
-            failed_before,
-        )
-        terminated = events.terminated
-        truncated = events.active & ~terminated & events.truncated[:, None]
+        obs, floats, flags, events = self._advance(self._checked(actions))
         return StepOutput(
-            obs=self.observe(),
-            reward=reward,
-            parts=dict(zip(REWARD_PARTS, parts, strict=True)),
-            terminated=terminated,
-            truncated=truncated,
+            obs=obs,
+            reward=floats[REWARD_ROW],
+            parts=dict(zip(REWARD_PARTS, floats[PARTS_ROW:], strict=True)),
+            terminated=flags[TERMINATED_ROW],
+            truncated=flags[TRUNCATED_ROW],
             events=events,
         )
+
+    def _checked(self, actions: object) -> np.ndarray:
+        """``actions`` as C-contiguous float64 of shape ``(B, U, 3)``, all finite, or the
+        error of :func:`check_actions`; the kernels clip them into ``[-1, 1]``."""
+        shape = (self.core.n_envs, self.core.n_uavs, 3)
+        try:
+            a = np.ascontiguousarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != shape or not np.isfinite(a).all():
+            a = check_actions(actions, shape)  # raises, naming the bad value
+        return a
+
+    def _kernel_settings(self) -> tuple[np.ndarray, bool, bool]:
+        """The reward weights as the kernels read them (kept while ``reward_weights`` is
+        the same object)."""
+        w = self.reward_weights
+        if getattr(self, "_settings_of", None) is not w:
+            self._settings = (_weight_vector(w), w.window_target == "centre",
+                              w.window_estimate == "speed")
+            self._settings_of = w
+        return self._settings
+
+    def _advance(self, actions: np.ndarray, events: bool = True):
+        """Step checked actions (:meth:`_checked`): ``(obs, floats, flags, events)``,
+        ``floats`` ``(22, B, U)`` and ``flags`` ``(7, B, U)`` in the layout of
+        :func:`.kernels.step_env` (rows: :data:`.core.STATE_ROWS`, the step's length,
+        clearance and separation, then :data:`ETA_ROW`, :data:`REWARD_ROW`, from
+        :data:`PARTS_ROW` the parts; flags ``active``, ``arrived``, ``crashed``,
+        ``collided``, ``out_of_bounds``, then :data:`TERMINATED_ROW`,
+        :data:`TRUNCATED_ROW`). The serial kernels run as one call; the parallel ones as
+        four, their results copied into the same layout. ``events=False``: no
+        :class:`StepEvents` (``None``; the PettingZoo env needs none)."""
+        core = self.core
+        b, u = core.n_envs, core.n_uavs
+        prev, dist_prev, eta_prev = core.pos, core.goal_dist, self.eta
+        weights, centre, speed_estimate = self._kernel_settings()
+        new = core._next_arrays(PARTS_ROW + len(REWARD_PARTS), TRUNCATED_ROW + 1)
+        floats, flags = new[1], new[2]
+        if use_parallel(b, core.threads):
+            failed_before = _FAILED[core.status]
+            events = core.step(actions)
+            self._refresh()
+            parts, reward = reward_arrays(
+                core, events, self.reward_weights, dist_prev, core.goal_dist, eta_prev,
+                self.eta, failed_before,
+            )
+            floats[:ETA_ROW] = core._state
+            floats[ETA_ROW] = self.eta
+            floats[REWARD_ROW] = reward
+            floats[PARTS_ROW:] = parts
+            flags[:TERMINATED_ROW] = (events.active, events.arrived, events.crashed,
+                                      events.collided, events.out_of_bounds)
+            flags[TERMINATED_ROW] = events.terminated
+            flags[TRUNCATED_ROW] = events.active & ~events.terminated & events.truncated[:, None]
+            return self.observe(), floats, flags, events
+        obs = np.empty((b, u, self.obs_size), dtype=np.float32)
+        kernels.step_env(
+            actions, core.goals, core.windows, core.lower, core.upper, core.base_height,
+            core.peaks, core._limits, core.neighbours, core.neighbour_valid, LOOKAHEAD,
+            weights, core._any_waiver, centre, speed_estimate,
+            prev, core._state, core.status, core.time, core.steps, eta_prev, *new, obs,
+        )
+        self.eta = floats[ETA_ROW]
+        return obs, floats, flags, core._commit(prev, *new, events=events)

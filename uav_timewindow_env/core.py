@@ -46,6 +46,7 @@ __all__ = [
     "CRASHED",
     "FLYING",
     "OUT_OF_BOUNDS",
+    "STATE_ROWS",
     "STATUS_NAMES",
     "TIMEOUT",
     "BatchedCore",
@@ -53,8 +54,28 @@ __all__ = [
     "StepEvents",
 ]
 
+# the rows of the (B, U) float state in its block (BatchedCore._state; .kernels.step_env)
+STATE_ROWS = ("psi", "gamma", "speed", "arrival_time", "path_length", "clearance", "goal_dist",
+              "min_clearance", "min_separation")
+
 # status codes FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = 0 ... 5
 STATUS_NAMES = ("flying", "arrived", "crashed", "collided", "out_of_bounds", "timeout")
+
+
+def _state_row(row: int, doc: str) -> property:
+    """A ``(B, U)`` float state array of :class:`BatchedCore`: row ``row`` of its state
+    block. Assigning one replaces the block by a copy with that row set, so arrays held
+    from before keep their values (as after a step)."""
+
+    def get(self: BatchedCore) -> np.ndarray:
+        return self._state[row]
+
+    def set_(self: BatchedCore, value: np.ndarray) -> None:
+        state = self._state.copy()
+        state[row] = value
+        self._state = state
+
+    return property(get, set_, doc=doc)
 
 
 @dataclass
@@ -105,7 +126,9 @@ class BatchedCore:
     slot now), ``path_length``, ``min_clearance``, ``min_separation``, ``time`` ``(B,)``,
     ``steps`` ``(B,)``. Scenario data are stored as arrays too (``goals``, ``windows``, the terrain
     ``peaks`` padded with flat peaks, the limits as ``(B, 1)`` columns, ``fitness_rate``
-    ``k + (1 - k) K`` of Eqs 10-11, the neighbour table).
+    ``k + (1 - k) K`` of Eqs 10-11, the neighbour table). Each step replaces the state
+    arrays by new ones; the ``(B, U)`` float ones are rows of one block, which the fused
+    step kernel reads (assigning one copies the block).
     """
 
     def __init__(self, scenarios: Sequence[Scenario], threads: int | None = None) -> None:
@@ -124,12 +147,10 @@ class BatchedCore:
         self.upper = np.zeros((b, 1, 3))
         self.goals = np.zeros((b, u, 3))
         self.windows = np.zeros((b, u, 2))
-        for name in (
-            "dt", "v_min", "v_max", "max_turn", "max_climb", "min_turn_radius", "min_height",
-            "safe_distance", "collision_distance", "arrival_radius", "waiver_radius",
-            "max_steps", "fitness_rate",
-        ):
-            setattr(self, name, np.zeros((b, 1)))
+        # the limit columns are views of one block, which the fused step kernel reads
+        self._limits = np.zeros((len(kernels.LIMITS), b, 1))
+        for name, column in zip(kernels.LIMITS, self._limits, strict=True):
+            setattr(self, name, column)
         self._loaded: list[Scenario | None] = [None] * b
         self.starts = np.zeros((b, u, 3))
         self.start_psi = np.zeros((b, u))
@@ -139,16 +160,8 @@ class BatchedCore:
         self.neighbours = np.zeros((b, u, self.n_neighbours), dtype=np.intp)
         self.neighbour_valid = np.zeros((b, u, self.n_neighbours), dtype=bool)
         self.pos = np.zeros((b, u, 3))
-        self.psi = np.zeros((b, u))
-        self.gamma = np.zeros((b, u))
-        self.speed = np.zeros((b, u))
         self.status = np.zeros((b, u), dtype=np.int8)
-        self.arrival_time = np.full((b, u), np.nan)
-        self.path_length = np.zeros((b, u))
-        self.clearance = np.zeros((b, u))
-        self.goal_dist = np.zeros((b, u))
-        self.min_clearance = np.full((b, u), np.inf)
-        self.min_separation = np.full((b, u), np.inf)
+        self._state = np.zeros((12, b, u))  # the (B, U) float state (STATE_ROWS)
         self.time = np.zeros(b)
         self.steps = np.zeros(b, dtype=np.int64)
         self.reset()
@@ -215,20 +228,21 @@ class BatchedCore:
             if self._loaded[int(i)] is not s:
                 self._load(int(i), s)
         self._any_waiver = bool(np.any(self.waiver_radius > 0))
-        # the dynamic state, for all reset slots at once
-        self.pos[idx] = self.starts[idx]
-        self.psi[idx] = self.start_psi[idx]
-        self.gamma[idx] = 0.0
-        self.speed[idx] = self.start_speed[idx]
-        self.status[idx] = FLYING
-        self.arrival_time[idx] = np.nan
-        self.path_length[idx] = 0.0
-        self.clearance[idx] = self.start_clearance[idx]
-        self.min_clearance[idx] = self.start_clearance[idx]
-        self.goal_dist[idx] = self.start_goal_dist[idx]
-        self.min_separation[idx] = np.inf
-        self.time[idx] = 0.0
-        self.steps[idx] = 0
+        # the dynamic state, for all reset slots at once (a slice when all: no gather)
+        sel = slice(None) if index is None else idx
+        self.pos[sel] = self.starts[sel]
+        self.psi[sel] = self.start_psi[sel]
+        self.gamma[sel] = 0.0
+        self.speed[sel] = self.start_speed[sel]
+        self.status[sel] = FLYING
+        self.arrival_time[sel] = np.nan
+        self.path_length[sel] = 0.0
+        self.clearance[sel] = self.start_clearance[sel]
+        self.min_clearance[sel] = self.start_clearance[sel]
+        self.goal_dist[sel] = self.start_goal_dist[sel]
+        self.min_separation[sel] = np.inf
+        self.time[sel] = 0.0
+        self.steps[sel] = 0
 
     def _load(self, i: int, s: Scenario) -> None:
         """Copy scenario ``s``'s static data into slot ``i``."""
@@ -307,25 +321,20 @@ class BatchedCore:
         The state arrays are replaced by new ones (those held from before the step keep
         the old state: ``events.prev_pos`` is the old ``pos``).
 
-        :param actions: ``(B, U, 3)`` finite actions in ``[-1, 1]`` (the caller validates
-            the values; :meth:`BatchedEnv.step` does). The shape is checked here.
+        :param actions: ``(B, U, 3)`` finite actions (the caller validates the values;
+            :meth:`BatchedEnv.step` does); the kernel clips them into ``[-1, 1]``. The
+            shape is checked here.
         """
         b, u = self.n_envs, self.n_uavs
         actions = np.ascontiguousarray(actions, dtype=np.float64)
         if actions.shape != (b, u, 3):
             raise ValueError(f"actions must have shape {(b, u, 3)}, got {actions.shape}")
         prev = self.pos
-        # the (B, U) outputs in two blocks (few allocations: at B = 1 they add up)
-        floats = np.empty((12, b, u))
+        new = self._next_arrays()
+        new_pos, floats, flags, status, time, steps, truncated = new
         (psi, gamma, speed, arrival_time, path_length, clearance, goal_dist, min_clearance,
          min_separation, step_length, step_clearance, step_separation) = floats
-        flags = np.empty((5, b, u), dtype=bool)
         active, arrived, crashed, collided, out_of_bounds = flags
-        new_pos = np.empty((b, u, 3))
-        status = np.empty((b, u), dtype=np.int8)
-        time = np.empty(b)
-        steps = np.empty(b, dtype=np.int64)
-        truncated = np.empty(b, dtype=bool)
         step_world = (kernels.step_world_parallel if use_parallel(b, self.threads)
                       else kernels.step_world)
         step_world(
@@ -341,11 +350,31 @@ class BatchedCore:
             active, step_length, step_clearance, step_separation, arrived, crashed, collided,
             out_of_bounds, truncated,
         )
-        self.pos, self.psi, self.gamma, self.speed = new_pos, psi, gamma, speed
-        self.status, self.arrival_time, self.path_length = status, arrival_time, path_length
-        self.clearance, self.goal_dist = clearance, goal_dist
-        self.min_clearance, self.min_separation = min_clearance, min_separation
-        self.time, self.steps = time, steps
+        return self._commit(prev, *new)
+
+    def _next_arrays(self, n_floats: int = 12, n_flags: int = 5) -> tuple[np.ndarray, ...]:
+        """Fresh arrays for the state after a step and for its events (see
+        :func:`.kernels.step_env` for the blocks): ``new_pos``, ``floats``
+        ``(n_floats, B, U)``, ``flags`` ``(n_flags, B, U)``, ``status``, ``time``,
+        ``steps``, ``truncated``. Few allocations: at ``B = 1`` they add up."""
+        b, u = self.n_envs, self.n_uavs
+        return (np.empty((b, u, 3)), np.empty((n_floats, b, u)),
+                np.empty((n_flags, b, u), dtype=bool), np.empty((b, u), dtype=np.int8),
+                np.empty(b), np.empty(b, dtype=np.int64), np.empty(b, dtype=bool))
+
+    def _commit(self, prev: np.ndarray, new_pos: np.ndarray, floats: np.ndarray,
+                flags: np.ndarray, status: np.ndarray, time: np.ndarray, steps: np.ndarray,
+                truncated: np.ndarray, events: bool = True) -> StepEvents | None:
+        """Make the arrays of :meth:`_next_arrays`, written by a step kernel, the state;
+        the step's events (``None`` with ``events=False``). The float state arrays are
+        rows of ``floats`` (:data:`STATE_ROWS`), which the fused step kernel reads as one
+        block."""
+        self._state = floats
+        self.pos, self.status, self.time, self.steps = new_pos, status, time, steps
+        if not events:
+            return None
+        step_length, step_clearance, step_separation = floats[9:12]
+        active, arrived, crashed, collided, out_of_bounds = flags[:5]
         return StepEvents(
             active=active,
             prev_pos=prev,
@@ -358,6 +387,17 @@ class BatchedCore:
             out_of_bounds=out_of_bounds,
             truncated=truncated,
         )
+
+    # the (B, U) float state: rows of the state block (a new block after every step)
+    psi = _state_row(0, "``(B, U)`` headings.")
+    gamma = _state_row(1, "``(B, U)`` climb angles.")
+    speed = _state_row(2, "``(B, U)`` speeds.")
+    arrival_time = _state_row(3, "``(B, U)`` arrival times (NaN until arrival).")
+    path_length = _state_row(4, "``(B, U)`` distance flown.")
+    clearance = _state_row(5, "``(B, U)`` height above the terrain now.")
+    goal_dist = _state_row(6, "``(B, U)`` straight distance to the slot now.")
+    min_clearance = _state_row(7, "``(B, U)`` lowest clearance so far.")
+    min_separation = _state_row(8, "``(B, U)`` closest approach to another UAV so far.")
 
 
 class CoreRows:

@@ -22,7 +22,13 @@ which the serial kernels compile as ``range``; their ``*_parallel`` twins are th
 code compiled with ``parallel=True`` (compiled only when first called). Each scenario is
 computed on its own rows (per-scenario scratch rows, no reduction across the batch), so
 both give the same numbers to the bit. Which one runs, with how many threads, is
-:mod:`.threads`'s decision (the serial kernels by default).
+:mod:`.threads`'s decision (the serial kernels by default). With the serial kernels,
+``BatchedEnv.step`` makes one call, :func:`step_env`, which runs ``step_world``,
+``estimated_arrival``, ``reward_parts`` and ``observe`` in that order
+(at ``B = 1`` numba's cost per call and per argument is most of the time, so it takes
+few arguments: state, outputs and limits as blocks). :func:`place_peaks` places a
+random terrain's peaks (:class:`~uav_timewindow_env.TerrainConfig`) from uniform
+numbers drawn ahead.
 """
 
 from __future__ import annotations
@@ -39,14 +45,20 @@ __all__ = [
     "COLLIDED",
     "CRASHED",
     "FLYING",
+    "LIMITS",
+    "NEED_MORE",
     "OUT_OF_BOUNDS",
+    "PLACED",
     "TIMEOUT",
+    "add_peak_if_clear",
     "estimated_arrival",
     "integrate_many",
     "observe",
     "observe_parallel",
+    "place_peaks",
     "reward_parts",
     "reward_parts_parallel",
+    "step_env",
     "step_world",
     "step_world_parallel",
     "sync_potentials",
@@ -101,6 +113,16 @@ def _parallel_twin(kernel, name):
 
 
 # ---------------------------------------------------------------------- kinematics
+
+
+@_kernel
+def saturate(x):
+    """``x`` clipped to ``[-1, 1]`` (NaN stays NaN, as with ``np.clip``)."""
+    if x < -1.0:
+        return -1.0
+    if x > 1.0:
+        return 1.0
+    return x
 
 
 @_kernel
@@ -161,6 +183,63 @@ def terrain_heights(x, y, base, peaks, out):
     for n in range(x.shape[0]):
         for m in range(x.shape[1]):
             out[n, m] = terrain_height(x[n, m], y[n, m], base[n], peaks[n])
+
+
+@_kernel
+def add_peak_if_clear(x, y, peak, current, ceiling):
+    """Add the terrain of ``peak`` ``(1, 5)`` to the heights ``current`` at the points
+    ``x``, ``y`` (all ``(M,)``) if every sum stays at most ``ceiling``; whether it did
+    (``current`` is left as it was when not)."""
+    n_points = x.shape[0]
+    total = np.empty(n_points)
+    for m in range(n_points):
+        h = current[m] + terrain_height(x[m], y[m], 0.0, peak)
+        if not h <= ceiling[m]:
+            return False
+        total[m] = h
+    current[:] = total
+    return True
+
+
+PLACED = -1  # place_peaks: every peak placed
+NEED_MORE = -2  # place_peaks: the uniform numbers ran out before it was done
+
+
+@_kernel
+def place_peaks(uniform, box, ranges, max_tries, x, y, current, ceiling, peaks, used):
+    """:meth:`~uav_timewindow_env.TerrainConfig.sample`'s tries, in its order: peak after
+    peak, each try drawn from the next 5 of ``uniform`` (numbers in ``[0, 1)``: centre x,
+    centre y, height, spread x, spread y, each ``lo + (hi - lo) u``) and kept when
+    :func:`add_peak_if_clear` keeps it, up to ``max_tries`` tries a peak.
+
+    :param box: ``(2, 2)`` the centres' lower and upper corner (x, y).
+    :param ranges: ``(2, 2)`` the height range and the spread range.
+    :param peaks: ``(P, 5)`` out: the peaks placed. ``used[0]`` out: numbers consumed.
+    :returns: :data:`PLACED`, :data:`NEED_MORE`, or the index of the peak that found no
+        place in ``max_tries`` tries.
+    """
+    k = 0
+    for j in range(peaks.shape[0]):
+        placed = False
+        for _ in range(max_tries):
+            if k + 5 > uniform.shape[0]:
+                used[0] = k
+                return NEED_MORE
+            peak = peaks[j : j + 1]
+            peak[0, 0] = box[0, 0] + (box[1, 0] - box[0, 0]) * uniform[k]
+            peak[0, 1] = box[0, 1] + (box[1, 1] - box[0, 1]) * uniform[k + 1]
+            peak[0, 2] = ranges[0, 0] + (ranges[0, 1] - ranges[0, 0]) * uniform[k + 2]
+            peak[0, 3] = ranges[1, 0] + (ranges[1, 1] - ranges[1, 0]) * uniform[k + 3]
+            peak[0, 4] = ranges[1, 0] + (ranges[1, 1] - ranges[1, 0]) * uniform[k + 4]
+            k += 5
+            if add_peak_if_clear(x, y, peak, current, ceiling):
+                placed = True
+                break
+        if not placed:
+            used[0] = k
+            return j
+    used[0] = k
+    return PLACED
 
 
 # ---------------------------------------------------------------------- world step
@@ -289,7 +368,8 @@ def step_world(
                 arrived[b, u] = False
                 continue
             p_psi, p_gamma, p_speed, dx, dy, dz = integrate(
-                actions[b, u, 0], actions[b, u, 1], actions[b, u, 2], psi[b, u], t_dt,
+                saturate(actions[b, u, 0]), saturate(actions[b, u, 1]),
+                saturate(actions[b, u, 2]), psi[b, u], t_dt,
                 v_min[b, 0], v_max[b, 0], max_turn[b, 0], max_climb[b, 0],
                 min_turn_radius[b, 0],
             )
@@ -370,16 +450,6 @@ def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_ti
                 out[b, u] = time[b] + to_go / speed[b, u]
             else:
                 out[b, u] = math.nan
-
-
-@_kernel
-def saturate(x):
-    """``x`` clipped to ``[-1, 1]`` (NaN stays NaN, as with ``np.clip``)."""
-    if x < -1.0:
-        return -1.0
-    if x > 1.0:
-        return 1.0
-    return x
 
 
 @_kernel
@@ -632,3 +702,70 @@ def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length,
 
 
 reward_parts_parallel = _parallel_twin(reward_parts, "reward_parts_parallel")
+
+
+# ---------------------------------------------------------------------- the whole step
+
+# the (B, 1) limit columns of BatchedCore, in the order of its ``_limits`` block
+LIMITS = ("dt", "v_min", "v_max", "max_turn", "max_climb", "min_turn_radius", "min_height",
+          "safe_distance", "collision_distance", "arrival_radius", "waiver_radius",
+          "max_steps", "fitness_rate")
+
+
+@_kernel
+def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, neighbours,
+             neighbour_valid, lookahead, weights, any_waiver, centre_target, speed_estimate,
+             pos, state, status, time, steps, eta,
+             new_pos, floats, flags, new_status, new_time, new_steps, truncated, obs):
+    """One call for all of :meth:`~uav_timewindow_env.BatchedEnv.step` after the action
+    check: :func:`step_world`, :func:`estimated_arrival` of the new state,
+    :func:`reward_parts` and :func:`observe`, in that order, on the serial kernels (one
+    dispatch instead of four, and few arguments: at ``B = 1`` each costs; the numbers
+    are theirs).
+
+    ``limits`` ``(13, B, 1)``: the columns named by :data:`LIMITS`. ``state``
+    ``(>= 9, B, U)``: ``psi``, ``gamma``, ``speed``, ``arrival_time``, ``path_length``,
+    ``clearance``, ``goal_dist``, ``min_clearance``, ``min_separation`` before the step;
+    ``eta`` the estimated arrival times before it. Out: ``floats`` ``(22, B, U)``, those
+    nine after the step, the step's ``step_length``, ``clearance``, ``min_separation``,
+    then ``eta``, the reward and the 8 reward parts after it; ``flags`` ``(7, B, U)``:
+    ``active``, ``arrived``, ``crashed``, ``collided``, ``out_of_bounds``, terminated,
+    truncated.
+    """
+    n_envs, n_uavs = status.shape
+    dt = limits[0]
+    v_min = limits[1]
+    v_max = limits[2]
+    arrival_radius = limits[9]
+    failed_before = np.empty((n_envs, n_uavs), dtype=np.bool_)
+    for b in range(n_envs):
+        for u in range(n_uavs):
+            code = status[b, u]
+            failed_before[b, u] = CRASHED <= code <= OUT_OF_BOUNDS
+    step_world(
+        actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, limits[3],
+        limits[4], limits[5], limits[8], arrival_radius, limits[10], limits[11], any_waiver,
+        pos, state[0], state[1], state[2], status, state[3], state[4], state[5], state[7],
+        state[8], time, steps,
+        new_pos, floats[0], floats[1], floats[2], new_status, floats[3], floats[4],
+        floats[5], floats[6], floats[7], floats[8], new_time, new_steps,
+        flags[0], floats[9], floats[10], floats[11], flags[1], flags[2], flags[3], flags[4],
+        truncated,
+    )
+    estimated_arrival(new_time, floats[6], arrival_radius, floats[2], new_status, floats[3],
+                      floats[12])
+    reward_parts(
+        flags[0], flags[1], flags[2], flags[3], flags[4], floats[9], floats[10], floats[11],
+        state[6], floats[6], eta, floats[12], failed_before, new_time, windows, dt, v_min,
+        v_max, limits[6], limits[7], arrival_radius, limits[12], weights, centre_target,
+        speed_estimate, floats[14:22], floats[13],
+    )
+    for b in range(n_envs):
+        for u in range(n_uavs):
+            ended = flags[1, b, u] or flags[2, b, u] or flags[3, b, u] or flags[4, b, u]
+            flags[5, b, u] = ended
+            flags[6, b, u] = flags[0, b, u] and not ended and truncated[b]
+    observe(floats[12], new_pos, floats[0], floats[1], floats[2], new_status, floats[5],
+            floats[6], new_time, goals, windows, lower, upper, base_height, peaks, dt, v_min,
+            v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
+            lookahead, obs)

@@ -9,15 +9,20 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from .batched import BatchedEnv, check_actions
-from .core import ARRIVED, FLYING, STATUS_NAMES
+from .batched import PARTS_ROW, REWARD_ROW, TERMINATED_ROW, BatchedEnv, check_actions
+from .core import ARRIVED, FLYING, STATE_ROWS, STATUS_NAMES
 from .graph import make_adjacency, neighbour_table
 from .observations import observation_size
-from .rewards import RewardWeights
+from .rewards import REWARD_PARTS, RewardWeights
 from .scenario import Scenario, ScenarioConfig, make_config, preset_argument
 from .validation import check_seed
 
 __all__ = ["UAVTimeWindowParallelEnv"]
+
+# where the info values lie in a UAV's column of the step's float block
+_ARRIVAL, _PATH, _CLEARANCE, _SEPARATION = (
+    STATE_ROWS.index(n) for n in ("arrival_time", "path_length", "min_clearance",
+                                  "min_separation"))
 
 
 class UAVTimeWindowParallelEnv(ParallelEnv):
@@ -134,6 +139,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._batch: BatchedEnv | None = None
         self._obs: np.ndarray | None = None
+        self._live_rows: list[tuple[str, int]] = []  # (agent, core row) of self.agents
         self._trails: list[np.ndarray] = []
         self._renderer = None
 
@@ -191,6 +197,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
             self._batch = BatchedEnv([scenario], self.reward_weights)
         obs = self._batch.reset(None, [scenario])[0]
         self.agents = self.possible_agents[:]
+        self._live_rows = [(a, i) for i, a in enumerate(self.agents)]
         self._obs = obs
         self._trails = [self._batch.core.pos[0].copy()]
         zeros = [dict.fromkeys(self._batch.reward_parts, 0.0) for _ in self.agents]
@@ -200,80 +207,99 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if self._batch is None:
             raise RuntimeError("step() called before reset(); call reset() first")
-        if not self.agents:
+        live = self.agents
+        if not live:
             raise RuntimeError("step() called after the episode ended; call reset() first")
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict keyed by agent, got {type(actions).__name__}")
-        unknown = [a for a in actions if a not in self._index]
-        if unknown:
-            raise KeyError(f"unknown agent(s) {unknown} in actions; agents are {self.agents}")
-        live = self.agents
-        missing = [a for a in live if a not in actions]
-        if missing:
-            raise KeyError(f"actions are missing live agent(s) {missing}")
-        core = self._batch.core
-        rows = [self._index[a] for a in live]
         try:
-            stacked = np.array([actions[a] for a in live])
+            given = [actions[a] for a in live]
+        except KeyError:
+            given = None
+        if given is None or len(actions) != len(live):  # keys of ended agents are ignored
+            unknown = [a for a in actions if a not in self._index]
+            if unknown:
+                raise KeyError(
+                    f"unknown agent(s) {unknown} in actions; agents are {self.agents}")
+            missing = [a for a in live if a not in actions]
+            if missing:
+                raise KeyError(f"actions are missing live agent(s) {missing}")
+        try:
+            stacked = np.array(given)  # its dtype tells complex or string actions apart
         except (TypeError, ValueError):
             stacked = None
         if (stacked is None or stacked.dtype.kind not in "biuf"
                 or stacked.shape != (len(live), 3) or not np.isfinite(stacked).all()):
             for a in live:  # find the culprit and raise its error
                 check_actions(actions[a], (3,), f"actions[{a!r}]")
-        joint = np.zeros((1, core.n_uavs, 3))
-        joint[0, rows] = np.clip(stacked, -1.0, 1.0)
-        out = self._batch.step(joint)
-        self._obs = out.obs[0]
+        stacked = stacked.astype(np.float64, copy=False)
+        batch = self._batch
+        core = batch.core
+        n = core.n_uavs
+        pairs = self._live_rows
+        if len(live) == n:
+            joint = stacked.reshape(1, n, 3)
+        else:  # the actions of UAVs no longer flying are ignored
+            joint = np.zeros((1, n, 3))
+            joint[0, [i for _, i in pairs]] = stacked
+        obs, floats, flags, _ = batch._advance(joint, events=False)  # clipped there
+        self._obs = obs = obs[0]
         if self.render_mode is not None:
             self._trails.append(core.pos[0].copy())
-        names = self._batch.reward_parts
-        parts = np.stack([out.parts[n][0] for n in names], axis=1).tolist()
-        reward = out.reward[0].tolist()
-        term = out.terminated[0].tolist()
-        trunc = out.truncated[0].tolist()
-        all_infos = self._infos([dict(zip(names, p, strict=True)) for p in parts])
-        obs = {a: self._obs[i] for a, i in zip(live, rows, strict=True)}
-        rewards = {a: reward[i] for a, i in zip(live, rows, strict=True)}
-        terms = {a: term[i] for a, i in zip(live, rows, strict=True)}
-        truncs = {a: trunc[i] for a, i in zip(live, rows, strict=True)}
-        infos = {a: all_infos[i] for a, i in zip(live, rows, strict=True)}
+        values = floats[:, 0].T.tolist()  # per UAV, the rows of the layout (.batched)
+        ends = flags[TERMINATED_ROW:, 0].T.tolist()
         status = core.status[0].tolist()
-        self.agents = [a for a, i in zip(live, rows, strict=True) if status[i] == FLYING]
+        infos = self._info_dicts(pairs, values, status)
+        obs_out = {a: obs[i] for a, i in pairs}
+        rewards = {a: values[i][REWARD_ROW] for a, i in pairs}
+        terms = {a: ends[i][0] for a, i in pairs}
+        truncs = {a: ends[i][1] for a, i in pairs}
+        self._live_rows = [(a, i) for a, i in pairs if status[i] == FLYING]
+        self.agents = [a for a, _ in self._live_rows]
         if self.render_mode == "human":
             self.render()
-        return obs, rewards, terms, truncs, infos
+        return obs_out, rewards, terms, truncs, infos
 
     def _infos(self, reward_parts: list[dict[str, float]]) -> list[dict[str, Any]]:
         """The info dict of every UAV (see the class docstring), from the core's state."""
         core = self._batch.core
-        status = core.status[0].tolist()
-        arrival = core.arrival_time[0].tolist()
-        lo = core.windows[0, :, 0].tolist()
-        hi = core.windows[0, :, 1].tolist()
-        path = core.path_length[0].tolist()
-        fitness = core.fitness[0].tolist()
-        clearance = core.min_clearance[0].tolist()
-        separation = core.min_separation[0].tolist()
+        values = np.zeros((PARTS_ROW + len(REWARD_PARTS), core.n_uavs))
+        values[: len(STATE_ROWS)] = core._state[: len(STATE_ROWS), 0]
+        values[PARTS_ROW:] = np.array([[p[k] for k in REWARD_PARTS] for p in reward_parts]).T
+        pairs = [(a, i) for i, a in enumerate(self.possible_agents)]
+        return list(self._info_dicts(pairs, values.T.tolist(), core.status[0].tolist())
+                    .values())
+
+    def _info_dicts(self, pairs: list[tuple[str, int]], values: list[list[float]],
+                    status: list[int]) -> dict[str, dict[str, Any]]:
+        """The info dicts of the UAVs ``pairs`` ``[(agent, core row), ...]`` (see the class
+        docstring); ``values[row]`` the UAV's column of the step's float block (the layout
+        of :meth:`BatchedEnv._advance`), ``status[row]`` its status code."""
+        core = self._batch.core
+        windows = core.windows[0].tolist()
+        rate = float(core.fitness_rate[0, 0])
         now = float(core.time[0])
-        infos = []
-        for i, code in enumerate(status):
+        infos = {}
+        for a, i in pairs:
+            v = values[i]
+            code = status[i]
+            lo, hi = windows[i]
             if code == ARRIVED:
-                when = arrival[i]
-                violation = max(lo[i] - when, 0.0) + max(when - hi[i], 0.0)
+                when = v[_ARRIVAL]
+                violation = max(lo - when, 0.0) + max(when - hi, 0.0)
             else:  # not arrived (yet): the lateness so far
                 when = None
-                violation = max(now - hi[i], 0.0)
-            infos.append({
+                violation = max(now - hi, 0.0)
+            infos[a] = {
                 "arrival_time": when,
-                "path_length": path[i],
-                "fitness": fitness[i],
-                "min_clearance": clearance[i],
-                "min_separation": separation[i],
+                "path_length": v[_PATH],
+                "fitness": rate * v[_PATH],
+                "min_clearance": v[_CLEARANCE],
+                "min_separation": v[_SEPARATION],
                 "window_violation": violation,
                 "status": STATUS_NAMES[code],
-                "reward_parts": reward_parts[i],
-            })
+                "reward_parts": dict(zip(REWARD_PARTS, v[PARTS_ROW:], strict=True)),
+            }
         return infos
 
     def state(self) -> np.ndarray:
