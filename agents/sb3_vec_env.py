@@ -54,7 +54,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from uav_timewindow_env import BatchedEnv, RewardWeights, ScenarioConfig, make_config
-from uav_timewindow_env.core import ARRIVED, STATUS_NAMES
+from uav_timewindow_env.core import ARRIVED, STATE_ROWS, STATUS_NAMES
 from uav_timewindow_env.observations import estimated_arrival, observe
 from uav_timewindow_env.rewards import window_distance
 from uav_timewindow_env.scenario import preset_argument
@@ -118,6 +118,9 @@ class UAVVecEnv(VecEnv):
         core = self.batch.core
         arrays = {f"core.{k}": v.copy() for k, v in vars(core).items()
                   if isinstance(v, np.ndarray)}
+        # the float state block: only its state rows (after a step the block also holds
+        # that step's outputs, which no later step reads)
+        arrays["core._state"] = core._state[: len(STATE_ROWS)].copy()
         arrays.update({"eta": self.batch.eta.copy(), "returns": self._returns.copy(),
                        "lengths": self._lengths.copy(), "parts": self._parts.copy()})
         return {"arrays": arrays, "rng": self.rng.bit_generator.state,
@@ -144,7 +147,11 @@ class UAVVecEnv(VecEnv):
         if state["rng"].get("bit_generator") != type(self.rng.bit_generator).__name__:
             raise ValueError(f"state: rng is a {state['rng'].get('bit_generator')} state")
         for name, value in arrays.items():
-            if name.startswith("core."):
+            if name == "core._state":
+                block = np.zeros((max(len(core._state), len(value)), *value.shape[1:]))
+                block[: len(value)] = value
+                core._state = block
+            elif name.startswith("core."):
                 setattr(core, name[5:], np.array(value))
         self.batch.eta = np.array(arrays["eta"])
         self._returns[:] = arrays["returns"]

@@ -155,13 +155,13 @@ class BatchedEnv:
         """``actions`` as C-contiguous float64 of shape ``(B, U, 3)``, all finite, or the
         error of :func:`check_actions`; the kernels clip them into ``[-1, 1]``."""
         shape = (self.core.n_envs, self.core.n_uavs, 3)
-        try:
+        # fast path: a real-valued array (a cast would silently take strings' numbers and
+        # drop complex parts, so anything else goes through check_actions)
+        if isinstance(actions, np.ndarray) and actions.dtype.kind in "biuf":
             a = np.ascontiguousarray(actions, dtype=np.float64)
-        except (TypeError, ValueError):
-            a = None
-        if a is None or a.shape != shape or not np.isfinite(a).all():
-            a = check_actions(actions, shape)  # raises, naming the bad value
-        return a
+            if a.shape == shape and np.isfinite(a).all():
+                return a
+        return np.ascontiguousarray(check_actions(actions, shape))  # raises, naming the value
 
     def _kernel_settings(self) -> tuple[np.ndarray, bool, bool]:
         """The reward weights as the kernels read them (kept while ``reward_weights`` is
