@@ -5,7 +5,7 @@ planner agents, the PPO trainer and the evaluation arrive with the agents issue.
 this package never imports torch or Stable-Baselines3.
 """
 
-from .base import Agent
-from .reference import RandomAgent, StraightLineAgent, run_episode
+from .acting.base import Agent
+from .acting.reference import RandomAgent, StraightLineAgent, run_episode
 
 __all__ = ["Agent", "RandomAgent", "StraightLineAgent", "run_episode"]

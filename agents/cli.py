@@ -103,7 +103,7 @@ def _one_algorithm(text: str) -> tuple[str, ...]:
 
 
 def _agent_specs(text: str) -> tuple[str, ...]:
-    from .evaluate import check_agent_spec
+    from .measuring.evaluate import check_agent_spec
 
     specs = tuple(x.strip() for x in text.split(",") if x.strip())
     if not specs:
@@ -148,16 +148,16 @@ def _config_helps(cls) -> dict[str, str]:
 
 
 def _add_train_flags(parser: argparse.ArgumentParser) -> None:
-    """One flag per field of :class:`agents.ppo.TrainConfig` (``--engine sb3``) and of
-    :class:`agents.rllib_ppo.RLlibTrainConfig` (``--engine rllib``), the help from their
-    docstrings. A field both have (those of :class:`agents.ppo_settings.PPOSettings`,
+    """One flag per field of :class:`agents.training.ppo.TrainConfig` (``--engine sb3``) and of
+    :class:`agents.training.rllib_ppo.RLlibTrainConfig` (``--engine rllib``), the help from their
+    docstrings. A field both have (those of :class:`agents.training.ppo_settings.PPOSettings`,
     one default each; a subclass overriding one is refused) is one shared flag; a
     flag of one engine only is left out of the namespace unless given (so :func:`_train`
     can refuse it for the other engine)."""
     import dataclasses
 
-    from .ppo import TrainConfig
-    from .rllib_ppo import RLlibTrainConfig
+    from .training.ppo import TrainConfig
+    from .training.rllib_ppo import RLlibTrainConfig
 
     engines = {"sb3": TrainConfig, "rllib": RLlibTrainConfig}
     seen: dict[str, tuple[object, list[str], str]] = {}
@@ -183,7 +183,7 @@ def _add_train_flags(parser: argparse.ArgumentParser) -> None:
 
             kwargs["choices"] = PRESETS
         elif name == "lr_schedule":
-            from .ppo import LR_SCHEDULES
+            from .training.ppo import LR_SCHEDULES
 
             kwargs["choices"] = LR_SCHEDULES
         if isinstance(default, bool):
@@ -302,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     from baselines.planner import SYNC_MODES
     from uav_timewindow_env.scenario import PRESETS
 
-    from .planner_agent import TIMINGS
+    from .acting.planner_agent import TIMINGS
 
     parser = _Parser(
         prog="uav-tw",
@@ -476,7 +476,7 @@ def _render(args: argparse.Namespace) -> int:
     from uav_timewindow_env import parallel_env
     from uav_timewindow_env.rendering import save_gif
 
-    from .reference import StraightLineAgent, run_episode
+    from .acting.reference import StraightLineAgent, run_episode
 
     env = parallel_env(preset=args.preset, render_mode="rgb_array")
     frames = []
@@ -538,8 +538,8 @@ def _print_held_out(out) -> None:
 def _train(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from .ppo import TrainConfig
-    from .rllib_ppo import RLlibTrainConfig
+    from .training.ppo import TrainConfig
+    from .training.rllib_ppo import RLlibTrainConfig
 
     cls = RLlibTrainConfig if args.engine == "rllib" else TrainConfig
     other = TrainConfig if args.engine == "rllib" else RLlibTrainConfig
@@ -557,13 +557,13 @@ def _train(args: argparse.Namespace) -> int:
         config = cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)
                         if hasattr(args, f.name)})
         if args.engine == "rllib":
-            from .rllib_ppo import train_rllib
+            from .training.rllib_ppo import train_rllib
 
             out = train_rllib(config, args.out, resume=args.resume,
                               progress=not args.no_progress, ray_address=args.ray_address)
             names_out = ("config.json", "checkpoint", "checkpoints", "progress.csv")
         else:
-            from .ppo import train
+            from .training.ppo import train
 
             out = train(config, args.out, resume=args.resume, progress=not args.no_progress)
             names_out = ("config.json", "model.zip", "policy.json", "vecnormalize.npz", "best",
@@ -584,7 +584,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from .evaluate import EvaluationConfig, run_evaluation, write_outputs
+    from .measuring.evaluate import EvaluationConfig, run_evaluation, write_outputs
 
     try:
         config = EvaluationConfig(
@@ -657,7 +657,7 @@ def _readings(args: argparse.Namespace) -> int:
 
 
 def _bench_rllib(args: argparse.Namespace) -> int:
-    from .bench import bench_rl, bench_rllib
+    from .measuring.bench import bench_rl, bench_rllib
 
     try:
         results = bench_rllib(args.steps, args.env_runners, seed=args.seed,
@@ -678,7 +678,7 @@ def _bench_rllib(args: argparse.Namespace) -> int:
 
 def _bench(args: argparse.Namespace) -> int:
     if args.target == "soak":
-        from .soak import format_soak_report, run_soak
+        from .measuring.soak import format_soak_report, run_soak
 
         report = run_soak({"batched": args.batched_steps, "env": args.env_steps}, args.seed)
         print(format_soak_report(report))
@@ -686,7 +686,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.target == "rl" and args.engine == "rllib":
         return _bench_rllib(args)
     if args.target == "rl":
-        from .bench import bench_rl
+        from .measuring.bench import bench_rl
 
         rates = bench_rl(args.steps, args.n_envs, seed=args.seed)
         ours, theirs = rates["ours"], rates["supersuit"]
@@ -701,7 +701,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.target == "optimizers":
         import time
 
-        from .bench_optimizers import (
+        from .measuring.bench_optimizers import (
             PROBLEMS,
             bench_optimizers,
             format_optimizer_report,
@@ -726,7 +726,7 @@ def _bench(args: argparse.Namespace) -> int:
             print(format_peer_comparison(pairs))
         print(f"\ntotal {time.perf_counter() - start:.1f} s")
         return 0
-    from .bench import bench_env, format_env_report
+    from .measuring.bench import bench_env, format_env_report
 
     try:
         report = bench_env(args.preset, args.batch_sizes, args.seconds, args.seed,

@@ -1,4 +1,4 @@
-"""``bench env`` (:mod:`agents.bench`): the rows it returns, the floor env's API and fair
+"""``bench env`` (:mod:`agents.measuring.bench`): the rows it returns, the floor env's API and fair
 counting; tiny durations, nothing timed."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.test import parallel_api_test
 
-from agents import bench
+from agents.measuring import bench
 from agents.cli import main
 from uav_timewindow_env import REWARD_PARTS, parallel_env, threads
 

@@ -1,4 +1,4 @@
-"""The optimiser benchmark (agents.bench_optimizers) at a tiny budget: rows, budgets, report.
+"""The optimiser benchmark (agents.measuring.bench_optimizers) at a tiny budget: rows, budgets, report.
 
 The peers (pyswarms, niapy, pymoo: the ``bench`` extra) are exercised only where installed.
 """
@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from agents import bench_optimizers as bo
+from agents.measuring import bench_optimizers as bo
 from baselines import OPTIMIZERS
 
 EVALS, POP, SEEDS = 500, 20, 1

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import uav_timewindow_env as U
-from agents.reference import StraightLineAgent, run_episode
+from agents.acting.reference import StraightLineAgent, run_episode
 from uav_timewindow_env.core import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, TIMEOUT
 
 INFO_KEYS = {

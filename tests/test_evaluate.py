@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agents.cli import main
-from agents.evaluate import EvaluationConfig, held_out_scenarios, run_evaluation, summarise
+from agents.measuring.evaluate import EvaluationConfig, held_out_scenarios, run_evaluation, summarise
 
 
 def test_evaluate_writes_every_output(tmp_path, capsys):
@@ -68,7 +68,7 @@ def test_evaluate_refuses_other_arguments_in_the_same_folder(tmp_path):
 
 
 def test_an_agent_with_no_arrival_gets_dashes_not_nan(tmp_path):
-    from agents.evaluate import write_outputs
+    from agents.measuring.evaluate import write_outputs
 
     rec = {"episode": 0, "agent": "random", "statuses": ["crashed"] * 4, "success": False,
            "failed": 4, "separation_violation": False, "window_violations": 0, "arrived": 0,
@@ -89,7 +89,7 @@ def test_an_agent_with_no_arrival_gets_dashes_not_nan(tmp_path):
 
 
 def test_agent_labels_keep_several_policies_apart():
-    from agents.evaluate import agent_label
+    from agents.measuring.evaluate import agent_label
 
     assert agent_label("gwo") == "gwo"
     assert agent_label("ppo=runs/ppo_s0") == "ppo:ppo_s0"

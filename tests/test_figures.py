@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
 
-from agents.reference import StraightLineAgent, run_episode
+from agents.acting.reference import StraightLineAgent, run_episode
 from baselines import figures as F
 from baselines.experiment import ExperimentConfig, run_one, scenario_for_run
 from uav_timewindow_env import parallel_env

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.evaluate import EPISODE_SCHEMA
+from agents.measuring.evaluate import EPISODE_SCHEMA
 from baselines.experiment import load_runs
 from baselines.results_store import read_results
 

@@ -81,8 +81,8 @@ def test_wilson_interval_refuses_impossible_counts():
 
 
 def test_episode_records_carry_arrivals_windows_and_on_time():
-    from agents.evaluate import fly_episode, held_out_scenarios
-    from agents.reference import StraightLineAgent
+    from agents.measuring.evaluate import fly_episode, held_out_scenarios
+    from agents.acting.reference import StraightLineAgent
 
     scenarios = held_out_scenarios("paper", 2024, range(6))
     seen = set()
@@ -102,7 +102,7 @@ def test_episode_records_carry_arrivals_windows_and_on_time():
 
 
 def test_best_model_is_chosen_by_on_time_success():
-    from agents.ppo import evaluation_score
+    from agents.training.ppo import evaluation_score
 
     early = {"on_time_rate": 0.10, "in_window_share": 0.60, "centre_error": 1.2,
              "success_rate": 0.95}

@@ -1,4 +1,4 @@
-"""agents.planner_agent.PlannerAgent: plans at reset, tracks the plan, arrives on schedule.
+"""agents.acting.planner_agent.PlannerAgent: plans at reset, tracks the plan, arrives on schedule.
 
 Measured with the defaults (lookahead 1.5 steps, min look-ahead r_min tan(phi_max / 2) +
 v_min dt = 2.73, schedule gain 1), deviation |p(t) - plan.positions(t)| over the UAVs still
@@ -25,8 +25,8 @@ import pytest
 
 import uav_timewindow_env as U
 from agents import Agent
-from agents.planner_agent import PlannerAgent, sphere_entry_times, window_speeds
-from agents.reference import run_episode
+from agents.acting.planner_agent import PlannerAgent, sphere_entry_times, window_speeds
+from agents.acting.reference import run_episode
 from baselines import OPTIMIZERS
 from uav_timewindow_env import Scenario, Terrain
 
@@ -212,7 +212,7 @@ def test_separation_margin_is_validated(bad):
 
 
 def test_separation_margin_plans_with_a_larger_safe_distance(monkeypatch):
-    import agents.planner_agent as pa
+    import agents.acting.planner_agent as pa
 
     seen = []
     real = pa.plan_paths

@@ -16,8 +16,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from agents.cli import main
-from agents.policy_folder import UnsafePolicyError
-from agents.ppo import PPOAgent
+from agents.acting.policy_folder import UnsafePolicyError
+from agents.training.ppo import PPOAgent
 
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
         "256", "--n-epochs", "1", "--eval-every", "512", "--eval-episodes", "1",
@@ -123,7 +123,7 @@ def test_a_trusted_pickled_folder_loads_with_the_opt_in(trained, tmp_path, capsy
     and flies as the data-format folder does; ``evaluate --trust-pickle`` takes it."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.sb3_vec_env import UAVVecEnv
+    from agents.training.sb3_vec_env import UAVVecEnv
 
     folder = tmp_path / "legacy"
     shutil.copytree(trained, folder)
@@ -174,7 +174,7 @@ def test_evaluate_loads_a_trained_folder_without_any_opt_in(trained, tmp_path, c
 def test_a_checkpoint_with_missing_entries_gives_way_to_the_one_before(trained, tmp_path):
     import torch
 
-    from agents import ppo_checkpoint
+    from agents.training import ppo_checkpoint
 
     folder = tmp_path / "checkpoints"
     shutil.copytree(trained / "checkpoints", folder)

@@ -12,8 +12,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from agents.cli import main
-from agents.ppo import PPOAgent, TrainConfig
-from agents.reference import run_episode
+from agents.training.ppo import PPOAgent, TrainConfig
+from agents.acting.reference import run_episode
 from uav_timewindow_env import parallel_env
 
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
@@ -40,8 +40,8 @@ def test_train_writes_every_artefact(trained):
 
 
 def test_train_reports_the_held_out_evaluation(trained):
-    from agents.evaluate import held_out_scenarios
-    from agents.ppo import evaluate_policy_episodes
+    from agents.measuring.evaluate import held_out_scenarios
+    from agents.training.ppo import evaluate_policy_episodes
 
     report = json.loads((trained / "held_out.json").read_text())
     assert report["episodes"] == 1 and report["eval_seed"] == TrainConfig.eval_seed
@@ -68,7 +68,7 @@ def test_train_prints_the_held_out_figures(tmp_path, capsys):
 
 def _final(folder):
     """num_timesteps, n_updates and the weights of the policy in ``folder``."""
-    from agents.policy_folder import load_model
+    from agents.acting.policy_folder import load_model
 
     model = load_model(folder)
     return model.num_timesteps, model._n_updates, model.policy.state_dict()
@@ -89,7 +89,7 @@ def test_a_killed_run_resumes_to_where_an_uninterrupted_one_ends(trained, tmp_pa
     """Killed right after its first checkpoint (512 steps, between the first update and
     the second rollout), the run resumes to the same 1024 steps, 2 updates and weights
     as the uninterrupted ``trained``."""
-    from agents import ppo_checkpoint
+    from agents.training import ppo_checkpoint
 
     write = ppo_checkpoint.write_checkpoint
 
@@ -180,7 +180,7 @@ def test_best_keeps_its_score_across_a_resume(trained, tmp_path):
 
     import torch
 
-    from agents import ppo_checkpoint
+    from agents.training import ppo_checkpoint
 
     run = tmp_path / "run"
     shutil.copytree(trained, run)
@@ -264,7 +264,7 @@ def test_shared_train_flags_mean_the_same_for_both_engines():
     """A flag both engines take has one default: the two configs agree on it."""
     import dataclasses
 
-    from agents.rllib_ppo import RLlibTrainConfig
+    from agents.training.rllib_ppo import RLlibTrainConfig
 
     sb3 = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
     rllib = {f.name: f.default for f in dataclasses.fields(RLlibTrainConfig)}
@@ -282,14 +282,14 @@ def test_shared_train_flags_mean_the_same_for_both_engines():
      ("preset", "x", "preset must be one of")],
 )
 def test_rllib_train_config_validation(field, value, message):
-    from agents.rllib_ppo import RLlibTrainConfig
+    from agents.training.rllib_ppo import RLlibTrainConfig
 
     with pytest.raises(ValueError, match=message):
         RLlibTrainConfig(**{field: value})
 
 
 def test_linear_schedule_anneals_to_zero_and_constant_stays():
-    from agents.ppo import LinearSchedule
+    from agents.training.ppo import LinearSchedule
 
     cfg = TrainConfig(learning_rate=3e-4, lr_schedule="linear")
     sched = cfg.learning_rate_schedule()

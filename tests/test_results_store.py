@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from agents.cli import main
-from agents.evaluate import EvaluationConfig, evaluation_sweep, model_fingerprint, run_evaluation
+from agents.measuring.evaluate import EvaluationConfig, evaluation_sweep, model_fingerprint, run_evaluation
 from baselines.experiment import ExperimentConfig, load_runs, run_experiment, summarise
 from baselines.folder_lock import FolderLock
 from baselines.results_store import open_results
@@ -269,7 +269,7 @@ def test_the_lock_is_released_on_an_exception(tmp_path):
 
 
 def test_an_rllib_fingerprint_covers_the_policy_module_only(tmp_path):
-    from agents.rllib_ppo import _MODULE_PATH
+    from agents.training.rllib_ppo import _MODULE_PATH
 
     run = tmp_path / "rl"
     module = run.joinpath("checkpoint", *_MODULE_PATH)

@@ -29,8 +29,8 @@ from agents.cli import main  # noqa: E402
 from uav_timewindow_env import parallel_env  # noqa: E402
 
 if HAVE_RLLIB:
-    from agents.rllib_env import RLlibUAVEnv, episode_end
-    from agents.rllib_ppo import RLlibAgent, RLlibTrainConfig, train_rllib
+    from agents.training.rllib_env import RLlibUAVEnv, episode_end
+    from agents.training.rllib_ppo import RLlibAgent, RLlibTrainConfig, train_rllib
 
 TINY = ["--engine", "rllib", "--total-steps", "600", "--train-batch-size", "200",
         "--batch-size", "128", "--n-epochs", "1", "--net-arch", "16,16",

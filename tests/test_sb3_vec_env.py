@@ -10,7 +10,7 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3 import PPO
 
-from agents.sb3_vec_env import UAVVecEnv
+from agents.training.sb3_vec_env import UAVVecEnv
 from uav_timewindow_env import make_config, parallel_env
 
 
@@ -163,7 +163,7 @@ def test_ppo_learns_through_the_adapter_with_a_seed():
 
 def test_the_supersuit_route_runs_ppo_to_the_end_of_episodes():
     pytest.importorskip("supersuit")
-    from agents.supersuit_route import make_supersuit_vec_env
+    from agents.training.supersuit_route import make_supersuit_vec_env
 
     venv = make_supersuit_vec_env(2)
     assert venv.num_envs == 8

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agents.cli import main
-from agents.soak import PHASES, check_observations, check_step, format_soak_report, run_soak
+from agents.measuring.soak import PHASES, check_observations, check_step, format_soak_report, run_soak
 from uav_timewindow_env import BatchedEnv, make_config
 
 
@@ -99,7 +99,7 @@ def test_check_observations():
 
 
 def test_a_violation_fails_the_report(monkeypatch):
-    import agents.soak as soak
+    import agents.measuring.soak as soak
 
     monkeypatch.setattr(soak, "check_step", lambda *a: ["slot 0 uav 0: planted"])
     report = run_soak({"batched": 600}, seed=0)

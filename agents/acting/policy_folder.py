@@ -206,7 +206,7 @@ def _custom_objects(meta: dict[str, Any], path: Path) -> dict[str, Any]:
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.common.utils import FloatSchedule
 
-    from .ppo import LinearSchedule
+    from ..training.ppo import LinearSchedule
 
     lr = (LinearSchedule(meta["learning_rate"]) if meta["lr_schedule"] == "linear"
           else meta["learning_rate"])
@@ -283,7 +283,7 @@ def load_statistics(folder: str | Path, observation_size: int) -> dict[str, np.n
 
 def load_policy(folder: str | Path, trust_pickle: bool = False):
     """``(model, obs_rms, clip_obs, epsilon)`` of a policy folder: what
-    :class:`agents.ppo.PPOAgent` flies. The safe format is read without unpickling; the
+    :class:`agents.training.ppo.PPOAgent` flies. The safe format is read without unpickling; the
     pickled one only with ``trust_pickle``.
 
     :raises FileNotFoundError, UnsafePolicyError: see :func:`check_policy_folder`.

@@ -13,7 +13,7 @@ first step, the agent-steps per second of (one row each):
   ``batch_sizes``, every scenario reset when its last UAV ends; with ``threads > 1`` also
   those batch sizes that run the parallel kernels (``B >= PARALLEL_MIN_BATCH``) on
   ``threads`` numba threads;
-- the SB3 adapter's raw ``step`` (:class:`agents.sb3_vec_env.UAVVecEnv`,
+- the SB3 adapter's raw ``step`` (:class:`agents.training.sb3_vec_env.UAVVecEnv`,
   ``sb3_scenarios`` scenarios, no policy) when Stable-Baselines3 is installed;
 - MPE2's ``simple_spread`` (``simple_spread_v4``, else ``simple_spread_v3``; continuous
   actions, its defaults: 3 agents, 25 cycles) when ``mpe2`` is installed;
@@ -237,7 +237,7 @@ def _batched_steps(config, n_envs: int, seconds: float, seed: int,
 
 def _sb3_steps(config, n_scenarios: int, seconds: float, seed: int,
                threads: int | None = None) -> tuple[int, float]:
-    from .sb3_vec_env import UAVVecEnv
+    from ..training.sb3_vec_env import UAVVecEnv
 
     venv = UAVVecEnv(n_scenarios, preset=config, seed=seed, threads=threads)
     rng = np.random.default_rng(seed)
@@ -459,7 +459,7 @@ def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
     import torch
     from stable_baselines3 import PPO
 
-    from .sb3_vec_env import UAVVecEnv
+    from ..training.sb3_vec_env import UAVVecEnv
 
     torch.set_num_threads(1)
     settings = {"n_steps": n_steps, "batch_size": batch_size, "n_epochs": 5, "device": "cpu",
@@ -476,7 +476,7 @@ def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
         rates["supersuit"] = None
         return rates
     try:
-        from .supersuit_route import make_supersuit_vec_env
+        from ..training.supersuit_route import make_supersuit_vec_env
 
         venv = make_supersuit_vec_env(n_envs)
     except ImportError:
@@ -490,7 +490,7 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
                 batch_size: int = 2048, seed: int = 0,
                 ray_address: str | None = None) -> dict[int, dict[str, float]]:
     """RLlib PPO training agent-steps/s on the PettingZoo env
-    (:class:`agents.rllib_env.RLlibUAVEnv`, one shared policy) for each number of remote
+    (:class:`agents.training.rllib_env.RLlibUAVEnv`, one shared policy) for each number of remote
     env runners in ``runners``, one after the other in this process, with the settings of
     :func:`bench_rl` where RLlib has them (minibatch ``batch_size``, 5 epochs, the default
     ``(128, 128)`` MLP, ``torch.set_num_threads(1)``) and 4,096 env steps per iteration.
@@ -504,7 +504,7 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
 
     from baselines.ray_backend import start_ray
 
-    from .rllib_ppo import RLlibTrainConfig, _agent_steps, require_rllib
+    from ..training.rllib_ppo import RLlibTrainConfig, _agent_steps, require_rllib
 
     require_rllib()
     torch.set_num_threads(1)

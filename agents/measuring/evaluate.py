@@ -8,9 +8,9 @@ agent is seeded per episode). Results are appended one JSON line per (episode, a
 ``uav-tw reproduce`` (:mod:`baselines.sweep`; the file's identity also holds a fingerprint
 of every ``ppo=DIR``/``rllib=DIR`` model). Agent specs: ``straight``, ``random``, an
 optimiser name (``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a
-:class:`~agents.planner_agent.PlannerAgent`),
-``ppo=DIR`` (a :class:`~agents.ppo.PPOAgent` trained into ``DIR``) and ``rllib=DIR`` (an
-:class:`~agents.rllib_ppo.RLlibAgent` trained with ``uav-tw train --engine rllib``).
+:class:`~agents.acting.planner_agent.PlannerAgent`),
+``ppo=DIR`` (a :class:`~agents.training.ppo.PPOAgent` trained into ``DIR``) and ``rllib=DIR`` (an
+:class:`~agents.training.rllib_ppo.RLlibAgent` trained with ``uav-tw train --engine rllib``).
 
 Per episode: ``on_time``, the headline (:func:`uav_timewindow_env.metrics.on_time_success`:
 every UAV arrives inside its own window, none fails, no separation violation), the UAVs
@@ -50,7 +50,7 @@ from baselines.time_sync import flight_time_error, flight_time_spread
 from uav_timewindow_env.metrics import on_time_success, timing_summary, wilson_interval
 from uav_timewindow_env.validation import non_negative
 
-from .planner_agent import TIMINGS
+from ..acting.planner_agent import TIMINGS
 
 __all__ = [
     "EPISODE_SCHEMA",
@@ -86,7 +86,7 @@ def check_agent_spec(spec: str) -> str:
     if spec in BUILTIN or spec in OPTIMIZERS:
         return spec
     if spec.startswith("ppo="):
-        from .policy_folder import check_policy_folder
+        from ..acting.policy_folder import check_policy_folder
 
         try:
             check_policy_folder(spec[4:], trust_pickle=True)
@@ -94,7 +94,7 @@ def check_agent_spec(spec: str) -> str:
             raise ValueError(f"agent {spec!r}: {exc}") from None
         return spec
     if spec.startswith("rllib="):
-        from .rllib_ppo import is_rllib_run
+        from ..training.rllib_ppo import is_rllib_run
 
         if not is_rllib_run(spec[6:]):
             raise ValueError(f"agent {spec!r}: no RLlib checkpoint in {spec[6:]}"
@@ -122,22 +122,22 @@ def agent_label(spec: str) -> str:
 
 def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = False):
     """The agent an ``--agents`` entry names (``trust_pickle``: see
-    :meth:`agents.ppo.PPOAgent.load`)."""
-    from .reference import RandomAgent, StraightLineAgent
+    :meth:`agents.training.ppo.PPOAgent.load`)."""
+    from ..acting.reference import RandomAgent, StraightLineAgent
 
     if spec == "straight":
         return StraightLineAgent()
     if spec == "random":
         return RandomAgent()
     if spec in OPTIMIZERS:
-        from .planner_agent import PlannerAgent
+        from ..acting.planner_agent import PlannerAgent
 
         return PlannerAgent(spec, **planner_options)
     if spec.startswith("rllib="):
-        from .rllib_ppo import RLlibAgent
+        from ..training.rllib_ppo import RLlibAgent
 
         return RLlibAgent.load(spec[6:])
-    from .ppo import PPOAgent
+    from ..training.ppo import PPOAgent
 
     return PPOAgent.load(spec[4:], trust_pickle=trust_pickle)
 
@@ -156,7 +156,7 @@ class EvaluationConfig:
         ``"consensus"`` by default, because with the paper's literal rule the speeds drift
         to ``v_min`` over the generations and the UAVs arrive late or time out in the env.
     :param planner_separation_margin: the planner agents'
-        :class:`~agents.planner_agent.PlannerAgent` ``separation_margin``: 1.5 by
+        :class:`~agents.acting.planner_agent.PlannerAgent` ``separation_margin``: 1.5 by
         default, because the plans' closest approaches sit right at the safe distance
         (the penalty starts there) and tracking deviates from the plan.
     :param planner_timing: their ``timing``: ``"window"`` by default, because the time
@@ -177,7 +177,7 @@ class EvaluationConfig:
     trust_pickle: bool = False
 
     def __post_init__(self) -> None:
-        from .policy_folder import check_policy_folder
+        from ..acting.policy_folder import check_policy_folder
 
         if not self.agents:
             raise ValueError("agents must name at least one agent")
@@ -241,7 +241,7 @@ def fly_episode(agent: Any, preset: str, scenario, seed: int | None = None,
     module docstring), plus ``trajectory`` ``(T, U, 3)`` when asked."""
     from uav_timewindow_env import parallel_env
 
-    from .reference import run_episode
+    from ..acting.reference import run_episode
 
     env = parallel_env(preset=preset)
     timed = _Timed(agent)
@@ -332,7 +332,7 @@ def model_fingerprint(spec: str) -> str | None:
         return None
     root = Path(folder)
     if kind == "rllib":
-        from .rllib_ppo import _module_dir
+        from ..training.rllib_ppo import _module_dir
 
         root = _module_dir(root) or root
         files = [p for p in root.rglob("*") if p.is_file()]

@@ -1,15 +1,15 @@
 """PPO with Stable-Baselines3 on the batched core, and the agent that flies its policy.
 
 One shared MLP policy acts for every UAV (parameter sharing) through
-:class:`~agents.sb3_vec_env.UAVVecEnv`, wrapped in SB3's ``VecNormalize`` (observation and
+:class:`~agents.training.sb3_vec_env.UAVVecEnv`, wrapped in SB3's ``VecNormalize`` (observation and
 reward normalisation; the statistics are saved with the model and loaded by
 :class:`PPOAgent`). :func:`train` reads a :class:`TrainConfig` (the ``uav-tw train`` flags
 are its fields) and writes into ``out``:
 
 - ``config.json`` (``{"engine": "sb3", **config}``) and the final policy: ``model.zip``,
-  ``policy.json`` and ``vecnormalize.npz`` (:mod:`agents.policy_folder`: data formats,
+  ``policy.json`` and ``vecnormalize.npz`` (:mod:`agents.acting.policy_folder`: data formats,
   loaded without unpickling);
-- ``checkpoints/step_<steps>.pt`` (:mod:`agents.ppo_checkpoint`): the whole training
+- ``checkpoints/step_<steps>.pt`` (:mod:`agents.training.ppo_checkpoint`): the whole training
   state, taken between a PPO update and the next rollout whenever ``checkpoint_every``
   steps or ``checkpoint_minutes`` of wall time have passed since the last one, and when
   training ends; written atomically, the newest two kept;
@@ -38,7 +38,7 @@ refused. With ``lr_schedule="linear"`` a larger ``total_steps`` stretches the sc
 over the new total (the step size resumes at ``learning_rate * (1 - steps / total)``).
 
 Steps are SB3 timesteps: one per slot per step, so one per UAV per step, counting the
-idle slots of UAVs that have already ended (see :mod:`agents.sb3_vec_env`).
+idle slots of UAVs that have already ended (see :mod:`agents.training.sb3_vec_env`).
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import PolicyAgent
+from ..acting.base import PolicyAgent
 from .ppo_settings import PPOSettings
 
 __all__ = [
@@ -180,12 +180,12 @@ class LinearSchedule:
 
 
 def evaluate_policy_episodes(agent: Any, preset: str, scenarios) -> dict[str, float]:
-    """Fly ``agent`` on each scenario (:func:`agents.evaluate.fly_episode`); returns the
+    """Fly ``agent`` on each scenario (:func:`agents.measuring.evaluate.fly_episode`); returns the
     on-time success rate (:mod:`uav_timewindow_env.metrics`), the share of all UAVs that
     arrive inside their window, the mean ``|arrival - window centre|`` of the arrived
     UAVs, the success rate (every UAV arrives, none fails, no separation violation), the
     mean arrival spread and the mean flight-time error (arrived UAVs)."""
-    from .evaluate import fly_episode, summarise
+    from ..measuring.evaluate import fly_episode, summarise
 
     records = [{"agent": "policy", **fly_episode(agent, preset, s)} for s in scenarios]
     (row,) = summarise(records, ["policy"])
@@ -219,7 +219,7 @@ class PPOAgent(PolicyAgent):
     @classmethod
     def load(cls, path: str | Path, trust_pickle: bool = False) -> PPOAgent:
         """Load a policy folder (a training ``--out`` or its ``best/``) without
-        unpickling anything (:func:`agents.policy_folder.load_policy`).
+        unpickling anything (:func:`agents.acting.policy_folder.load_policy`).
 
         :param trust_pickle: also load a folder of the older pickled format
             (``vecnormalize.pkl``), which runs whatever code its files carry: only for
@@ -228,7 +228,7 @@ class PPOAgent(PolicyAgent):
         :raises UnsafePolicyError: (a ``ValueError``) a folder that would need
             unpickling, without ``trust_pickle``.
         """
-        from .policy_folder import load_policy
+        from ..acting.policy_folder import load_policy
 
         return cls(*load_policy(path, trust_pickle))
 
@@ -254,8 +254,8 @@ def _callbacks(config: TrainConfig, out: Path, raw, trainer: dict[str, Any]):
     from stable_baselines3.common.logger import HParam
 
     from . import ppo_checkpoint
-    from .evaluate import held_out_scenarios
-    from .policy_folder import replace_folder, write_atomic, write_policy_folder
+    from ..measuring.evaluate import held_out_scenarios
+    from ..acting.policy_folder import replace_folder, write_atomic, write_policy_folder
 
     scenarios = held_out_scenarios(config.preset, config.eval_seed,
                                    range(config.eval_episodes))
@@ -363,7 +363,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
     from stable_baselines3.common.vec_env import VecNormalize
 
     from . import ppo_checkpoint
-    from .policy_folder import recover_folder, write_policy_folder
+    from ..acting.policy_folder import recover_folder, write_policy_folder
     from .sb3_vec_env import UAVVecEnv
 
     out = Path(out)
@@ -437,7 +437,7 @@ def write_held_out_report(config: TrainConfig, out: Path) -> dict[str, Any]:
     keys of :func:`evaluate_policy_episodes`."""
     import json
 
-    from .evaluate import held_out_scenarios
+    from ..measuring.evaluate import held_out_scenarios
 
     scenarios = held_out_scenarios(config.preset, config.eval_seed,
                                    range(config.eval_episodes))

@@ -12,7 +12,7 @@ bit for bit as one that was never stopped. A checkpoint holds:
   and the episode-info buffer (JSON);
 - ``VecNormalize``: the running statistics, the discounted returns and the last raw
   observations and rewards;
-- the env: :meth:`agents.sb3_vec_env.UAVVecEnv.get_state`;
+- the env: :meth:`agents.training.sb3_vec_env.UAVVecEnv.get_state`;
 - the random generators SB3 draws from: torch's CPU generator (actions), numpy's global
   one (minibatch shuffling) and Python's;
 - ``trainer``: the trainer's own bookkeeping (JSON), e.g. when it last evaluated and the
@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .policy_folder import write_atomic
+from ..acting.policy_folder import write_atomic
 
 __all__ = ["KEEP", "capture", "checkpoint_files", "legacy_checkpoints", "load_latest",
            "restore", "write_checkpoint"]
@@ -67,7 +67,7 @@ def capture(model, vec_normalize, env, trainer: dict[str, Any]) -> dict[str, Any
     :func:`write_checkpoint`.
 
     :param model: the SB3 ``PPO``; ``vec_normalize`` its ``VecNormalize``; ``env`` the
-        :class:`~agents.sb3_vec_env.UAVVecEnv` inside it.
+        :class:`~agents.training.sb3_vec_env.UAVVecEnv` inside it.
     :param trainer: JSON-serialisable bookkeeping of the trainer.
     """
     import torch

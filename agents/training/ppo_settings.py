@@ -1,5 +1,5 @@
-"""What the two PPO trainers' configs share (:class:`agents.ppo.TrainConfig` for SB3,
-:class:`agents.rllib_ppo.RLlibTrainConfig` for RLlib): the common fields and their
+"""What the two PPO trainers' configs share (:class:`agents.training.ppo.TrainConfig` for SB3,
+:class:`agents.training.rllib_ppo.RLlibTrainConfig` for RLlib): the common fields and their
 defaults, their validation and the JSON form stored in ``config.json``."""
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Multi-agent PPO with RLlib on the PettingZoo env, and the agent that flies its policy.
 
 ``uav-tw train --engine rllib`` runs RLlib's PPO (new API stack: ``RLModule`` and
-``Learner``) on :class:`agents.rllib_env.RLlibUAVEnv`, RLlib's ``ParallelPettingZooEnv``
+``Learner``) on :class:`agents.training.rllib_env.RLlibUAVEnv`, RLlib's ``ParallelPettingZooEnv``
 around our env: **one shared policy** (module id ``"shared"``) acts for every UAV, as in
 the SB3 trainer. ``num_env_runners`` remote env runners sample in parallel (0: the driver
 samples itself); the learner runs in the driver. Ray is started locally unless an address
@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import PolicyAgent
+from ..acting.base import PolicyAgent
 from .ppo_settings import PPOSettings
 
 __all__ = [

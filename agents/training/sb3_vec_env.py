@@ -36,7 +36,7 @@ sharing). All conversions between the batched world and SB3 live in this module.
   numpy arrays and JSON values (the batched core's arrays, the estimated arrival times,
   the scenario generator's state, the per-slot episode sums); ``set_state`` on an
   adapter built with the same ``n_scenarios`` and scenario config continues from it bit
-  for bit (what the trainer's checkpoints restore, :mod:`agents.ppo_checkpoint`).
+  for bit (what the trainer's checkpoints restore, :mod:`agents.training.ppo_checkpoint`).
 
 The hot path (``step_wait``) is numpy over all ``B * U`` slots; Python touches only the
 slots that end (their ``infos``) and the scenarios that reset (drawing a new scenario is

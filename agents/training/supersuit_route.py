@@ -1,5 +1,5 @@
 """The SuperSuit route to SB3 (``black_death_v3`` + ``pettingzoo_env_to_vec_env_v1`` +
-``concat_vec_envs_v1``), for comparison with :mod:`agents.sb3_vec_env`.
+``concat_vec_envs_v1``), for comparison with :mod:`agents.training.sb3_vec_env`.
 
 SuperSuit 3.11's ``black_death_v3`` decides that an episode is over when every agent
 returned in a step has ``terminations[a] and truncations[a]`` (both), and otherwise keeps
