@@ -12,8 +12,8 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.test import parallel_api_test
 
-from agents.measuring import bench
 from agents.cli import main
+from agents.measuring import bench
 from uav_timewindow_env import REWARD_PARTS, parallel_env, threads
 
 

@@ -1,4 +1,5 @@
-"""The optimiser benchmark (agents.measuring.bench_optimizers) at a tiny budget: rows, budgets, report.
+"""The optimiser benchmark (agents.measuring.bench_optimizers) at a tiny budget: rows,
+budgets, report.
 
 The peers (pyswarms, niapy, pymoo: the ``bench`` extra) are exercised only where installed.
 """

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from agents.cli import main
-from agents.measuring.evaluate import EvaluationConfig, held_out_scenarios, run_evaluation, summarise
+from agents.measuring.evaluate import (
+    EvaluationConfig,
+    held_out_scenarios,
+    run_evaluation,
+    summarise,
+)
 
 
 def test_evaluate_writes_every_output(tmp_path, capsys):

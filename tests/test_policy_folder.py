@@ -15,8 +15,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.cli import main
 from agents.acting.policy_folder import UnsafePolicyError
+from agents.cli import main
 from agents.training.ppo import PPOAgent
 
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",

@@ -11,9 +11,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from agents.acting.reference import run_episode
 from agents.cli import main
 from agents.training.ppo import PPOAgent, TrainConfig
-from agents.acting.reference import run_episode
 from uav_timewindow_env import parallel_env
 
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",

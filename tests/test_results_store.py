@@ -12,7 +12,12 @@ import sys
 import pytest
 
 from agents.cli import main
-from agents.measuring.evaluate import EvaluationConfig, evaluation_sweep, model_fingerprint, run_evaluation
+from agents.measuring.evaluate import (
+    EvaluationConfig,
+    evaluation_sweep,
+    model_fingerprint,
+    run_evaluation,
+)
 from baselines.experiment import ExperimentConfig, load_runs, run_experiment, summarise
 from baselines.folder_lock import FolderLock
 from baselines.results_store import open_results

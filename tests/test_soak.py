@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from agents.cli import main
-from agents.measuring.soak import PHASES, check_observations, check_step, format_soak_report, run_soak
+from agents.measuring.soak import (
+    PHASES,
+    check_observations,
+    check_step,
+    format_soak_report,
+    run_soak,
+)
 from uav_timewindow_env import BatchedEnv, make_config
 
 

@@ -253,9 +253,9 @@ def _callbacks(config: TrainConfig, out: Path, raw, trainer: dict[str, Any]):
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
     from stable_baselines3.common.logger import HParam
 
-    from . import ppo_checkpoint
-    from ..measuring.evaluate import held_out_scenarios
     from ..acting.policy_folder import replace_folder, write_atomic, write_policy_folder
+    from ..measuring.evaluate import held_out_scenarios
+    from . import ppo_checkpoint
 
     scenarios = held_out_scenarios(config.preset, config.eval_seed,
                                    range(config.eval_episodes))
@@ -362,8 +362,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from . import ppo_checkpoint
     from ..acting.policy_folder import recover_folder, write_policy_folder
+    from . import ppo_checkpoint
     from .sb3_vec_env import UAVVecEnv
 
     out = Path(out)
