@@ -81,8 +81,8 @@ def test_wilson_interval_refuses_impossible_counts():
 
 
 def test_episode_records_carry_arrivals_windows_and_on_time():
+    from agents.acting.episodes import fly_episode, held_out_scenarios
     from agents.acting.reference import StraightLineAgent
-    from agents.measuring.evaluate import fly_episode, held_out_scenarios
 
     scenarios = held_out_scenarios("paper", 2024, range(6))
     seen = set()

@@ -16,8 +16,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from agents.acting.policy_folder import UnsafePolicyError
+from agents.acting.ppo_agent import PPOAgent
 from agents.cli import main
-from agents.training.ppo import PPOAgent
 
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
         "256", "--n-epochs", "1", "--eval-every", "512", "--eval-episodes", "1",

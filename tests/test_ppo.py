@@ -11,9 +11,10 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from agents.acting.ppo_agent import PPOAgent
 from agents.acting.reference import run_episode
 from agents.cli import main
-from agents.training.ppo import PPOAgent, TrainConfig
+from agents.training.ppo import TrainConfig
 from uav_timewindow_env import parallel_env
 
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
@@ -40,7 +41,7 @@ def test_train_writes_every_artefact(trained):
 
 
 def test_train_reports_the_held_out_evaluation(trained):
-    from agents.measuring.evaluate import held_out_scenarios
+    from agents.acting.episodes import held_out_scenarios
     from agents.training.ppo import evaluate_policy_episodes
 
     report = json.loads((trained / "held_out.json").read_text())
@@ -289,7 +290,7 @@ def test_rllib_train_config_validation(field, value, message):
 
 
 def test_linear_schedule_anneals_to_zero_and_constant_stays():
-    from agents.training.ppo import LinearSchedule
+    from agents.acting.policy_folder import LinearSchedule
 
     cfg = TrainConfig(learning_rate=3e-4, lr_schedule="linear")
     sched = cfg.learning_rate_schedule()

@@ -10,8 +10,9 @@ A policy folder (a ``uav-tw train --out`` folder, or its ``best/``) holds three 
   replacement for every one through ``PPO.load(custom_objects=...)``, built from
   ``policy.json``, and refuses an archive holding any other pickled entry.
 - ``policy.json``: the observation and action spaces (bounds, shape, dtype), the
-  learning-rate and clip-range schedules, and the ``VecNormalize`` settings
-  (``clip_obs``, ``clip_reward``, ``epsilon``, ``gamma``, ``norm_obs``, ``norm_reward``).
+  learning-rate (constant, or :class:`LinearSchedule`) and clip-range schedules, and the
+  ``VecNormalize`` settings (``clip_obs``, ``clip_reward``, ``epsilon``, ``gamma``,
+  ``norm_obs``, ``norm_reward``).
 - ``vecnormalize.npz``: the ``VecNormalize`` running statistics (observation and return
   mean, variance and count), read with ``numpy.load(allow_pickle=False)``.
 
@@ -32,6 +33,7 @@ import math
 import os
 import shutil
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +53,16 @@ _REPLACED = ("policy_class", "rollout_buffer_class", "observation_space", "actio
              "_last_episode_starts", "_last_original_obs", "ep_info_buffer",
              "ep_success_buffer")
 _STATS = ("obs_mean", "obs_var", "obs_count", "ret_mean", "ret_var", "ret_count")
+
+
+@dataclass(frozen=True)
+class LinearSchedule:
+    """``lr(progress_remaining) = start * progress_remaining`` (a picklable callable)."""
+
+    start: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.start * progress_remaining
 
 
 class UnsafePolicyError(ValueError):
@@ -206,8 +218,6 @@ def _custom_objects(meta: dict[str, Any], path: Path) -> dict[str, Any]:
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.common.utils import FloatSchedule
 
-    from ..training.ppo import LinearSchedule
-
     lr = (LinearSchedule(meta["learning_rate"]) if meta["lr_schedule"] == "linear"
           else meta["learning_rate"])
     return {
@@ -283,7 +293,7 @@ def load_statistics(folder: str | Path, observation_size: int) -> dict[str, np.n
 
 def load_policy(folder: str | Path, trust_pickle: bool = False):
     """``(model, obs_rms, clip_obs, epsilon)`` of a policy folder: what
-    :class:`agents.training.ppo.PPOAgent` flies. The safe format is read without unpickling; the
+    :class:`agents.acting.ppo_agent.PPOAgent` flies. The safe format is read without unpickling; the
     pickled one only with ``trust_pickle``.
 
     :raises FileNotFoundError, UnsafePolicyError: see :func:`check_policy_folder`.

@@ -8,21 +8,22 @@ agent is seeded per episode). Results are appended one JSON line per (episode, a
 ``uav-tw reproduce`` (:mod:`baselines.sweep`; the file's identity also holds a fingerprint
 of every ``ppo=DIR``/``rllib=DIR`` model). Agent specs: ``straight``, ``random``, an
 optimiser name (``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a
-:class:`~agents.acting.planner_agent.PlannerAgent`),
-``ppo=DIR`` (a :class:`~agents.training.ppo.PPOAgent` trained into ``DIR``) and ``rllib=DIR`` (an
+:class:`~agents.acting.planner_agent.PlannerAgent`), ``ppo=DIR`` (a
+:class:`~agents.acting.ppo_agent.PPOAgent` trained into ``DIR``) and ``rllib=DIR`` (an
 :class:`~agents.training.rllib_ppo.RLlibAgent` trained with ``uav-tw train --engine rllib``).
 
-Per episode: ``on_time``, the headline (:func:`uav_timewindow_env.metrics.on_time_success`:
-every UAV arrives inside its own window, none fails, no separation violation), the UAVs
-inside their window (``in_window``) and the mean ``|arrival - window centre|`` of the arrived
-UAVs (``centre_error``); every UAV's ``statuses``, ``arrival_times`` (``None`` where it did
-not arrive), ``windows`` and ``min_separations``, so that any metric can be recomputed
-from the records; ``success`` (every UAV arrives, none fails, no separation violation,
-at any time), failures (crashed, collided or out of the box), separation violation (any pair closer
-than the safe distance), window violations (arrivals outside the window), the arrival
-spread and the flight-time error of the arrived UAVs (the paper's Table 3 metric on the
-flown arrival times), mean path length and fitness, and the agent's compute time
-(``reset``, i.e. planning, plus every ``act``).
+Per episode (:func:`agents.acting.episodes.fly_episode`): ``on_time``, the headline
+(:func:`uav_timewindow_env.metrics.on_time_success`: every UAV arrives inside its own
+window, none fails, no separation violation), the UAVs inside their window (``in_window``)
+and the mean ``|arrival - window centre|`` of the arrived UAVs (``centre_error``); every
+UAV's ``statuses``, ``arrival_times`` (``None`` where it did not arrive), ``windows`` and
+``min_separations``, so that any metric can be recomputed from the records; ``success``
+(every UAV arrives, none fails, no separation violation, at any time), failures (crashed,
+collided or out of the box), separation violation (any pair closer than the safe distance),
+window violations (arrivals outside the window), the arrival spread and the flight-time
+error of the arrived UAVs (the paper's Table 3 metric on the flown arrival times), mean path
+length and fitness, and the agent's compute time (``reset``, i.e. planning, plus every
+``act``).
 
 Outputs: ``comparison.md`` and ``comparison.csv`` (one row per agent, on-time success
 first with its 95% Wilson interval), ``comparison.png`` (box plots of every arrived UAV's
@@ -34,8 +35,6 @@ first episode's flown paths: 3D, top view and clearance, a cross where a UAV fai
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -46,34 +45,21 @@ from baselines.minimize import OPTIMIZERS
 from baselines.planner import SYNC_MODES
 from baselines.results_store import RecordSchema, fingerprint_files
 from baselines.sweep import Sweep, backend_map, run_resumable
-from baselines.time_sync import flight_time_error, flight_time_spread
-from uav_timewindow_env.metrics import on_time_success, timing_summary, wilson_interval
 from uav_timewindow_env.validation import non_negative
 
+from ..acting.episodes import fly_episode, held_out_scenarios, summarise
 from ..acting.planner_agent import TIMINGS
 
 __all__ = [
     "EPISODE_SCHEMA",
     "EvaluationConfig",
     "evaluation_sweep",
-    "fly_episode",
-    "held_out_scenarios",
     "make_agent",
     "model_fingerprint",
     "run_evaluation",
 ]
 
 BUILTIN = ("straight", "random")
-
-
-def held_out_scenarios(preset: str, seed: int, episodes: Sequence[int]) -> list:
-    """Episode ``k``'s scenario: ``make_config(preset).sample`` from
-    ``SeedSequence([seed, k])``."""
-    from uav_timewindow_env import make_config
-
-    config = make_config(preset)
-    return [config.sample(np.random.default_rng(np.random.SeedSequence([seed, k])))
-            for k in episodes]
 
 
 def check_agent_spec(spec: str) -> str:
@@ -122,7 +108,7 @@ def agent_label(spec: str) -> str:
 
 def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = False):
     """The agent an ``--agents`` entry names (``trust_pickle``: see
-    :meth:`agents.training.ppo.PPOAgent.load`)."""
+    :meth:`agents.acting.ppo_agent.PPOAgent.load`)."""
     from ..acting.reference import RandomAgent, StraightLineAgent
 
     if spec == "straight":
@@ -137,7 +123,7 @@ def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = 
         from ..training.rllib_ppo import RLlibAgent
 
         return RLlibAgent.load(spec[6:])
-    from ..training.ppo import PPOAgent
+    from ..acting.ppo_agent import PPOAgent
 
     return PPOAgent.load(spec[4:], trust_pickle=trust_pickle)
 
@@ -214,74 +200,6 @@ class EvaluationConfig:
 
 
 _AGENTS: dict[tuple, Any] = {}  # per process: a PPO policy is loaded once
-
-
-class _Timed:
-    """An agent wrapper that adds up the seconds spent in ``reset`` and ``act``."""
-
-    def __init__(self, agent: Any) -> None:
-        self.agent = agent
-        self.seconds = 0.0
-
-    def reset(self, env: Any, seed: int | None = None) -> None:
-        start = time.perf_counter()
-        self.agent.reset(env, seed=seed)
-        self.seconds += time.perf_counter() - start
-
-    def act(self, observations):
-        start = time.perf_counter()
-        actions = self.agent.act(observations)
-        self.seconds += time.perf_counter() - start
-        return actions
-
-
-def fly_episode(agent: Any, preset: str, scenario, seed: int | None = None,
-                trajectory: bool = False) -> dict[str, Any]:
-    """Fly ``agent`` on ``scenario`` in the PettingZoo env; the episode's metrics (see the
-    module docstring), plus ``trajectory`` ``(T, U, 3)`` when asked."""
-    from uav_timewindow_env import parallel_env
-
-    from ..acting.reference import run_episode
-
-    env = parallel_env(preset=preset)
-    timed = _Timed(agent)
-    trail: list[np.ndarray] = []
-    last = run_episode(env, timed, seed=seed, options={"scenario": scenario},
-                       on_step=(lambda e: trail.append(e.unwrapped.core.pos[0].copy()))
-                       if trajectory else None)
-    flights = [last[a] for a in env.possible_agents]
-    statuses = [f["status"] for f in flights]
-    times = [f["arrival_time"] if f["status"] == "arrived" else None for f in flights]
-    windows = scenario.windows.tolist()
-    arrived = [t for t in times if t is not None]
-    failed = sum(s in ("crashed", "collided", "out_of_bounds") for s in statuses)
-    safe = scenario.limits.safe_distance
-    separations = [float(f["min_separation"]) for f in flights]
-    sep_violation = any(m < safe for m in separations)
-    inside, centre_error = timing_summary(times, windows)
-    record: dict[str, Any] = {
-        "on_time": on_time_success(statuses, times, windows, separations, safe),
-        "in_window": inside,
-        "centre_error": centre_error,
-        "success": len(arrived) == len(flights) and not sep_violation,
-        "arrived": len(arrived),
-        "failed": int(failed),
-        "separation_violation": bool(sep_violation),
-        "window_violations": int(sum(f["status"] == "arrived" and f["window_violation"] > 0
-                                     for f in flights)),
-        "arrival_spread": flight_time_spread(arrived) if len(arrived) >= 2 else None,
-        "flight_time_error": flight_time_error(arrived) if len(arrived) >= 2 else None,
-        "path_length": float(np.mean([f["path_length"] for f in flights])),
-        "fitness": float(np.mean([f["fitness"] for f in flights])),
-        "statuses": statuses,
-        "arrival_times": times,
-        "windows": windows,
-        "min_separations": separations,
-        "compute_time": timed.seconds,
-    }
-    if trajectory:
-        record["trajectory"] = np.array(trail).round(3).tolist()
-    return record
 
 
 def run_episode_record(config: EvaluationConfig, episode: int, spec: str) -> dict[str, Any]:
@@ -369,43 +287,6 @@ def run_evaluation(config: EvaluationConfig, out: str | Path, *, workers: int | 
 
 
 # --------------------------------------------------------------------------- outputs
-
-
-def summarise(records: Sequence[dict[str, Any]], agents: Sequence[str]) -> list[dict]:
-    rows = []
-    for spec in agents:
-        recs = [r for r in records if r["agent"] == spec]
-        if not recs:
-            continue
-        n_uavs = len(recs[0]["statuses"])
-
-        def mean_of(key, recs=recs):
-            vals = [r[key] for r in recs if r[key] is not None]
-            return float(np.mean(vals)) if vals else float("nan")
-
-        arrived = sum(r["arrived"] for r in recs)
-        on_time = sum(bool(r["on_time"]) for r in recs)
-        lo, hi = wilson_interval(on_time, len(recs))
-        rows.append({
-            "agent": spec,
-            "episodes": len(recs),
-            "on_time_rate": on_time / len(recs),
-            "on_time_low": lo,
-            "on_time_high": hi,
-            "in_window_share": float(sum(r["in_window"] for r in recs) / (n_uavs * len(recs))),
-            "centre_error": mean_of("centre_error"),
-            "success_rate": float(np.mean([r["success"] for r in recs])),
-            "crash_rate": float(sum(r["failed"] for r in recs) / (n_uavs * len(recs))),
-            "separation_violations": float(np.mean([r["separation_violation"] for r in recs])),
-            "window_violations": (float(sum(r["window_violations"] for r in recs) / arrived)
-                                  if arrived else float("nan")),
-            "arrival_spread": mean_of("arrival_spread"),
-            "flight_time_error": mean_of("flight_time_error"),
-            "path_length": mean_of("path_length"),
-            "fitness": mean_of("fitness"),
-            "compute_time": mean_of("compute_time"),
-        })
-    return rows
 
 
 _COLUMNS = (

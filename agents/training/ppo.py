@@ -1,10 +1,11 @@
-"""PPO with Stable-Baselines3 on the batched core, and the agent that flies its policy.
+"""PPO with Stable-Baselines3 on the batched core: the trainer behind ``uav-tw train``.
 
 One shared MLP policy acts for every UAV (parameter sharing) through
-:class:`~agents.training.sb3_vec_env.UAVVecEnv`, wrapped in SB3's ``VecNormalize`` (observation and
-reward normalisation; the statistics are saved with the model and loaded by
-:class:`PPOAgent`). :func:`train` reads a :class:`TrainConfig` (the ``uav-tw train`` flags
-are its fields) and writes into ``out``:
+:class:`~agents.training.sb3_vec_env.UAVVecEnv`, wrapped in SB3's ``VecNormalize``
+(observation and reward normalisation; the statistics are saved with the model and loaded
+by :class:`~agents.acting.ppo_agent.PPOAgent`, which flies the trained policy).
+:func:`train` reads a :class:`TrainConfig` (the ``uav-tw train`` flags are its fields) and
+writes into ``out``:
 
 - ``config.json`` (``{"engine": "sb3", **config}``) and the final policy: ``model.zip``,
   ``policy.json`` and ``vecnormalize.npz`` (:mod:`agents.acting.policy_folder`: data formats,
@@ -50,13 +51,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-import numpy as np
-
-from ..acting.base import PolicyAgent
+from ..acting.episodes import fly_episode, held_out_scenarios, summarise
+from ..acting.policy_folder import LinearSchedule
+from ..acting.ppo_agent import PPOAgent
 from .ppo_settings import PPOSettings
 
 __all__ = [
-    "PPOAgent", "TrainConfig", "evaluate_policy_episodes", "evaluation_score", "train",
+    "TrainConfig", "evaluate_policy_episodes", "evaluation_score", "train",
     "write_held_out_report",
 ]
 
@@ -166,26 +167,15 @@ class TrainConfig(PPOSettings):
 LR_SCHEDULES = ("constant", "linear")
 
 
-@dataclass(frozen=True)
-class LinearSchedule:
-    """``lr(progress_remaining) = start * progress_remaining`` (a picklable callable)."""
-
-    start: float
-
-    def __call__(self, progress_remaining: float) -> float:
-        return self.start * progress_remaining
-
-
 # --------------------------------------------------------------------------- evaluation
 
 
 def evaluate_policy_episodes(agent: Any, preset: str, scenarios) -> dict[str, float]:
-    """Fly ``agent`` on each scenario (:func:`agents.measuring.evaluate.fly_episode`); returns the
-    on-time success rate (:mod:`uav_timewindow_env.metrics`), the share of all UAVs that
+    """Fly ``agent`` on each scenario (:func:`agents.acting.episodes.fly_episode`); returns
+    the     on-time success rate (:mod:`uav_timewindow_env.metrics`), the share of all UAVs that
     arrive inside their window, the mean ``|arrival - window centre|`` of the arrived
     UAVs, the success rate (every UAV arrives, none fails, no separation violation), the
     mean arrival spread and the mean flight-time error (arrived UAVs)."""
-    from ..measuring.evaluate import fly_episode, summarise
 
     records = [{"agent": "policy", **fly_episode(agent, preset, s)} for s in scenarios]
     (row,) = summarise(records, ["policy"])
@@ -202,47 +192,6 @@ def evaluation_score(result: dict[str, float]) -> tuple[float, float, float]:
             -(1e9 if math.isnan(err) else err))
 
 
-# --------------------------------------------------------------------------- the agent
-
-
-class PPOAgent(PolicyAgent):
-    """A trained policy flying every live UAV, with its normalisation statistics;
-    deterministic actions. Use :meth:`load`."""
-
-    def __init__(self, model, obs_rms, clip_obs: float, epsilon: float) -> None:
-        self.model = model
-        self.obs_rms = obs_rms
-        self.clip_obs = clip_obs
-        self.epsilon = epsilon
-        self.obs_size = int(model.observation_space.shape[0])
-
-    @classmethod
-    def load(cls, path: str | Path, trust_pickle: bool = False) -> PPOAgent:
-        """Load a policy folder (a training ``--out`` or its ``best/``) without
-        unpickling anything (:func:`agents.acting.policy_folder.load_policy`).
-
-        :param trust_pickle: also load a folder of the older pickled format
-            (``vecnormalize.pkl``), which runs whatever code its files carry: only for
-            folders from a source you trust.
-        :raises FileNotFoundError: a missing model or statistics file, naming it.
-        :raises UnsafePolicyError: (a ``ValueError``) a folder that would need
-            unpickling, without ``trust_pickle``.
-        """
-        from ..acting.policy_folder import load_policy
-
-        return cls(*load_policy(path, trust_pickle))
-
-    def normalize(self, obs: np.ndarray) -> np.ndarray:
-        o = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
-        return np.clip(o, -self.clip_obs, self.clip_obs).astype(np.float32)
-
-    def act_array(self, obs: np.ndarray) -> np.ndarray:
-        """``(n, O)`` observations -> ``(n, 3)`` deterministic actions."""
-        self.check_size(obs.shape[-1])
-        actions, _ = self.model.predict(self.normalize(obs), deterministic=True)
-        return np.clip(actions, -1.0, 1.0)
-
-
 # --------------------------------------------------------------------------- training
 
 
@@ -254,7 +203,6 @@ def _callbacks(config: TrainConfig, out: Path, raw, trainer: dict[str, Any]):
     from stable_baselines3.common.logger import HParam
 
     from ..acting.policy_folder import replace_folder, write_atomic, write_policy_folder
-    from ..measuring.evaluate import held_out_scenarios
     from . import ppo_checkpoint
 
     scenarios = held_out_scenarios(config.preset, config.eval_seed,
@@ -437,7 +385,6 @@ def write_held_out_report(config: TrainConfig, out: Path) -> dict[str, Any]:
     keys of :func:`evaluate_policy_episodes`."""
     import json
 
-    from ..measuring.evaluate import held_out_scenarios
 
     scenarios = held_out_scenarios(config.preset, config.eval_seed,
                                    range(config.eval_episodes))
