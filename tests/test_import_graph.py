@@ -60,7 +60,15 @@ def imports_of(name: str, path: Path, known: set[str]) -> set[str]:
 
 
 def floor(name: str) -> int:
-    return max(v for k, v in FLOORS.items() if name == k or name.startswith(k + "."))
+    """The floor of the longest entry of FLOORS that ``name`` is or lies under."""
+    best = max((k for k in FLOORS if name == k or name.startswith(k + ".")), key=len)
+    return FLOORS[best]
+
+
+def test_floors_of_parts():
+    assert floor("uav_timewindow_env.core") == 0
+    assert floor("agents.acting.episodes") == 2 < floor("agents.training.ppo") == 3
+    assert floor("agents.measuring.evaluate") == 4 < floor("agents.cli") == 5
 
 
 def graph() -> dict[str, set[str]]:
