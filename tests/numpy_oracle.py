@@ -26,11 +26,11 @@ from uav_timewindow_env.core import (
     BatchedCore,
     StepEvents,
 )
-from uav_timewindow_env.observations import LOOKAHEAD, NEIGHBOUR_FEATURES, observation_size
+from uav_timewindow_env.observations import LOOKAHEAD, NEIGHBOUR_FEATURES, ROUTE, observation_size
 from uav_timewindow_env.rewards import RewardWeights
 from uav_timewindow_env.scenario import Scenario
 
-_OWN_SIZE = 20
+_OWN_SIZE = 22
 
 
 # ---------------------------------------------------------------------- terrain.py
@@ -257,7 +257,7 @@ def estimated_arrival(core: BatchedCore) -> np.ndarray:
 
 
 def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
-    """``(B, U, 20 + 8K)`` float32 observations of every UAV (see the module table)."""
+    """``(B, U, 22 + 8K)`` float32 observations of every UAV (see the module table)."""
     # Written for few numpy calls: at B = 1 their fixed cost dominates.
     b, u, k = core.n_envs, core.n_uavs, core.n_neighbours
     out = np.empty((b, u, observation_size(k)))
@@ -299,6 +299,12 @@ def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
     out[..., 15] = eta_off / (hi - lo + 2.0 * core.dt)
     out[..., 16] = core.clearance * z_scale
     out[..., 17:20] = (probes[..., 2] - ground) * z_scale[..., None]
+    along = pos[:, :, None, :] + ROUTE[:, None] * to_goal[:, :, None, :]  # (B, U, S, 3)
+    under = core.height(along[..., 0], along[..., 1])
+    out[..., 20] = (under - along[..., 2]).max(-1) * z_scale
+    room = np.sqrt(to_goal[..., 0] ** 2 + to_goal[..., 1] ** 2) * np.tan(core.max_climb)
+    need = (under - pos[..., 2:3]) / np.maximum(ROUTE * room[..., None], 1e-9)
+    out[..., 21] = need.max(-1)
     if k:
         b_idx = np.arange(b)[:, None, None]
         nb = core.neighbours  # (B, U, K)

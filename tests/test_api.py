@@ -140,10 +140,10 @@ def test_state_is_concatenated_observations():
     env = U.parallel_env(config="paper")
     obs, _ = env.reset(seed=0)
     st = env.state()
-    assert st.shape == env.state_space.shape == (4 * 28,)
+    assert st.shape == env.state_space.shape == (4 * 30,)
     assert np.array_equal(st, np.concatenate([obs[a] for a in env.possible_agents]))
     obs, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
-    assert np.array_equal(env.state()[:28], obs["uav_0"])
+    assert np.array_equal(env.state()[:30], obs["uav_0"])
 
 
 # ------------------------------------------------------------------ Gymnasium / SB3
@@ -174,7 +174,7 @@ def test_gymnasium_make_entry_point_in_fresh_process():
         "assert 'uav_timewindow_env' not in sys.modules;"
         "env = gymnasium.make('uav_timewindow_env:uav_timewindow_env/UAVTimeWindow-v0');"
         "obs, info = env.reset(seed=0);"
-        "assert obs.shape == (112,), obs.shape;"
+        "assert obs.shape == (120,), obs.shape;"
         "out = env.step(env.action_space.sample());"
         "print('OK', type(env.unwrapped).__name__)"
     )
@@ -199,7 +199,7 @@ def test_import_does_not_pull_heavy_dependencies():
 def test_gym_view_episode_semantics():
     env = gymnasium.make(U.GYM_ID).unwrapped
     obs, info = env.reset(seed=4)
-    assert obs.shape == env.observation_space.shape == (4 * 28,)
+    assert obs.shape == env.observation_space.shape == (4 * 30,)
     assert set(info["agents"]) == set(env.multi.possible_agents)
     multi = U.parallel_env(config="paper")
     mobs, _ = multi.reset(seed=4)

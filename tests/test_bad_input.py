@@ -388,7 +388,7 @@ def test_reset_scenario_with_other_graph_degree_rejected():
         e.reset(options={"scenario": paper_with_complete_graph()})
     # the env stays usable after the rejected scenario
     obs, _ = e.reset(seed=1)
-    assert obs["uav_0"].shape == (28,)
+    assert obs["uav_0"].shape == (30,)
 
 
 def test_env_usable_after_rejected_first_reset():
@@ -402,4 +402,4 @@ def test_env_usable_after_rejected_first_reset():
     with pytest.raises(ValueError, match="out-degree"):
         e.reset(options={"scenario": paper_with_complete_graph()})
     obs, _ = e.reset(seed=1)
-    assert obs["uav_0"].shape == (28,)
+    assert obs["uav_0"].shape == (30,)

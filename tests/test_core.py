@@ -515,10 +515,17 @@ def test_observation_features_by_hand(make_scenario, make_env):
     )
     env, obs, _ = make_env(s)
     o = obs["uav_0"].astype(np.float64)
-    assert o.shape == (28,)
+    assert o.shape == (30,)
 
     def h(x):
         return 4.0 * math.exp(-(((x - 30.0) / 5.0) ** 2))
+
+    # the straight line to the slot, z = 10, probed at x = 15, 20, 25, 30, 35 (s = k / 6):
+    # the peak's top at x = 30 is 6 below it; climb needed against s * 30 * tan(45 deg)
+    fractions = [k / 6.0 for k in range(1, 6)]
+    above_line = max(h(10.0 + 30.0 * f) - 10.0 for f in fractions)
+    climb_need = max((h(10.0 + 30.0 * f) - 10.0) / (f * 30.0) for f in fractions)
+    assert above_line == pytest.approx(-6.0) and climb_need == pytest.approx(-6.0 / 20.0)
 
     t_c, horizon = 12.0, 50.0
     want = [
@@ -534,6 +541,7 @@ def test_observation_features_by_hand(make_scenario, make_env):
         (28.0 / 2.0 - t_c) / (4.0 + 2.0),  # eta error at the window's scale (hi - lo + 2 dt)
         (10.0 - h(10.0)) / 20.0,  # clearance, scale E_z / 5
         (10.0 - h(15.0)) / 20.0, (10.0 - h(20.0)) / 20.0, (10.0 - h(30.0)) / 20.0,
+        above_line / 20.0, climb_need,  # route_block, route_climb
         0.0, 0.6, 0.0,  # neighbour uav_1: relative position / E
         (0.0 - 2.0) / 6.0, (3.0 - 0.0) / 6.0, 0.0,  # relative velocity / (2 v_max)
         (58.0 / 3.0 - t_c) / horizon,  # its eta error

@@ -204,7 +204,7 @@ def test_bad_arguments_and_act_before_reset():
     with pytest.raises(TypeError, match="seed"):
         PlannerAgent(seed=3)
     with pytest.raises(RuntimeError, match="before reset"):
-        PlannerAgent().act({"uav_0": np.zeros(28, np.float32)})
+        PlannerAgent().act({"uav_0": np.zeros(30, np.float32)})
 
 
 @pytest.mark.parametrize("bad", [-0.5, float("nan"), float("inf"), True, "2"])

@@ -81,7 +81,7 @@ def test_resume_continues_from_the_last_checkpoint(trained, tmp_path):
 def test_ppo_agent_round_trip_gives_identical_actions(trained):
     a = PPOAgent.load(trained)
     b = PPOAgent.load(trained)
-    obs = np.random.default_rng(0).uniform(-1, 1, (7, 28)).astype(np.float32)
+    obs = np.random.default_rng(0).uniform(-1, 1, (7, 30)).astype(np.float32)
     np.testing.assert_array_equal(a.act_array(obs), b.act_array(obs))
     assert np.all(np.abs(a.act_array(obs)) <= 1.0)
     # it flies a whole episode of the paper preset
@@ -107,9 +107,9 @@ def test_bad_train_input(trained, tmp_path, capsys):
 
 def test_incompatible_model_is_refused(trained):
     agent = PPOAgent.load(trained)
-    env = parallel_env(config="paper", graph="complete")  # 3 neighbours: 43 entries
+    env = parallel_env(config="paper", graph="complete")  # 3 neighbours: 46 entries
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="trained on observations of size 28"):
+    with pytest.raises(ValueError, match="trained on observations of size 30"):
         agent.reset(env)
 
 

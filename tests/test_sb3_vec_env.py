@@ -18,10 +18,10 @@ def test_spaces_shapes_and_dtypes_follow_the_vecenv_contract():
     env = UAVVecEnv(3, seed=0)
     assert env.num_envs == 12
     obs = env.reset()
-    assert obs.shape == (12, 28) and obs.dtype == np.float32
+    assert obs.shape == (12, 30) and obs.dtype == np.float32
     assert all(env.observation_space.contains(o) for o in obs)
     obs, rew, done, infos = env.step(np.zeros((12, 3), dtype=np.float32))
-    assert obs.shape == (12, 28) and rew.shape == (12,) and done.shape == (12,)
+    assert obs.shape == (12, 30) and rew.shape == (12,) and done.shape == (12,)
     assert done.dtype == bool and isinstance(infos, list) and len(infos) == 12
     assert all(env.observation_space.contains(o) for o in obs)
     assert env.get_attr("render_mode") == [None] * 12
@@ -41,12 +41,12 @@ def test_truncation_sets_timelimit_and_terminal_observation_then_auto_resets():
     for info in infos:
         assert info["TimeLimit.truncated"] is True
         assert info["episode"]["l"] == 3 and info["episode"]["status"] == "timeout"
-        assert info["terminal_observation"].shape == (28,)
+        assert info["terminal_observation"].shape == (30,)
         assert np.abs(info["terminal_observation"]).sum() > 0
     assert env.batch.core.scenarios[0] is not first  # new scenarios were drawn
     assert np.all(env.batch.core.steps == 0)
     # the returned observations are the new episodes' first ones
-    np.testing.assert_array_equal(obs, env.batch.observe().reshape(8, 28))
+    np.testing.assert_array_equal(obs, env.batch.observe().reshape(8, 30))
 
 
 def test_a_crashed_uav_ends_then_idles_with_zero_observation_and_reward():

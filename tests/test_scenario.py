@@ -159,11 +159,11 @@ def test_graphs_and_observation_sizes():
     s = make_config("paper", graph="complete").sample(np.random.default_rng(0))
     assert np.array_equal(s.adjacency, comp)
     env = U.parallel_env(config="paper")
-    assert env.observation_space("uav_0").shape == (28,)
+    assert env.observation_space("uav_0").shape == (30,)
     env_c = U.parallel_env(config="paper", graph="complete")
-    assert env_c.observation_space("uav_0").shape == (20 + 8 * 3,)
+    assert env_c.observation_space("uav_0").shape == (22 + 8 * 3,)
     obs, _ = env_c.reset(seed=0)
-    assert obs["uav_0"].shape == (44,)
+    assert obs["uav_0"].shape == (46,)
     env_r = U.parallel_env(config="random", n_uavs=6)
     assert env_r.possible_agents == [f"uav_{i}" for i in range(6)]
     obs, _ = env_r.reset(seed=0)
@@ -177,7 +177,7 @@ def test_custom_balanced_graph_accepted():
     assert np.array_equal(s.adjacency, np.array(g, dtype=float))
     env = U.parallel_env(config=cfg)
     obs, _ = env.reset(seed=0)
-    assert obs["uav_0"].shape == (20 + 8 * 2,)
+    assert obs["uav_0"].shape == (22 + 8 * 2,)
 
 
 def test_scenario_is_frozen_read_only_and_pickles():

@@ -58,7 +58,7 @@ __all__ = [
 FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = range(6)
 
 # observation layout (.observations.FEATURES): own features, then 8 per neighbour
-_OWN = 20
+_OWN = 22
 _NEIGHBOUR = 8
 
 
@@ -396,12 +396,14 @@ def neighbour_flag(code):
 @_kernel
 def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goals, windows,
             lower, upper, base_height, peaks, dt, v_min, v_max, max_climb, arrival_radius,
-            max_steps, neighbours, neighbour_valid, lookahead, out):
+            max_steps, neighbours, neighbour_valid, lookahead, route, out):
     """Every UAV's observation (the table of :mod:`.observations`) into the float32
-    ``out`` ``(B, U, 20 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times."""
+    ``out`` ``(B, U, 22 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times,
+    ``route`` the fractions of the straight line to the slot where the terrain is probed."""
     n_envs, n_uavs = psi.shape
     n_nb = neighbours.shape[2]
     n_probe = lookahead.shape[0]
+    n_route = route.shape[0]
     vel_rows = np.empty((n_envs, n_uavs, 3))  # scratch, a row per scenario
     eta_err_rows = np.empty((n_envs, n_uavs))
     for b in prange(n_envs):
@@ -460,6 +462,19 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
                 pz = p[2] + step * sin_g
                 ground = terrain_height(px, py, base_height[b], peaks[b])
                 o[17 + k] = saturate((pz - ground) * z_scale)
+            gx = goals[b, u, 0] - p[0]
+            gy = goals[b, u, 1] - p[1]
+            gz = goals[b, u, 2] - p[2]
+            climb_room = math.sqrt(gx * gx + gy * gy) * math.tan(max_climb[b, 0])
+            above_line = -math.inf
+            climb_need = -math.inf
+            for k in range(n_route):
+                s = route[k]
+                ground = terrain_height(p[0] + s * gx, p[1] + s * gy, base_height[b], peaks[b])
+                above_line = max(above_line, ground - (p[2] + s * gz))
+                climb_need = max(climb_need, (ground - p[2]) / max(s * climb_room, 1e-9))
+            o[20] = saturate(above_line * z_scale)
+            o[21] = saturate(climb_need)
         two_v = 2.0 * v_max[b, 0]
         for u in range(n_uavs):
             o = out[b, u]

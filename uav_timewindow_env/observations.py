@@ -29,14 +29,27 @@ index  name               value
 16     clearance          height above terrain below the UAV, ``/ (E_z / 5)``
 17-19  lookahead          clearance of the points 5, 10 and 20 ahead along the velocity
                           direction, same scale
-20+    neighbours         for each neighbour ``j`` on the communication graph (``K`` slots,
+20     route_block        height of the terrain above the straight line from ``p`` to the
+                          slot, the largest over the probes at fractions 1/6 ... 5/6 of
+                          it, scaled like ``clearance`` (negative: the line is clear by
+                          that much)
+21     route_climb        the largest ``(ground - p_z) / (s d_h tan theta_max)`` over the
+                          same probes, ``s`` the fraction and ``d_h`` the horizontal
+                          distance to the slot: at least 1 when climbing at the limit
+                          straight towards the slot cannot clear that terrain (a detour,
+                          or an early climb, is needed)
+22+    neighbours         for each neighbour ``j`` on the communication graph (``K`` slots,
                           the largest out-degree; unused slots are zero), 8 entries:
                           ``(p_j - p) / E`` (3), ``(vel_j - vel) / (2 v_max)`` (3),
                           ``(eta_j - t_c) / H`` (its actual arrival time once arrived) and
                           a status flag: 1 flying, 0.5 arrived, 0 failed or unused
 =====  =================  ==================================================================
 
-The observation dimension is ``20 + 8 K`` (28 for the default ring).
+The observation dimension is ``22 + 8 K`` (30 for the default ring).
+
+Why the route features: the timing features measure the distance still to fly in a
+straight line, so a mountain on the way shows as lateness only once the detour is flown;
+``route_block`` and ``route_climb`` show it before, while speed can still buy the time.
 """
 
 from __future__ import annotations
@@ -51,6 +64,7 @@ __all__ = [
     "FEATURES",
     "LOOKAHEAD",
     "NEIGHBOUR_FEATURES",
+    "ROUTE",
     "estimated_arrival",
     "feature_slice",
     "observation_size",
@@ -70,9 +84,12 @@ FEATURES: tuple[tuple[str, int], ...] = (
     ("eta_error_fine", 1),
     ("clearance", 1),
     ("lookahead", 3),
+    ("route_block", 1),
+    ("route_climb", 1),
 )
 NEIGHBOUR_FEATURES = 8
 LOOKAHEAD = np.array([5.0, 10.0, 20.0])
+ROUTE = np.arange(1, 6) / 6.0  # fractions of the straight line to the slot probed
 _OWN_SIZE = sum(n for _, n in FEATURES)
 # the layout the compiled kernel writes (kernels.observe)
 assert _OWN_SIZE == kernels._OWN and kernels._NEIGHBOUR == NEIGHBOUR_FEATURES
@@ -107,7 +124,7 @@ def estimated_arrival(core: BatchedCore | CoreRows) -> np.ndarray:
 
 
 def observe(core: BatchedCore | CoreRows, eta: np.ndarray) -> np.ndarray:
-    """``(B, U, 20 + 8K)`` float32 observations of every UAV (see the module table).
+    """``(B, U, 22 + 8K)`` float32 observations of every UAV (see the module table).
 
     :param core: the core, or some of its rows (:meth:`BatchedCore.rows`).
     :param eta: ``(B, U)`` estimated arrival times (:func:`estimated_arrival`).
@@ -123,6 +140,6 @@ def observe(core: BatchedCore | CoreRows, eta: np.ndarray) -> np.ndarray:
         core.goal_dist, core.time, core.goals, core.windows, core.lower, core.upper,
         core.base_height, core.peaks, core.dt, core.v_min, core.v_max, core.max_climb,
         core.arrival_radius, core.max_steps, core.neighbours, core.neighbour_valid,
-        LOOKAHEAD, out,
+        LOOKAHEAD, ROUTE, out,
     )
     return out
