@@ -229,9 +229,9 @@ def test_bad_train_input(trained, tmp_path, capsys):
 
 def test_incompatible_model_is_refused(trained):
     agent = PPOAgent.load(trained)
-    env = parallel_env(preset="paper", graph="complete")  # 3 neighbours: 43 entries
+    env = parallel_env(preset="paper", graph="complete")  # 3 neighbours: 46 entries
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="trained on observations of size 28"):
+    with pytest.raises(ValueError, match="trained on observations of size 30"):
         agent.reset(env)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import kernels
 from .core import CRASHED, OUT_OF_BOUNDS, TIMEOUT, BatchedCore, StepEvents
-from .observations import LOOKAHEAD, estimated_arrival, observation_size, observe
+from .observations import LOOKAHEAD, ROUTE, estimated_arrival, observation_size, observe
 from .rewards import REWARD_PARTS, RewardWeights, _weight_vector, reward_arrays
 from .scenario import Scenario
 from .threads import use_parallel
@@ -209,7 +209,7 @@ class BatchedEnv:
         obs = np.empty((b, u, self.obs_size), dtype=np.float32)
         kernels.step_env(
             actions, core.goals, core.windows, core.lower, core.upper, core.base_height,
-            core.peaks, core._limits, core.neighbours, core.neighbour_valid, LOOKAHEAD,
+            core.peaks, core._limits, core.neighbours, core.neighbour_valid, LOOKAHEAD, ROUTE,
             weights, core._any_waiver, centre, speed_estimate,
             prev, core._state, core.status, core.time, core.steps, eta_prev, *new, obs,
         )

@@ -70,7 +70,7 @@ __all__ = [
 FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = range(6)
 
 # observation layout (.observations.FEATURES): own features, then 8 per neighbour
-_OWN = 20
+_OWN = 22
 _NEIGHBOUR = 8
 
 
@@ -466,12 +466,14 @@ def neighbour_flag(code):
 @_kernel
 def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goals, windows,
             lower, upper, base_height, peaks, dt, v_min, v_max, max_climb, arrival_radius,
-            max_steps, neighbours, neighbour_valid, lookahead, out):
+            max_steps, neighbours, neighbour_valid, lookahead, route, out):
     """Every UAV's observation (the table of :mod:`.observations`) into the float32
-    ``out`` ``(B, U, 20 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times."""
+    ``out`` ``(B, U, 22 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times,
+    ``route`` the fractions of the straight line to the slot where the terrain is probed."""
     n_envs, n_uavs = psi.shape
     n_nb = neighbours.shape[2]
     n_probe = lookahead.shape[0]
+    n_route = route.shape[0]
     vel_rows = np.empty((n_envs, n_uavs, 3))  # scratch, a row per scenario
     eta_err_rows = np.empty((n_envs, n_uavs))
     for b in prange(n_envs):
@@ -530,6 +532,19 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
                 pz = p[2] + step * sin_g
                 ground = terrain_height(px, py, base_height[b], peaks[b])
                 o[17 + k] = saturate((pz - ground) * z_scale)
+            gx = goals[b, u, 0] - p[0]
+            gy = goals[b, u, 1] - p[1]
+            gz = goals[b, u, 2] - p[2]
+            climb_room = math.sqrt(gx * gx + gy * gy) * math.tan(max_climb[b, 0])
+            above_line = -math.inf
+            climb_need = -math.inf
+            for k in range(n_route):
+                s = route[k]
+                ground = terrain_height(p[0] + s * gx, p[1] + s * gy, base_height[b], peaks[b])
+                above_line = max(above_line, ground - (p[2] + s * gz))
+                climb_need = max(climb_need, (ground - p[2]) / max(s * climb_room, 1e-9))
+            o[20] = saturate(above_line * z_scale)
+            o[21] = saturate(climb_need)
         two_v = 2.0 * v_max[b, 0]
         for u in range(n_uavs):
             o = out[b, u]
@@ -714,7 +729,8 @@ LIMITS = ("dt", "v_min", "v_max", "max_turn", "max_climb", "min_turn_radius", "m
 
 @_kernel
 def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, neighbours,
-             neighbour_valid, lookahead, weights, any_waiver, centre_target, speed_estimate,
+             neighbour_valid, lookahead, route, weights, any_waiver, centre_target,
+             speed_estimate,
              pos, state, status, time, steps, eta,
              new_pos, floats, flags, new_status, new_time, new_steps, truncated, obs):
     """One call for all of :meth:`~uav_timewindow_env.BatchedEnv.step` after the action
@@ -768,4 +784,4 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
     observe(floats[12], new_pos, floats[0], floats[1], floats[2], new_status, floats[5],
             floats[6], new_time, goals, windows, lower, upper, base_height, peaks, dt, v_min,
             v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
-            lookahead, obs)
+            lookahead, route, obs)
