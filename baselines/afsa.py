@@ -6,6 +6,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from . import afsa_kernels
 from .optimizer import Batches, Optimizer
 
 __all__ = ["AFSA"]
@@ -80,36 +81,18 @@ class AFSA(Optimizer):
         self.try_number = self._param_int("try_number", low=0)
         self.shrink = self._param_number("shrink", low=0.0, high=1.0, low_open=True)
 
-    def _move(self, x: np.ndarray, target: np.ndarray) -> np.ndarray:
-        diff = target - x
-        norm = np.linalg.norm(diff, axis=1, keepdims=True)
-        r = self.rng.random((x.shape[0], 1))
-        unit = np.divide(diff, norm, out=np.zeros_like(diff), where=norm > 0)
-        return self._clip(x + r * self.step_size * unit)
-
-    def _take_moves(self, X, f, swarm, follow, movers, i_s, i_f, x_s, x_f, c) -> None:
-        """Each swarming/following fish moves to the better of its candidates (the swarm
-        wins ties; a fish with one option takes it), whatever their cost."""
-        n = self.pop_size
-        cand_y = np.full((n, 2), np.inf)
-        cand_x = np.zeros((n, 2, self.dim))
-        cand_y[i_s, 0], cand_x[i_s, 0] = c[: i_s.size], x_s
-        cand_y[i_f, 1], cand_x[i_f, 1] = c[i_s.size:], x_f
-        pick = np.where(~swarm[movers] | (follow[movers]
-                                          & (cand_y[movers, 1] < cand_y[movers, 0])), 1, 0)
-        X[movers] = cand_x[movers, pick]
-        f[movers] = cand_y[movers, pick]
-
     def _iterate(self) -> Batches:
-        n = self.pop_size
+        n, d = self.pop_size, self.dim
         X, f = self.X, self.f
+        lo, hi = self.lower, self.upper
         visual = self.visual
-        sq = (X * X).sum(axis=1)
-        dist2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * (X @ X.T), 0.0)
-        nb = dist2 < visual * visual
-        np.fill_diagonal(nb, False)
-        n_f = nb.sum(axis=1)
-        ok = (n_f > 0) & (n_f / n < self.delta)
+        nb = np.empty((n, n), dtype=bool)
+        n_f = np.empty(n, dtype=np.int64)
+        ok = np.empty(n, dtype=bool)
+        j = np.empty(n, dtype=np.intp)
+        y_j = np.empty(n)
+        afsa_kernels.neighbours(X, f, X @ X.T, visual * visual, self.delta, nb, n_f, ok,
+                                j, y_j)
 
         # swarm: evaluate the centres of the fish that may swarm
         has = np.flatnonzero(ok)
@@ -120,52 +103,57 @@ class AFSA(Optimizer):
             centre[has] = self._clip(centre[has])
             y_c[has] = yield centre[has].copy()
         swarm = ok & (y_c < f)
-
         # follow: the best neighbour
-        f_nb = np.where(nb, f[None, :], np.inf)
-        j = np.argmin(f_nb, axis=1)
-        y_j = f_nb[np.arange(n), j]
         follow = ok & (y_j < f)
 
         i_s, i_f = np.flatnonzero(swarm), np.flatnonzero(follow)
-        movers = np.flatnonzero(swarm | follow)
-        prey = np.flatnonzero(~(swarm | follow))
-        x_s = self._move(X[i_s], centre[i_s])
-        x_f = self._move(X[i_f], X[j[i_f]])
         n_move = i_s.size + i_f.size
+        moving = swarm | follow
+        prey = np.flatnonzero(~moving)
+        # the moves to the centre, then to the best neighbour (one uniform per fish)
+        x_move = np.empty((n_move, d))
+        if n_move:
+            r = self.rng.random(i_s.size)
+            r_f = self.rng.random(i_f.size)
+            step = self.step_size
+            afsa_kernels.move(X, i_s, centre, i_s, r, step, lo, hi, x_move, 0)
+            afsa_kernels.move(X, i_f, X, j[i_f], r_f, step, lo, hi, x_move, i_s.size)
         # prey (then a random move) for the rest; its first attempt is scored in the same
         # batch as the swarm/follow moves (it depends on neither's outcome)
         found = np.zeros(prey.size, dtype=bool)
-        target = X[prey].copy()
-        f_prey = f[prey].copy()
+        target = X[prey]
+        f_prey = f[prey]
+        act = np.arange(prey.size)
         for attempt in range(self.try_number if prey.size else 0):
-            act = np.flatnonzero(~found)
-            if act.size == 0:
-                break
             ids = prey[act]
-            trial = self._clip(X[ids] + visual * self.rng.uniform(-1.0, 1.0,
-                                                                 (ids.size, self.dim)))
+            trial = np.empty((ids.size, d))
+            afsa_kernels.offset(X, ids, visual, self.rng.uniform(-1.0, 1.0, (ids.size, d)),
+                                lo, hi, trial)
             if attempt == 0 and n_move:
-                c = yield np.concatenate([x_s, x_f, trial], axis=0)
-                c_move, c = c[:n_move], c[n_move:]
-                self._take_moves(X, f, swarm, follow, movers, i_s, i_f, x_s, x_f, c_move)
+                c = yield np.concatenate([x_move, trial], axis=0)
+                afsa_kernels.take_moves(X, f, swarm, follow, x_move, c[:n_move])
+                c = c[n_move:]
                 n_move = 0
             else:
                 c = yield trial
-            better = c < f_prey[act]
-            found[act[better]] = True
-            target[act[better]] = trial[better]
+            if afsa_kernels.prey_found(c, f_prey, act, trial, found, target) == 0:
+                break
+            act = np.flatnonzero(~found)
         if n_move:  # no prey attempt was made: the moves alone
-            c_move = yield np.concatenate([x_s, x_f], axis=0)
-            self._take_moves(X, f, swarm, follow, movers, i_s, i_f, x_s, x_f, c_move)
+            c_move = yield x_move.copy()
+            afsa_kernels.take_moves(X, f, swarm, follow, x_move, c_move)
         if prey.size:
-            new = np.empty_like(target)
-            if found.any():
-                new[found] = self._move(X[prey[found]], target[found])
-            lost = ~found
-            if lost.any():
-                new[lost] = self._clip(X[prey[lost]] + visual * self.rng.uniform(
-                    -1.0, 1.0, (int(lost.sum()), self.dim)))
+            new = np.empty((prey.size, d))
+            got = np.flatnonzero(found)
+            if got.size:
+                afsa_kernels.move(X, prey[got], target, got, self.rng.random(got.size),
+                                  self.step_size, lo, hi, new, 0)
+            lost = np.flatnonzero(~found)
+            if lost.size:
+                afsa_kernels.offset(X, prey[lost], visual,
+                                    self.rng.uniform(-1.0, 1.0, (lost.size, d)), lo, hi,
+                                    new[got.size:])
+                new[np.concatenate([got, lost])] = new.copy()
             c = yield new
             X[prey] = new
             f[prey] = c

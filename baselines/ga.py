@@ -92,73 +92,62 @@ class GA(Optimizer):
             raise ValueError(f"n_elite must be < pop_size = {self.pop_size}, got "
                              f"{self.params['n_elite']!r}")
         self.tournament_size = self._param_int("tournament_size", low=1)
+        self._deck: np.ndarray | None = None  # the tournaments' unshuffled entrants
 
     def _iterate(self) -> Batches:
-        n = self.pop_size
+        n, d = self.pop_size, self.dim
         m = n if self.plus else n - self.n_elite
         pairs = (m + 1) // 2
         rng = self.rng
         # tournaments from shuffled copies of the population: everyone enters equally often
         need = 2 * pairs * self.tournament_size
-        perms = rng.permuted(np.tile(np.arange(n), (-(-need // n), 1)), axis=1)
+        if self._deck is None:
+            self._deck = np.tile(np.arange(n), (-(-need // n), 1))
+        perms = rng.permuted(self._deck, axis=1)
         entrants = perms.reshape(-1)[:need].reshape(2 * pairs, self.tournament_size)
-        winners = entrants[np.arange(2 * pairs), np.argmin(self.f[entrants], axis=1)]
-        p1, p2 = self.X[winners[0::2]], self.X[winners[1::2]]
-        c1, c2, crossed = self._sbx(p1, p2)
-        children = np.concatenate([c1, c2], axis=0)[:m]
-        mask = self.rng.random(children.shape) < self.p_m
+        # SBX's pair, variable, spread and swap uniforms, then the mutation mask's: one
+        # stream, in the order of separate draws
+        draws = rng.random(pairs + 3 * pairs * d + m * d)
+        winners = np.empty(2 * pairs, dtype=np.intp)
+        children = np.empty((m, d))
+        mask = np.empty((m, d), dtype=bool)
+        copy = np.empty(m, dtype=bool)
+        n_mask, n_copy = variation_kernels.select_cross(
+            self.X, self.f, entrants, draws, self.p_c, self.p_m, self.lower, self.upper,
+            self.eta_c, self.plus, winners, children, mask, copy)
         if self.plus:
             # a child that neither crossover nor mutation would change gets one variable,
             # chosen at random, mutated (no evaluation is spent on a copy of a parent)
-            copy = np.flatnonzero(~np.concatenate([crossed, crossed])[:m] & ~mask.any(1))
-            mask[copy, self.rng.integers(0, self.dim, copy.size)] = True
-        children = self._clip(self._mutate(children, mask))
-        if self.plus:
-            children = self._distinct(children, (np.concatenate([p1, p2])[:m],
-                                                 np.concatenate([p2, p1])[:m]))
+            copy = np.flatnonzero(copy)
+            mask[copy, rng.integers(0, d, copy.size)] = True
+        out = np.empty_like(children)
+        dup = variation_kernels.mutate_distinct(
+            children, mask, rng.random(n_mask + n_copy), self.lower, self.upper, self.eta_m,
+            self.X, winners, self.plus, out)
+        children = self._distinct(out, dup, winners)
         f = yield children
         if self.plus:
-            pool_x = np.concatenate([self.X, children], axis=0)
-            pool_f = np.concatenate([self.f, f])
-            keep = np.argsort(pool_f, kind="stable")[:n]
-            self.X, self.f = pool_x[keep], pool_f[keep]
+            X, f_new = np.empty_like(self.X), np.empty(n)
+            variation_kernels.survive_plus(self.X, self.f, children, f, X, f_new)
+            self.X, self.f = X, f_new
         else:
             elite = np.argsort(self.f, kind="stable")[: self.n_elite]
             self.X = np.concatenate([self.X[elite], children], axis=0)
             self.f = np.concatenate([self.f[elite], f])
 
-    def _distinct(self, children: np.ndarray, parents: tuple[np.ndarray, np.ndarray],
+    def _distinct(self, children: np.ndarray, dup: np.ndarray, winners: np.ndarray,
                   tries: int = 3) -> np.ndarray:
-        """A child still equal to either of its parents (a forced mutation at a bound can
-        leave a value unchanged) gets one more variable mutated, up to ``tries`` rounds."""
+        """A child still equal to either of its parents (``dup``; a forced mutation at a
+        bound can leave a value unchanged) gets one more variable mutated, up to ``tries``
+        rounds."""
         for _ in range(tries):
-            dup = np.flatnonzero((children == parents[0]).all(1)
-                                 | (children == parents[1]).all(1))
             if dup.size == 0:
                 break
-            one = np.zeros((dup.size, self.dim), dtype=bool)
-            one[np.arange(dup.size), self.rng.integers(0, self.dim, dup.size)] = True
-            children[dup] = self._clip(self._mutate(children[dup], one))
+            one = np.zeros(children.shape, dtype=bool)
+            one[dup, self.rng.integers(0, self.dim, dup.size)] = True
+            out = np.empty_like(children)
+            dup = variation_kernels.mutate_distinct(
+                children, one, self.rng.random(dup.size), self.lower, self.upper,
+                self.eta_m, self.X, winners, True, out)
+            children = out
         return children
-
-    def _sbx(self, p1: np.ndarray, p2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The two children of each pair, and whether the pair was crossed in any variable."""
-        rng = self.rng
-        k, d = p1.shape
-        cross_pair = rng.random(k) < self.p_c
-        cross_var = rng.random((k, d)) < 0.5
-        u = rng.random((k, d))
-        swap = rng.random((k, d)) < 0.5
-        c1, c2 = np.empty_like(p1), np.empty_like(p2)
-        crossed = np.empty(k, dtype=bool)
-        variation_kernels.sbx(p1, p2, self.lower, self.upper, self.eta_c, cross_pair,
-                              cross_var, u, swap, c1, c2, crossed)
-        return c1, c2, crossed
-
-    def _mutate(self, y: np.ndarray, mutate: np.ndarray) -> np.ndarray:
-        """Polynomial mutation of the entries where ``mutate`` is True (a copy)."""
-        u = self.rng.random(int(np.count_nonzero(mutate)))
-        out = np.empty_like(y)
-        variation_kernels.polynomial_mutation(y, mutate, u, self.lower, self.upper,
-                                              self.eta_m, out)
-        return out

@@ -1,6 +1,7 @@
-"""The compiled kernels (numba) of the GA's variation: bounded SBX and polynomial mutation.
+"""The compiled kernels (numba) of the GA: tournaments, bounded SBX, polynomial mutation,
+the children-equal-to-a-parent check and the ``(mu + lambda)`` survival.
 
-Their spec is :class:`baselines.ga.GA`'s docstring (steps 2 and 3). The GA draws every
+Their spec is :class:`baselines.ga.GA`'s docstring (steps 1 to 4). The GA draws every
 random number with its own Generator, in the same order and count as before these
 kernels existed, and passes them in; the kernels only do the arithmetic, with numpy's
 floating-point operations in numpy's order (``fastmath`` off), so the children are the
@@ -11,11 +12,13 @@ Conventions as in :mod:`uav_timewindow_env.kernels`: arrays in, preallocated arr
 
 from __future__ import annotations
 
+import numpy as np
+
 from uav_timewindow_env.kernels import _kernel
 
 from .cost_kernels import _max, _min
 
-__all__ = ["polynomial_mutation", "sbx"]
+__all__ = ["mutate_distinct", "polynomial_mutation", "sbx", "select_cross", "survive_plus"]
 
 
 @_kernel
@@ -90,3 +93,102 @@ def polynomial_mutation(y, mutate, u, lower, upper, eta_m, out):
                 high_val = 2.0 * (1.0 - ur) + 2.0 * (ur - 0.5) * (1.0 - d2) ** eta1
                 dq = 1.0 - _max(high_val, 0.0) ** (1.0 / eta1)
             out[r, c] = v + dq * span
+
+
+@_kernel
+def select_cross(X, f, entrants, draws, p_c, p_m, lower, upper, eta_c, plus, winners,
+                 children, mask, copy):
+    """Tournaments, SBX and the mutation mask of one GA generation, from its uniforms.
+
+    ``entrants`` ``(2k, t)`` the tournaments (the first lowest cost ``f`` wins, into
+    ``winners``); pair ``r`` is ``(X[winners[2r]], X[winners[2r + 1]])``. ``draws`` holds,
+    in this order, the ``k`` pair-crossing uniforms, then the ``(k, D)`` variable-crossing,
+    spread and swap uniforms, then the ``(m, D)`` mutation uniforms. Out: ``children``
+    ``(m, D)`` the first ``m`` of the pairs' first children followed by their second
+    children (not yet mutated), ``mask`` where a uniform is below ``p_m``, and (``plus``
+    only) ``copy``, the children that neither crossover nor the mask would change. Returns
+    the number of entries set in ``mask`` and of children in ``copy``."""
+    n_pairs = entrants.shape[0] // 2
+    d = X.shape[1]
+    m = children.shape[0]
+    for r in range(entrants.shape[0]):
+        w = entrants[r, 0]
+        for q in range(1, entrants.shape[1]):
+            e = entrants[r, q]
+            if f[e] < f[w]:
+                w = e
+        winners[r] = w
+    p1 = np.empty((n_pairs, d))
+    p2 = np.empty((n_pairs, d))
+    for r in range(n_pairs):
+        for c in range(d):
+            p1[r, c] = X[winners[2 * r], c]
+            p2[r, c] = X[winners[2 * r + 1], c]
+    kd = n_pairs * d
+    cross_pair = draws[:n_pairs] < p_c
+    cross_var = (draws[n_pairs:n_pairs + kd] < 0.5).reshape(n_pairs, d)
+    u = draws[n_pairs + kd:n_pairs + 2 * kd].reshape(n_pairs, d)
+    swap = (draws[n_pairs + 2 * kd:n_pairs + 3 * kd] < 0.5).reshape(n_pairs, d)
+    c1 = np.empty((n_pairs, d))
+    c2 = np.empty((n_pairs, d))
+    crossed = np.empty(n_pairs, dtype=np.bool_)
+    sbx(p1, p2, lower, upper, eta_c, cross_pair, cross_var, u, swap, c1, c2, crossed)
+    base = n_pairs + 3 * kd
+    n_mask = 0
+    n_copy = 0
+    for q in range(m):
+        r = q if q < n_pairs else q - n_pairs
+        any_mask = False
+        for c in range(d):
+            children[q, c] = c1[r, c] if q < n_pairs else c2[r, c]
+            hit = draws[base + q * d + c] < p_m
+            mask[q, c] = hit
+            if hit:
+                any_mask = True
+                n_mask += 1
+        copy[q] = plus and not crossed[r] and not any_mask
+        n_copy += copy[q]
+    return n_mask, n_copy
+
+
+@_kernel
+def mutate_distinct(y, mask, u, lower, upper, eta_m, X, winners, check, out):
+    """Polynomial mutation of ``y`` where ``mask`` is set (``u`` its uniforms), clipped to
+    the box, into ``out``; with ``check``, returns the children (rows of ``out``) equal to
+    either parent of their pair (child ``q`` of ``k`` pairs belongs to pair ``q mod k``,
+    its parents ``X[winners[2r]]``, ``X[winners[2r + 1]]``), else an empty array."""
+    polynomial_mutation(y, mask, u, lower, upper, eta_m, out)
+    m, d = out.shape
+    n_pairs = winners.shape[0] // 2
+    for q in range(m):
+        for c in range(d):
+            out[q, c] = _min(_max(out[q, c], lower[c]), upper[c])
+    dup = np.empty(m if check else 0, dtype=np.intp)
+    n_dup = 0
+    if check:
+        for q in range(m):
+            r = q if q < n_pairs else q - n_pairs
+            a, b = winners[2 * r], winners[2 * r + 1]
+            same_a = True
+            same_b = True
+            for c in range(d):
+                same_a = same_a and out[q, c] == X[a, c]
+                same_b = same_b and out[q, c] == X[b, c]
+            if same_a or same_b:
+                dup[n_dup] = q
+                n_dup += 1
+    return dup[:n_dup]
+
+
+@_kernel
+def survive_plus(X, f, children, f_children, X_out, f_out):
+    """``(mu + lambda)`` survival: of parents and children together, the ``len(X_out)``
+    lowest costs, in order, ties to the earlier (parents first)."""
+    n, d = X.shape
+    pool_f = np.concatenate((f, f_children))
+    keep = np.argsort(pool_f, kind="mergesort")
+    for q in range(X_out.shape[0]):
+        i = keep[q]
+        for c in range(d):
+            X_out[q, c] = X[i, c] if i < n else children[i - n, c]
+        f_out[q] = pool_f[i]
