@@ -52,6 +52,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from . import box_kernels
+
 __all__ = [
     "DEFAULT_MAX_ITERS",
     "CostFunction",
@@ -180,20 +182,22 @@ def check_costs(costs: Any, x: np.ndarray, *, source: str, exact: bool) -> np.nd
     """Costs as a float64 ``(k,)`` array for the batch ``x``: ``k == len(x)`` if ``exact``,
     else ``k <= len(x)`` (a truncated batch). NaN rows raise, naming the first."""
     n = x.shape[0]
-    if np.iscomplexobj(costs):
+    if type(costs) is np.ndarray and costs.dtype == np.float64:
+        y = costs  # the usual case: no conversion to check
+    elif np.iscomplexobj(costs):
         raise ValueError(f"{source} must be real, got dtype {np.asarray(costs).dtype}")
-    try:
-        y = np.asarray(costs, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{source} must be an array of numbers, got {costs!r}") from None
+    else:
+        try:
+            y = np.asarray(costs, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{source} must be an array of numbers, got {costs!r}") from None
     ok = y.ndim == 1 and (y.shape[0] == n if exact else y.shape[0] <= n)
     if not ok:
         want = f"({n},)" if exact else f"(k,) with k <= {n}"
         raise ValueError(f"{source} must have shape {want} for a batch of shape {x.shape}, "
                          f"got shape {y.shape}")
-    nan = np.isnan(y)
-    bad = np.flatnonzero(nan) if nan.any() else ()
-    if len(bad):
+    if box_kernels.first_nan(y) >= 0:
+        bad = np.flatnonzero(np.isnan(y))
         i = bad[0]
         raise ValueError(f"{source} is NaN at row {i} (x = {x[i].tolist()}); "
                          f"{bad.size} NaN row(s) in all")
@@ -345,7 +349,13 @@ class Optimizer:
         x = self._asked
         if x is None:
             raise RuntimeError("tell() called without a pending ask()")
-        y = check_costs(costs, x, source="costs", exact=False)
+        return self._tell_checked(check_costs(costs, x, source="costs", exact=False))
+
+    def _tell_checked(self, y: np.ndarray) -> bool:
+        """:meth:`tell` of costs already checked against the pending batch (an own float64
+        ``(k,)`` copy, ``k <= len(batch)``, no NaN)."""
+        x = self._asked
+        assert x is not None
         k = y.shape[0]
         self._n_evals += k
         if k:
@@ -387,7 +397,7 @@ class Optimizer:
             k = x.shape[0] if budget is None else min(x.shape[0], budget - used)
             y = evaluate(fun, x[:k]) if k > 0 else np.empty(0)
             used += k
-            if self.tell(y):
+            if self._tell_checked(y):  # evaluate() checked y against x[:k]
                 return self._best_cost
 
     @property
@@ -455,6 +465,9 @@ class Optimizer:
 
     def _clip(self, x: np.ndarray) -> np.ndarray:
         """``x`` clipped to the box, in place (NaN stays NaN, as with :func:`numpy.clip`)."""
+        if x.ndim == 2 and x.dtype == np.float64:
+            box_kernels.clip_rows(x, self.lower, self.upper)
+            return x
         np.maximum(x, self.lower, out=x)
         return np.minimum(x, self.upper, out=x)
 
