@@ -99,17 +99,15 @@ class AFSA(Optimizer):
         y_c = np.full(n, np.inf)
         centre = np.zeros_like(X)
         if has.size:
-            centre[has] = (nb[has].astype(np.float64) @ X) / n_f[has, None]
-            centre[has] = self._clip(centre[has])
-            y_c[has] = yield centre[has].copy()
-        swarm = ok & (y_c < f)
-        # follow: the best neighbour
-        follow = ok & (y_j < f)
-
-        i_s, i_f = np.flatnonzero(swarm), np.flatnonzero(follow)
+            batch = np.empty((has.size, d))
+            afsa_kernels.centres(nb[has].astype(np.float64) @ X, n_f, has, lo, hi, centre,
+                                 batch)
+            y_c[has] = yield batch
+        # swarm if the centre is better, follow the best neighbour if it is better
+        swarm = np.empty(n, dtype=bool)
+        follow = np.empty(n, dtype=bool)
+        i_s, i_f, prey = afsa_kernels.behaviours(ok, f, y_c, y_j, swarm, follow)
         n_move = i_s.size + i_f.size
-        moving = swarm | follow
-        prey = np.flatnonzero(~moving)
         # the moves to the centre, then to the best neighbour (one uniform per fish)
         x_move = np.empty((n_move, d))
         if n_move:

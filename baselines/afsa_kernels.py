@@ -1,5 +1,5 @@
-"""The compiled kernels (numba) of the AFSA's phases: neighbourhoods, moves, prey offsets,
-the swarm/follow choice and the prey bookkeeping.
+"""The compiled kernels (numba) of the AFSA's phases: neighbourhoods, centres, behaviours,
+moves, prey offsets, the swarm/follow choice and the prey bookkeeping.
 
 Their spec is :class:`baselines.afsa.AFSA`'s docstring. The AFSA draws every random number
 with its own Generator, in the same order and count as the numpy version, and passes them
@@ -21,7 +21,7 @@ from uav_timewindow_env.kernels import _kernel
 
 from .cost_kernels import _max, _min, _row_sum
 
-__all__ = ["move", "neighbours", "offset", "prey_found", "take_moves"]
+__all__ = ["behaviours", "centres", "move", "neighbours", "offset", "prey_found", "take_moves"]
 
 
 @_kernel
@@ -127,3 +127,41 @@ def prey_found(c, f_prey, act, trial, found, target):
     for a in range(found.shape[0]):
         left += not found[a]
     return left
+
+
+@_kernel
+def centres(sums, n_f, has, lower, upper, centre, out):
+    """The centres of the fish ``has`` (``sums`` their neighbours' coordinate sums, in
+    that order): ``sums / n_f`` clipped, into ``centre[has]`` and ``out``."""
+    for q in range(has.shape[0]):
+        i = has[q]
+        for c in range(sums.shape[1]):
+            v = _min(_max(sums[q, c] / n_f[i], lower[c]), upper[c])
+            centre[i, c] = v
+            out[q, c] = v
+
+
+@_kernel
+def behaviours(ok, f, y_c, y_j, swarm, follow):
+    """``swarm = ok & (y_c < f)``, ``follow = ok & (y_j < f)``; returns the swarmers, the
+    followers and the other fish (the prey), each in fish order."""
+    n = f.shape[0]
+    i_s = np.empty(n, dtype=np.intp)
+    i_f = np.empty(n, dtype=np.intp)
+    prey = np.empty(n, dtype=np.intp)
+    ns = 0
+    nf = 0
+    npr = 0
+    for i in range(n):
+        swarm[i] = ok[i] and y_c[i] < f[i]
+        follow[i] = ok[i] and y_j[i] < f[i]
+        if swarm[i]:
+            i_s[ns] = i
+            ns += 1
+        if follow[i]:
+            i_f[nf] = i
+            nf += 1
+        if not (swarm[i] or follow[i]):
+            prey[npr] = i
+            npr += 1
+    return i_s[:ns], i_f[:nf], prey[:npr]

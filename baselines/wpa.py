@@ -7,6 +7,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from . import wpa_kernels
 from .optimizer import Batches, Optimizer
 
 __all__ = ["WPA"]
@@ -147,60 +148,44 @@ class WPA(Optimizer):
         order = np.argsort(f, kind="stable")
         scouts = order[order != lead][:s_num]
         searching = np.ones(scouts.size, dtype=bool)
-        if self.offsets.size:
+        h = self.offsets.size
+        if h:
             for _ in range(self.t_max):
-                ids = scouts[searching]
-                if ids.size == 0:
+                pos = np.flatnonzero(searching)
+                if pos.size == 0:
                     break
-                cand = X[ids][:, None, :] + self.offsets[None, :, None] * self.step_a
-                cand = self._clip(cand.reshape(-1, self.dim)).reshape(cand.shape)
-                c = yield cand.reshape(-1, self.dim)
-                c = c.reshape(ids.size, self.offsets.size)
-                j = np.argmin(c, axis=1)
-                c_best = c[np.arange(ids.size), j]
-                moved = c_best < f[ids]
-                X[ids[moved]] = cand[np.flatnonzero(moved), j[moved]]
-                f[ids[moved]] = c_best[moved]
-                searching[np.flatnonzero(searching)[~moved]] = False
-                k = int(np.argmin(f[ids]))
-                if f[ids[k]] < f[lead]:
-                    lead = int(ids[k])
+                cand = np.empty((pos.size * h, self.dim))
+                wpa_kernels.scout_candidates(X, scouts[pos], self.offsets, self.step_a,
+                                             self.lower, self.upper, cand)
+                c = yield cand
+                beats = wpa_kernels.scout_moves(X, f, scouts, pos, cand, c, searching, lead)
+                if beats >= 0:
+                    lead = int(beats)
                     break
 
         # 2. summoning (Eqs 14-15)
         fierce = np.ones(n, dtype=bool)
         fierce[scouts] = False
         fierce[lead] = False
-
-        def far_from_lead() -> np.ndarray:
-            far = fierce & (np.abs(X - X[lead]).sum(axis=1) > self.d_near)
-            far[lead] = False
-            return far
-
-        running = far_from_lead()
+        running = np.empty(n, dtype=bool)
+        wpa_kernels.far_from(X, lead, fierce, self.d_near, running, True)
         for _ in range(self.summon_rounds):
             ids = np.flatnonzero(running)
             if ids.size == 0:
                 break
-            new = self._clip(X[ids] + self.step_b * np.sign(X[lead] - X[ids]))
+            new = np.empty((ids.size, self.dim))
+            wpa_kernels.summon(X, ids, lead, self.step_b, self.lower, self.upper, new)
             c = yield new
-            X[ids] = new
-            f[ids] = c
-            k = int(np.argmin(c))
-            if c[k] < f[lead]:
-                lead = int(ids[k])
-                running = far_from_lead()  # the new lead summons: restart
-            else:
-                running &= np.abs(X - X[lead]).sum(axis=1) > self.d_near
+            lead = int(wpa_kernels.summon_moves(X, f, ids, new, c, lead, fierce,
+                                                self.d_near, running))
 
         # 3. rounding-up / siege (Eq 16), greedy
         others = np.flatnonzero(np.arange(n) != lead)
         lam = self.rng.uniform(-1.0, 1.0, size=(others.size, self.dim))
-        new = self._clip(X[others] + lam * self.step_c * np.abs(X[lead] - X[others]))
+        new = np.empty((others.size, self.dim))
+        wpa_kernels.siege(X, others, lead, lam, self.step_c, self.lower, self.upper, new)
         c = yield new
-        better = c < f[others]
-        X[others[better]] = new[better]
-        f[others[better]] = c[better]
+        wpa_kernels.accept_better(X, f, others, new, c)
 
         # 4. renewal: the worst R_num wolves are replaced by random ones
         r_num = self._renew_count()
