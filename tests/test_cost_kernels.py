@@ -1,7 +1,8 @@
 """The compiled path cost (``baselines/cost_kernels.py``) against the numpy cost it
 replaced (``tests/numpy_cost_oracle.py``), on calls recorded from every optimiser's
-planning, and the kernels (with the GA's, ``baselines/variation_kernels.py``) run as
-plain Python (``NUMBA_DISABLE_JIT=1``)."""
+planning, and the kernels (with the GA's, AFSA's, WPA's and the ask/tell loop's:
+``baselines/variation_kernels.py``, ``afsa_kernels.py``, ``wpa_kernels.py``,
+``box_kernels.py``) run as plain Python (``NUMBA_DISABLE_JIT=1``)."""
 
 from __future__ import annotations
 
@@ -119,6 +120,12 @@ from baselines import minimize
 ga = minimize(lambda x: ((x - 0.3) ** 2).sum(1), np.zeros(6), np.ones(6), algorithm="ga",
               pop_size=10, max_evals=200, seed=1)
 terms["ga_x"] = ga.x.tolist()
+# the AFSA's (baselines/afsa_kernels.py; a wide sight, so fish swarm and follow), the WPA's
+# (baselines/wpa_kernels.py) and the ask/tell loop's (baselines/box_kernels.py) kernels
+for name, params in (("afsa", {"visual": 0.9, "delta": 2.0}), ("wpa", {})):
+    run = minimize(lambda x: ((x - 0.3) ** 2).sum(1), np.zeros(6), np.ones(6),
+                   algorithm=name, pop_size=10, max_evals=300, seed=1, **params)
+    terms[name + "_x"] = run.x.tolist()
 print("JIT", not config.DISABLE_JIT)
 print("TERMS", json.dumps(terms))
 """
@@ -136,7 +143,7 @@ def test_the_kernels_run_as_python_with_jit_disabled():
     flag_python, python = run(NUMBA_DISABLE_JIT="1")
     assert (flag_jit, flag_python) == ("True", "False")
     assert sum(v > 0 for v in jit["separation"]) > 0
-    for name in [*TERMS, "ga_x"]:
+    for name in [*TERMS, "ga_x", "afsa_x", "wpa_x"]:
         np.testing.assert_allclose(python[name], jit[name], rtol=0, atol=1e-12,
                                    err_msg=name)
 
