@@ -118,8 +118,9 @@ class GA(Optimizer):
         if self.plus:
             # a child that neither crossover nor mutation would change gets one variable,
             # chosen at random, mutated (no evaluation is spent on a copy of a parent)
-            copy = np.flatnonzero(copy)
-            mask[copy, rng.integers(0, d, copy.size)] = True
+            # (a draw of no integers leaves the Generator as it is: skipped)
+            if n_copy:
+                mask[np.flatnonzero(copy), rng.integers(0, d, n_copy)] = True
         out = np.empty_like(children)
         dup = variation_kernels.mutate_distinct(
             children, mask, rng.random(n_mask + n_copy), self.lower, self.upper, self.eta_m,
