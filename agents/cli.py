@@ -236,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--planner-timing", choices=TIMINGS, default="window",
                     help="plan: fly the plan's speeds; window: re-time each planned path to"
                          " arrive at its window's centre (default %(default)s)")
+    ev.add_argument("--planner-repairs", type=_non_negative_int, default=2,
+                    help="rounds of re-planning the UAVs whose plan breaks a constraint"
+                         " as flown (0: fly the optimiser's plan; default %(default)s)")
     ev.add_argument("--workers", type=_positive_int, default=None,
                     help="processes (default: all cores)")
     ev.add_argument("--backend", choices=("local", "ray"), default="local",
@@ -416,7 +419,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             planner_iterations=args.planner_iterations,
             planner_pop_size=args.planner_pop_size, planner_sync=args.planner_sync,
             planner_separation_margin=args.planner_separation_margin,
-            planner_timing=args.planner_timing,
+            planner_timing=args.planner_timing, planner_repairs=args.planner_repairs,
         )
         records = run_evaluation(config, args.out, workers=args.workers,
                                  backend=args.backend, ray_address=args.ray_address)

@@ -151,6 +151,9 @@ class EvaluationConfig:
         (the penalty starts there) and tracking deviates from the plan.
     :param planner_timing: their ``timing``: ``"window"`` by default, because the time
         adjustment only slows UAVs down and can leave a synchronised plan late.
+    :param planner_repairs: their ``repair_rounds``: 2 by default, because the optimisers'
+        best paths can break a constraint (too long for the window, a turn too sharp, too
+        close to another UAV), and flown so they fail (:mod:`agents.plan_repair`).
     """
 
     agents: tuple[str, ...] = ("straight", "random", "gwo", "wpa", "pso", "afsa", "ga")
@@ -162,6 +165,7 @@ class EvaluationConfig:
     planner_sync: str = "consensus"
     planner_separation_margin: float = 1.5
     planner_timing: str = "window"
+    planner_repairs: int = 2
 
     def __post_init__(self) -> None:
         if not self.agents:
@@ -170,6 +174,9 @@ class EvaluationConfig:
             check_agent_spec(spec)
         if len(set(self.agents)) != len(self.agents):
             raise ValueError(f"agents must not repeat, got {list(self.agents)}")
+        v = self.planner_repairs
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"planner_repairs must be an integer >= 0, got {v!r}")
         for name in ("episodes", "planner_iterations", "planner_pop_size"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -265,7 +272,7 @@ def run_episode_record(config: EvaluationConfig, episode: int, spec: str) -> dic
     options = {"iterations": config.planner_iterations, "pop_size": config.planner_pop_size,
                "sync": config.planner_sync,
                "separation_margin": config.planner_separation_margin,
-               "timing": config.planner_timing}
+               "timing": config.planner_timing, "repair_rounds": config.planner_repairs}
     key = (spec, *options.values())
     if key not in _AGENTS:
         _AGENTS[key] = make_agent(spec, options)

@@ -66,11 +66,15 @@ from typing import Any
 import numpy as np
 
 from baselines import OPTIMIZERS
-from baselines.planner import PlanResult
+from baselines.planner import PAPER_BUDGET, PlanResult
 from baselines.planner import plan as plan_paths
+from baselines.problem import PathProblem
 from uav_timewindow_env.kinematics import speed_to_action, turn_limit, wrap_angle
 from uav_timewindow_env.observations import feature_slice
 from uav_timewindow_env.validation import non_negative
+
+from .plan_repair import RepairResult, repair_plan
+from .plan_timing import sphere_entry_times, window_speeds
 
 __all__ = ["TIMINGS", "PlannerAgent", "sphere_entry_times", "window_speeds"]
 
@@ -79,56 +83,6 @@ TIMINGS = ("plan", "window")
 _POS = feature_slice("position")
 _HEADING = feature_slice("heading")
 _TIME = feature_slice("time_to_window")
-
-
-def sphere_entry_times(
-    paths: np.ndarray, speeds: np.ndarray, centres: np.ndarray, radius: float
-) -> np.ndarray:
-    """``(U,)`` first time each polyline, flown at its constant speed, comes within ``radius``
-    of its centre (``inf`` if never): the env's arrival time of a UAV that flies its plan.
-
-    :param paths: ``(U, P, 3)`` polylines; :param speeds: ``(U,)``; :param centres: ``(U, 3)``.
-    """
-    seg = np.diff(paths, axis=1)  # (U, S, 3)
-    seg_len = np.sqrt((seg * seg).sum(-1))
-    cum = np.cumsum(seg_len, axis=1) - seg_len
-    rel = paths[:, :-1] - centres[:, None, :]
-    a = np.maximum((seg * seg).sum(-1), 1e-300)
-    half_b = (rel * seg).sum(-1)
-    c = (rel * rel).sum(-1) - radius**2
-    disc = half_b * half_b - a * c
-    u = np.where(c <= 0, 0.0, (-half_b - np.sqrt(np.maximum(disc, 0.0))) / a)
-    hit = (c <= 0) | ((disc >= 0) & (u >= 0) & (u <= 1))
-    entry = np.where(hit, cum + u * seg_len, np.inf).min(axis=1)
-    return entry / speeds
-
-
-def window_speeds(paths: np.ndarray, speeds: np.ndarray, scenario) -> np.ndarray:
-    """``(U,)`` speeds that fly each planned path to its arrival sphere at its window's
-    centre shifted by one common offset ``delta`` (``timing="window"``).
-
-    With ``E_i`` the arc length to UAV ``i``'s arrival sphere and ``t_c,i`` its window
-    centre, UAV ``i`` can arrive at ``t_c,i + delta`` for ``delta`` in
-    ``[E_i / v_max - t_c,i, E_i / v_min - t_c,i]``. ``delta`` is 0 where every UAV's range
-    holds it, else the admissible value closest to 0 (the ranges' intersection, clipped),
-    else (no common value) the smallest at which the slowest path can be flown; then
-    ``v_i = clip(E_i / (t_c,i + delta), v_min, v_max)``. With one common window every UAV
-    thus aims at one arrival time, as close to the centre as the longest path allows: the
-    synchrony of the time adjustment is kept, its lateness corrected. A path that never
-    reaches its sphere keeps its speed from ``speeds``.
-    """
-    lim = scenario.limits
-    entry = sphere_entry_times(paths, np.ones(len(paths)), scenario.goals,
-                               scenario.arrival_radius)
-    centre = 0.5 * (scenario.windows[:, 0] + scenario.windows[:, 1])
-    reach = np.isfinite(entry)
-    if not reach.any():
-        return speeds.copy()
-    earliest = float(np.max((entry / lim.v_max - centre)[reach]))
-    latest = float(np.min((entry / lim.v_min - centre)[reach]))
-    delta = min(max(0.0, earliest), latest) if earliest <= latest else earliest
-    target = np.where(reach, entry / np.maximum(centre + delta, 1e-9), speeds)
-    return np.clip(target, lim.v_min, lim.v_max)
 
 
 class PlannerAgent:
@@ -154,12 +108,21 @@ class PlannerAgent:
         roughly hold at the scaled instants. It corrects a synchronised arrival that the
         speed rule left outside the window (Eqs 18-20 only slow UAVs down, so one UAV at
         ``v_min`` makes all of them late).
+    :param repair_rounds: rounds of :func:`~agents.plan_repair.repair_plan` (an integer
+        >= 0; 0, the default, flies the plan as the optimiser left it): the UAVs whose
+        path, flown at the speeds of ``timing``, breaks a constraint of the planning
+        problem (terrain, turn, climb, radius, window, separation with the margin) are
+        re-planned with the same algorithm and budget, the others fixed. With
+        ``timing="plan"`` a repaired path is flown to reach its arrival sphere when its
+        UAV's plan did.
     :param planner_options: passed to :func:`~baselines.planner.plan` (``protocol``,
         ``budget``, ``pop_size``, ``iterations``, ``sync``, ...); ``seed`` comes from
         :meth:`reset`.
 
     After :meth:`reset`: ``plan`` (the :class:`~baselines.planner.PlanResult`),
-    ``planning_time`` (wall seconds of the ``plan`` call), ``planned_arrival_times``
+    ``repair`` (the :class:`~agents.plan_repair.RepairResult`, ``None`` without repair
+    rounds), ``paths`` and ``speeds`` (what is flown: the plan's, or the repair's),
+    ``planning_time`` (wall seconds of the ``plan`` call and the repair), ``planned_arrival_times``
     (``(U,)``, see :func:`sphere_entry_times`) and ``progress`` (``(U,)`` arc length reached
     along each path).
     """
@@ -173,6 +136,7 @@ class PlannerAgent:
         schedule_gain: float = 1.0,
         separation_margin: float = 0.0,
         timing: str = "plan",
+        repair_rounds: int = 0,
         **planner_options: Any,
     ) -> None:
         if algorithm not in OPTIMIZERS:
@@ -190,6 +154,10 @@ class PlannerAgent:
         non_negative("separation_margin", separation_margin)
         if timing not in TIMINGS:
             raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
+        if isinstance(repair_rounds, bool) or not isinstance(repair_rounds, int) or (
+            repair_rounds < 0
+        ):
+            raise ValueError(f"repair_rounds must be an integer >= 0, got {repair_rounds!r}")
         if "seed" in planner_options:
             raise TypeError("pass the planner's seed to reset(env, seed), not to PlannerAgent")
         self.algorithm = algorithm
@@ -198,8 +166,12 @@ class PlannerAgent:
         self.schedule_gain = float(schedule_gain)
         self.separation_margin = float(separation_margin)
         self.timing = timing
+        self.repair_rounds = repair_rounds
         self.planner_options = dict(planner_options)
         self.plan: PlanResult | None = None
+        self.repair: RepairResult | None = None
+        self.paths: np.ndarray | None = None
+        self.speeds: np.ndarray | None = None
         self.planning_time: float | None = None
         self.planned_arrival_times: np.ndarray | None = None
         self.progress: np.ndarray | None = None
@@ -215,11 +187,16 @@ class PlannerAgent:
             planned = dataclasses.replace(s, limits=dataclasses.replace(
                 s.limits, safe_distance=s.limits.safe_distance + self.separation_margin))
         result = plan_paths(planned, self.algorithm, seed=seed, **self.planner_options)
+        paths = np.asarray(result.paths, dtype=np.float64)
+        speeds_of = self._speeds_of(result, s)
+        self.repair = None
+        if self.repair_rounds > 0:
+            self.repair = self._repair(planned, paths, speeds_of, seed)
+            paths = self.repair.paths
         self.planning_time = time.perf_counter() - start
         self.plan = result
         self._scenario = s
         self._index = {a: i for i, a in enumerate(base.possible_agents)}
-        paths = np.asarray(result.paths, dtype=np.float64)
         seg = np.diff(paths, axis=1)  # (U, S, 3)
         seg_len = np.sqrt((seg * seg).sum(-1))
         self._paths = paths
@@ -228,9 +205,9 @@ class PlannerAgent:
         self._seg_len2 = np.maximum(seg_len * seg_len, 1e-300)
         self._cum = np.cumsum(seg_len, axis=1) - seg_len  # arc length at each segment start
         self._length = seg_len.sum(axis=1)
-        self._speeds = np.asarray(result.speeds, dtype=np.float64)
-        if self.timing == "window":
-            self._speeds = window_speeds(paths, self._speeds, s)
+        self._speeds = (self.repair.speeds if self.repair is not None
+                        else np.asarray(speeds_of(paths), dtype=np.float64))
+        self.paths, self.speeds = paths, self._speeds
         self.planned_arrival_times = sphere_entry_times(
             paths, self._speeds, s.goals, s.arrival_radius
         )
@@ -308,6 +285,43 @@ class PlannerAgent:
         return {a: actions[i] for i, a in enumerate(names)}
 
     # ------------------------------------------------------------------ helpers
+    def _speeds_of(self, result: PlanResult, s):
+        """The flown speeds of ``(U, P, 3)`` paths under ``timing`` (for the plan's own
+        paths: its speeds, or :func:`window_speeds`; a path the repair changed, with
+        ``timing="plan"``: the speed that reaches its sphere when the plan's did)."""
+        plan_speeds = np.asarray(result.speeds, dtype=np.float64)
+        if self.timing == "window":
+            return lambda paths: window_speeds(paths, plan_speeds, s)
+        planned = np.asarray(result.paths, dtype=np.float64)
+        at = sphere_entry_times(planned, plan_speeds, s.goals, s.arrival_radius)
+        lim = s.limits
+
+        def keep_arrival(paths):
+            arc = sphere_entry_times(paths, np.ones(len(paths)), s.goals, s.arrival_radius)
+            same = np.all(paths == planned, axis=(1, 2)) | ~np.isfinite(arc * at)
+            return np.where(same, plan_speeds,
+                            np.clip(arc / np.where(same, 1.0, at), lim.v_min, lim.v_max))
+
+        return keep_arrival
+
+    def _repair(self, planned, paths, speeds_of, seed) -> RepairResult:
+        """:func:`repair_plan` with the plan's problem, algorithm and per-UAV budget."""
+        opts = dict(self.planner_options)
+        problem = PathProblem(planned, n_waypoints=opts.pop("n_waypoints", 4),
+                              penalties=opts.pop("penalties", None))
+        budget = opts.pop("budget", "paper")
+        pop_size = opts.pop("pop_size", None) or PAPER_BUDGET["pop_size"]
+        iterations = opts.pop("iterations", None)
+        for name in ("protocol", "sync"):
+            opts.pop(name, None)
+        if budget == "paper":
+            iterations, max_evals = iterations or PAPER_BUDGET["iterations"], None
+        else:
+            iterations, max_evals = None, int(budget)
+        return repair_plan(problem, paths, speeds_of, self.algorithm,
+                           rounds=self.repair_rounds, seed=seed, pop_size=pop_size,
+                           iterations=iterations, max_evals=max_evals, **opts)
+
     def _clock(self, to_window: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``(n,)`` the time decoded from ``time_to_window`` (module docstring)."""
         s = self._scenario
