@@ -6,7 +6,10 @@
 ``timing="window"`` the one that reaches the arrival sphere at the window's centre), so
 that it is where the schedule puts it at every time: ``q(t) = P(min(v_p t, L))``
 (:meth:`~baselines.planner.PlanResult.positions`). ``separation_margin`` plans with a
-safe distance larger than the env's, to leave room for the tracking error.
+safe distance larger than the env's, to leave room for the tracking error, and
+``repair_rounds`` re-plans, before take-off, the UAVs whose plan breaks a constraint as it
+will be flown (:mod:`agents.plan_repair`): the optimisers' best paths are not always
+feasible, and flying an infeasible plan was the cause of every failed episode measured.
 
 **Guidance law** (a carrot / pure pursuit on the polyline with schedule keeping; per live UAV
 and step, vectorised over the UAVs; ``p`` the position, ``psi`` the heading, ``t`` the clock,
@@ -44,8 +47,9 @@ saturate; ``n dt`` after ``n`` calls of :meth:`act` only if both do). It never r
 ``env.unwrapped.core``. The float32 observation costs ~1e-5 in position and in time.
 
 **Limits.** The plan is flown open loop with respect to the world: no re-planning, no look
-at the terrain or the other UAVs; a plan that violates a constraint
-(``self.plan.violations``) is flown as planned, into the mountain if need be. Tracking is
+at the terrain or the other UAVs once in the air; a plan that violates a constraint
+(``self.plan.violations``) is flown as planned (after the repair rounds, if any, as they
+left it), into the mountain if need be. Tracking is
 not exact: the first segment need not point where the env starts the UAV heading (at its
 slot), and the planner does not know that heading, so the UAV swings wide over its first
 few steps (up to ~2 units for a 90 deg initial turn at ``v ~ 2``, more for a U-turn);

@@ -50,6 +50,7 @@ def test_every_agent_flies_the_same_scenarios_and_resume_redoes_nothing(tmp_path
         (["evaluate", "--agents", "rllib=/nonexistent/dir"], "no RLlib checkpoint"),
         (["evaluate", "--episodes", "-3"], "expected an integer >= 0"),
         (["evaluate", "--episodes", "0"], "expected an integer >= 1"),
+        (["evaluate", "--planner-repairs", "-1"], "expected an integer >= 0"),
     ],
 )
 def test_bad_evaluate_input(argv, message, capsys):
@@ -57,6 +58,12 @@ def test_bad_evaluate_input(argv, message, capsys):
         main(argv)
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True])
+def test_planner_repairs_is_validated(bad):
+    with pytest.raises(ValueError, match="planner_repairs must be an integer >= 0"):
+        EvaluationConfig(agents=("gwo",), planner_repairs=bad)
 
 
 def test_evaluate_refuses_other_arguments_in_the_same_folder(tmp_path):
