@@ -26,13 +26,18 @@ budget as the plan (one UAV's optimiser, ``pop_size`` and ``iterations`` or
 ``max_evals``), the others fixed at their flown speeds, until the budget is spent or,
 checked every :data:`CHECK_EVERY` iterations, its best path breaks nothing. A candidate
 is flown at ``clip(E / T_i, v_min, v_max)``, with ``E`` its arc length to the arrival
-sphere and ``T_i`` the time at which UAV ``i``'s current plan reaches its sphere (a
-repaired path keeps its UAV's timing). The path found replaces the current one if it
+sphere and ``T_i`` the UAV's target time (``targets``: the window centres with the window
+timing; by default when the UAV's current plan reaches its sphere), and pays
+``w_window * dist(T_i, [E / v_max, E / v_min])`` on top of its cost where that speed is
+clipped, so that a repaired path makes its target and does not shift the team's timing
+(with the window timing, one path too long to make its centre makes every UAV late). The
+path found replaces the current one if it
 breaks less (smaller weighted violation, cost minus fitness, under the same traffic), or
 as much and costs less: feasibility first, since a slightly longer path that breaks
 nothing flies, and one that breaks something may not. After the round the speeds are
 recomputed with ``speeds_of`` (the window timing's common offset may move) and the plan
-is checked again.
+is checked again. The result is the plan of the round (the plan itself included) with the
+least summed violation: a repair never leaves the plan worse by this check than it was.
 
 **Randomness.** Re-optimisation ``(r, i)`` draws from
 ``SeedSequence(seed, spawn_key=(1000 + r, i))``: reproducible for a given seed, and
@@ -70,7 +75,7 @@ class RepairResult:
     :param speeds: ``(U,)`` their flown speeds (``speeds_of(paths)``).
     :param violations_before: ``(U,)`` each UAV's violation as planned (flown speeds).
     :param violations: ``(U,)`` each UAV's violation after the repair.
-    :param repaired: ``(round, uav)`` of every path replaced.
+    :param repaired: ``(round, uav)`` of every path replaced, up to the round returned.
     :param n_evals: cost evaluations spent by the re-optimisations.
     """
 
@@ -101,6 +106,49 @@ def flown_violations(problem: PathProblem, paths: np.ndarray, speeds: np.ndarray
     return sum(getattr(terms, t) for t in CONSTRAINT_TERMS)
 
 
+def _entry_arcs(problem: PathProblem, uav: int, pts: np.ndarray) -> np.ndarray:
+    """``(N,)`` arc length of each of UAV ``uav``'s ``(N, P, 3)`` paths to its arrival
+    sphere (``inf`` where it never comes that close)."""
+    s = problem.scenario
+    return sphere_entry_times(pts, np.ones(len(pts)),
+                              np.repeat(s.goals[uav:uav + 1], len(pts), axis=0),
+                              s.arrival_radius)
+
+
+class _RepairCost:
+    """The cost of UAV ``uav``'s candidates in a repair: each flown at
+    ``clip(E / T, v_min, v_max)`` against ``traffic``, plus the lateness penalty
+    ``w_window * dist(T, [E / v_max, E / v_min])`` (module docstring)."""
+
+    def __init__(self, problem: PathProblem, uav: int, target: float, traffic) -> None:
+        self.problem, self.uav, self.target, self.traffic = problem, uav, target, traffic
+
+    def terms(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(cost, fitness)``, each ``(N,)``."""
+        p = self.problem
+        lim = p.scenario.limits
+        arcs = _entry_arcs(p, self.uav, p.decode(self.uav, x))
+        finite = np.isfinite(arcs)
+        arcs = np.where(finite, arcs, 0.0)
+        v = np.clip(arcs / self.target, lim.v_min, lim.v_max)
+        terms = p.evaluate(self.uav, x, v, self.traffic)
+        late = (np.maximum(arcs / lim.v_max - self.target, 0.0)
+                + np.maximum(self.target - arcs / lim.v_min, 0.0))
+        late = np.where(finite, late, np.inf)
+        return terms.total + p.penalties.window * late, terms.fitness
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.terms(x)[0]
+
+    def breaks_nothing(self, opt) -> bool:
+        """The early stop: every :data:`CHECK_EVERY` iterations, is the best path's cost
+        its fitness?"""
+        if opt.n_iters % CHECK_EVERY:
+            return False
+        total, fitness = self.terms(opt.best_x[None])
+        return bool(total[0] <= fitness[0] + TOLERANCE)
+
+
 def repair_plan(
     problem: PathProblem,
     paths: np.ndarray,
@@ -112,6 +160,7 @@ def repair_plan(
     pop_size: int,
     iterations: int | None = None,
     max_evals: int | None = None,
+    targets: np.ndarray | None = None,
     **params: Any,
 ) -> RepairResult:
     """Re-plan the UAVs whose flown plan breaks a constraint (module docstring).
@@ -123,14 +172,15 @@ def repair_plan(
     :param rounds: repair rounds (>= 0; 0 only checks).
     :param seed: the plan's seed (``None``: fresh entropy).
     :param pop_size, iterations, max_evals: one UAV's budget (as in the plan).
+    :param targets: ``(U,)`` the time at which a repaired path of each UAV should reach
+        its arrival sphere; ``None``: when its current path does, flown at its speed.
     :param params: the algorithm's parameters.
     """
-    s = problem.scenario
-    lim = s.limits
     paths = np.array(paths, dtype=np.float64)
     speeds = np.array(speeds_of(paths), dtype=np.float64)
     before = flown_violations(problem, paths, speeds)
     violations = before
+    best = (float(before.sum()), paths.copy(), speeds.copy(), before, [])
     repaired: list[tuple[int, int]] = []
     n_evals = 0
     entropy = np.random.SeedSequence(seed).entropy
@@ -138,53 +188,38 @@ def repair_plan(
         bad = np.flatnonzero(violations > TOLERANCE)
         if bad.size == 0:
             break
-        for i in bad[np.argsort(-violations[bad], kind="stable")]:
-            traffic = _traffic(problem, paths, speeds, int(i))
-            current = problem.evaluate(int(i), _waypoints(paths[i:i + 1]), speeds[i], traffic)
-            if current.violation[0] <= TOLERANCE:
+        for i in (int(j) for j in bad[np.argsort(-violations[bad], kind="stable")]):
+            if targets is not None:
+                target = float(targets[i])
+            else:
+                target = float(_entry_arcs(problem, i, paths[i:i + 1])[0] / speeds[i])
+            if not (np.isfinite(target) and target > 0):
                 continue
-            arc = sphere_entry_times(paths[i:i + 1], np.ones(1), s.goals[i:i + 1],
-                                     s.arrival_radius)[0]
-            target = arc / speeds[i] if np.isfinite(arc) else None
-
-            def cost(x, i=int(i), target=target, traffic=traffic, own=speeds[i]):
-                pts = problem.decode(i, x)
-                if target is None:
-                    v = None
-                else:
-                    arcs = sphere_entry_times(pts, np.ones(len(pts)),
-                                              np.repeat(s.goals[i:i + 1], len(pts), axis=0),
-                                              s.arrival_radius)
-                    v = np.clip(np.where(np.isfinite(arcs), arcs / target, own),
-                                lim.v_min, lim.v_max)
-                return problem.cost(i, x, v, traffic)
-
-            rng = np.random.default_rng(
-                np.random.SeedSequence(entropy, spawn_key=(1000 + r, int(i))))
-            def feasible(opt, i=int(i), cost=cost):
-                # every CHECK_EVERY iterations: stop once the best path breaks nothing
-                if opt.n_iters % CHECK_EVERY:
-                    return False
-                x = opt.best_x[None]
-                return bool(cost(x)[0] <= problem.evaluate(i, x).fitness[0] + TOLERANCE)
-
+            cost = _RepairCost(problem, i, target, _traffic(problem, paths, speeds, i))
+            now, now_fit = cost.terms(_waypoints(paths[i:i + 1]))
+            if now[0] <= now_fit[0] + TOLERANCE:
+                continue  # cleared by a repair earlier in the round
+            rng = np.random.default_rng(np.random.SeedSequence(entropy,
+                                                               spawn_key=(1000 + r, i)))
             found = minimize(cost, problem.lower, problem.upper, algorithm=algorithm,
                              pop_size=pop_size, max_iters=iterations, max_evals=max_evals,
-                             seed=rng, callback=feasible, **params)
+                             seed=rng, callback=cost.breaks_nothing, **params)
             n_evals += found.n_evals
             x = found.x[None]
-            breaks = found.fun - problem.evaluate(int(i), x).fitness[0]  # w * violation
-            now = current.total[0] - current.fitness[0]
-            if breaks < now - TOLERANCE or (breaks <= now + TOLERANCE
-                                            and found.fun < current.total[0]):
-                paths[i] = problem.decode(int(i), x)[0]
-                if target is not None:  # its flown speed, for the UAVs repaired after it
-                    arc = sphere_entry_times(paths[i:i + 1], np.ones(1), s.goals[i:i + 1],
-                                             s.arrival_radius)[0]
-                    if np.isfinite(arc):
-                        speeds[i] = np.clip(arc / target, lim.v_min, lim.v_max)
-                repaired.append((r, int(i)))
+            total, fit = cost.terms(x)
+            breaks, breaks_now = total[0] - fit[0], now[0] - now_fit[0]  # weighted violations
+            if breaks < breaks_now - TOLERANCE or (breaks <= breaks_now + TOLERANCE
+                                                   and total[0] < now[0]):
+                paths[i] = problem.decode(i, x)[0]
+                arc = _entry_arcs(problem, i, paths[i:i + 1])[0]
+                lim = problem.scenario.limits
+                speeds[i] = np.clip(arc / target, lim.v_min, lim.v_max)  # for the next UAVs
+                repaired.append((r, i))
         speeds = np.array(speeds_of(paths), dtype=np.float64)
         violations = flown_violations(problem, paths, speeds)
+        if violations.sum() < best[0]:
+            best = (float(violations.sum()), paths.copy(), speeds.copy(), violations,
+                    list(repaired))
+    _, paths, speeds, violations, repaired = best
     return RepairResult(paths=paths, speeds=speeds, violations_before=before,
                         violations=violations, repaired=repaired, n_evals=n_evals)

@@ -116,9 +116,9 @@ class PlannerAgent:
         >= 0; 0, the default, flies the plan as the optimiser left it): the UAVs whose
         path, flown at the speeds of ``timing``, breaks a constraint of the planning
         problem (terrain, turn, climb, radius, window, separation with the margin) are
-        re-planned with the same algorithm and budget, the others fixed. With
-        ``timing="plan"`` a repaired path is flown to reach its arrival sphere when its
-        UAV's plan did.
+        re-planned with the same algorithm and budget, the others fixed, aiming at the
+        window centre (``timing="window"``) or, with ``timing="plan"``, at the time its
+        UAV's plan reached its arrival sphere.
     :param planner_options: passed to :func:`~baselines.planner.plan` (``protocol``,
         ``budget``, ``pop_size``, ``iterations``, ``sync``, ...); ``seed`` comes from
         :meth:`reset`.
@@ -322,9 +322,11 @@ class PlannerAgent:
             iterations, max_evals = iterations or PAPER_BUDGET["iterations"], None
         else:
             iterations, max_evals = None, int(budget)
+        targets = planned.windows.mean(axis=1) if self.timing == "window" else None
         return repair_plan(problem, paths, speeds_of, self.algorithm,
                            rounds=self.repair_rounds, seed=seed, pop_size=pop_size,
-                           iterations=iterations, max_evals=max_evals, **opts)
+                           iterations=iterations, max_evals=max_evals, targets=targets,
+                           **opts)
 
     def _clock(self, to_window: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``(n,)`` the time decoded from ``time_to_window`` (module docstring)."""

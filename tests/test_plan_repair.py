@@ -135,3 +135,22 @@ def test_repair_rounds_are_validated():
     for bad in (-1, 1.5, True, "2"):
         with pytest.raises(ValueError, match="repair_rounds must be an integer >= 0"):
             PlannerAgent(repair_rounds=bad)
+
+
+def test_a_repair_never_leaves_the_plan_worse_than_it_was():
+    s = crossing()
+    paths = straight_paths(s)
+
+    def speeds_of(p):
+        return window_speeds(p, np.full(2, 2.0), s)
+
+    for budget in ({"pop_size": 5, "iterations": 1}, {"pop_size": 10, "iterations": 3}):
+        for seed in range(3):
+            out = repair_plan(PathProblem(s), paths, speeds_of, "ga", rounds=2, seed=seed,
+                              targets=np.array([39.0, 39.0]), **budget)
+            assert out.violations.sum() <= out.violations_before.sum()
+            np.testing.assert_array_equal(out.violations,
+                                          flown_violations(PathProblem(s), out.paths,
+                                                           out.speeds))
+            if not out.repaired:  # nothing better found: the plan as it was
+                np.testing.assert_array_equal(out.paths, paths)
