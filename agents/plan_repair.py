@@ -2,8 +2,8 @@
 constraint.
 
 An optimiser's best path need not be feasible: in 100 held-out episodes of seed 2024
-(consensus sync, ``separation_margin`` 1.5, window timing, Table 1's budget) every failed
-episode of GWO, PSO and GA had a UAV whose plan itself broke a constraint of
+(consensus sync, ``separation_margin`` 1.5, window timing, Table 1's budget) 49 of the 51
+failed episodes of GWO, PSO and GA had a UAV whose plan itself broke a constraint of
 :class:`~baselines.problem.PathProblem`: a path too long to reach its window at ``v_max``
 (GWO's late arrivals, up to ~18 s), a turn sharper than ``phi_max`` next to the box (flown
 wide, out of the box), a pass below the terrain (crashed), or two planned paths closer
@@ -31,10 +31,10 @@ timing; by default when the UAV's current plan reaches its sphere), and pays
 ``w_window * dist(T_i, [E / v_max, E / v_min])`` on top of its cost where that speed is
 clipped, so that a repaired path makes its target and does not shift the team's timing
 (with the window timing, one path too long to make its centre makes every UAV late). The
-path found replaces the current one if it
-breaks less (smaller weighted violation, cost minus fitness, under the same traffic), or
-as much and costs less: feasibility first, since a slightly longer path that breaks
-nothing flies, and one that breaks something may not. After the round the speeds are
+path found replaces the current one if it breaks less (smaller weighted violation, cost
+minus fitness, under the same traffic), or as much and costs less: feasibility first,
+since a slightly longer path that breaks nothing flies, and one that breaks something may
+not. After the round the speeds are
 recomputed with ``speeds_of`` (the window timing's common offset may move) and the plan
 is checked again. The result is the plan of the round (the plan itself included) with the
 least summed violation: a repair never leaves the plan worse by this check than it was.

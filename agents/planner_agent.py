@@ -9,7 +9,8 @@ that it is where the schedule puts it at every time: ``q(t) = P(min(v_p t, L))``
 safe distance larger than the env's, to leave room for the tracking error, and
 ``repair_rounds`` re-plans, before take-off, the UAVs whose plan breaks a constraint as it
 will be flown (:mod:`agents.plan_repair`): the optimisers' best paths are not always
-feasible, and flying an infeasible plan was the cause of every failed episode measured.
+feasible, and flying such a plan caused 49 of the 51 failed planner episodes measured
+(GWO, PSO, GA; 100 episodes of seed 2024).
 
 **Guidance law** (a carrot / pure pursuit on the polyline with schedule keeping; per live UAV
 and step, vectorised over the UAVs; ``p`` the position, ``psi`` the heading, ``t`` the clock,
