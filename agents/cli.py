@@ -392,6 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--planner-timing", choices=TIMINGS, default="window",
                     help="plan: fly the plan's speeds; window: re-time each planned path to"
                          " arrive at its window's centre")
+    ev.add_argument("--planner-repairs", type=_non_negative_int, default=2,
+                    help="rounds of re-planning the UAVs whose plan breaks a constraint"
+                         " as flown (0: fly the optimiser's plan)")
     ev.add_argument("--workers", type=_positive_int, default=None,
                     help="processes (default: all cores)")
     ev.add_argument("--backend", choices=("local", "ray"), default="local",
@@ -592,7 +595,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             planner_iterations=args.planner_iterations,
             planner_pop_size=args.planner_pop_size, planner_sync=args.planner_sync,
             planner_separation_margin=args.planner_separation_margin,
-            planner_timing=args.planner_timing, trust_pickle=args.trust_pickle,
+            planner_timing=args.planner_timing, planner_repairs=args.planner_repairs,
+            trust_pickle=args.trust_pickle,
         )
         records = run_evaluation(config, args.out, workers=args.workers,
                                  backend=args.backend, ray_address=args.ray_address)

@@ -149,6 +149,9 @@ class EvaluationConfig:
         adjustment only slows UAVs down and can leave a synchronised plan late.
     :param trust_pickle: load ``ppo=DIR`` folders of the older pickled format
         (``vecnormalize.pkl``), which runs whatever code they carry; refused otherwise.
+    :param planner_repairs: their ``repair_rounds``: 2 by default, because the optimisers'
+        best paths can break a constraint (too long for the window, a turn too sharp, too
+        close to another UAV), and flown so they fail (:mod:`agents.acting.plan_repair`).
     """
 
     agents: tuple[str, ...] = ("straight", "random", "gwo", "wpa", "pso", "afsa", "ga")
@@ -160,6 +163,7 @@ class EvaluationConfig:
     planner_sync: str = "consensus"
     planner_separation_margin: float = 1.5
     planner_timing: str = "window"
+    planner_repairs: int = 2
     trust_pickle: bool = False
 
     def __post_init__(self) -> None:
@@ -176,6 +180,9 @@ class EvaluationConfig:
                     raise ValueError(f"agent {spec!r}: {exc}") from None
         if len(set(self.agents)) != len(self.agents):
             raise ValueError(f"agents must not repeat, got {list(self.agents)}")
+        v = self.planner_repairs
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"planner_repairs must be an integer >= 0, got {v!r}")
         for name in ("episodes", "planner_iterations", "planner_pop_size"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -207,7 +214,7 @@ def run_episode_record(config: EvaluationConfig, episode: int, spec: str) -> dic
     options = {"iterations": config.planner_iterations, "pop_size": config.planner_pop_size,
                "sync": config.planner_sync,
                "separation_margin": config.planner_separation_margin,
-               "timing": config.planner_timing}
+               "timing": config.planner_timing, "repair_rounds": config.planner_repairs}
     key = (spec, *options.values(), config.trust_pickle)
     if key not in _AGENTS:
         _AGENTS[key] = make_agent(spec, options, config.trust_pickle)
