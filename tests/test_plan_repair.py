@@ -10,12 +10,12 @@ import dataclasses
 
 import numpy as np
 import pytest
+from agents.planner_agent import PlannerAgent
+from agents.reference import run_episode
 
 import uav_timewindow_env as U
 from agents.acting.plan_repair import flown_violations, repair_plan
 from agents.acting.plan_timing import window_speeds
-from agents.planner_agent import PlannerAgent
-from agents.reference import run_episode
 from baselines.planner import PlanResult
 from baselines.problem import PathProblem
 from uav_timewindow_env import Scenario, Terrain
