@@ -278,8 +278,19 @@ def _reading_fields(args: argparse.Namespace) -> dict:
 
 def _add_planning_flags(parser: argparse.ArgumentParser) -> None:
     """The planner settings ``reproduce`` and ``plan`` share (budget, protocol, sync)."""
-    from baselines.experiment import EQUAL_EVALS
     from baselines.planner import SYNC_MODES
+
+    _add_budget_flags(parser)
+    parser.add_argument("--protocol", choices=("paper", "joint"), default="paper",
+                        help="paper: one iteration per UAV per generation, then the time"
+                             " adjustment (Section 3.3); joint: one optimiser over all UAVs")
+    parser.add_argument("--sync", choices=SYNC_MODES, default="paper",
+                        help="the time adjustment: the paper's literal rule or consensus")
+
+
+def _add_budget_flags(parser: argparse.ArgumentParser) -> None:
+    """The optimisers' budget (``reproduce``, ``plan``, ``readings``)."""
+    from baselines.experiment import EQUAL_EVALS
 
     parser.add_argument("--budget", choices=("paper", "equal-evals"), default="paper",
                         help="paper: Table 1 (100 individuals, 100 generations);"
@@ -290,15 +301,10 @@ def _add_planning_flags(parser: argparse.ArgumentParser) -> None:
                         help="generations of the paper budget")
     parser.add_argument("--pop-size", type=_positive_int, default=100,
                         help="individuals per UAV of the paper budget (Table 1: 100)")
-    parser.add_argument("--protocol", choices=("paper", "joint"), default="paper",
-                        help="paper: one iteration per UAV per generation, then the time"
-                             " adjustment (Section 3.3); joint: one optimiser over all UAVs")
-    parser.add_argument("--sync", choices=SYNC_MODES, default="paper",
-                        help="the time adjustment: the paper's literal rule or consensus")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from baselines.experiment import ALGORITHMS, EQUAL_EVALS
+    from baselines.experiment import ALGORITHMS
     from baselines.planner import SYNC_MODES
     from uav_timewindow_env.scenario import PRESETS
 
@@ -337,14 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="runs per reading (default %(default)s)")
     rd.add_argument("--algorithms", type=_algorithms, default=ALGORITHMS,
                     help="comma-separated, from gwo,wpa,pso,afsa,ga (default all five)")
-    rd.add_argument("--budget", choices=("paper", "equal-evals"), default="paper",
-                    help="as for reproduce (default %(default)s)")
-    rd.add_argument("--evals", type=_positive_int, default=EQUAL_EVALS,
-                    help="evaluations per UAV of the equal-evals budget (default %(default)s)")
-    rd.add_argument("--iterations", type=_positive_int, default=100,
-                    help="generations of the paper budget (default %(default)s)")
-    rd.add_argument("--pop-size", type=_positive_int, default=100,
-                    help="population size (default %(default)s)")
+    _add_budget_flags(rd)
     rd.add_argument("--seed", type=_non_negative_int, default=0,
                     help="master seed (default %(default)s)")
     rd.add_argument("--workers", type=_positive_int, default=None,
