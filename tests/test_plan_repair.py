@@ -10,12 +10,12 @@ import dataclasses
 
 import numpy as np
 import pytest
-from agents.planner_agent import PlannerAgent
-from agents.reference import run_episode
 
 import uav_timewindow_env as U
 from agents.acting.plan_repair import flown_violations, repair_plan
 from agents.acting.plan_timing import window_speeds
+from agents.acting.planner_agent import PlannerAgent
+from agents.acting.reference import run_episode
 from baselines.planner import PlanResult
 from baselines.problem import PathProblem
 from uav_timewindow_env import Scenario, Terrain
@@ -101,12 +101,13 @@ def _crossing_plan(s: Scenario) -> PlanResult:
                       flight_times=miles / speeds, miles=miles, fitness=miles, costs=miles,
                       violations=zeros, fitness_history=np.zeros((1, 2)),
                       cost_history=np.zeros((1, 2)), time_history=np.zeros((1, 2)),
+                      speed_history=np.zeros((1, 2)),
                       n_evals=0, wall_time=0.0)
 
 
 @pytest.mark.parametrize("timing", ["plan", "window"])
 def test_the_agent_flies_a_repaired_crossing_apart_and_on_time(monkeypatch, timing):
-    import agents.planner_agent as pa
+    import agents.acting.planner_agent as pa
 
     s = crossing()
     monkeypatch.setattr(pa, "plan_paths", lambda scenario, algorithm, **kw: _crossing_plan(s))

@@ -5,7 +5,7 @@ put every UAV's arrival at its window's centre.
   within the env's ``arrival_radius`` of its slot, which is when the env records the UAV's
   arrival (the plan's own flight times run to the slot itself).
 - :func:`window_speeds`: the speeds of ``timing="window"``
-  (:class:`~agents.planner_agent.PlannerAgent`), one common offset from the window centres.
+  (:class:`~agents.acting.planner_agent.PlannerAgent`), one common offset from the window centres.
 """
 
 from __future__ import annotations
