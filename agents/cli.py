@@ -472,6 +472,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="UAV-steps through the PettingZoo env (0 skips the phase)")
     bsoak.add_argument("--seed", type=_non_negative_int, default=0,
                        help="seed of the scenarios and the random actions")
+    bsoak.add_argument("--faults", action="store_true",
+                       help="instead: kill -9 / resume of tiny reproduce, evaluate and train"
+                            " runs in a temporary folder, compared with uninterrupted runs")
     return parser
 
 
@@ -682,9 +685,11 @@ def _bench_rllib(args: argparse.Namespace) -> int:
 
 def _bench(args: argparse.Namespace) -> int:
     if args.target == "soak":
-        from .measuring.soak import format_soak_report, run_soak
+        from .measuring.soak import FAULT_PHASES, PHASES, format_soak_report, run_soak
 
-        report = run_soak({"batched": args.batched_steps, "env": args.env_steps}, args.seed)
+        sizes = ({name: PHASES[name][1] for name in FAULT_PHASES} if args.faults
+                 else {"batched": args.batched_steps, "env": args.env_steps})
+        report = run_soak(sizes, args.seed)
         print(format_soak_report(report))
         return 0 if report.ok else 1
     if args.target == "rl" and args.engine == "rllib":

@@ -1,7 +1,9 @@
-"""``uav-tw bench soak``: it runs tiny here, and each of its checks catches what it checks."""
+"""``uav-tw bench soak``: it runs tiny here, and each of its checks catches what it checks
+(the kill -9 / resume phase too: reproduce at its smallest, and a differing table fails)."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -9,9 +11,16 @@ import pytest
 
 from agents.cli import main
 from agents.measuring.soak import (
+    FAULT_PHASES,
     PHASES,
+    FaultFigures,
+    PhaseResult,
+    SoakReport,
     check_observations,
     check_step,
+    compare_records,
+    compare_tables,
+    fault_reproduce,
     format_soak_report,
     run_soak,
 )
@@ -31,7 +40,7 @@ def test_soak_counts_what_it_flew():
     assert phase.name == "batched" and report.ok
     assert 2000 <= phase.uav_steps < 2000 + 128 * 4  # stops within one step of the size
     assert phase.episodes >= 128 and 1 <= phase.scenarios <= phase.episodes
-    assert set(PHASES) == {"batched", "env"}
+    assert set(PHASES) == {"batched", "env", *FAULT_PHASES}
 
 
 @pytest.fixture
@@ -113,3 +122,54 @@ def test_a_violation_fails_the_report(monkeypatch):
     text = format_soak_report(report)
     assert "- batched: batched step 1: slot 0 uav 0: planted" in text
     assert text.endswith("INVARIANTS BROKEN (see above)")
+
+
+def test_fault_phase_kills_and_resumes_reproduce_at_its_smallest():
+    """2 runs of one algorithm on 2 workers (some 30 s; each uav-tw run bounded at 120 s):
+    killed once a record is written, its workers gone with it, the resumed tables equal."""
+    phase = fault_reproduce(2, 0, algorithms="gwo", workers=2, timeout=120)
+    assert phase.violations == [] and phase.n_violations == 0
+    f = phase.fault
+    assert f.checks == 1 and f.survivors == 0 and f.children >= 2
+    assert f.kept in ("1 records", "2 records") and 0 < f.killed_at and f.resume > 0
+    text = format_soak_report(SoakReport([phase]))
+    assert "| faults-reproduce |" in text and "| yes |" in text
+    assert text.endswith("all invariants held")
+
+
+TABLE = """# Table 3
+
+| algorithm | runs | mean | wall time per run (s) |
+|---|---:|---:|---:|
+| gwo | 3 | 12.13 | 7.91 |
+| pso | 3 | 16.02 | 8.02 |
+"""
+
+
+def test_a_differing_table_or_record_fails_the_fault_check(tmp_path):
+    slower = TABLE.replace("7.91", "9.50")  # timings may differ
+    assert compare_tables(TABLE, slower, "table3.md") == []
+    found = compare_tables(TABLE, TABLE.replace("16.02", "16.03"), "table3.md")
+    assert len(found) == 1 and found[0].startswith("table3.md line 6:")
+    assert "16.03" in found[0]
+    assert compare_tables(TABLE, TABLE + "| ga | 3 | 1.0 | 2.0 |\n", "t")  # a row more
+
+    def write(name, records):
+        path = tmp_path / name
+        path.write_text("".join(json.dumps(r) + "\n" for r in records))
+        return path
+
+    head = {"sweep": "x", "identity": {"seed": 0}}
+    recs = [{"run": r, "algorithm": "gwo", "fitness": r + 0.5, "wall_time": r} for r in (0, 1)]
+    a = write("a.jsonl", [head, *recs])
+    assert compare_records(a, write("b.jsonl", [head, recs[1], {**recs[0], "wall_time": 9}])) == []
+    found = compare_records(a, write("c.jsonl", [head, recs[0], {**recs[1], "fitness": 2.0}]))
+    assert found == ["a.jsonl: record {'algorithm': 'gwo', 'run': 1} differs in ['fitness']"]
+    found = compare_records(a, write("d.jsonl", [head, recs[0], recs[0]]))
+    assert any("duplicate record" in m for m in found)
+    assert any("{'algorithm': 'gwo', 'run': 1} missing after the resume" in m for m in found)
+
+    phase = PhaseResult("faults-reproduce", fault=FaultFigures(checks=1))
+    phase.add(found, "uninterrupted against resumed")
+    text = format_soak_report(SoakReport([phase]))
+    assert "| no |" in text and text.endswith("INVARIANTS BROKEN (see above)")

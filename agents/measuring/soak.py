@@ -40,14 +40,24 @@ uninterrupted runs) is one function returning a :class:`PhaseResult` and one ent
 
 from __future__ import annotations
 
+import contextlib
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["PHASES", "PhaseResult", "SoakReport", "check_step", "format_soak_report",
-           "run_soak"]
+__all__ = ["FAULT_PHASES", "PHASES", "FaultFigures", "PhaseResult", "SoakReport", "check_step",
+           "compare_records", "compare_tables", "fault_run", "format_soak_report", "run_soak"]
 
 #: Tolerances of the kinematic checks (float64 kinematics; the same as the property tests).
 LENGTH_EPS = 1e-9
@@ -67,6 +77,7 @@ class PhaseResult:
     :param seconds: wall time.
     :param n_violations: violations found.
     :param violations: the first :data:`KEEP` of them, in words.
+    :param fault: a fault phase's figures (None for the stepping phases).
     """
 
     name: str
@@ -76,6 +87,7 @@ class PhaseResult:
     seconds: float = 0.0
     n_violations: int = 0
     violations: list[str] = field(default_factory=list)
+    fault: FaultFigures | None = None
 
     def add(self, messages: list[str], where: str) -> None:
         self.n_violations += len(messages)
@@ -278,16 +290,319 @@ def _dict_obs_problems(env, obs: dict) -> list[str]:
             for a, o in obs.items() if not env.observation_space(a).contains(o)][:KEEP]
 
 
-#: name -> (phase function, its default size in UAV-steps)
+# ---------------------------------------------------------------------- fault phases
+
+#: Columns of ``table3.md`` / ``comparison.md`` that hold timings (a header matching it).
+TIMING_COLUMN = re.compile(r"wall time|compute per")
+#: Record fields that hold timings, left out of the record comparison.
+TIMING_FIELDS = frozenset({"wall_time", "compute_time"})
+#: Fields that name a record of a results file (its key).
+KEY_FIELDS = ("algorithm", "agent", "run", "episode")
+#: How long after the kill the parent's children may take to die.
+ORPHAN_GRACE = 5.0
+
+
+@dataclass
+class FaultFigures:
+    """What one kill -9 / resume of a command measured.
+
+    :param uninterrupted: wall time of the uninterrupted run, s.
+    :param killed_at: seconds from the start of the interrupted run to its SIGKILL.
+    :param kept: what the interrupted run had kept at the kill, in words.
+    :param children: processes under the killed parent just before the kill.
+    :param survivors: of those, alive :data:`ORPHAN_GRACE` s after it.
+    :param resume: wall time of the resuming run, s.
+    :param checks: comparisons made with the uninterrupted run.
+    """
+
+    uninterrupted: float = 0.0
+    killed_at: float = 0.0
+    kept: str = "-"
+    children: int = 0
+    survivors: int = 0
+    resume: float = 0.0
+    checks: int = 0
+
+
+def strip_timing_columns(text: str) -> list[str]:
+    """The lines of a Markdown report with the cells of every timing column (a header
+    matching :data:`TIMING_COLUMN`) removed; other lines as they are."""
+    out, drop = [], set()
+    for line in text.splitlines():
+        if not line.startswith("|"):
+            out.append(line)
+            drop = set()
+            continue
+        cells = line.strip().strip("|").split("|")
+        if not drop and not set(line) <= set("|-: "):
+            hits = {i for i, c in enumerate(cells) if TIMING_COLUMN.search(c)}
+            drop = hits or {-1}  # -1: a header without timing columns
+        out.append("|".join(c for i, c in enumerate(cells) if i not in drop))
+    return out
+
+
+def compare_tables(whole: str, resumed: str, name: str) -> list[str]:
+    """One message per line where the two reports differ (timing columns left out)."""
+    a, b = strip_timing_columns(whole), strip_timing_columns(resumed)
+    msgs = [f"{name} line {i + 1}: uninterrupted {x!r}, resumed {y!r}"
+            for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y]
+    if len(a) != len(b):
+        msgs.append(f"{name}: {len(a)} lines uninterrupted, {len(b)} resumed")
+    return msgs
+
+
+def _records(path: Path) -> tuple[list[dict], dict[tuple, dict], list[str]]:
+    """The header lines, the records by key (timing fields left out) and the problems
+    (duplicate keys, unreadable lines) of a results file."""
+    heads, recs, msgs = [], {}, []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            msgs.append(f"{path.name} line {n}: not JSON")
+            continue
+        if "identity" in rec:
+            heads.append(rec)
+            continue
+        key = tuple((k, rec[k]) for k in KEY_FIELDS if k in rec)
+        if key in recs:
+            msgs.append(f"{path.name} line {n}: duplicate record {dict(key)}")
+        recs[key] = {k: v for k, v in rec.items() if k not in TIMING_FIELDS}
+    return heads, recs, msgs
+
+
+def compare_records(whole: Path, resumed: Path) -> list[str]:
+    """The records of two results files, equal key by key (timings left out)."""
+    ha, ra, ma = _records(whole)
+    hb, rb, mb = _records(resumed)
+    msgs = ma + mb
+    if ha != hb:
+        msgs.append(f"{whole.name}: the sweep headers differ")
+    for key in sorted(ra.keys() | rb.keys(), key=str):
+        if key not in rb:
+            msgs.append(f"{whole.name}: record {dict(key)} missing after the resume")
+        elif key not in ra:
+            msgs.append(f"{whole.name}: record {dict(key)} only after the resume")
+        elif ra[key] != rb[key]:
+            fields = sorted(k for k in ra[key].keys() | rb[key].keys()
+                            if ra[key].get(k) != rb[key].get(k))
+            msgs.append(f"{whole.name}: record {dict(key)} differs in {fields}")
+    return msgs
+
+
+def compare_models(whole: Path, resumed: Path) -> list[str]:
+    """Two ``uav-tw train`` folders end alike: ``model.zip``'s policy parameters equal
+    bit for bit, and its ``num_timesteps`` and ``_n_updates``."""
+    import io
+
+    import torch
+
+    msgs = []
+    with zipfile.ZipFile(whole / "model.zip") as za, zipfile.ZipFile(resumed / "model.zip") as zb:
+        pa = torch.load(io.BytesIO(za.read("policy.pth")), weights_only=True)
+        pb = torch.load(io.BytesIO(zb.read("policy.pth")), weights_only=True)
+        da, db = json.loads(za.read("data")), json.loads(zb.read("data"))
+    if pa.keys() != pb.keys():
+        msgs.append(f"model.zip: policy parameters {sorted(pa)} against {sorted(pb)}")
+    msgs += [f"model.zip: policy parameter {k} differs" for k in sorted(pa.keys() & pb.keys())
+             if not torch.equal(pa[k], pb[k])]
+    msgs += [f"model.zip: {k} {da.get(k)} uninterrupted, {db.get(k)} resumed"
+             for k in ("num_timesteps", "_n_updates") if da.get(k) != db.get(k)]
+    return msgs
+
+
+def _descendants(pid: int) -> dict[int, str]:
+    """The processes under ``pid`` (Linux ``/proc``), each with its start time (so that a
+    reused pid is not taken for a survivor)."""
+    parents: dict[int, list[tuple[int, str]]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parents.setdefault(int(fields[1]), []).append((int(stat.parent.name), fields[19]))
+    out, todo = {}, [pid]
+    while todo:
+        for child, start in parents.get(todo.pop(), []):
+            out[child] = start
+            todo.append(child)
+    return out
+
+
+def _alive(pid: int, start: str) -> bool:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return False
+    return fields[19] == start and fields[0] != "Z"
+
+
+def _cli(args: list[str], log: Path, timeout: float) -> tuple[int | None, float]:
+    """Run ``uav-tw ARGS`` to its end (output to ``log``): exit status (None: timed out,
+    killed) and wall time."""
+    t0 = time.perf_counter()
+    with open(log, "w") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "agents.cli", *args], stdout=out,
+                                stderr=subprocess.STDOUT)
+        try:
+            rc = proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            rc = None
+    return rc, time.perf_counter() - t0
+
+
+def _tail(log: Path) -> str:
+    return " / ".join(log.read_text(errors="replace").strip().splitlines()[-3:])
+
+
+def fault_run(name: str, args: Callable[[Path], list[str]], resume_flag: list[str],
+              kill_point: Callable[[Path], str | None],
+              compare: Callable[[Path, Path], list[str]], timeout: float = 600.0
+              ) -> PhaseResult:
+    """Run ``uav-tw`` with ``args(out)`` uninterrupted into one temporary folder, then
+    into another, SIGKILL it once ``kill_point(out)`` says what it has kept (polled every
+    50 ms), check its children die with it, run it again (with ``resume_flag``) to the
+    end and ``compare(uninterrupted, resumed)``; every failure is a violation. Each run
+    is bounded by ``timeout`` s."""
+    result = PhaseResult(name, fault=FaultFigures())
+    fig = result.fault
+    t_all = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix=f"uav-tw-soak-{name}-") as tmp:
+        whole, cut = Path(tmp, "whole"), Path(tmp, "cut")
+        rc, fig.uninterrupted = _cli(args(whole), Path(tmp, "whole.log"), timeout)
+        if rc != 0:
+            result.add([f"exit {rc}: {_tail(Path(tmp, 'whole.log'))}"], "uninterrupted run")
+            return _done(result, t_all)
+        log = open(Path(tmp, "cut.log"), "w")
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "agents.cli", *args(cut)], stdout=log,
+                                stderr=subprocess.STDOUT)
+        kept = None
+        while proc.poll() is None and time.perf_counter() - t0 < timeout:
+            kept = kill_point(cut)
+            if kept is not None:
+                break
+            time.sleep(0.05)
+        children = _descendants(proc.pid)
+        proc.send_signal(signal.SIGKILL)
+        fig.killed_at = time.perf_counter() - t0
+        proc.wait()
+        log.close()
+        if proc.returncode != -signal.SIGKILL or kept is None:
+            result.add([f"not killed mid-run (exit {proc.returncode} after"
+                        f" {fig.killed_at:.1f} s)"], "interrupted run")
+            return _done(result, t_all)
+        fig.kept, fig.children = kill_point(cut) or kept, len(children)
+        deadline = time.perf_counter() + ORPHAN_GRACE
+        while time.perf_counter() < deadline and any(_alive(*c) for c in children.items()):
+            time.sleep(0.1)
+        left = [p for p, s in children.items() if _alive(p, s)]
+        fig.survivors = len(left)
+        if left:
+            result.add([f"processes {left} outlived their killed parent by"
+                        f" {ORPHAN_GRACE:.0f} s"], "after the kill")
+            for p in left:  # ours: started by the run above
+                with contextlib.suppress(OSError):
+                    os.kill(p, signal.SIGKILL)
+        rc, fig.resume = _cli(args(cut) + resume_flag, Path(tmp, "resume.log"), timeout)
+        if rc != 0:
+            result.add([f"exit {rc}: {_tail(Path(tmp, 'resume.log'))}"], "resume")
+            return _done(result, t_all)
+        found = compare(whole, cut)
+        fig.checks = 1
+        result.add(found, "uninterrupted against resumed")
+    return _done(result, t_all)
+
+
+def _done(result: PhaseResult, t0: float) -> PhaseResult:
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def _records_kept(path: Path) -> str | None:
+    """``"N records"`` once ``path`` holds at least one whole record line, else None."""
+    try:
+        text = path.read_text()
+    except OSError:
+        return None
+    n = sum(1 for line in text.splitlines(keepends=True)
+            if line.endswith("\n") and '"identity"' not in line)
+    return f"{n} records" if n else None
+
+
+def fault_reproduce(runs: int, seed: int, algorithms: str = "gwo,pso", workers: int = 2,
+                    timeout: float = 600.0) -> PhaseResult:
+    """``faults-reproduce``: kill -9 / resume of ``uav-tw reproduce`` (``runs`` runs per
+    algorithm, 5 generations of 10), comparing ``table3.md`` and ``runs.jsonl``."""
+    def args(out: Path) -> list[str]:
+        return ["reproduce", "--runs", str(runs), "--iterations", "5", "--pop-size", "10",
+                "--algorithms", algorithms, "--workers", str(workers), "--seed", str(seed),
+                "--no-figures", "--out", str(out)]
+
+    def compare(a: Path, b: Path) -> list[str]:
+        return (compare_tables((a / "table3.md").read_text(), (b / "table3.md").read_text(),
+                               "table3.md") + compare_records(a / "runs.jsonl", b / "runs.jsonl"))
+
+    return fault_run("faults-reproduce", args, [], lambda out: _records_kept(out / "runs.jsonl"),
+                     compare, timeout)
+
+
+def fault_evaluate(episodes: int, seed: int, timeout: float = 600.0) -> PhaseResult:
+    """``faults-evaluate``: kill -9 / resume of ``uav-tw evaluate --agents straight,gwo``
+    (``episodes`` episodes, planner budget 5 generations of 10, 2 workers), comparing
+    ``comparison.md`` and ``episodes.jsonl``."""
+    def args(out: Path) -> list[str]:
+        return ["evaluate", "--agents", "straight,gwo", "--episodes", str(episodes),
+                "--planner-iterations", "5", "--planner-pop-size", "10", "--workers", "2",
+                "--seed", str(seed), "--no-figures", "--out", str(out)]
+
+    def compare(a: Path, b: Path) -> list[str]:
+        return (compare_tables((a / "comparison.md").read_text(),
+                               (b / "comparison.md").read_text(), "comparison.md")
+                + compare_records(a / "episodes.jsonl", b / "episodes.jsonl"))
+
+    return fault_run("faults-evaluate", args, [],
+                     lambda out: _records_kept(out / "episodes.jsonl"), compare, timeout)
+
+
+def _checkpoint_kept(out: Path) -> str | None:
+    steps = [int(m.group(1)) for p in (out / "checkpoints").glob("step_*.pt")
+             if (m := re.fullmatch(r"step_(\d+)\.pt", p.name))]
+    return f"checkpoint at step {max(steps):,}" if steps else None
+
+
+def fault_train(total_steps: int, seed: int, timeout: float = 600.0) -> PhaseResult:
+    """``faults-train``: kill -9 / ``--resume`` of ``uav-tw train`` (``total_steps``
+    steps, rollouts of 64 steps x 16 UAVs, a checkpoint every 1,024 steps, killed once
+    the first is written), comparing the final ``model.zip``."""
+    def args(out: Path) -> list[str]:
+        return ["train", "--total-steps", str(total_steps), "--n-steps", "64",
+                "--n-scenarios", "4", "--batch-size", "64", "--checkpoint-every", "1024",
+                "--eval-every", str(10 * total_steps), "--torch-threads", "1",
+                "--seed", str(seed), "--no-progress", "--out", str(out)]
+
+    return fault_run("faults-train", args, ["--resume"], _checkpoint_kept, compare_models,
+                     timeout)
+
+
+#: name -> (phase function, its default size: UAV-steps for the stepping phases; runs per
+#: algorithm, episodes per agent and training steps for the fault phases)
 PHASES: dict[str, tuple[Callable[[int, int], PhaseResult], int]] = {
     "batched": (soak_batched, 1_000_000),
     "env": (soak_env, 20_000),
+    "faults-reproduce": (fault_reproduce, 3),
+    "faults-evaluate": (fault_evaluate, 4),
+    "faults-train": (fault_train, 4096),
 }
+#: The kill -9 / resume phases (what ``uav-tw bench soak --faults`` runs).
+FAULT_PHASES = ("faults-reproduce", "faults-evaluate", "faults-train")
 
 
 def run_soak(sizes: dict[str, int] | None = None, seed: int = 0) -> SoakReport:
-    """Run the phases of :data:`PHASES` (``sizes``: UAV-steps per phase, a phase left out
-    or 0 is skipped; ``None``: every phase at its default size)."""
+    """Run the phases of :data:`PHASES` (``sizes``: the size of each phase, a phase left
+    out or 0 is skipped; ``None``: every phase, the fault phases too, at its default size)."""
     sizes = {name: default for name, (_, default) in PHASES.items()} if sizes is None else sizes
     report = SoakReport()
     for name, (phase, _) in PHASES.items():
@@ -297,11 +612,28 @@ def run_soak(sizes: dict[str, int] | None = None, seed: int = 0) -> SoakReport:
 
 
 def format_soak_report(report: SoakReport) -> str:
-    """A Markdown table of the phases, then every violation kept, then the verdict."""
-    lines = ["| phase | UAV-steps checked | episodes | scenarios | seconds | violations |",
-             "|---|---:|---:|---:|---:|---:|"]
-    for p in report.phases:
+    """A Markdown table of the stepping phases, one of the fault phases, then every
+    violation kept, then the verdict."""
+    lines = []
+    steps = [p for p in report.phases if p.fault is None]
+    faults = [p for p in report.phases if p.fault is not None]
+    if steps:
+        lines += ["| phase | UAV-steps checked | episodes | scenarios | seconds | violations |",
+                  "|---|---:|---:|---:|---:|---:|"]
+    for p in steps:
         lines.append(f"| {p.name} | {p.uav_steps:,} | {p.episodes:,} | {p.scenarios:,} |"
+                     f" {p.seconds:.1f} | {p.n_violations:,} |")
+    if faults:
+        lines += [""] if steps else []
+        lines += ["| fault phase | uninterrupted (s) | SIGKILL at (s) | kept at the kill |"
+                  " children at the kill | alive 5 s after | resume (s) | tables equal |"
+                  " seconds | violations |",
+                  "|---|---:|---:|---|---:|---:|---:|---|---:|---:|"]
+    for p in faults:
+        f = p.fault
+        equal = "yes" if f.checks and not p.n_violations else ("no" if f.checks else "-")
+        lines.append(f"| {p.name} | {f.uninterrupted:.1f} | {f.killed_at:.1f} | {f.kept} |"
+                     f" {f.children} | {f.survivors} | {f.resume:.1f} | {equal} |"
                      f" {p.seconds:.1f} | {p.n_violations:,} |")
     for p in report.phases:
         for v in p.violations:
