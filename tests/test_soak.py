@@ -131,7 +131,7 @@ def test_fault_phase_kills_and_resumes_reproduce_at_its_smallest():
     assert phase.violations == [] and phase.n_violations == 0
     f = phase.fault
     assert f.checks == 1 and f.survivors == 0 and f.children >= 2
-    assert f.kept in ("1 records", "2 records") and 0 < f.killed_at and f.resume > 0
+    assert f.kept in ("1 record", "2 records") and 0 < f.killed_at and f.resume > 0
     text = format_soak_report(SoakReport([phase]))
     assert "| faults-reproduce |" in text and "| yes |" in text
     assert text.endswith("all invariants held")

@@ -522,14 +522,14 @@ def _done(result: PhaseResult, t0: float) -> PhaseResult:
 
 
 def _records_kept(path: Path) -> str | None:
-    """``"N records"`` once ``path`` holds at least one whole record line, else None."""
+    """``"N record(s)"`` once ``path`` holds at least one whole record line, else None."""
     try:
         text = path.read_text()
     except OSError:
         return None
     n = sum(1 for line in text.splitlines(keepends=True)
             if line.endswith("\n") and '"identity"' not in line)
-    return f"{n} records" if n else None
+    return (f"{n} record" if n == 1 else f"{n} records") if n else None
 
 
 def fault_reproduce(runs: int, seed: int, algorithms: str = "gwo,pso", workers: int = 2,
