@@ -1,4 +1,5 @@
-"""``uav-tw bench soak``: a long random run that checks every step's invariants.
+"""``uav-tw bench soak``: a long random run that checks every step's invariants, and
+(``--faults``) kill -9 / resume of ``reproduce``, ``evaluate`` and ``train``.
 
 Not a timed test: a command to run before a release (or after a change to the kernels)
 that drives many random UAV-steps through the two front doors of the world and checks,
@@ -32,9 +33,30 @@ A UAV-step is one UAV flying one step (those flying before the step are counted)
 report gives the counts, episodes, wall time and every violation found (the first few in
 full, each naming the phase, step, slot and UAV); the command exits 1 if there is any.
 
-Adding a phase (the kill -9 / resume part of issue 13, ``--faults``, is the planned one:
-interrupt ``reproduce``, ``evaluate`` and ``train`` and compare their tables with
-uninterrupted runs) is one function returning a :class:`PhaseResult` and one entry in
+The fault phases (``uav-tw bench soak --faults`` runs these and only these) kill -9 and
+resume a tiny run of a command in a temporary folder, through :func:`fault_run`: the
+command runs uninterrupted into one folder; then into another as a subprocess, which is
+sent SIGKILL once it has kept something (polled every 50 ms: a whole record line in the
+results file, or the first training checkpoint), the processes under it listed just
+before (from Linux's ``/proc``; elsewhere none are seen); those must all be gone within
+:data:`ORPHAN_GRACE` s; the same command then runs
+again (``--resume`` for ``train``) to its end, and the two folders are compared. Each
+failure (an exit status, a kill that came too late, a surviving worker, a difference) is a
+violation:
+
+- ``faults-reproduce``: ``reproduce --runs N --iterations 5 --pop-size 10 --algorithms
+  gwo,pso --workers 2`` (default N = 3); ``table3.md`` (less its timing column) and the
+  ``runs.jsonl`` records by ``(algorithm, run)`` (less ``wall_time``) and headers equal;
+- ``faults-evaluate``: ``evaluate --agents straight,gwo --episodes N`` with a planner
+  budget of 5 generations of 10 and 2 workers (default N = 4); ``comparison.md`` (less
+  the compute column) and ``episodes.jsonl`` (less ``compute_time``) equal;
+- ``faults-train``: ``train --total-steps N`` with rollouts of 64 steps on 4 scenarios
+  (1,024 UAV-steps) and a checkpoint every 1,024 (default N = 4,096); ``model.zip``'s
+  policy parameters equal bit for bit, and its ``num_timesteps`` and ``_n_updates``.
+
+The report gives each fault phase's uninterrupted time, the time of the kill, what was
+kept at it, the children at the kill and those alive after, and the resume time.
+Adding a phase is one function returning a :class:`PhaseResult` and one entry in
 :data:`PHASES`; :func:`run_soak` and :func:`format_soak_report` need no change.
 """
 
