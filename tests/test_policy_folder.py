@@ -22,7 +22,7 @@ from agents.cli import main
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
         "256", "--n-epochs", "1", "--eval-every", "512", "--eval-episodes", "1",
         "--checkpoint-every", "512", "--no-progress"]
-OBS = np.random.default_rng(0).uniform(-1, 1, (5, 28)).astype(np.float32)
+OBS = np.random.default_rng(0).uniform(-1, 1, (5, 30)).astype(np.float32)
 
 
 class _Marker:
@@ -150,9 +150,9 @@ def test_doctored_statistics_and_metadata_are_refused(trained, tmp_path):
     with np.load(folder / "vecnormalize.npz") as f:
         stats = dict(f)
     np.savez(folder / "vecnormalize.npz", **{**stats, "obs_mean": np.zeros(5)})
-    with pytest.raises(ValueError, match=r"obs_mean has shape \(5,\), the model observes 28"):
+    with pytest.raises(ValueError, match=r"obs_mean has shape \(5,\), the model observes 30"):
         PPOAgent.load(folder)
-    np.savez(folder / "vecnormalize.npz", **{**stats, "obs_mean": np.array([object()] * 28)})
+    np.savez(folder / "vecnormalize.npz", **{**stats, "obs_mean": np.array([object()] * 30)})
     with pytest.raises(ValueError, match="not readable statistics"):
         PPOAgent.load(folder)
     np.savez(folder / "vecnormalize.npz", **stats)

@@ -203,7 +203,7 @@ def test_best_keeps_its_score_across_a_resume(trained, tmp_path):
 def test_ppo_agent_round_trip_gives_identical_actions(trained):
     a = PPOAgent.load(trained)
     b = PPOAgent.load(trained)
-    obs = np.random.default_rng(0).uniform(-1, 1, (7, 28)).astype(np.float32)
+    obs = np.random.default_rng(0).uniform(-1, 1, (7, 30)).astype(np.float32)
     np.testing.assert_array_equal(a.act_array(obs), b.act_array(obs))
     assert np.all(np.abs(a.act_array(obs)) <= 1.0)
     # it flies a whole episode of the paper preset
