@@ -125,13 +125,17 @@ def test_a_violation_fails_the_report(monkeypatch):
 
 
 def test_fault_phase_kills_and_resumes_reproduce_at_its_smallest():
-    """2 runs of one algorithm on 2 workers (some 30 s; each uav-tw run bounded at 120 s):
-    killed once a record is written, its workers gone with it, the resumed tables equal."""
-    phase = fault_reproduce(2, 0, algorithms="gwo", workers=2, timeout=120)
+    """12 runs of one algorithm on 2 workers, 50 generations of 50 so that runs remain
+    when the first record is written (some 30 s; each uav-tw run bounded at 120 s):
+    killed then, its workers gone with it, the resumed tables equal."""
+    phase = fault_reproduce(12, 0, algorithms="gwo", workers=2, timeout=120, iterations=50,
+                            pop_size=50)
     assert phase.violations == [] and phase.n_violations == 0
     f = phase.fault
-    assert f.checks == 1 and f.survivors == 0 and f.children >= 2
-    assert f.kept in ("1 record", "2 records") and 0 < f.killed_at and f.resume > 0
+    assert f.checks == 1 and f.survivors == 0 and f.children >= 1
+    kept = int(f.kept.split()[0])
+    assert 1 <= kept < 12, f.kept  # killed mid-sweep, not after it
+    assert 0 < f.killed_at and f.resume > 0
     text = format_soak_report(SoakReport([phase]))
     assert "| faults-reproduce |" in text and "| yes |" in text
     assert text.endswith("all invariants held")

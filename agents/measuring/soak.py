@@ -555,11 +555,14 @@ def _records_kept(path: Path) -> str | None:
 
 
 def fault_reproduce(runs: int, seed: int, algorithms: str = "gwo,pso", workers: int = 2,
-                    timeout: float = 600.0) -> PhaseResult:
+                    timeout: float = 600.0, iterations: int = 5,
+                    pop_size: int = 10) -> PhaseResult:
     """``faults-reproduce``: kill -9 / resume of ``uav-tw reproduce`` (``runs`` runs per
-    algorithm, 5 generations of 10), comparing ``table3.md`` and ``runs.jsonl``."""
+    algorithm, ``iterations`` generations of ``pop_size``), comparing ``table3.md`` and
+    ``runs.jsonl``."""
     def args(out: Path) -> list[str]:
-        return ["reproduce", "--runs", str(runs), "--iterations", "5", "--pop-size", "10",
+        return ["reproduce", "--runs", str(runs), "--iterations", str(iterations),
+                "--pop-size", str(pop_size),
                 "--algorithms", algorithms, "--workers", str(workers), "--seed", str(seed),
                 "--no-figures", "--out", str(out)]
 
