@@ -779,24 +779,12 @@ def main(argv: list[str] | None = None) -> int:
         if problem:
             print(f"uav-tw {args.command}: error: {problem}", file=sys.stderr)
             return 2
+    commands = {"reproduce": _reproduce, "evaluate": _evaluate, "readings": _readings,
+                "plan": _plan, "train": _train, "render": _render, "bench": _bench}
     try:
-        if args.command == "reproduce":
-            return _reproduce(args)
-        if args.command == "evaluate":
-            return _evaluate(args)
-        if args.command == "readings":
-            return _readings(args)
-    except SweepInterrupted as exc:
+        return commands[args.command](args)  # argparse enforces the choices
+    except SweepInterrupted as exc:  # a resumable sweep stopped by SIGINT/SIGTERM
         return _interrupted(args.command, argv, exc)
-    if args.command == "plan":
-        return _plan(args)
-    if args.command == "train":
-        return _train(args)
-    if args.command == "render":
-        return _render(args)
-    if args.command == "bench":
-        return _bench(args)
-    raise AssertionError(args.command)  # argparse enforces the choices
 
 
 if __name__ == "__main__":
