@@ -349,8 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--workers", type=_positive_int, default=None,
                     help="processes (default: all cores)")
     rd.add_argument("--out", type=Path, default=Path("runs/readings"),
-                    help="output folder: one sub-folder per reading and sensitivity.md"
-                         " (another budget or run count needs another folder; default"
+                    help="output folder: one sub-folder per reading and sensitivity.md,"
+                         " which also covers the finished readings earlier calls left there"
+                         " with the same runs, budget, seed and algorithms (default"
                          " %(default)s)")
 
     tr = sub.add_parser("train", help="train shared-policy PPO (SB3 or RLlib) on the env")
@@ -639,7 +640,13 @@ def _plan(args: argparse.Namespace) -> int:
 
 def _readings(args: argparse.Namespace) -> int:
     from baselines.experiment import ExperimentConfig
-    from baselines.readings import reading_grid, run_readings, sensitivity_markdown
+    from baselines.readings import (
+        earlier_readings,
+        reading_grid,
+        reading_name,
+        run_readings,
+        sensitivity_markdown,
+    )
 
     try:
         base = ExperimentConfig(
@@ -652,13 +659,16 @@ def _readings(args: argparse.Namespace) -> int:
             n_waypoints=args.waypoints,
         )
         results = run_readings(configs, args.out, workers=args.workers)
+        earlier = earlier_readings(base, args.out, skip=[reading_name(c) for c in configs])
     except (ValueError, ImportError) as exc:
         print(f"uav-tw readings: error: {exc}", file=sys.stderr)
         return 2
-    table = sensitivity_markdown(results)
+    table = sensitivity_markdown(results + earlier)
     (args.out / "sensitivity.md").write_text(table)
     print(table)
-    print(f"wrote {(args.out / 'sensitivity.md').resolve()} ({len(configs)} readings)")
+    more = f", and {len(earlier)} found in {args.out} from earlier calls" if earlier else ""
+    print(f"wrote {(args.out / 'sensitivity.md').resolve()} ({len(configs)} readings run"
+          f"{more})")
     return 0
 
 

@@ -32,7 +32,9 @@ Section 4's starts ``(10,10,10), (10,90,10), (90,10,10), (90,90,10)`` and common
 from __future__ import annotations
 
 import itertools
+import json
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -42,6 +44,7 @@ from .experiment import (
     PAPER_TABLE3,
     SCENARIOS,
     ExperimentConfig,
+    load_runs,
     run_experiment,
     summarise,
     write_outputs,
@@ -51,6 +54,7 @@ from .time_sync import SPEED_STARTS, SYNC_ROUNDS
 __all__ = [
     "PAPER_NAMES",
     "READING_OPTIONS",
+    "earlier_readings",
     "reading_grid",
     "reading_name",
     "run_readings",
@@ -106,6 +110,49 @@ def reading_grid(base: ExperimentConfig, **values: Sequence[Any]) -> list[Experi
             seen.add(reading_name(cfg))
             configs.append(cfg)
     return configs
+
+
+_NAME = re.compile(r"(carry|v_mid|on_time)-(once|fixed_point)-(fresh|fixed)"
+                   r"-r([0-9]+(?:\.[0-9]+)?)-wp([0-9]+)")
+
+
+def earlier_readings(base: ExperimentConfig, out: Path, skip: Sequence[str] = ()
+                     ) -> list[tuple[ExperimentConfig, list[dict]]]:
+    """The finished readings already in ``out`` that belong in one table with ``base``:
+    every sub-folder named as :func:`reading_name` spells it (not in ``skip``) whose stored
+    sweep equals ``base`` in everything but the reading fields (the same runs, budget,
+    seed and algorithms) and whose ``runs.jsonl`` holds every run. So ``uav-tw
+    readings`` can be called again into the same folder with other values, and its
+    ``sensitivity.md`` covers all of them. A folder that differs, or is unfinished, is
+    left out (never run or extended from here); returns ``(config, summary rows)`` per
+    reading, by name."""
+    found = []
+    for folder in sorted(Path(out).iterdir()) if Path(out).is_dir() else ():
+        m = _NAME.fullmatch(folder.name)
+        if m is None or folder.name in skip or not (folder / "runs.jsonl").is_file():
+            continue
+        start, rounds, scenario, radius, waypoints = m.groups()
+        cfg = replace(base, sync="paper", speed_start=start, sync_rounds=rounds,
+                      scenario=scenario, goal_slot_radius=float(radius),
+                      n_waypoints=int(waypoints))
+        try:
+            stored = json.loads((folder / "config.json").read_text())
+        except (OSError, ValueError):
+            continue
+        wanted = cfg.to_json()
+        if reading_name(cfg) != folder.name or any(
+                stored.get(k) != v for k, v in wanted.items()):
+            continue
+        if any(k in stored and k not in wanted for k in _READING_KEYS):
+            continue  # a reading field stored as non-default that this name drops
+        records = load_runs(folder / "runs.jsonl")
+        if len(records) < cfg.runs * len(cfg.algorithms):
+            continue
+        found.append((cfg, summarise(records, cfg.algorithms)))
+    return found
+
+
+_READING_KEYS = tuple(READING_OPTIONS)
 
 
 def run_readings(configs: Sequence[ExperimentConfig], out: Path, *, workers: int | None = None,

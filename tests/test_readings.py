@@ -336,3 +336,23 @@ def test_readings_command_runs_each_reading_and_writes_the_sensitivity_table(tmp
     assert main(argv) == 0  # a rerun resumes: nothing redone
     assert (out / names[0] / "runs.jsonl").read_bytes() == before
     assert "sensitivity.md" in capsys.readouterr().out
+    # a later call with another value: its table covers the earlier readings too
+    later = [a if a != "carry,v_mid" else "on_time" for a in argv]
+    assert main(later) == 0
+    table = (out / "sensitivity.md").read_text()
+    assert all(f"| {n} | 2 | wpa (paper's GWO) |" in table
+               for n in [*names, "on_time-once-fixed-r5-wp2"])
+    assert "2 found in" in capsys.readouterr().out
+    # ... but never a reading of another budget, nor an unfinished one
+    other = [a if a != "2" or i != argv.index("--iterations") + 1 else "3"
+             for i, a in enumerate(later)]
+    other[other.index("on_time")] = "v_mid"
+    other[other.index("2", other.index("--waypoints"))] = "3"
+    assert main(other) == 0
+    table = (out / "sensitivity.md").read_text()
+    assert "v_mid-once-fixed-r5-wp3" in table and names[0] not in table
+    lines = (out / names[1] / "runs.jsonl").read_text().splitlines(keepends=True)
+    (out / names[1] / "runs.jsonl").write_text("".join(lines[:-1]))  # one run short
+    assert main(later) == 0
+    table = (out / "sensitivity.md").read_text()
+    assert names[0] in table and names[1] not in table
