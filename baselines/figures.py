@@ -37,6 +37,8 @@ import numpy as np
 
 from uav_timewindow_env.rendering import TERRAIN_CMAP, uav_colour
 
+from .time_sync import SYNC_PRESETS
+
 __all__ = [
     "FIGURES",
     "add_key",
@@ -49,6 +51,7 @@ __all__ = [
     "plot_clearance",
     "plot_paths",
     "plot_top_view",
+    "protocol_label",
     "scene_label",
     "write_figures",
 ]
@@ -64,14 +67,35 @@ def _plt():
     return require_matplotlib()
 
 
+def protocol_label(config) -> str:
+    """The protocol and the reading of the paper it was run under: ``joint protocol``, or
+    ``paper protocol,`` then the time adjustment (``sync paper`` / ``sync consensus`` when
+    it is one of the presets, else ``speeds S, Eqs 18-20 once`` / ``... to their fixed
+    point``), then every other reading that differs from the default: ``fixed scenario``,
+    ``goal slot radius G`` (``one goal point`` for 0) and ``N waypoint(s)``."""
+    if config.protocol != "paper":
+        return "joint protocol"
+    start, rounds = config.reading
+    preset = next((n for n, v in SYNC_PRESETS.items() if v == (start, rounds)), None)
+    parts = ["paper protocol",
+             f"sync {preset}" if preset is not None else
+             f"speeds {start}, Eqs 18-20 {'once' if rounds == 'once' else 'to their fixed point'}"]
+    if config.scenario != "fresh":
+        parts.append(f"{config.scenario} scenario")
+    if config.goal_slot_radius != 5.0:
+        parts.append("one goal point" if config.goal_slot_radius == 0
+                     else f"goal slot radius {config.goal_slot_radius:g}")
+    if config.n_waypoints != 4:
+        parts.append(f"{config.n_waypoints} waypoint{'s' if config.n_waypoints > 1 else ''}")
+    return ", ".join(parts)
+
+
 def scene_label(config) -> str:
     """What a figure shows: the scenario (``seed S`` for one run, ``run 0 of N, seed S``
-    for a sweep) and the protocol (with its time adjustment)."""
+    for a sweep) and the protocol with its reading (:func:`protocol_label`)."""
     where = (f"seed {config.seed}" if config.runs == 1
              else f"run 0 of {config.runs}, seed {config.seed}")
-    how = (f"paper protocol, sync {config.sync}" if config.protocol == "paper"
-           else "joint protocol")
-    return f"{where}; {how}"
+    return f"{where}; {protocol_label(config)}"
 
 
 # --------------------------------------------------------------------------- the curves
@@ -142,11 +166,12 @@ def flight_time_figure(records, algorithms: Sequence[str], config):
     """Figure 4: each UAV's flight time per generation (run 0)."""
     if config.protocol == "paper":
         title, caption = ("Flight time of each UAV after the time adjustment",
-                          f"t_i = mile_i / v_i with the speeds after Eqs 18-20 (sync"
-                          f" {config.sync}).")
+                          "t_i = A_i / v_i (A_i: the path up to the arrival sphere) with"
+                          " the speeds after Eqs 18-20.")
     else:
         title, caption = ("Flight time of each UAV at its on-time speed",
-                          "t_i = mile_i / v_i, v_i the on-time speed clipped to the limits.")
+                          ("t_i = A_i / v_i (A_i: the path up to the arrival sphere), v_i the"
+                           " on-time speed clipped to the limits."))
     return _history_figure(records, algorithms, "time_history", "flight time (s)",
                            f"{title}, per generation\n({scene_label(config)})", caption)
 
@@ -341,9 +366,7 @@ def boxplot_figure(records, algorithms: Sequence[str], config):
     for ax in (a, b):
         ax.grid(alpha=0.3, axis="y")
         ax.tick_params(axis="x", labelrotation=20)
-    how = (f"paper protocol, sync {config.sync}" if config.protocol == "paper"
-           else "joint protocol")
-    fig.suptitle(f"Over {runs} (seed {config.seed}; {how})")
+    fig.suptitle(f"Over {runs} (seed {config.seed}; {protocol_label(config)})")
     return fig
 
 

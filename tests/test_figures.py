@@ -101,6 +101,18 @@ def test_titles_name_the_scenario_the_runs_and_the_protocol(plan_records):
     assert F.scene_label(config) == "seed 3; paper protocol, sync paper"
     sweep = ExperimentConfig(runs=20, seed=0, protocol="joint")
     assert F.scene_label(sweep) == "run 0 of 20, seed 0; joint protocol"
+    # a reading other than a preset is spelled out, with every axis that is not the default
+    reading = ExperimentConfig(runs=400, speed_start="v_mid", sync_rounds="once",
+                               n_waypoints=1)
+    assert F.scene_label(reading) == ("run 0 of 400, seed 0; paper protocol, speeds v_mid,"
+                                      " Eqs 18-20 once, 1 waypoint")
+    other = ExperimentConfig(runs=1, sync="consensus", scenario="fixed", goal_slot_radius=0.0,
+                             n_waypoints=2)
+    assert F.scene_label(other) == ("seed 0; paper protocol, sync consensus, fixed scenario,"
+                                    " one goal point, 2 waypoints")
+    carry_fixed = ExperimentConfig(runs=1, sync_rounds="fixed_point", goal_slot_radius=3.0)
+    assert F.protocol_label(carry_fixed) == ("paper protocol, speeds carry, Eqs 18-20 to their"
+                                             " fixed point, goal slot radius 3")
     fig3 = F.fitness_figure(records, config.algorithms, config)
     fig4 = F.flight_time_figure(records, config.algorithms, config)
     for fig in (fig3, fig4):
