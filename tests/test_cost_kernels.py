@@ -25,8 +25,16 @@ TERMS = [f.name for f in dataclasses.fields(PathCost)]
 
 
 def assert_terms_equal(got: PathCost, want: PathCost, what: str) -> None:
+    """Every term equal to 1e-12, or to 1e-13 of its size where that is larger (terms above
+    10). Not to the bit: numpy's ``exp`` and ``arccos`` (the oracle's) are its own SIMD
+    code on CPUs with AVX-512 and differ from libm's (the kernel's) by an ulp for some
+    arguments (on this project's AMD EPYC CI machine 9,266 and 17,659 of 200,000 uniform
+    draws). On such a machine a penalised total of 2.8e4 differs by an ulp (3.6e-12), and
+    a turn-radius term of 194 by 2.2e-14 of itself (``arccos`` near 1, where a 1-ulp
+    argument moves the angle by far more); where numpy falls back to libm, the two agree
+    to the bit."""
     for name in TERMS:
-        np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0,
+        np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=1e-13,
                                    atol=1e-12, err_msg=f"{what}: {name}")
 
 
