@@ -45,6 +45,8 @@ LIMITS = ("v_min", "v_max", "max_turn", "tan_climb", "min_turn_radius", "min_hei
 
 #: Samples per block of the separation term's coarse test (odd); see problem.py.
 BLOCK = 5
+#: Blocks per group of the separation term's coarse test (see :func:`_separation`).
+GROUP = 5
 #: Widening of the conservative tests against rounding (far above float64's error on
 #: coordinates of the order of 100, far below any distance that matters).
 MARGIN = 1e-6
@@ -187,36 +189,107 @@ def _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks, min_h
     return _row_sum(buf, seg.shape[0] * m) / m
 
 
-@_kernel
-def _separation(row_uav, pts, seg, cum, div, speed, t_own, goal, lim, times, positions,
-                ends, their_goals, step_move, owners, gaps, own):
+@_kernel(inline="always")
+def _approx_dist2(pts, seg, cum, inv, i, s, q):
+    """Squared distance from ``q`` ``(3,)`` to an approximation of the point at arc length
+    ``s`` of a polyline, ``i`` the segment it lies on: within a few roundings of the
+    coordinates' and the length's scale of the exact :func:`_position`."""
+    f = (s - cum[i]) * inv[i]
+    f = 0.0 if f < 0.0 else (1.0 if f > 1.0 else f)
+    dx = pts[i, 0] + f * seg[i, 0] - q[0]
+    d2 = dx * dx
+    dx = pts[i, 1] + f * seg[i, 1] - q[1]
+    d2 += dx * dx
+    dx = pts[i, 2] + f * seg[i, 2] - q[2]
+    d2 += dx * dx
+    return d2
+
+
+@_kernel(inline="always")
+def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times, positions,
+                ends, their_goals, step_move, owners, passing, n_pass, slack, own):
     """Eqs 7-9 term of one path flown at ``speed`` against the traffic (module
-    docstring of :mod:`baselines.problem`: the three exact filters, then the samples
-    left, summed in (flight, sample) order)."""
+    docstring of :mod:`baselines.problem`: the exact filters, then the samples left,
+    summed in (flight, sample) order).
+
+    ``passing[j, :n_pass[j]]`` are the blocks filter 1 keeps for flight ``j``, in order
+    (:func:`_start_gaps`). Filter 2 first tests an approximate position of this path at
+    the block's middle sample (found by walking the segments forward, as the samples'
+    times only grow): it lies within ``slack`` of the exact one (``slack`` far above the
+    rounding of either, see :func:`path_costs`), so a block it puts farther than
+    ``|reach| (1 + 1e-12) + slack`` is farther than ``reach`` exactly (the relative
+    part covers the rounding of the squared distances) and is skipped, as the exact test
+    would skip it; any other block (also one where the approximation or ``reach`` is not
+    finite) goes through the exact test, so the blocks left are exactly those the exact
+    test alone leaves.
+
+    Before that, the coarse test: for a finite, non-negative ``speed`` and
+    ``step_move[j]``, a group of ``GROUP`` blocks whose middle sample's approximate
+    position is farther than ``|far| (1 + 1e-12) + slack`` from flight ``j``, ``far =
+    d_safe + hg (speed * time_step + step_move[j]) + 1e-6`` with ``hg = GROUP * BLOCK //
+    2`` (no sample of the group is more than ``hg`` samples from it), has no sample
+    closer than ``d_safe`` (the argument of the exact test, over ``hg`` samples instead of
+    ``h``): its blocks are skipped, and contribute nothing in any case. The group's and
+    the blocks' approximate positions walk the segments separately (each sequence of
+    times only grows)."""
     safe = lim[6]
     waive = lim[8]
     step = lim[10]
     h = BLOCK // 2
+    hg = GROUP * BLOCK // 2
     n_k = times.shape[0]
+    n_s = seg.shape[0]
     total = 0.0
     for j in range(ends.shape[0]):
         if owners[j] == row_uav:
             continue
         end_j = ends[j]
         reach = safe + h * (speed * step + step_move[j]) + 1e-6
-        for b in range(gaps.shape[1]):
+        near = abs(reach) * (1.0 + 1e-12) + slack
+        near2 = near * near
+        # the coarse test's reach over a group of GROUP blocks (its middle sample)
+        coarse = (speed >= 0.0 and step_move[j] >= 0.0)
+        far = (abs(safe + hg * (speed * step + step_move[j]) + 1e-6) * (1.0 + 1e-12)
+               + slack)
+        far2 = far * far
+        i = 0  # the segment of the block's approximate position
+        ig = 0  # and of the group's (each only moves forward)
+        group = -1  # the group of blocks the coarse test last looked at
+        q = 0
+        while q < n_pass[j]:
+            b = passing[j, q]
             first = b * BLOCK
             if first >= n_k or times[first] > t_own or times[first] > end_j:
-                break
-            if not (gaps[j, b] <= safe + MARGIN):  # filter 1 (_start_gaps)
-                continue
-            last = first
-            while (last + 1 < min(first + BLOCK, n_k) and times[last + 1] <= t_own
-                   and times[last + 1] <= end_j):
-                last += 1
-            # filter 2: the block's middle sample; no sample of the block is within h
-            # samples' moves of it
+                break  # (the times grow: so would every later block)
+            if coarse and b // GROUP != group:
+                group = b // GROUP
+                mid = group * GROUP * BLOCK + hg
+                if mid < n_k:
+                    s = speed * times[mid]
+                    while ig + 1 < n_s and cum[ig + 1] < s:
+                        ig += 1
+                    d2a = _approx_dist2(pts, seg, cum, inv, ig, s, positions[j, mid])
+                    if d2a >= far2 and d2a < math.inf:
+                        q += 1  # no sample of the group comes close: skip its blocks
+                        while q < n_pass[j] and passing[j, q] // GROUP == group:
+                            q += 1
+                        continue
+            q += 1
+            last = min(first + BLOCK, n_k) - 1
+            if not (times[last] <= t_own and times[last] <= end_j):
+                last = first
+                while (last + 1 < min(first + BLOCK, n_k) and times[last + 1] <= t_own
+                       and times[last + 1] <= end_j):
+                    last += 1
             rep = min(first + h, last)
+            # filter 2, approximately: the block's middle sample
+            s = speed * times[rep]
+            while i + 1 < n_s and cum[i + 1] < s:
+                i += 1
+            d2a = _approx_dist2(pts, seg, cum, inv, i, s, positions[j, rep])
+            if d2a >= near2 and d2a < math.inf:
+                continue
+            # filter 2 exactly: no sample of the block is within h samples' moves of it
             _position(pts, seg, cum, div, speed * times[rep], own)
             if not (_dist2(own, positions[j, rep]) < reach * reach):
                 continue
@@ -234,12 +307,14 @@ def _separation(row_uav, pts, seg, cum, div, speed, t_own, goal, lim, times, pos
 
 @_kernel
 def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
-    """Filter 1 of the separation term: ``(U, J, nb)``, for every UAV ``u`` with rows and
-    every block of ``BLOCK`` samples, the least over the block's samples of
-    ``|p_j(t_k) - start_u| - v_u t_k``, ``v_u`` the top speed of ``u``'s rows (``v_max``
-    for on-time speeds). A UAV that left ``start_u`` at time 0 no faster than ``v_u`` is
-    within ``v_u t`` of it at time ``t``, so none of its samples in the block is closer
-    to flight ``j`` than that."""
+    """Filter 1 of the separation term: ``(passing, n_pass)``, ``passing[u, j,
+    :n_pass[u, j]]`` the blocks of ``BLOCK`` samples (in order) where the gap to flight
+    ``j`` may close for UAV ``u``'s rows: the least over the block's samples of
+    ``|p_j(t_k) - start_u| - v_u t_k`` is at most ``d_safe`` (plus ``MARGIN``), ``v_u`` the
+    top speed of ``u``'s rows (``v_max`` for on-time speeds). A UAV that left ``start_u``
+    at time 0 no faster than ``v_u`` is within ``v_u t`` of it at time ``t``, so none of
+    its samples in another block is closer to flight ``j`` than ``d_safe``. A UAV without
+    rows has no blocks."""
     n_u = starts.shape[0]
     n_j = ends.shape[0]
     n_k = times.shape[0]
@@ -249,8 +324,10 @@ def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
         v = lim[1] if on_time else speed[r]
         v_top[uav[r]] = v if (v != v or not (v <= v_top[uav[r]])) else v_top[uav[r]]
     gaps = np.full((n_u, n_j, nb), np.inf)
+    passing = np.empty((n_u, n_j, nb), dtype=np.intp)
+    n_pass = np.zeros((n_u, n_j), dtype=np.intp)
     if n_j == 0:
-        return gaps
+        return passing, n_pass
     for u in range(n_u):
         if v_top[u] == -np.inf:  # no rows of this UAV
             continue
@@ -265,7 +342,16 @@ def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
                 g = math.sqrt(d2) - v_top[u] * times[k]
                 if not (g >= gaps[u, j, k // BLOCK]):  # the min (NaN propagates)
                     gaps[u, j, k // BLOCK] = g
-    return gaps
+    keep = lim[6] + MARGIN
+    for u in range(n_u):
+        for j in range(n_j):
+            m = 0
+            for b in range(nb):
+                if gaps[u, j, b] <= keep:
+                    passing[u, j, m] = b
+                    m += 1
+            n_pass[u, j] = m
+    return passing, n_pass
 
 
 @_kernel
@@ -299,11 +385,13 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
     horiz = np.empty(s)
     cum = np.empty(s)
     div = np.empty(s)
+    inv = np.empty(s)
     phi = np.empty(max(s - 1, 1))
     terms = np.empty(max(s, 3 * w))
     buf = np.empty(s * fractions.shape[0])
     own = np.empty(3)
-    gaps = _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends)
+    passing, n_pass = _start_gaps(x, uav, speed, on_time, starts, lim, times, positions,
+                                  ends)
     for r in range(n):
         u = uav[r]
         for c in range(3):
@@ -357,9 +445,18 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
                 acc += seg_len[i]
                 cum[i] = acc - seg_len[i]
                 div[i] = _max(seg_len[i], 1e-300)
-            separation = _separation(u, pts, seg, cum, div, v, mile / v, goals[u], lim,
+                inv[i] = 1.0 / div[i]
+            # the approximate positions' error bound (filter 2): rounding is below
+            # 1e-15 of the coordinates' and the length's scale per operation, at most a
+            # few operations per segment
+            scale = 1.0
+            for k in range(s + 1):
+                for c in range(3):
+                    scale = _max(scale, abs(pts[k, c]))
+            slack = 1e-9 * (s + 1) * (scale + mile)
+            separation = _separation(u, pts, seg, cum, div, inv, v, mile / v, goals[u], lim,
                                      times, positions, ends, their_goals, step_move,
-                                     owners, gaps[u], own)
+                                     owners, passing[u], n_pass[u], slack, own)
         fitness = lim[9] * mile
         out[0, r] = mile
         out[1, r] = fitness

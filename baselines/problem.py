@@ -37,10 +37,17 @@ Terrain: each sample is first compared with an upper bound on the ground (per ce
 contributes exactly 0 and skips the terrain model. Separation, three exact filters and
 then the samples that remain: (1) per call, a block of 5 samples where UAV ``j`` is
 farther from this UAV's start than ``d_safe`` plus what its fastest candidate can have
-flown is skipped for every candidate (one pass over the traffic per call); (2) each remaining block
-is tested at its middle sample against every other UAV: a (candidate, UAV ``j``, block)
-whose distance there exceeds ``d_safe`` plus what both can move in 2 samples (plus 1e-6)
-has no sample closer than ``d_safe`` and is skipped; (3) the samples of the triples left
+flown is skipped for every candidate (one pass over the traffic per call); (2) each
+remaining block is tested at its middle sample against every other UAV: a (candidate,
+UAV ``j``, block) whose distance there exceeds ``d_safe`` plus what both can move in 2
+samples (plus 1e-6) has no sample closer than ``d_safe`` and is skipped. Before it, two
+cheaper tests on an approximate position (within ``slack`` = 1e-9 (segments + 1) (the
+coordinates' scale + the length) of the exact one, far above the rounding of either):
+a group of 5 blocks whose middle sample is farther than ``d_safe`` plus what both can
+move in 12 samples (widened by the slack) is skipped whole, and a block whose middle
+sample is farther than the reach of (2) plus the slack is skipped; every block they do
+not skip goes through the exact test (2), so the blocks left are those (2) alone leaves;
+(3) the samples of the triples left
 are computed and their deficits summed in the plain order (per candidate: other UAV, then
 time). The other UAVs' sampled flights are cached per path and speed, and the last few
 traffics whole (:meth:`PathProblem.traffic`).

@@ -219,6 +219,57 @@ def test_pruned_terrain_and_separation_match_the_plain_computation(waiver):
     assert checked > 0  # the draws do exercise both terms
 
 
+def test_the_separation_filters_keep_every_close_sample_at_their_edges():
+    """Parallel flights a constant distance ``d`` apart, for ``d`` at the edges of the
+    filters' skip tests (just inside and outside ``d_safe``, the block test's reach and
+    the coarse test's, by 1e-9): the term equals the plain sum over every sample, so no
+    block that holds a sample closer than ``d_safe`` is skipped (a path ``1e-9`` inside
+    ``d_safe`` the whole way contributes about ``1e-9`` at each sample)."""
+    limits = UAVLimits()
+    safe, step, v = limits.safe_distance, 0.5, 2.0
+    move = 2 * v * step  # both move v * step per sample
+    edges = [safe, safe + 2 * move + 1e-6, safe + 12 * move + 1e-6]  # BLOCK 5, GROUP 5
+    ds = sorted({e + o for e in edges for o in (-1e-9, 0.0, 1e-9)} | {2.0, 30.0})
+    dirs = [np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.6, 0.8])]
+    x = np.array([[30, 60, 30, 60, 30, 35]], dtype=float)
+    checked = 0
+    for d in ds:
+        for u in dirs:
+            off = d * u
+            p = PathProblem(scenario([[10, 20, 20]], [[90, 70, 40]]), n_waypoints=2)
+            other = (p.decode(0, x)[0] + off, v)
+            c = p.evaluate(0, x, v, [other])
+            _, sep = _plain_terrain_and_separation(p, 0, x, np.array([v]), [other])
+            np.testing.assert_allclose(c.separation, sep, rtol=1e-12, atol=1e-12,
+                                       err_msg=f"d = {d!r}, direction {u}")
+            if d < safe - 5e-10:
+                assert c.separation[0] > 0
+                checked += 1
+            elif d > safe + 5e-10:  # (at d_safe itself rounding decides)
+                assert c.separation[0] == 0.0
+    assert checked == 2 * 2  # the distances inside d_safe: 2 and d_safe - 1e-9
+
+
+def test_the_separation_filters_keep_a_head_on_approach_at_every_phase():
+    """Head-on flights (the distance shrinks by the most the filters allow, ``2 v dt/2``
+    per sample), placed so that the first sample within ``d_safe`` (by 1e-3) falls at
+    every position of a block and of a group of blocks: the sample the block's test (or
+    the group's) looks at is then up to its whole reach away, and the term still equals
+    the plain sum over every sample."""
+    v = 2.0
+    p = PathProblem(scenario([[10, 50, 20]], [[90, 50, 20]]), n_waypoints=1)
+    x = np.array([[50, 50, 20]], dtype=float)
+    safe = p.scenario.limits.safe_distance
+    for k_edge in range(40, 66):  # the sample first inside d_safe: every phase of 25
+        start = 10 + 2 * v * 0.5 * k_edge + safe - 1e-3  # at t_k both have flown v t_k
+        other = (np.array([[start, 50, 20], [start - 40, 50, 20], [start - 80, 50, 20]]), v)
+        c = p.evaluate(0, x, v, [other])
+        _, sep = _plain_terrain_and_separation(p, 0, x, np.array([v]), [other])
+        assert sep[0] > 0
+        np.testing.assert_allclose(c.separation, sep, rtol=1e-12, atol=1e-12,
+                                   err_msg=f"first close sample {k_edge}")
+
+
 @pytest.mark.parametrize("waiver", [0.0, 6.0])
 def test_rows_of_several_uavs_in_one_call_match_their_own_calls(waiver):
     """``evaluate`` with one UAV index per row and a traffic of every UAV's flight (with
