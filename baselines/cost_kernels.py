@@ -386,7 +386,7 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
     cum = np.empty(s)
     div = np.empty(s)
     inv = np.empty(s)
-    phi = np.empty(max(s - 1, 1))
+    fillet = np.empty(max(s - 1, 1))
     terms = np.empty(max(s, 3 * w))
     buf = np.empty(s * fractions.shape[0])
     own = np.empty(3)
@@ -409,23 +409,35 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
         mile = _row_sum(seg_len, s)
         terrain = _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks,
                            min_height, buf)
-        # turn (Eq 2) and the fillet (Eq 4) at each waypoint
+        # turn (Eq 2) and the fillet (Eq 4) at each waypoint, in terms and fillet
         for i in range(s - 1):
             la, lb = horiz[i], horiz[i + 1]
             cos_phi = (seg[i, 0] * seg[i + 1, 0] + seg[i, 1] * seg[i + 1, 1]) / _max(
                 la * lb, 1e-12)
-            p = math.acos(_min(_max(cos_phi, -1.0), 1.0))
-            phi[i] = p if (la > 1e-12 and lb > 1e-12) else 0.0
-        for i in range(s - 1):
-            terms[i] = _max(phi[i] - max_turn, 0.0)
+            c = _min(_max(cos_phi, -1.0), 1.0)
+            half = 0.5 * _min(la, lb)
+            if la > 1e-12 and lb > 1e-12 and r_min >= 0.0:
+                # both terms are exactly 0 where a bound says so: phi = acos(c) is at most
+                # pi sqrt((1 - c) / 2) (asin y <= pi y / 2 on [0, 1]), and tan(x) at most
+                # 4 x / pi on [0, pi / 4] (convex), so r_min tan(phi / 2) is at most
+                # r_min (2 / pi) phi_top; widened by 1e-9 against rounding and the 1-ulp
+                # error of acos and tan
+                phi_top = np.pi * math.sqrt(0.5 * (1.0 - c)) * (1.0 + 1e-9)
+                if (phi_top < max_turn and phi_top <= 0.5 * np.pi
+                        and r_min * (2.0 / np.pi) * phi_top * (1.0 + 1e-9) < half):
+                    terms[i] = 0.0
+                    fillet[i] = 0.0
+                    continue
+            p = math.acos(c)
+            p = p if (la > 1e-12 and lb > 1e-12) else 0.0
+            terms[i] = _max(p - max_turn, 0.0)
+            need = r_min * math.tan(_min(p, np.pi - 1e-6) / 2.0)
+            fillet[i] = _max(need - half, 0.0)
         turn = _row_sum(terms, s - 1)
+        radius = _row_sum(fillet, s - 1)
         for i in range(s):
             terms[i] = _max(abs(seg[i, 2]) - tan_climb * horiz[i], 0.0)
         climb = _row_sum(terms, s)
-        for i in range(s - 1):
-            need = r_min * math.tan(_min(phi[i], np.pi - 1e-6) / 2.0)
-            terms[i] = _max(need - 0.5 * _min(horiz[i], horiz[i + 1]), 0.0)
-        radius = _row_sum(terms, s - 1)
         for k in range(w):
             for c in range(3):
                 v = pts[k + 1, c]

@@ -34,7 +34,10 @@ oracle of ``tests/test_cost_kernels.py``). Every term equals the plain computati
 bit for bit: the same floating-point operations run for every sample that can contribute.
 Terrain: each sample is first compared with an upper bound on the ground (per cell of a
 50 x 50 grid over the box, see ``_GroundBound``); one that clears the bound by ``H_min``
-contributes exactly 0 and skips the terrain model. Separation, three exact filters and
+contributes exactly 0 and skips the terrain model. Turn and fillet: a waypoint where an
+upper bound on ``phi`` (``pi sqrt((1 - cos phi) / 2)``) is below ``max_turn`` and puts
+``r_min tan(phi / 2)`` (at most ``r_min (4 / pi) (phi / 2)`` there) below half of both
+legs contributes exactly 0 to both without ``acos`` and ``tan``. Separation, three exact filters and
 then the samples that remain: (1) per call, a block of 5 samples where UAV ``j`` is
 farther from this UAV's start than ``d_safe`` plus what its fastest candidate can have
 flown is skipped for every candidate (one pass over the traffic per call); (2) each

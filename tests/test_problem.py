@@ -70,6 +70,51 @@ def test_turn_radius_fillet_eq_4():
     assert c.turn[0] == 0.0
 
 
+def _plain_turn_and_fillet(p: PathProblem, x):
+    """Eqs 2 and 4 (fillet) per candidate, plainly: acos and tan at every waypoint."""
+    pts = p.decode(0, x)
+    seg = np.diff(pts, axis=1)
+    horiz = np.sqrt(seg[..., 0] ** 2 + seg[..., 1] ** 2)
+    la, lb = horiz[:, :-1], horiz[:, 1:]
+    cos_phi = (seg[:, :-1, 0] * seg[:, 1:, 0] + seg[:, :-1, 1] * seg[:, 1:, 1]) / np.maximum(
+        la * lb, 1e-12)
+    phi = np.where((la > 1e-12) & (lb > 1e-12), np.arccos(np.clip(cos_phi, -1.0, 1.0)), 0.0)
+    lim = p.scenario.limits
+    turn = np.maximum(phi - lim.max_turn, 0.0).sum(-1)
+    need = lim.min_turn_radius * np.tan(np.minimum(phi, np.pi - 1e-6) / 2.0)
+    fillet = np.maximum(need - 0.5 * np.minimum(la, lb), 0.0).sum(-1)
+    return phi, turn, fillet
+
+
+@pytest.mark.parametrize("max_turn_deg", [60.0, 20.0, 120.0])
+def test_turn_and_fillet_match_the_plain_computation_at_every_angle(max_turn_deg):
+    """The kernel skips acos and tan where a bound shows both terms are 0; the terms
+    still equal the plain computation, on waypoints placed at turns just below, at and
+    just above ``max_turn`` and at fillets just inside and outside their legs, and on
+    random ones."""
+    lim = UAVLimits(max_turn_deg=max_turn_deg)
+    p = PathProblem(scenario([[10, 50, 20]], [[90, 50, 20]], limits=lim), n_waypoints=2)
+    rng = np.random.default_rng(5)
+    rows = [rng.uniform(0.0, 100.0, (4000, 6))]
+    # first waypoint on the line, the second turning by phi after a leg of length L
+    edge = lim.max_turn
+    for phi in [*np.linspace(0.0, np.pi, 181), *(edge + d for d in (-1e-9, 0.0, 1e-9,
+                                                                     -1e-6, 1e-6))]:
+        legs = 2.0 * lim.min_turn_radius * np.tan(min(phi, np.pi - 1e-6) / 2.0)
+        for L in (0.5, 2.0, 10.0, *(legs * f for f in (1 - 1e-9, 1 + 1e-9, 0.9, 1.3))):
+            w1 = np.array([50.0, 50.0, 20.0])
+            w2 = w1 + L * np.array([np.cos(phi), np.sin(phi), 0.0])
+            rows.append(np.concatenate([w1, w2])[None])
+    x = np.clip(np.concatenate(rows), p.lower, p.upper)
+    c = p.evaluate(0, x)
+    phi, turn, fillet = _plain_turn_and_fillet(p, x)
+    np.testing.assert_allclose(c.turn, turn, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(c.radius, fillet, rtol=1e-12, atol=1e-12)
+    # the draws reach both sides of both edges
+    assert (turn > 0).sum() > 100 and ((turn == 0) & (phi.max(-1) > 0.9 * edge)).sum() > 10
+    assert (fillet > 0).sum() > 100 and (fillet == 0).sum() > 100
+
+
 def test_terrain_clearance_eq_6_sampled_along_segments():
     peak = Terrain(base_height=0.0, peaks=np.array([[30.0, 10.0, 20.0, 5.0, 5.0]]))
     s = scenario([[10, 10, 10]], [[50, 10, 10]], terrain=peak)
