@@ -70,6 +70,51 @@ def test_turn_radius_fillet_eq_4():
     assert c.turn[0] == 0.0
 
 
+def _plain_turn_and_fillet(p: PathProblem, x):
+    """Eqs 2 and 4 (fillet) per candidate, plainly: acos and tan at every waypoint."""
+    pts = p.decode(0, x)
+    seg = np.diff(pts, axis=1)
+    horiz = np.sqrt(seg[..., 0] ** 2 + seg[..., 1] ** 2)
+    la, lb = horiz[:, :-1], horiz[:, 1:]
+    cos_phi = (seg[:, :-1, 0] * seg[:, 1:, 0] + seg[:, :-1, 1] * seg[:, 1:, 1]) / np.maximum(
+        la * lb, 1e-12)
+    phi = np.where((la > 1e-12) & (lb > 1e-12), np.arccos(np.clip(cos_phi, -1.0, 1.0)), 0.0)
+    lim = p.scenario.limits
+    turn = np.maximum(phi - lim.max_turn, 0.0).sum(-1)
+    need = lim.min_turn_radius * np.tan(np.minimum(phi, np.pi - 1e-6) / 2.0)
+    fillet = np.maximum(need - 0.5 * np.minimum(la, lb), 0.0).sum(-1)
+    return phi, turn, fillet
+
+
+@pytest.mark.parametrize("max_turn_deg", [60.0, 20.0, 120.0])
+def test_turn_and_fillet_match_the_plain_computation_at_every_angle(max_turn_deg):
+    """The kernel skips acos and tan where a bound shows both terms are 0; the terms
+    still equal the plain computation, on waypoints placed at turns just below, at and
+    just above ``max_turn`` and at fillets just inside and outside their legs, and on
+    random ones."""
+    lim = UAVLimits(max_turn_deg=max_turn_deg)
+    p = PathProblem(scenario([[10, 50, 20]], [[90, 50, 20]], limits=lim), n_waypoints=2)
+    rng = np.random.default_rng(5)
+    rows = [rng.uniform(0.0, 100.0, (4000, 6))]
+    # first waypoint on the line, the second turning by phi after a leg of length L
+    edge = lim.max_turn
+    for phi in [*np.linspace(0.0, np.pi, 181), *(edge + d for d in (-1e-9, 0.0, 1e-9,
+                                                                     -1e-6, 1e-6))]:
+        legs = 2.0 * lim.min_turn_radius * np.tan(min(phi, np.pi - 1e-6) / 2.0)
+        for L in (0.5, 2.0, 10.0, *(legs * f for f in (1 - 1e-9, 1 + 1e-9, 0.9, 1.3))):
+            w1 = np.array([50.0, 50.0, 20.0])
+            w2 = w1 + L * np.array([np.cos(phi), np.sin(phi), 0.0])
+            rows.append(np.concatenate([w1, w2])[None])
+    x = np.clip(np.concatenate(rows), p.lower, p.upper)
+    c = p.evaluate(0, x)
+    phi, turn, fillet = _plain_turn_and_fillet(p, x)
+    np.testing.assert_allclose(c.turn, turn, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(c.radius, fillet, rtol=1e-12, atol=1e-12)
+    # the draws reach both sides of both edges
+    assert (turn > 0).sum() > 100 and ((turn == 0) & (phi.max(-1) > 0.9 * edge)).sum() > 10
+    assert (fillet > 0).sum() > 100 and (fillet == 0).sum() > 100
+
+
 def test_terrain_clearance_eq_6_sampled_along_segments():
     peak = Terrain(base_height=0.0, peaks=np.array([[30.0, 10.0, 20.0, 5.0, 5.0]]))
     s = scenario([[10, 10, 10]], [[50, 10, 10]], terrain=peak)
@@ -217,6 +262,57 @@ def test_pruned_terrain_and_separation_match_the_plain_computation(waiver):
         np.testing.assert_allclose(c.separation, sep, rtol=1e-12, atol=1e-12)
         checked += int((sep > 0).sum()) + int((terrain > 0).sum())
     assert checked > 0  # the draws do exercise both terms
+
+
+def test_the_separation_filters_keep_every_close_sample_at_their_edges():
+    """Parallel flights a constant distance ``d`` apart, for ``d`` at the edges of the
+    filters' skip tests (just inside and outside ``d_safe``, the block test's reach and
+    the coarse test's, by 1e-9): the term equals the plain sum over every sample, so no
+    block that holds a sample closer than ``d_safe`` is skipped (a path ``1e-9`` inside
+    ``d_safe`` the whole way contributes about ``1e-9`` at each sample)."""
+    limits = UAVLimits()
+    safe, step, v = limits.safe_distance, 0.5, 2.0
+    move = 2 * v * step  # both move v * step per sample
+    edges = [safe, safe + 2 * move + 1e-6, safe + 12 * move + 1e-6]  # BLOCK 5, GROUP 5
+    ds = sorted({e + o for e in edges for o in (-1e-9, 0.0, 1e-9)} | {2.0, 30.0})
+    dirs = [np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.6, 0.8])]
+    x = np.array([[30, 60, 30, 60, 30, 35]], dtype=float)
+    checked = 0
+    for d in ds:
+        for u in dirs:
+            off = d * u
+            p = PathProblem(scenario([[10, 20, 20]], [[90, 70, 40]]), n_waypoints=2)
+            other = (p.decode(0, x)[0] + off, v)
+            c = p.evaluate(0, x, v, [other])
+            _, sep = _plain_terrain_and_separation(p, 0, x, np.array([v]), [other])
+            np.testing.assert_allclose(c.separation, sep, rtol=1e-12, atol=1e-12,
+                                       err_msg=f"d = {d!r}, direction {u}")
+            if d < safe - 5e-10:
+                assert c.separation[0] > 0
+                checked += 1
+            elif d > safe + 5e-10:  # (at d_safe itself rounding decides)
+                assert c.separation[0] == 0.0
+    assert checked == 2 * 2  # the distances inside d_safe: 2 and d_safe - 1e-9
+
+
+def test_the_separation_filters_keep_a_head_on_approach_at_every_phase():
+    """Head-on flights (the distance shrinks by the most the filters allow, ``2 v dt/2``
+    per sample), placed so that the first sample within ``d_safe`` (by 1e-3) falls at
+    every position of a block and of a group of blocks: the sample the block's test (or
+    the group's) looks at is then up to its whole reach away, and the term still equals
+    the plain sum over every sample."""
+    v = 2.0
+    p = PathProblem(scenario([[10, 50, 20]], [[90, 50, 20]]), n_waypoints=1)
+    x = np.array([[50, 50, 20]], dtype=float)
+    safe = p.scenario.limits.safe_distance
+    for k_edge in range(40, 66):  # the sample first inside d_safe: every phase of 25
+        start = 10 + 2 * v * 0.5 * k_edge + safe - 1e-3  # at t_k both have flown v t_k
+        other = (np.array([[start, 50, 20], [start - 40, 50, 20], [start - 80, 50, 20]]), v)
+        c = p.evaluate(0, x, v, [other])
+        _, sep = _plain_terrain_and_separation(p, 0, x, np.array([v]), [other])
+        assert sep[0] > 0
+        np.testing.assert_allclose(c.separation, sep, rtol=1e-12, atol=1e-12,
+                                   err_msg=f"first close sample {k_edge}")
 
 
 @pytest.mark.parametrize("waiver", [0.0, 6.0])
