@@ -281,3 +281,39 @@ def test_fresh_env_pickles_before_reset():
     a = env.reset(seed=2)
     b = clone.reset(seed=2)
     assert np.array_equal(a[0]["uav_0"], b[0]["uav_0"])
+
+
+def test_parallel_env_dicts_are_the_batched_step_while_uavs_end_one_by_one():
+    # the same scenario and actions through the PettingZoo env and a BatchedEnv (B = 1):
+    # every live agent's entries are the batched step's numbers for its row, in the
+    # agents' order, also once some UAVs have ended (actions of ended UAVs: 0 there)
+    env = U.parallel_env(preset="random")
+    rng = np.random.default_rng(21)
+    ended_midway = 0
+    for episode in range(12):
+        env.reset(seed=episode)
+        batch = U.BatchedEnv([env.scenario], env.reward_weights)
+        batch.reset()
+        while env.agents:
+            live = list(env.agents)
+            rows = [env.possible_agents.index(a) for a in live]
+            acts = {a: rng.uniform(-1, 1, 3).astype(np.float32) for a in live}
+            joint = np.zeros((1, 4, 3))
+            for a, i in zip(live, rows, strict=True):
+                joint[0, i] = acts[a]
+            obs, rewards, terms, truncs, infos = env.step(acts)
+            out = batch.step(joint)
+            assert list(obs) == list(rewards) == list(terms) == list(truncs) == list(infos) == live
+            for a, i in zip(live, rows, strict=True):
+                assert obs[a].tobytes() == out.obs[0, i].tobytes()
+                assert rewards[a] == out.reward[0, i] and type(rewards[a]) is float
+                assert terms[a] is bool(out.terminated[0, i])
+                assert truncs[a] is bool(out.truncated[0, i])
+                parts = infos[a]["reward_parts"]
+                assert parts == {n: out.parts[n][0, i] for n in U.REWARD_PARTS}
+                assert infos[a]["path_length"] == batch.core.path_length[0, i]
+                assert infos[a]["min_separation"] == batch.core.min_separation[0, i]
+            assert env.agents == [a for a in live if not (terms[a] or truncs[a])]
+            if 0 < len(env.agents) < len(live) and len(live) < 4:
+                ended_midway += 1
+    assert ended_midway > 0  # the index path (some UAVs already ended) ran

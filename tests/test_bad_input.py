@@ -62,6 +62,29 @@ def test_bad_action_does_not_advance_the_env(env):
     assert env.core.steps[0] == 0
 
 
+def test_actions_of_ended_agents_are_ignored_and_live_ones_still_checked(make_scenario):
+    # uav_1 arrives in its first step (its slot 1 ahead, inside the arrival radius 2);
+    # from then on its action is ignored, whatever it is, and the others' are checked
+    s = make_scenario([[10.0, 10.0, 20.0], [50.0, 50.0, 20.0], [90.0, 10.0, 20.0]],
+                      [[90.0, 90.0, 20.0], [51.0, 50.0, 20.0], [10.0, 90.0, 20.0]])
+    e = U.parallel_env(preset="random", n_uavs=3)
+    e.reset(seed=0, options={"scenario": s})
+    _, _, terms, _, _ = e.step({a: np.zeros(3) for a in e.agents})
+    assert terms == {"uav_0": False, "uav_1": True, "uav_2": False}
+    assert e.agents == ["uav_0", "uav_2"]
+    pos = e.core.pos.copy()
+    acts = {"uav_0": np.zeros(3), "uav_1": np.array([np.nan, "x", 0.0]),
+            "uav_2": np.array([0.0, 0.0, np.inf])}
+    with pytest.raises(ValueError, match=r"actions\['uav_2'\] must be finite"):
+        e.step(acts)
+    assert np.array_equal(e.core.pos, pos) and e.core.steps[0] == 1
+    with pytest.raises(KeyError, match=r"missing live agent.*uav_2"):
+        e.step({"uav_0": np.zeros(3), "uav_1": np.zeros(3)})
+    acts["uav_2"] = np.zeros(3)
+    obs, rewards, *_ = e.step(acts)  # uav_1's garbage is ignored
+    assert list(obs) == list(rewards) == ["uav_0", "uav_2"] and e.core.steps[0] == 2
+
+
 def test_unknown_agent_key(env):
     acts = good(env)
     acts["uav_9"] = np.zeros(3)

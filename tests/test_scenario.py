@@ -214,3 +214,69 @@ def test_derived_window_is_reachable_by_every_uav_flying_straight():
         lim = s.limits
         if d.max() / lim.v_max <= d.min() / lim.v_min:
             assert d.max() / lim.v_max - 1e-9 <= t_star <= d.min() / lim.v_min + 1e-9
+
+
+def test_shared_neighbour_table_is_the_table_read_only_and_computed_once():
+    from uav_timewindow_env.graph import shared_neighbour_table
+
+    ring = make_adjacency("ring", 5)
+    idx, valid = shared_neighbour_table(ring)
+    assert idx.tolist() == [[1], [2], [3], [4], [0]] and valid.all()
+    want_idx, want_valid = neighbour_table(ring)
+    assert np.array_equal(idx, want_idx) and np.array_equal(valid, want_valid)
+    assert not idx.flags.writeable and not valid.flags.writeable
+    again = shared_neighbour_table(make_adjacency("ring", 5))  # another array, same value
+    assert again[0] is idx and again[1] is valid
+    # a matrix of another value has its own table: node 0 hears 1 and 2, nodes 1 and 2
+    # hear 0 only (their second column is padding: the UAV itself, marked invalid)
+    other = np.array([[0, 1, 1], [1, 0, 0], [1, 0, 0]], dtype=np.float64)
+    o_idx, o_valid = shared_neighbour_table(other)
+    assert o_idx.tolist() == [[1, 2], [0, 1], [0, 2]]
+    assert o_valid.tolist() == [[True, True], [True, False], [True, False]]
+
+
+def test_validate_adjacency_remembers_only_valid_matrices():
+    from uav_timewindow_env.graph import validate_adjacency
+
+    good = np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], dtype=np.float64)
+    validate_adjacency(good, 3)
+    validate_adjacency(good.copy(), 3)  # known by value: accepted again
+    with pytest.raises(ValueError, match=r"graph must be 4x4 for n_uavs=4, got shape \(3, 3\)"):
+        validate_adjacency(good, 4)  # the count is part of what was checked
+    bad = good.copy()
+    bad[0, 2] = 1.0  # out-degree 2 for node 0, in-degree 1
+    for _ in range(2):  # an invalid matrix is refused every time
+        with pytest.raises(ValueError, match="graph must be balanced"):
+            validate_adjacency(bad, 3)
+
+
+def test_sampled_slots_are_goal_slots_and_scenarios_own_their_arrays():
+    from uav_timewindow_env.scenario import _shared_goal_slots, goal_slots
+
+    cfg = make_config("paper")
+    goal, starts = np.array(cfg.goal), np.array(cfg.starts)
+    shared = _shared_goal_slots(goal, starts, cfg.slot_radius)
+    assert np.array_equal(shared, goal_slots(goal, starts, cfg.slot_radius))
+    assert not shared.flags.writeable
+    assert _shared_goal_slots(goal.copy(), starts.copy(), cfg.slot_radius) is shared
+    assert goal_slots(goal, starts, cfg.slot_radius).flags.writeable  # the public one: a copy
+    a, b = (cfg.sample(np.random.default_rng(s)) for s in (0, 1))
+    assert np.array_equal(a.goals, shared) and np.array_equal(b.goals, shared)
+    assert not np.shares_memory(a.goals, shared) and not np.shares_memory(a.goals, b.goals)
+    # another goal, other slots (radius 5 around (40, 50, 50), aligned with the starts)
+    moved = _shared_goal_slots(np.array([40.0, 50.0, 50.0]), starts, 5.0)
+    assert np.allclose(moved, goal_slots(np.array([40.0, 50.0, 50.0]), starts, 5.0))
+    assert np.allclose(np.linalg.norm(moved[:, :2] - [40.0, 50.0], axis=1), 5.0)
+
+
+def test_start_exactly_min_height_above_the_terrain_is_accepted(make_scenario):
+    # flat ground at 0, min_height 5: z = 5 is allowed (>=), z = 4.999 is not
+    build_scenario = make_scenario
+    goals = [[80.0, 80.0, 30.0], [80.0, 20.0, 30.0]]
+    s = build_scenario([[10.0, 10.0, 5.0], [10.0, 90.0, 20.0]], goals)
+    assert s.starts[0, 2] == 5.0
+    with pytest.raises(ValueError, match=r"starts\[0\].*is 4\.999 above the terrain, below"):
+        build_scenario([[10.0, 10.0, 4.999], [10.0, 90.0, 20.0]], goals)
+    with pytest.raises(ValueError, match=r"goals\[1\]=\[80\.0, 20\.0, -1\.0\] lies outside"):
+        build_scenario([[10.0, 10.0, 5.0], [10.0, 90.0, 20.0]],
+                       [[80.0, 80.0, 30.0], [80.0, 20.0, -1.0]])

@@ -61,6 +61,17 @@ def test_height_vectorised_shapes():
     assert hb[1, 1] == pytest.approx(42.0, abs=1e-6)
 
 
+def test_height_of_a_1d_row_is_the_broadcast_path_to_the_bit():
+    # 1-D x and y of one shape take a shortcut to the kernel; the numbers are the same
+    t = two_peaks()
+    rng = np.random.default_rng(3)
+    x, y = rng.uniform(0.0, 100.0, (2, 37))
+    row = t.height(x, y)
+    assert row.shape == (37,)
+    assert np.array_equal(row, t.height(x[:, None], y[:, None])[:, 0])
+    assert np.array_equal(t.height(x[::2], y[::2]), row[::2])  # strided views too
+
+
 def test_flat_terrain_is_base_everywhere():
     t = Terrain(base_height=0.0, peaks=np.zeros((0, 5)))
     assert t.n_peaks == 0

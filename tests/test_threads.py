@@ -91,3 +91,19 @@ def test_one_and_two_threads_give_the_same_numbers(monkeypatch):
     assert resets > 0
     # the 2-thread env ran the twins (observe: once more, before the first step)
     assert calls == {"step_world": 60, "observe": 61, "reward_parts": 60}, calls
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_the_parallel_step_refuses_a_non_finite_action_without_advancing(monkeypatch, bad):
+    monkeypatch.setattr(threads, "PARALLEL_MIN_BATCH", 2)
+    rng = np.random.default_rng(2)
+    env = U.BatchedEnv([make_config("paper").sample(rng) for _ in range(3)], threads=2)
+    a = np.zeros((3, 4, 3))
+    a[1, 3, 2] = bad
+    pos, steps = env.core.pos.copy(), env.core.steps.copy()
+    with pytest.raises(ValueError, match=rf"actions must be finite, got {bad} at index"
+                                         r" \[1, 3, 2\]"):
+        env.step(a)
+    assert np.array_equal(env.core.pos, pos) and np.array_equal(env.core.steps, steps)
+    env.step(np.zeros((3, 4, 3)))  # and it steps on afterwards
+    assert env.core.steps.tolist() == [1, 1, 1]

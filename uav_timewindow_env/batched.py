@@ -141,7 +141,11 @@ class BatchedEnv:
 
         :raises ValueError: wrong shape or a non-finite action, naming ``actions``.
         """
-        obs, floats, flags, events = self._advance(self._checked(actions))
+        stepped = self._advance(self._checked(actions))
+        if stepped is None:  # a non-finite action: nothing advanced
+            check_actions(actions, (self.core.n_envs, self.core.n_uavs, 3))  # raises
+            raise AssertionError("the step kernel saw a non-finite action check_actions missed")
+        obs, floats, flags, events = stepped
         return StepOutput(
             obs=obs,
             reward=floats[REWARD_ROW],
@@ -152,14 +156,15 @@ class BatchedEnv:
         )
 
     def _checked(self, actions: object) -> np.ndarray:
-        """``actions`` as C-contiguous float64 of shape ``(B, U, 3)``, all finite, or the
-        error of :func:`check_actions`; the kernels clip them into ``[-1, 1]``."""
+        """``actions`` as C-contiguous float64 of shape ``(B, U, 3)``, or the error of
+        :func:`check_actions`; whether they are finite, :meth:`_advance` checks (in the
+        step kernel), and the kernels clip them into ``[-1, 1]``."""
         shape = (self.core.n_envs, self.core.n_uavs, 3)
         # fast path: a real-valued array (a cast would silently take strings' numbers and
         # drop complex parts, so anything else goes through check_actions)
         if isinstance(actions, np.ndarray) and actions.dtype.kind in "biuf":
             a = np.ascontiguousarray(actions, dtype=np.float64)
-            if a.shape == shape and np.isfinite(a).all():
+            if a.shape == shape:
                 return a
         return np.ascontiguousarray(check_actions(actions, shape))  # raises, naming the value
 
@@ -182,7 +187,10 @@ class BatchedEnv:
         ``collided``, ``out_of_bounds``, then :data:`TERMINATED_ROW`,
         :data:`TRUNCATED_ROW`). The serial kernels run as one call; the parallel ones as
         four, their results copied into the same layout. ``events=False``: no
-        :class:`StepEvents` (``None``; the PettingZoo env needs none)."""
+        :class:`StepEvents` (``None``; the PettingZoo env needs none).
+
+        Returns ``None``, with nothing advanced, when an action is not finite (the step
+        kernel checks; the caller then finds the culprit and raises)."""
         core = self.core
         b, u = core.n_envs, core.n_uavs
         prev, dist_prev, eta_prev = core.pos, core.goal_dist, self.eta
@@ -190,6 +198,8 @@ class BatchedEnv:
         new = core._next_arrays(PARTS_ROW + len(REWARD_PARTS), TRUNCATED_ROW + 1)
         floats, flags = new[1], new[2]
         if use_parallel(b, core.threads):
+            if not np.isfinite(actions).all():
+                return None
             failed_before = _FAILED[core.status]
             events = core.step(actions)
             self._refresh()
@@ -207,11 +217,13 @@ class BatchedEnv:
             flags[TRUNCATED_ROW] = events.active & ~events.terminated & events.truncated[:, None]
             return self.observe(), floats, flags, events
         obs = np.empty((b, u, self.obs_size), dtype=np.float32)
-        kernels.step_env(
+        finite = kernels.step_env(
             actions, core.goals, core.windows, core.lower, core.upper, core.base_height,
             core.peaks, core._limits, core.neighbours, core.neighbour_valid, LOOKAHEAD, ROUTE,
             weights, core._any_waiver, centre, speed_estimate,
             prev, core._state, core.status, core.time, core.steps, eta_prev, *new, obs,
         )
+        if not finite:
+            return None
         self.eta = floats[ETA_ROW]
         return obs, floats, flags, core._commit(prev, *new, events=events)

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .graph import neighbour_table
+from .graph import shared_neighbour_table
 from .kernels import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, TIMEOUT
 from .scenario import Scenario
 from .terrain import terrain_height
@@ -138,7 +138,7 @@ class BatchedCore:
         self.threads = None if threads is None else check_threads(threads)
         self.n_envs = len(scenarios)
         self.n_uavs = scenarios[0].n_uavs
-        self.n_neighbours = neighbour_table(scenarios[0].adjacency)[0].shape[1]
+        self.n_neighbours = shared_neighbour_table(scenarios[0].adjacency)[0].shape[1]
         b, u = self.n_envs, self.n_uavs
         self.scenarios: list[Scenario] = list(scenarios)
         self._alloc_peaks(max(1, max(s.terrain.n_peaks for s in scenarios)))
@@ -171,7 +171,7 @@ class BatchedCore:
         """Every entry a :class:`Scenario` with ``like``'s number of UAVs and graph degree."""
         if not isinstance(like, Scenario):
             raise TypeError(f"{name}[0] must be a Scenario, got {type(like).__name__}")
-        degree = neighbour_table(like.adjacency)[0].shape[1]
+        degree = shared_neighbour_table(like.adjacency)[0].shape[1]
         for k, s in enumerate(scenarios):
             if not isinstance(s, Scenario):
                 raise TypeError(f"{name}[{k}] must be a Scenario, got {type(s).__name__}")
@@ -179,7 +179,7 @@ class BatchedCore:
                 raise ValueError(f"{name}[{k}] has n_uavs={s.n_uavs}, the batch has"
                                  f" n_uavs={like.n_uavs}; every slot needs the same count")
             if s.adjacency is not like.adjacency:
-                d = neighbour_table(s.adjacency)[0].shape[1]
+                d = shared_neighbour_table(s.adjacency)[0].shape[1]
                 if d != degree:
                     raise ValueError(f"{name}[{k}] has a communication graph of largest"
                                      f" out-degree {d}, the batch has {degree}")
@@ -227,7 +227,7 @@ class BatchedCore:
             s = self.scenarios[int(i)]
             if self._loaded[int(i)] is not s:
                 self._load(int(i), s)
-        self._any_waiver = bool(np.any(self.waiver_radius > 0))
+        self._any_waiver = bool((self.waiver_radius > 0).any())
         # the dynamic state, for all reset slots at once (a slice when all: no gather)
         sel = slice(None) if index is None else idx
         self.pos[sel] = self.starts[sel]
@@ -271,7 +271,7 @@ class BatchedCore:
         self.waiver_radius[i] = s.separation_waiver_radius
         self.max_steps[i] = s.max_steps
         self.fitness_rate[i] = s.mile_weight + (1.0 - s.mile_weight) * s.oil_per_mile
-        nbr, valid = neighbour_table(s.adjacency)
+        nbr, valid = shared_neighbour_table(s.adjacency)
         if nbr.shape[1] != self.n_neighbours:
             raise ValueError(
                 f"scenario graph has largest out-degree {nbr.shape[1]}, this core was built"

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["GRAPH_KINDS", "complete_graph", "make_adjacency", "neighbour_table", "ring_graph"]
+__all__ = ["GRAPH_KINDS", "complete_graph", "make_adjacency", "neighbour_table", "ring_graph",
+           "shared_neighbour_table"]
 
 GRAPH_KINDS = ("ring", "complete")
 
@@ -47,8 +48,22 @@ def make_adjacency(graph: str | object, n: int) -> np.ndarray:
     return a
 
 
+_VALID: dict[tuple, None] = {}  # the last 64 distinct matrices found valid (by value)
+
+
 def validate_adjacency(a: np.ndarray, n: int) -> None:
-    """Raise ``ValueError`` naming the problem when ``a`` is not a valid balanced graph."""
+    """Raise ``ValueError`` naming the problem when ``a`` is not a valid balanced graph
+    (a matrix found valid before is recognised by its value and not checked again)."""
+    key = (n, a.shape, a.dtype.str, a.tobytes())
+    if key in _VALID:
+        return
+    _check_adjacency(a, n)
+    if len(_VALID) >= _TABLES_KEPT:
+        del _VALID[next(iter(_VALID))]  # the oldest
+    _VALID[key] = None
+
+
+def _check_adjacency(a: np.ndarray, n: int) -> None:
     if a.ndim != 2 or a.shape[0] != a.shape[1]:
         raise ValueError(f"graph must be a square matrix, got shape {a.shape}")
     if a.shape[0] != n:
@@ -81,3 +96,24 @@ def neighbour_table(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     valid = np.take_along_axis(mask, order, axis=1)
     idx = np.where(valid, order, np.arange(n)[:, None])
     return idx, valid
+
+
+_TABLES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_TABLES_KEPT = 64
+
+
+def shared_neighbour_table(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`neighbour_table` of ``a``, read-only and shared: computed once per distinct
+    matrix (by value; the last 64 distinct ones are kept), since every reset of an env
+    asks for the table of the same graph again."""
+    a = np.asarray(a)
+    key = (a.shape, a.dtype.str, a.tobytes())
+    table = _TABLES.get(key)
+    if table is None:
+        idx, valid = neighbour_table(a)
+        idx.setflags(write=False)
+        valid.setflags(write=False)
+        if len(_TABLES) >= _TABLES_KEPT:
+            del _TABLES[next(iter(_TABLES))]  # the oldest
+        table = _TABLES[key] = (idx, valid)
+    return table

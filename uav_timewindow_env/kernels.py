@@ -747,8 +747,16 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
     then ``eta``, the reward and the 8 reward parts after it; ``flags`` ``(7, B, U)``:
     ``active``, ``arrived``, ``crashed``, ``collided``, ``out_of_bounds``, terminated,
     truncated.
+
+    :returns: whether every action is finite; ``False`` (with the outputs not written)
+        as soon as one is not, so that the caller's action check costs nothing more.
     """
     n_envs, n_uavs = status.shape
+    for b in range(n_envs):
+        for u in range(n_uavs):
+            for k in range(3):
+                if not math.isfinite(actions[b, u, k]):
+                    return False
     dt = limits[0]
     v_min = limits[1]
     v_max = limits[2]
@@ -785,3 +793,4 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
             floats[6], new_time, goals, windows, lower, upper, base_height, peaks, dt, v_min,
             v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
             lookahead, route, obs)
+    return True

@@ -9,15 +9,25 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from .batched import PARTS_ROW, REWARD_ROW, TERMINATED_ROW, BatchedEnv, check_actions
+from .batched import (
+    PARTS_ROW,
+    REWARD_ROW,
+    TERMINATED_ROW,
+    TRUNCATED_ROW,
+    BatchedEnv,
+    check_actions,
+)
 from .core import ARRIVED, FLYING, STATE_ROWS, STATUS_NAMES
-from .graph import make_adjacency, neighbour_table
+from .graph import make_adjacency, shared_neighbour_table
 from .observations import observation_size
 from .rewards import REWARD_PARTS, RewardWeights
 from .scenario import Scenario, ScenarioConfig, make_config, preset_argument
 from .validation import check_seed
 
 __all__ = ["UAVTimeWindowParallelEnv"]
+
+# the action given to the kernel for a UAV no longer flying (the kernel ignores it)
+_NO_ACTION = np.zeros(3)
 
 # where the info values lie in a UAV's column of the step's float block
 _ARRIVAL, _PATH, _CLEARANCE, _SEPARATION = (
@@ -123,7 +133,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         self.possible_agents = [f"uav_{i}" for i in range(config.n_uavs)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self._n_neighbours = neighbour_table(make_adjacency(config.graph, config.n_uavs))[
+        self._n_neighbours = shared_neighbour_table(make_adjacency(config.graph, config.n_uavs))[
             0
         ].shape[1]
         obs_size = observation_size(self._n_neighbours)
@@ -140,6 +150,8 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         self._batch: BatchedEnv | None = None
         self._obs: np.ndarray | None = None
         self._live_rows: list[tuple[str, int]] = []  # (agent, core row) of self.agents
+        self._slots: list[str | None] = []  # per core row: its agent, None once ended
+        self._episode: tuple[list[list[float]], float] = ([], 0.0)  # windows, fitness rate
         self._trails: list[np.ndarray] = []
         self._renderer = None
 
@@ -187,7 +199,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
                 f"options['scenario'] has n_uavs={scenario.n_uavs}, this env has"
                 f" {self.config.n_uavs}"
             )
-        degree = neighbour_table(scenario.adjacency)[0].shape[1]
+        degree = shared_neighbour_table(scenario.adjacency)[0].shape[1]
         if degree != self._n_neighbours:
             raise ValueError(
                 f"options['scenario'] has a communication graph of largest out-degree {degree};"
@@ -198,11 +210,14 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         obs = self._batch.reset(None, [scenario])[0]
         self.agents = self.possible_agents[:]
         self._live_rows = [(a, i) for i, a in enumerate(self.agents)]
+        self._slots = self.possible_agents[:]
+        core = self._batch.core
+        self._episode = (core.windows[0].tolist(), float(core.fitness_rate[0, 0]))
         self._obs = obs
         self._trails = [self._batch.core.pos[0].copy()]
         zeros = [dict.fromkeys(self._batch.reward_parts, 0.0) for _ in self.agents]
         infos = dict(zip(self.agents, self._infos(zeros), strict=True))
-        return {a: obs[i] for i, a in enumerate(self.agents)}, infos
+        return dict(zip(self.agents, obs, strict=True)), infos
 
     def step(self, actions: dict[str, Any]):
         if self._batch is None:
@@ -212,8 +227,12 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
             raise RuntimeError("step() called after the episode ended; call reset() first")
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict keyed by agent, got {type(actions).__name__}")
+        # every UAV's action in core order, a placeholder for those no longer flying
+        # (their actions are ignored): one array, no scatter
+        n = len(self.possible_agents)
         try:
-            given = [actions[a] for a in live]
+            given = (list(map(actions.__getitem__, live)) if len(live) == n
+                     else [_NO_ACTION if a is None else actions[a] for a in self._slots])
         except KeyError:
             given = None
         if given is None or len(actions) != len(live):  # keys of ended agents are ignored
@@ -224,38 +243,44 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
             missing = [a for a in live if a not in actions]
             if missing:
                 raise KeyError(f"actions are missing live agent(s) {missing}")
+        batch = self._batch
+        core = batch.core
         try:
             stacked = np.array(given)  # its dtype tells complex or string actions apart
         except (TypeError, ValueError):
             stacked = None
-        if (stacked is None or stacked.dtype.kind not in "biuf"
-                or stacked.shape != (len(live), 3) or not np.isfinite(stacked).all()):
+        stepped = None
+        if stacked is not None and stacked.dtype.kind in "biuf" and stacked.shape == (n, 3):
+            joint = stacked.astype(np.float64, copy=False).reshape(1, n, 3)
+            stepped = batch._advance(joint, events=False)  # None: not all finite
+        if stepped is None:
             for a in live:  # find the culprit and raise its error
                 check_actions(actions[a], (3,), f"actions[{a!r}]")
-        stacked = stacked.astype(np.float64, copy=False)
-        batch = self._batch
-        core = batch.core
-        n = core.n_uavs
+            raise AssertionError(f"actions {actions!r} failed a check check_actions passed")
+        obs, floats, flags, _ = stepped  # clipped in the kernel
         pairs = self._live_rows
-        if len(live) == n:
-            joint = stacked.reshape(1, n, 3)
-        else:  # the actions of UAVs no longer flying are ignored
-            joint = np.zeros((1, n, 3))
-            joint[0, [i for _, i in pairs]] = stacked
-        obs, floats, flags, _ = batch._advance(joint, events=False)  # clipped there
         self._obs = obs = obs[0]
         if self.render_mode is not None:
             self._trails.append(core.pos[0].copy())
         values = floats[:, 0].T.tolist()  # per UAV, the rows of the layout (.batched)
-        ends = flags[TERMINATED_ROW:, 0].T.tolist()
         status = core.status[0].tolist()
         infos = self._info_dicts(pairs, values, status)
-        obs_out = {a: obs[i] for a, i in pairs}
-        rewards = {a: values[i][REWARD_ROW] for a, i in pairs}
-        terms = {a: ends[i][0] for a, i in pairs}
-        truncs = {a: ends[i][1] for a, i in pairs}
-        self._live_rows = [(a, i) for a, i in pairs if status[i] == FLYING]
-        self.agents = [a for a, _ in self._live_rows]
+        if len(pairs) == n:  # all flew: the core's order is the agents' (zip, no lookups)
+            obs_out = dict(zip(live, obs, strict=True))
+            rewards = dict(zip(live, floats[REWARD_ROW, 0].tolist(), strict=True))
+            terms = dict(zip(live, flags[TERMINATED_ROW, 0].tolist(), strict=True))
+            truncs = dict(zip(live, flags[TRUNCATED_ROW, 0].tolist(), strict=True))
+        else:
+            term, trunc = flags[TERMINATED_ROW:, 0].tolist()
+            obs_out = {a: obs[i] for a, i in pairs}
+            rewards = {a: values[i][REWARD_ROW] for a, i in pairs}
+            terms = {a: term[i] for a, i in pairs}
+            truncs = {a: trunc[i] for a, i in pairs}
+        if status.count(FLYING) < len(pairs):  # some ended: fewer agents from now on
+            self._live_rows = [(a, i) for a, i in pairs if status[i] == FLYING]
+            self.agents = [a for a, _ in self._live_rows]
+            self._slots = [a if code == FLYING else None
+                           for a, code in zip(self.possible_agents, status, strict=True)]
         if self.render_mode == "human":
             self.render()
         return obs_out, rewards, terms, truncs, infos
@@ -275,10 +300,9 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         """The info dicts of the UAVs ``pairs`` ``[(agent, core row), ...]`` (see the class
         docstring); ``values[row]`` the UAV's column of the step's float block (the layout
         of :meth:`BatchedEnv._advance`), ``status[row]`` its status code."""
-        core = self._batch.core
-        windows = core.windows[0].tolist()
-        rate = float(core.fitness_rate[0, 0])
-        now = float(core.time[0])
+        windows, rate = self._episode
+        now = self._batch.core.time.item()
+        names, parts = STATUS_NAMES, REWARD_PARTS
         infos = {}
         for a, i in pairs:
             v = values[i]
@@ -290,15 +314,16 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
             else:  # not arrived (yet): the lateness so far
                 when = None
                 violation = max(now - hi, 0.0)
+            path = v[_PATH]
             infos[a] = {
                 "arrival_time": when,
-                "path_length": v[_PATH],
-                "fitness": rate * v[_PATH],
+                "path_length": path,
+                "fitness": rate * path,
                 "min_clearance": v[_CLEARANCE],
                 "min_separation": v[_SEPARATION],
                 "window_violation": violation,
-                "status": STATUS_NAMES[code],
-                "reward_parts": dict(zip(REWARD_PARTS, v[PARTS_ROW:], strict=True)),
+                "status": names[code],
+                "reward_parts": dict(zip(parts, v[PARTS_ROW:], strict=True)),
             }
         return infos
 

@@ -166,7 +166,7 @@ def _array(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
     arr = np.array(value, dtype=np.float64)
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr
@@ -219,7 +219,7 @@ class Scenario:
         set_ = object.__setattr__
         set_(self, "lower", _array(self.lower, "lower", (3,)))
         set_(self, "upper", _array(self.upper, "upper", (3,)))
-        if np.any(self.lower >= self.upper):
+        if (self.lower >= self.upper).any():
             raise ValueError(f"lower={self.lower.tolist()} must be < upper={self.upper.tolist()}")
         if not isinstance(self.terrain, Terrain):
             raise TypeError(f"terrain must be a Terrain, got {type(self.terrain).__name__}")
@@ -253,12 +253,40 @@ class Scenario:
         self._validate_geometry()
 
     def _validate_geometry(self) -> None:
+        # one cheap pass asks whether all is well (a reset draws and checks a new scenario:
+        # these add up); only when not does _geometry_error look for the culprit, in the
+        # order of the checks, and raise its error
         lim = self.limits
-        for name, pts in (("starts", self.starts), ("goals", self.goals)):
+        both = np.concatenate([self.starts, self.goals])
+        grounds = self.terrain.height(both[:, 0], both[:, 1])
+        w = self.windows
+        v = self.start_speeds
+        if not ((both >= self.lower).all() and (both <= self.upper).all()
+                and not (both[:, 2] - grounds <= max(lim.min_height, 0.0)).any()
+                and (w[:, 0] >= 0).all() and (w[:, 0] <= w[:, 1]).all()
+                and (v >= lim.v_min).all() and (v <= lim.v_max).all()):
+            self._geometry_error(grounds)
+        if self.n_uavs > 1:
+            diff = self.starts[:, None] - self.starts[None]
+            d = np.sqrt((diff * diff).sum(axis=-1))  # np.linalg.norm(diff, axis=-1)
+            d[np.diag_indices(self.n_uavs)] = np.inf
+            if d.min() < lim.safe_distance:
+                i, j = np.unravel_index(np.argmin(d), d.shape)
+                raise ValueError(
+                    f"starts[{i}] and starts[{j}] are {d[i, j]:.3f} apart, below safe_distance="
+                    f"{lim.safe_distance}"
+                )
+
+    def _geometry_error(self, grounds: np.ndarray) -> None:
+        """Raise the error of the first check of :meth:`_validate_geometry` that fails
+        (``grounds``: the terrain height under the starts, then under the goals)."""
+        lim = self.limits
+        n = self.n_uavs
+        for name, pts, ground in (("starts", self.starts, grounds[:n]),
+                                  ("goals", self.goals, grounds[n:])):
             inside = np.all((pts >= self.lower) & (pts <= self.upper), axis=1)
             for i in np.flatnonzero(~inside):
                 raise ValueError(f"{name}[{i}]={pts[i].tolist()} lies outside the box")
-            ground = self.terrain.height(pts[:, 0], pts[:, 1])
             for i in np.flatnonzero(pts[:, 2] - ground <= max(lim.min_height, 0.0)):
                 if pts[i, 2] <= ground[i]:
                     raise ValueError(
@@ -280,15 +308,6 @@ class Scenario:
                 f"start_speeds[{i}]={self.start_speeds[i]} outside [v_min, v_max]="
                 f"[{lim.v_min}, {lim.v_max}]"
             )
-        if self.n_uavs > 1:
-            d = np.linalg.norm(self.starts[:, None] - self.starts[None], axis=-1)
-            d[np.diag_indices(self.n_uavs)] = np.inf
-            i, j = np.unravel_index(np.argmin(d), d.shape)
-            if d[i, j] < lim.safe_distance:
-                raise ValueError(
-                    f"starts[{i}] and starts[{j}] are {d[i, j]:.3f} apart, below safe_distance="
-                    f"{lim.safe_distance}"
-                )
 
     @property
     def n_uavs(self) -> int:
@@ -349,6 +368,25 @@ def goal_slots(goal: np.ndarray, starts: np.ndarray, radius: float) -> np.ndarra
     slots = np.repeat(goal[None, :], n, axis=0).astype(np.float64)
     slots[:, 0] += radius * np.cos(slot_angles)
     slots[:, 1] += radius * np.sin(slot_angles)
+    return slots
+
+
+_SLOTS: dict[tuple, np.ndarray] = {}  # the last 64 distinct (goal, starts, radius)
+_SLOTS_KEPT = 64
+
+
+def _shared_goal_slots(goal: np.ndarray, starts: np.ndarray, radius: float) -> np.ndarray:
+    """:func:`goal_slots`, read-only and shared: computed once per distinct ``(goal,
+    starts, radius)`` (by value; the last 64 are kept). With a fixed goal and starts (the
+    paper preset) every draw asks for the same slots; the caller copies what it keeps."""
+    key = (goal.tobytes(), starts.shape, starts.tobytes(), float(radius))
+    slots = _SLOTS.get(key)
+    if slots is None:
+        slots = goal_slots(goal, starts, radius)
+        slots.setflags(write=False)
+        if len(_SLOTS) >= _SLOTS_KEPT:
+            del _SLOTS[next(iter(_SLOTS))]  # the oldest
+        _SLOTS[key] = slots
     return slots
 
 
@@ -509,7 +547,7 @@ class ScenarioConfig:
         upper = np.array(self.upper, dtype=np.float64)
         goal = self._draw_goal(rng, lower, upper)
         starts = self._draw_starts(rng, lower, upper, goal)
-        slots = goal_slots(goal, starts, self.slot_radius)
+        slots = _shared_goal_slots(goal, starts, self.slot_radius)
         terrain = self.terrain.sample(
             rng, lower, upper, np.concatenate([starts, slots]), self.limits.min_height
         )

@@ -84,7 +84,7 @@ def _frozen_array(value: object, name: str, shape_tail: tuple[int, ...]) -> np.n
         want != -1 and have != want for have, want in zip(arr.shape, shape_tail, strict=True)
     ):
         raise ValueError(f"{name} must have shape {shape_tail} (-1: any), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr
@@ -107,11 +107,15 @@ class Terrain:
             raise ValueError(f"base_height must be finite, got {self.base_height}")
         object.__setattr__(self, "base_height", float(self.base_height))
         peaks = _frozen_array(self.peaks, "peaks", (-1, 5))
-        if np.any(peaks[:, 2] < 0):
+        if (peaks[:, 2] < 0).any():
             raise ValueError(f"peak heights must be >= 0, got {peaks[:, 2].tolist()}")
-        if np.any(peaks[:, 3:] <= 0):
+        if (peaks[:, 3:] <= 0).any():
             raise ValueError(f"peak spreads must be > 0, got {peaks[:, 3:].tolist()}")
         object.__setattr__(self, "peaks", peaks)
+        # the peaks and base height as the height kernel reads them (writable, one batch
+        # row; not fields: recomputed whenever a Terrain is made)
+        object.__setattr__(self, "_kernel_peaks", np.array(peaks)[None])
+        object.__setattr__(self, "_kernel_base", np.full(1, self.base_height))
 
     @property
     def n_peaks(self) -> int:
@@ -121,6 +125,11 @@ class Terrain:
         """Terrain height at points of any shape (Eq 1)."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
+        if x.ndim == 1 and x.shape == y.shape:  # the common case, without broadcasting
+            out = np.empty((1, x.shape[0]))
+            kernels.terrain_heights(_row(x), _row(y), self._kernel_base, self._kernel_peaks,
+                                    out)
+            return out[0]
         shape = np.broadcast_shapes(x.shape, y.shape)
         xf = np.broadcast_to(x, shape).reshape(-1)
         yf = np.broadcast_to(y, shape).reshape(-1)
@@ -194,7 +203,7 @@ class TerrainConfig:
         ceiling = np.repeat(keep_clear[:, 2] - min_height, probes.shape[1])
         px = probes[..., 0].reshape(-1)
         py = probes[..., 1].reshape(-1)
-        if np.any(self.base_height > ceiling):
+        if (self.base_height > ceiling).any():
             raise RuntimeError(
                 f"terrain base_height={self.base_height} leaves less than min_height={min_height}"
                 f" below a start or goal (lowest z {keep_clear[:, 2].min()})"
