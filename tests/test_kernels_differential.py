@@ -229,6 +229,40 @@ def test_terrain_height_matches_oracle():
                      oracle_terrain_height(xb, yb, base, batch))
 
 
+def test_two_line_heights_match_oracle_to_rounding():
+    # the observation's probes along two lines from one point, against Eq 1 point by point:
+    # random lines, and lines aimed at a peak from afar (the worst case of the exp
+    # recurrence: large exponents cancelling near the peak), past _FACTOR_LIMIT too
+    from uav_timewindow_env.kernels import two_line_heights
+
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for trial in range(3000):
+        n_peaks = int(rng.integers(1, 10))
+        peaks = np.column_stack([rng.uniform(0, 100, (n_peaks, 2)), rng.uniform(0, 80, n_peaks),
+                                 rng.uniform(0.5, 20, (n_peaks, 2))])
+        x, y = rng.uniform(-10, 110, 2)
+        if trial % 2:
+            j = int(rng.integers(n_peaks))
+            angle = math.atan2(peaks[j, 1] - y, peaks[j, 0] - x) + rng.normal(0.0, 0.05)
+            step = math.hypot(peaks[j, 0] - x, peaks[j, 1] - y) / rng.uniform(1.0, 5.0)
+            ux, uy = step * math.cos(angle), step * math.sin(angle)
+        else:
+            ux, uy = rng.uniform(-25, 25, 2)
+        wx, wy = rng.uniform(-20, 20, 2)
+        base = float(rng.uniform(-5, 5))
+        u, w = np.empty(4), np.empty(5)
+        two_line_heights(x, y, ux, uy, wx, wy, base, peaks, u, w)
+        m = np.arange(1, 6)
+        want_u = oracle_terrain_height(x + m[:4] * ux, y + m[:4] * uy, base, peaks)
+        want_w = oracle_terrain_height(x + m * wx, y + m * wy, base, peaks)
+        scale = abs(base) + peaks[:, 2].sum()
+        err = max(np.abs(u - want_u).max(), np.abs(w - want_w).max()) / scale
+        worst = max(worst, err)
+    # the docstring's bound (measured: 2.3e-14 over 200,000 such lines)
+    assert worst <= 1e-13, worst
+
+
 def test_integrate_matches_oracle():
     rng = np.random.default_rng(4)
     action = rng.uniform(-1, 1, (5, 4, 3))

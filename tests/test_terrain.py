@@ -72,6 +72,27 @@ def test_height_of_a_1d_row_is_the_broadcast_path_to_the_bit():
     assert np.array_equal(t.height(x[::2], y[::2]), row[::2])  # strided views too
 
 
+def test_two_line_heights_by_hand_and_far_from_the_peak():
+    from uav_timewindow_env.kernels import two_line_heights
+
+    # one peak of height 10 and spread 1 at the origin, base 2: from (-2, 0) in steps of
+    # (1, 0) the points x = -1, 0, 1, 2 give 2 + 10 e^-1, 12, 2 + 10 e^-1, 2 + 10 e^-4;
+    # in steps of (0, 0.5): y = 0.5, 1, 1.5 at x = -2 give 2 + 10 e^-(4 + y^2)
+    peaks = np.array([[0.0, 0.0, 10.0, 1.0, 1.0]])
+    u, w = np.empty(4), np.empty(3)
+    two_line_heights(-2.0, 0.0, 1.0, 0.0, 0.0, 0.5, 2.0, peaks, u, w)
+    e = math.exp
+    assert u == pytest.approx([2 + 10 * e(-1), 12.0, 2 + 10 * e(-1), 2 + 10 * e(-4)],
+                              rel=1e-14, abs=0)
+    assert w == pytest.approx([2 + 10 * e(-(4 + y * y)) for y in (0.5, 1.0, 1.5)],
+                              rel=1e-14, abs=0)
+    # far from the peak (exponents up to 1.3e4: past _FACTOR_LIMIT, one exp a point):
+    # from (-30, 0) in steps of (10, 0) the points x = -20, -10, 0, 10
+    u = np.empty(4)
+    two_line_heights(-30.0, 0.0, 10.0, 0.0, 0.0, 0.0, 2.0, peaks, u, np.empty(0))
+    assert u.tolist() == [2 + 10 * e(-400.0), 2 + 10 * e(-100.0), 12.0, 2 + 10 * e(-100.0)]
+
+
 def test_flat_terrain_is_base_everywhere():
     t = Terrain(base_height=0.0, peaks=np.zeros((0, 5)))
     assert t.n_peaks == 0

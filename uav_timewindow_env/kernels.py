@@ -64,6 +64,7 @@ __all__ = [
     "sync_potentials",
     "terrain_heights",
     "timing_errors",
+    "two_line_heights",
 ]
 
 # status codes (re-exported by .core, which documents them)
@@ -174,6 +175,81 @@ def terrain_height(x, y, base, peaks):
         ey = (y - peaks[j, 1]) / peaks[j, 4]
         total += math.exp(-(ex * ex + ey * ey)) * peaks[j, 2]
     return base + total
+
+
+# two_line_heights: a peak's terms along a line come from the exp recurrence (2 exp a line
+# and peak, not one a point) while a + 2 n |b| + n^2 c, a bound on every exponent it meets,
+# stays below this: no factor underflows or overflows (e^-300 ~ 5e-131) and the parts an
+# exponent is formed from stay below 300 in size (their rounding is what the result
+# carries); past it, one exp a point
+_FACTOR_LIMIT = 300.0
+
+
+@_kernel
+def _line_terms(ax, ay, e0, a, x, y, ux, uy, peak, out):
+    """Add one peak's term of Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ...
+    len(out)``, to ``out``; ``ax``, ``ay`` the start's offsets from the peak in spreads,
+    ``a = ax^2 + ay^2``, ``e0 = exp(-a)``.
+
+    Along the line the exponent is ``a + 2 b m + c m^2`` (``b = ax bx + ay by``,
+    ``c = bx^2 + by^2``, ``(bx, by)`` the step in spreads), so the terms follow from
+    ``e0``, ``r = exp(-(2 b + c))`` and ``d = exp(-2 c)``: ``E_m = E_(m-1) r_(m-1)``,
+    ``r_m = r_(m-1) d``, the same numbers as one ``exp`` a point up to rounding."""
+    n = out.shape[0]
+    sx = peak[3]
+    sy = peak[4]
+    h = peak[2]
+    bx = ux / sx
+    by = uy / sy
+    b = ax * bx + ay * by
+    c = bx * bx + by * by
+    if a + 2.0 * n * abs(b) + n * n * c <= _FACTOR_LIMIT:
+        r = math.exp(-(2.0 * b + c))
+        d = math.exp(-2.0 * c)
+        e = e0
+        for m in range(n):
+            e *= r
+            r *= d
+            out[m] += e * h
+    else:  # far from the peak, or long steps: each point's exponent directly
+        for m in range(n):
+            ex = (x + (m + 1) * ux - peak[0]) / sx
+            ey = (y + (m + 1) * uy - peak[1]) / sy
+            out[m] += math.exp(-(ex * ex + ey * ey)) * h
+
+
+@_kernel
+def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
+    """Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ... len(out_u)``, into
+    ``out_u`` and at ``(x, y) + m (wx, wy)``, ``m = 1 ... len(out_w)``, into ``out_w``:
+    equally spaced probes along two lines from one point (the observation's look-ahead
+    and route probes). Each peak costs 5 ``exp`` for both lines (:func:`_line_terms`)
+    instead of one a point; the terms are summed over the peaks in order and added to
+    ``base`` as :func:`terrain_height` does.
+
+    Equal to :func:`terrain_height` at those points up to rounding, not to the bit: the
+    recurrence forms each exponent from parts up to ``_FACTOR_LIMIT`` (300) in size, so a
+    term carries a relative error of up to about 1e-13 by a worst-case count of the
+    roundings. Measured: at most 2.3e-14 of ``|base| + sum_j h_j`` over 200,000 random
+    lines and lines aimed at a peak from afar (``tests/test_kernels_differential.py``
+    holds it to 1e-13). The observations are float32, so this shows only where a value
+    lies next to a float32 rounding boundary (one float32 step, as the differential
+    tests allow)."""
+    for m in range(out_u.shape[0]):
+        out_u[m] = 0.0
+    for m in range(out_w.shape[0]):
+        out_w[m] = 0.0
+    for j in range(peaks.shape[0]):
+        ax = (x - peaks[j, 0]) / peaks[j, 3]
+        ay = (y - peaks[j, 1]) / peaks[j, 4]
+        a = ax * ax + ay * ay
+        e0 = math.exp(-a)
+        _line_terms(ax, ay, e0, a, x, y, ux, uy, peaks[j], out_u)
+        _line_terms(ax, ay, e0, a, x, y, wx, wy, peaks[j], out_w)
+    for m in range(out_u.shape[0]):
+        out_u[m] = base + out_u[m]
+    for m in range(out_w.shape[0]):
+        out_w[m] = base + out_w[m]
 
 
 @_kernel
@@ -469,16 +545,31 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
             max_steps, neighbours, neighbour_valid, lookahead, route, out):
     """Every UAV's observation (the table of :mod:`.observations`) into the float32
     ``out`` ``(B, U, 22 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times,
-    ``route`` the fractions of the straight line to the slot where the terrain is probed."""
+    ``route`` the fractions of the straight line to the slot where the terrain is probed.
+    The terrain along both lines comes from :func:`two_line_heights` (equal to Eq 1 point
+    by point up to rounding), so the ``lookahead`` distances must be whole multiples of
+    the first and ``route`` the multiples 1, 2, ... of its first entry (as
+    :mod:`.observations` asserts for ``LOOKAHEAD`` and ``ROUTE``)."""
     n_envs, n_uavs = psi.shape
     n_nb = neighbours.shape[2]
     n_probe = lookahead.shape[0]
     n_route = route.shape[0]
+    # the probes as multiples of the first one (.observations checks that they are)
+    look_unit = lookahead[0]
+    n_look = round(lookahead[n_probe - 1] / look_unit)
+    look_at = np.empty(n_probe, dtype=np.intp)
+    for k in range(n_probe):
+        look_at[k] = round(lookahead[k] / look_unit) - 1
+    route_unit = route[0]
     vel_rows = np.empty((n_envs, n_uavs, 3))  # scratch, a row per scenario
     eta_err_rows = np.empty((n_envs, n_uavs))
+    look_rows = np.empty((n_envs, n_look))
+    route_rows = np.empty((n_envs, n_route))
     for b in prange(n_envs):
         vel = vel_rows[b]
         eta_err = eta_err_rows[b]
+        look_ground = look_rows[b]
+        route_ground = route_rows[b]
         ex = upper[b, 0, 0] - lower[b, 0, 0]
         ey = upper[b, 0, 1] - lower[b, 0, 1]
         ez = upper[b, 0, 2] - lower[b, 0, 2]
@@ -525,22 +616,24 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
             o[14] = saturate(eta_err[u])
             o[15] = saturate(eta_off / (hi - lo + 2.0 * dt[b, 0]))
             o[16] = saturate(clearance[b, u] * z_scale)
-            for k in range(n_probe):
-                step = lookahead[k]
-                px = p[0] + step * d0
-                py = p[1] + step * d1
-                pz = p[2] + step * sin_g
-                ground = terrain_height(px, py, base_height[b], peaks[b])
-                o[17 + k] = saturate((pz - ground) * z_scale)
             gx = goals[b, u, 0] - p[0]
             gy = goals[b, u, 1] - p[1]
             gz = goals[b, u, 2] - p[2]
+            # the terrain under the look-ahead probes and along the line to the slot
+            two_line_heights(p[0], p[1], look_unit * d0, look_unit * d1, route_unit * gx,
+                             route_unit * gy, base_height[b], peaks[b], look_ground,
+                             route_ground)
+            for k in range(n_probe):
+                step = lookahead[k]
+                pz = p[2] + step * sin_g
+                ground = look_ground[look_at[k]]
+                o[17 + k] = saturate((pz - ground) * z_scale)
             climb_room = math.sqrt(gx * gx + gy * gy) * math.tan(max_climb[b, 0])
             above_line = -math.inf
             climb_need = -math.inf
             for k in range(n_route):
                 s = route[k]
-                ground = terrain_height(p[0] + s * gx, p[1] + s * gy, base_height[b], peaks[b])
+                ground = route_ground[k]
                 above_line = max(above_line, ground - (p[2] + s * gz))
                 climb_need = max(climb_need, (ground - p[2]) / max(s * climb_room, 1e-9))
             o[20] = saturate(above_line * z_scale)

@@ -94,6 +94,10 @@ _OWN_SIZE = sum(n for _, n in FEATURES)
 # the layout the compiled kernel writes (kernels.observe)
 assert _OWN_SIZE == kernels._OWN and kernels._NEIGHBOUR == NEIGHBOUR_FEATURES
 assert len(LOOKAHEAD) == dict(FEATURES)["lookahead"]
+# the kernel probes both lines in equal steps (kernels.two_line_heights): the look-ahead
+# distances are whole multiples of the first, the route fractions 1, 2, ... times the first
+assert np.array_equal(LOOKAHEAD, LOOKAHEAD[0] * np.round(LOOKAHEAD / LOOKAHEAD[0]))
+assert np.allclose(ROUTE, ROUTE[0] * np.arange(1, len(ROUTE) + 1), rtol=1e-15, atol=0)
 
 
 def observation_size(n_neighbours: int) -> int:
