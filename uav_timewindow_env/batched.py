@@ -193,13 +193,14 @@ class BatchedEnv:
         kernel checks; the caller then finds the culprit and raises)."""
         core = self.core
         b, u = core.n_envs, core.n_uavs
-        prev, dist_prev, eta_prev = core.pos, core.goal_dist, self.eta
+        prev, eta_prev = core.pos, self.eta
         weights, centre, speed_estimate = self._kernel_settings()
         new = core._next_arrays(PARTS_ROW + len(REWARD_PARTS), TRUNCATED_ROW + 1)
         floats, flags = new[1], new[2]
         if use_parallel(b, core.threads):
             if not np.isfinite(actions).all():
                 return None
+            dist_prev = core.goal_dist
             failed_before = _FAILED[core.status]
             events = core.step(actions)
             self._refresh()

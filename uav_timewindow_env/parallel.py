@@ -215,9 +215,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         self._episode = (core.windows[0].tolist(), float(core.fitness_rate[0, 0]))
         self._obs = obs
         self._trails = [self._batch.core.pos[0].copy()]
-        zeros = [dict.fromkeys(self._batch.reward_parts, 0.0) for _ in self.agents]
-        infos = dict(zip(self.agents, self._infos(zeros), strict=True))
-        return dict(zip(self.agents, obs, strict=True)), infos
+        return dict(zip(self.agents, obs, strict=True)), self._reset_infos()
 
     def step(self, actions: dict[str, Any]):
         if self._batch is None:
@@ -246,12 +244,12 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         batch = self._batch
         core = batch.core
         try:
-            stacked = np.array(given)  # its dtype tells complex or string actions apart
+            stacked = np.array([given])  # its dtype tells complex or string actions apart
         except (TypeError, ValueError):
             stacked = None
         stepped = None
-        if stacked is not None and stacked.dtype.kind in "biuf" and stacked.shape == (n, 3):
-            joint = stacked.astype(np.float64, copy=False).reshape(1, n, 3)
+        if stacked is not None and stacked.dtype.kind in "biuf" and stacked.shape == (1, n, 3):
+            joint = stacked.astype(np.float64, copy=False)
             stepped = batch._advance(joint, events=False)  # None: not all finite
         if stepped is None:
             for a in live:  # find the culprit and raise its error
@@ -285,15 +283,14 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
             self.render()
         return obs_out, rewards, terms, truncs, infos
 
-    def _infos(self, reward_parts: list[dict[str, float]]) -> list[dict[str, Any]]:
-        """The info dict of every UAV (see the class docstring), from the core's state."""
+    def _reset_infos(self) -> dict[str, dict[str, Any]]:
+        """Every UAV's info dict at a reset (see the class docstring): the core's state,
+        every reward part 0."""
         core = self._batch.core
         values = np.zeros((PARTS_ROW + len(REWARD_PARTS), core.n_uavs))
         values[: len(STATE_ROWS)] = core._state[: len(STATE_ROWS), 0]
-        values[PARTS_ROW:] = np.array([[p[k] for k in REWARD_PARTS] for p in reward_parts]).T
-        pairs = [(a, i) for i, a in enumerate(self.possible_agents)]
-        return list(self._info_dicts(pairs, values.T.tolist(), core.status[0].tolist())
-                    .values())
+        pairs = list(self._index.items())
+        return self._info_dicts(pairs, values.T.tolist(), core.status[0].tolist())
 
     def _info_dicts(self, pairs: list[tuple[str, int]], values: list[list[float]],
                     status: list[int]) -> dict[str, dict[str, Any]]:
