@@ -259,7 +259,7 @@ def test_two_line_heights_match_oracle_to_rounding():
         scale = abs(base) + peaks[:, 2].sum()
         err = max(np.abs(u - want_u).max(), np.abs(w - want_w).max()) / scale
         worst = max(worst, err)
-    # the docstring's bound (measured: 2.3e-14 over 200,000 such lines)
+    # the docstring's bound (measured: 2.5e-14 over 200,000 such lines)
     assert worst <= 1e-13, worst
 
 

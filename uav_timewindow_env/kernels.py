@@ -186,21 +186,19 @@ _FACTOR_LIMIT = 300.0
 
 
 @_kernel
-def _line_terms(ax, ay, e0, a, x, y, ux, uy, peak, out):
+def _line_terms(ax, ay, e0, a, x, y, ux, uy, px, py, h, isx, isy, out):
     """Add one peak's term of Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ...
-    len(out)``, to ``out``; ``ax``, ``ay`` the start's offsets from the peak in spreads,
-    ``a = ax^2 + ay^2``, ``e0 = exp(-a)``.
+    len(out)``, to ``out``: the peak at ``(px, py)``, of height ``h`` and reciprocal
+    spreads ``isx = 1 / sx``, ``isy = 1 / sy``; ``ax``, ``ay`` the start's offsets from
+    the peak in spreads, ``a = ax^2 + ay^2``, ``e0 = exp(-a)``.
 
     Along the line the exponent is ``a + 2 b m + c m^2`` (``b = ax bx + ay by``,
     ``c = bx^2 + by^2``, ``(bx, by)`` the step in spreads), so the terms follow from
     ``e0``, ``r = exp(-(2 b + c))`` and ``d = exp(-2 c)``: ``E_m = E_(m-1) r_(m-1)``,
     ``r_m = r_(m-1) d``, the same numbers as one ``exp`` a point up to rounding."""
     n = out.shape[0]
-    sx = peak[3]
-    sy = peak[4]
-    h = peak[2]
-    bx = ux / sx
-    by = uy / sy
+    bx = ux * isx
+    by = uy * isy
     b = ax * bx + ay * by
     c = bx * bx + by * by
     if a + 2.0 * n * abs(b) + n * n * c <= _FACTOR_LIMIT:
@@ -213,8 +211,8 @@ def _line_terms(ax, ay, e0, a, x, y, ux, uy, peak, out):
             out[m] += e * h
     else:  # far from the peak, or long steps: each point's exponent directly
         for m in range(n):
-            ex = (x + (m + 1) * ux - peak[0]) / sx
-            ey = (y + (m + 1) * uy - peak[1]) / sy
+            ex = (x + (m + 1) * ux - px) * isx
+            ey = (y + (m + 1) * uy - py) * isy
             out[m] += math.exp(-(ex * ex + ey * ey)) * h
 
 
@@ -223,14 +221,15 @@ def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
     """Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ... len(out_u)``, into
     ``out_u`` and at ``(x, y) + m (wx, wy)``, ``m = 1 ... len(out_w)``, into ``out_w``:
     equally spaced probes along two lines from one point (the observation's look-ahead
-    and route probes). Each peak costs 5 ``exp`` for both lines (:func:`_line_terms`)
-    instead of one a point; the terms are summed over the peaks in order and added to
-    ``base`` as :func:`terrain_height` does.
+    and route probes). Each peak costs 5 ``exp`` and 2 divisions (its reciprocal
+    spreads) for both lines (:func:`_line_terms`) instead of one ``exp`` and 2 divisions
+    a point; the terms are summed over the peaks in order and added to ``base`` as
+    :func:`terrain_height` does.
 
     Equal to :func:`terrain_height` at those points up to rounding, not to the bit: the
     recurrence forms each exponent from parts up to ``_FACTOR_LIMIT`` (300) in size, so a
     term carries a relative error of up to about 1e-13 by a worst-case count of the
-    roundings. Measured: at most 2.3e-14 of ``|base| + sum_j h_j`` over 200,000 random
+    roundings. Measured: at most 2.5e-14 of ``|base| + sum_j h_j`` over 200,000 random
     lines and lines aimed at a peak from afar (``tests/test_kernels_differential.py``
     holds it to 1e-13). The observations are float32, so this shows only where a value
     lies next to a float32 rounding boundary (one float32 step, as the differential
@@ -240,12 +239,17 @@ def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
     for m in range(out_w.shape[0]):
         out_w[m] = 0.0
     for j in range(peaks.shape[0]):
-        ax = (x - peaks[j, 0]) / peaks[j, 3]
-        ay = (y - peaks[j, 1]) / peaks[j, 4]
+        px = peaks[j, 0]
+        py = peaks[j, 1]
+        h = peaks[j, 2]
+        isx = 1.0 / peaks[j, 3]
+        isy = 1.0 / peaks[j, 4]
+        ax = (x - px) * isx
+        ay = (y - py) * isy
         a = ax * ax + ay * ay
         e0 = math.exp(-a)
-        _line_terms(ax, ay, e0, a, x, y, ux, uy, peaks[j], out_u)
-        _line_terms(ax, ay, e0, a, x, y, wx, wy, peaks[j], out_w)
+        _line_terms(ax, ay, e0, a, x, y, ux, uy, px, py, h, isx, isy, out_u)
+        _line_terms(ax, ay, e0, a, x, y, wx, wy, px, py, h, isx, isy, out_w)
     for m in range(out_u.shape[0]):
         out_u[m] = base + out_u[m]
     for m in range(out_w.shape[0]):
