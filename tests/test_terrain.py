@@ -240,3 +240,17 @@ def test_sampling_equals_one_try_at_a_time_and_leaves_the_generator_alike(tc):
 def test_bad_terrain_rejected(peaks, match):
     with pytest.raises(ValueError, match=match):
         Terrain(base_height=0.0, peaks=np.array(peaks))
+
+
+def test_pickles_hold_the_fields_only_and_older_ones_load():
+    t = two_peaks()
+    blob = pickle.dumps(t)
+    back = pickle.loads(blob)
+    assert back == t and not back.peaks.flags.writeable
+    assert np.array_equal(back.height(np.array([30.0, 50.0]), np.array([40.0, 50.0])),
+                          t.height(np.array([30.0, 50.0]), np.array([40.0, 50.0])))
+    assert set(t.__getstate__()) == {"base_height", "peaks"}
+    # the state of a Terrain pickled before the kernel arrays existed: its fields only
+    old = Terrain.__new__(Terrain)
+    old.__setstate__({"base_height": 2.0, "peaks": t.peaks})
+    assert float(old.height(30.0, 40.0)) == float(t.height(30.0, 40.0))

@@ -112,10 +112,26 @@ class Terrain:
         if (peaks[:, 3:] <= 0).any():
             raise ValueError(f"peak spreads must be > 0, got {peaks[:, 3:].tolist()}")
         object.__setattr__(self, "peaks", peaks)
+        self._set_kernel_arrays()
+
+    def _set_kernel_arrays(self) -> None:
         # the peaks and base height as the height kernel reads them (writable, one batch
-        # row; not fields: recomputed whenever a Terrain is made)
-        object.__setattr__(self, "_kernel_peaks", np.array(peaks)[None])
+        # row); not fields: made with the Terrain and again when it is unpickled
+        object.__setattr__(self, "_kernel_peaks", np.array(self.peaks)[None])
         object.__setattr__(self, "_kernel_base", np.full(1, self.base_height))
+
+    def __getstate__(self) -> dict[str, object]:
+        return {"base_height": self.base_height, "peaks": self.peaks}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        # also a Terrain pickled before the kernel arrays existed (its state: the fields);
+        # the peaks read-only again (numpy's pickles drop the flag), as the kernel arrays
+        # are a copy of them
+        peaks = np.array(state["peaks"], dtype=np.float64)
+        peaks.setflags(write=False)
+        object.__setattr__(self, "base_height", state["base_height"])
+        object.__setattr__(self, "peaks", peaks)
+        self._set_kernel_arrays()
 
     @property
     def n_peaks(self) -> int:
