@@ -61,6 +61,38 @@ def test_height_vectorised_shapes():
     assert hb[1, 1] == pytest.approx(42.0, abs=1e-6)
 
 
+def test_height_of_a_1d_row_is_the_broadcast_path_to_the_bit():
+    # 1-D x and y of one shape take a shortcut to the kernel; the numbers are the same
+    t = two_peaks()
+    rng = np.random.default_rng(3)
+    x, y = rng.uniform(0.0, 100.0, (2, 37))
+    row = t.height(x, y)
+    assert row.shape == (37,)
+    assert np.array_equal(row, t.height(x[:, None], y[:, None])[:, 0])
+    assert np.array_equal(t.height(x[::2], y[::2]), row[::2])  # strided views too
+
+
+def test_two_line_heights_by_hand_and_far_from_the_peak():
+    from uav_timewindow_env.kernels import two_line_heights
+
+    # one peak of height 10 and spread 1 at the origin, base 2: from (-2, 0) in steps of
+    # (1, 0) the points x = -1, 0, 1, 2 give 2 + 10 e^-1, 12, 2 + 10 e^-1, 2 + 10 e^-4;
+    # in steps of (0, 0.5): y = 0.5, 1, 1.5 at x = -2 give 2 + 10 e^-(4 + y^2)
+    peaks = np.array([[0.0, 0.0, 10.0, 1.0, 1.0]])
+    u, w = np.empty(4), np.empty(3)
+    two_line_heights(-2.0, 0.0, 1.0, 0.0, 0.0, 0.5, 2.0, peaks, u, w)
+    e = math.exp
+    assert u == pytest.approx([2 + 10 * e(-1), 12.0, 2 + 10 * e(-1), 2 + 10 * e(-4)],
+                              rel=1e-14, abs=0)
+    assert w == pytest.approx([2 + 10 * e(-(4 + y * y)) for y in (0.5, 1.0, 1.5)],
+                              rel=1e-14, abs=0)
+    # far from the peak (exponents up to 1.3e4: past _FACTOR_LIMIT, one exp a point):
+    # from (-30, 0) in steps of (10, 0) the points x = -20, -10, 0, 10
+    u = np.empty(4)
+    two_line_heights(-30.0, 0.0, 10.0, 0.0, 0.0, 0.0, 2.0, peaks, u, np.empty(0))
+    assert u.tolist() == [2 + 10 * e(-400.0), 2 + 10 * e(-100.0), 12.0, 2 + 10 * e(-100.0)]
+
+
 def test_flat_terrain_is_base_everywhere():
     t = Terrain(base_height=0.0, peaks=np.zeros((0, 5)))
     assert t.n_peaks == 0
@@ -208,3 +240,17 @@ def test_sampling_equals_one_try_at_a_time_and_leaves_the_generator_alike(tc):
 def test_bad_terrain_rejected(peaks, match):
     with pytest.raises(ValueError, match=match):
         Terrain(base_height=0.0, peaks=np.array(peaks))
+
+
+def test_pickles_hold_the_fields_only_and_older_ones_load():
+    t = two_peaks()
+    blob = pickle.dumps(t)
+    back = pickle.loads(blob)
+    assert back == t and not back.peaks.flags.writeable
+    assert np.array_equal(back.height(np.array([30.0, 50.0]), np.array([40.0, 50.0])),
+                          t.height(np.array([30.0, 50.0]), np.array([40.0, 50.0])))
+    assert set(t.__getstate__()) == {"base_height", "peaks"}
+    # the state of a Terrain pickled before the kernel arrays existed: its fields only
+    old = Terrain.__new__(Terrain)
+    old.__setstate__({"base_height": 2.0, "peaks": t.peaks})
+    assert float(old.height(30.0, 40.0)) == float(t.height(30.0, 40.0))
