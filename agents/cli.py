@@ -68,6 +68,13 @@ def _runner_counts(text: str) -> tuple[int, ...]:
     return counts
 
 
+def _positive_ints(text: str) -> tuple[int, ...]:
+    counts = _int_tuple(text)
+    if not counts or min(counts) < 1:
+        raise argparse.ArgumentTypeError(f"expected integers >= 1, got {text!r}")
+    return counts
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -193,7 +200,7 @@ def _add_train_flags(parser: argparse.ArgumentParser) -> None:
         else:
             kind = type(default)
             if kind is int:  # seeds and counts of remote workers may be 0, the rest >= 1
-                kind = (_non_negative_int if name.endswith("seed") or name.startswith("num_")
+                kind = (_non_negative_int if name.endswith("seed") or name == "num_env_runners"
                         else _positive_int)
             parser.add_argument(flag, type=kind, **kwargs)
 
@@ -450,6 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
                           " --env-runners next to our adapter (the rllib extra)")
     brl.add_argument("--env-runners", type=_runner_counts, default=(0, 2), metavar="N,N",
                      help="rllib: comma-separated remote env runner counts")
+    brl.add_argument("--envs-per-runner", type=_positive_ints, default=(1, 8), metavar="N,N",
+                     help="rllib: comma-separated counts of scenarios per env runner, each"
+                          " timed with every --env-runners count")
     brl.add_argument("--ray-address", default=None,
                      help="rllib: an existing Ray cluster (default: start a local instance)")
     brl.add_argument("--seed", type=_non_negative_int, default=0, help="PPO and scenario seed")
@@ -677,18 +687,21 @@ def _bench_rllib(args: argparse.Namespace) -> int:
 
     try:
         results = bench_rllib(args.steps, args.env_runners, seed=args.seed,
-                              ray_address=args.ray_address)
+                              ray_address=args.ray_address,
+                              envs_per_runner=args.envs_per_runner)
     except ImportError as exc:
         print(f"uav-tw bench rl: error: {exc}", file=sys.stderr)
         return 2
     ours = bench_rl(args.steps, args.n_envs, seed=args.seed, supersuit=False)["ours"]
     print("| route | PPO agent-steps/s | start-up (s) |\n|---|---:|---:|")
     print(f"| SB3 through our UAVVecEnv adapter ({args.n_envs} scenarios) | {ours:,.0f} | |")
-    for n, r in results.items():
+    for (n, envs), r in results.items():
         extra = f" (+ {r['ray_init']:.1f} s Ray start)" if r["ray_init"] else ""
-        print(f"| RLlib, {n} env runner(s) | {r['rate']:,.0f} | {r['startup']:.1f}{extra} |")
-    for n, r in results.items():
-        print(f"adapter / RLlib with {n} env runner(s) = {ours / r['rate']:.1f}x")
+        print(f"| RLlib, {n} env runner(s) x {envs} scenario(s) | {r['rate']:,.0f} |"
+              f" {r['startup']:.1f}{extra} |")
+    for (n, envs), r in results.items():
+        print(f"adapter / RLlib with {n} env runner(s) x {envs} scenario(s) ="
+              f" {ours / r['rate']:.1f}x")
     return 0
 
 

@@ -120,6 +120,11 @@ def test_train_counts_say_what_is_accepted(tmp_path, monkeypatch, capsys):
     assert_one_line_refusal(rc, err, "--total-steps: expected an integer >= 1, got 0")
     rc, err = run_cli(["train", "--seed", "-1"], capsys)
     assert_one_line_refusal(rc, err, "--seed: expected an integer >= 0, got -1")
+    rc, err = run_cli(["train", "--engine", "rllib", "--num-envs-per-env-runner", "0"], capsys)
+    assert_one_line_refusal(rc, err, "--num-envs-per-env-runner: expected an integer >= 1,"
+                                     " got 0")
+    rc, err = run_cli(["train", "--engine", "rllib", "--num-env-runners", "-1"], capsys)
+    assert_one_line_refusal(rc, err, "--num-env-runners: expected an integer >= 0, got -1")
     assert tree(tmp_path) == []
 
 

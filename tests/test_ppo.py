@@ -252,6 +252,9 @@ def test_train_flags_of_the_other_engine_are_refused(tmp_path, capsys):
     out = tmp_path / "x"
     assert main(["train", "--engine", "sb3", "--num-env-runners", "2", "--out", str(out)]) == 2
     assert "--num-env-runners: not a setting of --engine sb3" in capsys.readouterr().err
+    assert main(["train", "--num-envs-per-env-runner", "4", "--out", str(out)]) == 2
+    assert "--num-envs-per-env-runner: not a setting of --engine sb3" in (
+        capsys.readouterr().err)
     assert main(["train", "--engine", "rllib", "--n-scenarios", "2", "--eval-every", "5",
                  "--out", str(out)]) == 2
     assert "--eval-every, --n-scenarios: not a setting of --engine rllib" in (
@@ -278,6 +281,7 @@ def test_shared_train_flags_mean_the_same_for_both_engines():
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [("num_env_runners", -1, "num_env_runners must be >= 0"),
+     ("num_envs_per_env_runner", 0, "num_envs_per_env_runner must be >= 1"),
      ("train_batch_size", 0, "train_batch_size must be >= 1"),
      ("gamma", 0.0, r"gamma must be in \(0, 1\]"), ("seed", 1.5, "seed must be an integer"),
      ("preset", "x", "preset must be one of")],

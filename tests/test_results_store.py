@@ -273,8 +273,8 @@ def test_the_lock_is_released_on_an_exception(tmp_path):
             FolderLock(tmp_path, "third").acquire()
 
 
-def test_an_rllib_fingerprint_covers_the_policy_module_only(tmp_path):
-    from agents.training.rllib_ppo import _MODULE_PATH
+def test_an_rllib_fingerprint_covers_the_policy_module_and_filter_only(tmp_path):
+    from agents.training.rllib_ppo import _FILTER_PATHS, _MODULE_PATH
 
     run = tmp_path / "rl"
     module = run.joinpath("checkpoint", *_MODULE_PATH)
@@ -283,6 +283,16 @@ def test_an_rllib_fingerprint_covers_the_policy_module_only(tmp_path):
     (module / "module_state.pt").write_bytes(b"weights v1")
     first = model_fingerprint(f"rllib={run}")
     (run / "progress.csv").write_text("iteration\n1\n")  # not the policy
+    (run / "checkpoint" / "env_runner").mkdir()
+    (run / "checkpoint" / "env_runner" / "state.pkl").write_bytes(b"steps sampled")
     assert model_fingerprint(f"rllib={run}") == first
     (module / "module_state.pt").write_bytes(b"weights v2")
-    assert model_fingerprint(f"rllib={run}") != first
+    second = model_fingerprint(f"rllib={run}")
+    assert second != first
+    obs_filter = run.joinpath("checkpoint", *_FILTER_PATHS[0])
+    obs_filter.mkdir(parents=True)
+    (obs_filter / "state.pkl").write_bytes(b"mean and std v1")
+    third = model_fingerprint(f"rllib={run}")
+    assert third != second
+    (obs_filter / "state.pkl").write_bytes(b"mean and std v2")
+    assert model_fingerprint(f"rllib={run}") != third

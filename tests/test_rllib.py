@@ -15,7 +15,7 @@ import pytest
 try:
     import ray
     import ray.rllib
-    import torch  # noqa: F401
+    import torch
 except ImportError:
     HAVE_RLLIB = False
 else:
@@ -30,11 +30,23 @@ from uav_timewindow_env import parallel_env  # noqa: E402
 
 if HAVE_RLLIB:
     from agents.training.rllib_env import RLlibUAVEnv, episode_end
-    from agents.training.rllib_ppo import RLlibAgent, RLlibTrainConfig, train_rllib
+    from agents.training.rllib_obs_filter import SharedMeanStdFilter
+    from agents.training.rllib_ppo import (
+        RLlibAgent,
+        RLlibTrainConfig,
+        filter_dir,
+        load_filter_state,
+        train_rllib,
+    )
 
 TINY = ["--engine", "rllib", "--total-steps", "600", "--train-batch-size", "200",
         "--batch-size", "128", "--n-epochs", "1", "--net-arch", "16,16",
-        "--checkpoint-every", "300", "--no-progress"]
+        "--checkpoint-every", "300", "--num-envs-per-env-runner", "2", "--no-progress"]
+
+
+def _pushes(checkpoint) -> int:
+    """Observations the saved observation filter has seen."""
+    return int(load_filter_state(checkpoint)["shared"]["running_stats"][0]["num_pushes"])
 
 
 @pytest.fixture(scope="module")
@@ -137,6 +149,11 @@ def test_train_writes_checkpoint_resume_and_evaluate_loads_it(tmp_path, local_ra
     assert len(iters) > restored["iterations"]
     assert rows2[1:restored["iterations"] + 1] == rows[1:restored["iterations"] + 1]
     assert int(rows2[-1].split(",")[1]) >= done + 200
+    # the observation filter was restored with the checkpoint, not started afresh: it
+    # has seen the restored checkpoint's observations plus one per agent-step since
+    new_steps = int(rows2[-1].split(",")[1]) - restored["agent_steps"]
+    assert _pushes(out / "checkpoint") >= _pushes(ckpts[-2]) + new_steps
+    assert _pushes(ckpts[-2]) >= restored["agent_steps"] > 0
 
     agent = RLlibAgent.load(out)
     env = parallel_env(preset="paper")
@@ -182,6 +199,64 @@ def test_resume_refuses_other_config_and_empty_folder(tmp_path, local_ray):
         train_rllib(RLlibTrainConfig(), sb3, resume=True)
 
 
+def test_agent_flies_the_module_behind_the_saved_observation_filter(tmp_path, local_ray):
+    """One training iteration: RLlibAgent loads the filter state RLlib saved (the one the
+    restored algorithm's env runner holds, with every observation of the iteration in
+    it), applies it frozen, and its actions are the module's deterministic actions on
+    those normalised observations."""
+    from ray.rllib.algorithms.algorithm import Algorithm
+
+    out = tmp_path / "rl"
+    assert main(["train", *TINY, "--total-steps", "1", "--out", str(out)]) == 0
+    steps = json.loads((out / "checkpoint" / "progress.json").read_text())["agent_steps"]
+    assert _pushes(out / "checkpoint") >= steps > 0
+    agent = RLlibAgent.load(out)
+    assert agent.obs_filter is not None
+    env = parallel_env(preset="paper")
+    obs_dict, _ = env.reset(seed=7)
+    obs = np.stack([obs_dict[a] for a in env.agents])
+    for _ in range(3):
+        obs = np.concatenate([obs, obs + np.float32(0.1)])
+    normalised = agent.normalise(obs)
+    assert normalised.dtype == np.float32 and not np.allclose(normalised, obs, atol=0.05)
+
+    algo = Algorithm.from_checkpoint(str((out / "checkpoint").resolve()))
+    try:
+        (piece,) = [c for c in algo.env_runner._env_to_module.connectors
+                    if isinstance(c, SharedMeanStdFilter)]
+        running = piece._filters["shared"]
+        assert running.running_stats.n == agent.obs_filter.running_stats.n
+        assert np.array_equal(running(obs, update=False), normalised)
+        module = algo.get_module("shared")
+        with torch.no_grad():
+            logits = module.forward_inference(
+                {"obs": torch.as_tensor(normalised)})["action_dist_inputs"]
+        expected = module.get_inference_action_dist_cls().from_logits(
+            logits).to_deterministic().sample().numpy()
+    finally:
+        algo.stop()
+    actions = agent.act_array(obs)
+    assert np.array_equal(actions, np.clip(expected, -1, 1).astype(np.float32))
+    unfiltered = RLlibAgent(agent.module).act_array(obs)  # the filter changes the actions
+    assert not np.allclose(unfiltered, actions)
+
+    # a checkpoint of an older version (no filter) flies unnormalised and is not resumed
+    shutil.rmtree(filter_dir(out / "checkpoint"))
+    assert RLlibAgent.load(out).obs_filter is None
+
+
+def test_resume_refuses_a_checkpoint_without_observation_filter(tmp_path):
+    out = tmp_path / "rl"
+    old = out / "checkpoints" / "steps_10"
+    old.mkdir(parents=True)
+    (old / "rllib_checkpoint.json").write_text("{}")
+    (old / "progress.json").write_text('{"agent_steps": 10, "env_steps": 3, "iterations": 1}')
+    (out / "config.json").write_text(json.dumps({"engine": "rllib",
+                                                 **RLlibTrainConfig().to_json()}))
+    with pytest.raises(ValueError, match="no observation filter"):
+        train_rllib(RLlibTrainConfig(), out, resume=True)
+
+
 def test_agent_refuses_wrong_observation_size(tmp_path, local_ray):
     out = tmp_path / "rl"
     assert main(["train", *TINY, "--total-steps", "1", "--out", str(out)]) == 0
@@ -194,6 +269,8 @@ def test_agent_refuses_wrong_observation_size(tmp_path, local_ray):
 
 def test_bench_rl_rllib_prints_both_engines(capsys):
     assert main(["bench", "rl", "--engine", "rllib", "--steps", "300", "--n-envs", "2",
-                 "--env-runners", "0"]) == 0
+                 "--env-runners", "0", "--envs-per-runner", "1,2"]) == 0
     text = capsys.readouterr().out
-    assert "SB3 through our UAVVecEnv adapter" in text and "RLlib, 0 env runner(s)" in text
+    assert "SB3 through our UAVVecEnv adapter" in text
+    assert "RLlib, 0 env runner(s) x 1 scenario(s)" in text
+    assert "RLlib, 0 env runner(s) x 2 scenario(s)" in text

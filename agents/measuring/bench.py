@@ -33,8 +33,9 @@ numba cache (``NUMBA_CACHE_DIR`` a new temporary directory: the cold compile) an
 again with the cache that first start filled (the warm start), timed inside the process.
 
 ``bench rl`` measures PPO training agent-steps per second through our SB3 adapter next to
-SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO with 0 and
-2 remote env runners next to our adapter, with RLlib's fixed start-up cost
+SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO for each count
+of remote env runners (``--env-runners``, default 0 and 2) and of scenarios per env runner
+(``--envs-per-runner``) next to our adapter, with RLlib's fixed start-up cost
 (:func:`bench_rllib`).
 """
 
@@ -487,16 +488,21 @@ def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
 
 
 def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
-                batch_size: int = 2048, seed: int = 0,
-                ray_address: str | None = None) -> dict[int, dict[str, float]]:
+                batch_size: int = 2048, seed: int = 0, ray_address: str | None = None,
+                envs_per_runner: tuple[int, ...] = (1,),
+                setups: tuple[tuple[int, int], ...] | None = None,
+                ) -> dict[tuple[int, int], dict[str, float]]:
     """RLlib PPO training agent-steps/s on the PettingZoo env
-    (:class:`agents.training.rllib_env.RLlibUAVEnv`, one shared policy) for each number of remote
-    env runners in ``runners``, one after the other in this process, with the settings of
-    :func:`bench_rl` where RLlib has them (minibatch ``batch_size``, 5 epochs, the default
-    ``(128, 128)`` MLP, ``torch.set_num_threads(1)``) and 4,096 env steps per iteration.
+    (:class:`agents.training.rllib_env.RLlibUAVEnv`, one shared policy, observations
+    normalised as in training) for each ``(remote env runners, scenarios per env runner)``
+    setup, one after the other in this process, with the settings of :func:`bench_rl`
+    where RLlib has them (minibatch ``batch_size``, 5 epochs, the default ``(128, 128)``
+    MLP, ``torch.set_num_threads(1)``) and 4,096 env steps per iteration.
 
-    :returns: per runner count ``{"rate": agent-steps/s over the training iterations,
-        "startup": seconds to build the algorithm (its env runners included),
+    :param setups: the ``(runners, envs)`` pairs to time; default: every runner count of
+        ``runners`` with every count of ``envs_per_runner``.
+    :returns: per ``(runners, envs)`` ``{"rate": agent-steps/s over the training
+        iterations, "startup": seconds to build the algorithm (its env runners included),
         "ray_init": seconds to start or join Ray (the first entry only; 0 after)}``.
     """
     import ray
@@ -507,15 +513,18 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     from ..training.rllib_ppo import RLlibTrainConfig, _agent_steps, require_rllib
 
     require_rllib()
+    if setups is None:
+        setups = tuple((n, e) for n in runners for e in envs_per_runner)
     torch.set_num_threads(1)
-    results: dict[int, dict[str, float]] = {}
+    results: dict[tuple[int, int], dict[str, float]] = {}
     start = time.perf_counter()
-    started = start_ray(ray_address, max([2, *runners]))
+    started = start_ray(ray_address, max([2, *(n for n, _ in setups)]))
     ray_init = time.perf_counter() - start
     try:
-        for n in runners:
+        for n, envs in setups:
             config = RLlibTrainConfig(train_batch_size=4096, batch_size=batch_size,
-                                      n_epochs=5, seed=seed, num_env_runners=n)
+                                      n_epochs=5, seed=seed, num_env_runners=n,
+                                      num_envs_per_env_runner=envs)
             t0 = time.perf_counter()
             algo = config.algorithm_config().build_algo()
             startup = time.perf_counter() - t0
@@ -527,7 +536,7 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
                 rate = steps / (time.perf_counter() - t0)
             finally:
                 algo.stop()
-            results[n] = {"rate": rate, "startup": startup, "ray_init": ray_init}
+            results[(n, envs)] = {"rate": rate, "startup": startup, "ray_init": ray_init}
             ray_init = 0.0
     finally:
         if started:

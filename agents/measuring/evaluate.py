@@ -250,17 +250,17 @@ def model_fingerprint(spec: str) -> str | None:
     """A fingerprint of the model files an agent spec loads (``None`` for a named
     agent): for ``ppo=DIR`` every file directly in ``DIR`` (model, normalisation
     statistics, config; not its ``checkpoints/``, ``best/`` or logs), for ``rllib=DIR``
-    every file of the checkpoint's policy module. An evaluation resumed after the model
-    changed is refused."""
+    every file of the checkpoint's policy module and observation filter. An evaluation
+    resumed after the model changed is refused."""
     kind, sep, folder = spec.partition("=")
     if not sep:
         return None
     root = Path(folder)
     if kind == "rllib":
-        from ..training.rllib_ppo import _module_dir
+        from ..training.rllib_ppo import policy_files
 
-        root = _module_dir(root) or root
-        files = [p for p in root.rglob("*") if p.is_file()]
+        found = policy_files(root)
+        root, files = found if found else (root, [p for p in root.rglob("*") if p.is_file()])
     else:
         files = [p for p in root.iterdir() if p.is_file()]
     return fingerprint_files(files, root)

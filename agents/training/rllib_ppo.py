@@ -4,8 +4,10 @@
 ``Learner``) on :class:`agents.training.rllib_env.RLlibUAVEnv`, RLlib's ``ParallelPettingZooEnv``
 around our env: **one shared policy** (module id ``"shared"``) acts for every UAV, as in
 the SB3 trainer. ``num_env_runners`` remote env runners sample in parallel (0: the driver
-samples itself); the learner runs in the driver. Ray is started locally unless an address
-is given (``--ray-address``: an existing cluster).
+samples itself), each stepping ``num_envs_per_env_runner`` scenarios together (RLlib's
+vectorised multi-agent env: one module forward pass for all their UAVs, which is where
+most of the sampling time went with one scenario); the learner runs in the driver. Ray is
+started locally unless an address is given (``--ray-address``: an existing cluster).
 
 :func:`train_rllib` writes into ``out``:
 
@@ -13,14 +15,21 @@ is given (``--ray-address``: an existing cluster).
 - ``checkpoints/steps_<agent-steps>/``: a full RLlib algorithm checkpoint every
   ``checkpoint_every`` agent-steps (``resume=True`` restores the last one);
 - ``checkpoint/``: the final algorithm checkpoint; the policy :class:`RLlibAgent` loads is
-  its ``learner_group/learner/rl_module/shared``;
+  its ``learner_group/learner/rl_module/shared`` behind the observation filter saved in
+  its ``env_runner/env_to_module_connector/SharedMeanStdFilter``;
 - ``progress.csv``: one row per training iteration (agent-steps, env-steps, mean episode
   return, agent-steps/s), written as it goes.
 
-Decisions, where the SB3 trainer differs: no observation or reward normalisation (the
-observations are already scaled to about [-1, 1]; RLlib's ``MeanStdFilter`` would be a
-connector state to carry into :class:`RLlibAgent`), and no held-out evaluation during
-training (use ``uav-tw evaluate --agents rllib=DIR``). ``train_batch_size`` counts env
+**Observations are normalised as the SB3 trainer's ``VecNormalize`` does**: one running
+mean/std over every UAV, clipped to +-10 (:mod:`agents.training.rllib_obs_filter`, RLlib's
+``MeanStdFilter`` connector with one filter for all agents); its state is part of every
+checkpoint (restored by ``resume``) and :class:`RLlibAgent` applies it frozen.
+
+Decisions, where the SB3 trainer differs: **no reward normalisation** (RLlib's new API
+stack has no reward-normalising connector; the SB3 default scales rewards by a running
+std of the discounted return, which here would be a hand-written learner connector with
+its own state to checkpoint), and no held-out evaluation during training (use ``uav-tw
+evaluate --agents rllib=DIR``). ``train_batch_size`` counts env
 steps (RLlib's ``train_batch_size_per_learner``), each serving every UAV still flying;
 ``total_steps`` and ``checkpoint_every`` count agent-steps, as SB3 does. Runs are seeded
 (``config.debugging(seed=...)``), but RLlib does not promise bit-identical results with
@@ -51,13 +60,21 @@ __all__ = [
     "MODULE_ID",
     "RLlibAgent",
     "RLlibTrainConfig",
+    "filter_dir",
     "is_rllib_run",
+    "load_filter_state",
+    "policy_files",
     "require_rllib",
     "train_rllib",
 ]
 
 MODULE_ID = "shared"
 _MODULE_PATH = ("learner_group", "learner", "rl_module", MODULE_ID)
+# where RLlib saves the observation filter's state in an algorithm checkpoint: the local
+# env runner's connector (it holds the merged statistics of all env runners), or, with
+# remote env runners and no local one, the algorithm's own copy
+_FILTER_PATHS = (("env_runner", "env_to_module_connector", "SharedMeanStdFilter"),
+                 ("env_to_module_connector", "SharedMeanStdFilter"))
 
 
 @dataclass(frozen=True)
@@ -77,16 +94,20 @@ class RLlibTrainConfig(PPOSettings):
     :param net_arch: hidden layer sizes of the policy and value MLPs.
     :param seed: seeds RLlib (the env runners' envs, the module, the sampling).
     :param num_env_runners: remote env runners (0 = the driver samples).
+    :param num_envs_per_env_runner: scenarios each env runner (or the driver) steps
+        together, one module forward pass for all their UAVs.
     :param checkpoint_every: agent-steps between checkpoints.
     :param torch_threads: ``torch.set_num_threads`` in the driver (the learner).
     """
 
     train_batch_size: int = 4000
     num_env_runners: int = 0
+    num_envs_per_env_runner: int = 8
 
     def __post_init__(self) -> None:
         self._validate(("total_steps", "train_batch_size", "batch_size", "n_epochs",
-                        "checkpoint_every", "torch_threads"), ("num_env_runners", "seed"))
+                        "checkpoint_every", "torch_threads", "num_envs_per_env_runner"),
+                       ("num_env_runners", "seed"))
 
     def algorithm_config(self):
         """The RLlib ``PPOConfig`` this run trains with."""
@@ -97,6 +118,7 @@ class RLlibTrainConfig(PPOSettings):
         from uav_timewindow_env import RewardWeights
 
         from .rllib_env import register
+        from .rllib_obs_filter import make_obs_filter
 
         module = RLModuleSpec(model_config={"fcnet_hiddens": [int(h) for h in self.net_arch],
                                             "fcnet_activation": "tanh"})
@@ -110,7 +132,9 @@ class RLlibTrainConfig(PPOSettings):
             .framework("torch")
             .multi_agent(policies={MODULE_ID}, policy_mapping_fn=_shared_policy)
             .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={MODULE_ID: module}))
-            .env_runners(num_env_runners=self.num_env_runners)
+            .env_runners(num_env_runners=self.num_env_runners,
+                         num_envs_per_env_runner=self.num_envs_per_env_runner,
+                         env_to_module_connector=make_obs_filter)
             .training(train_batch_size_per_learner=self.train_batch_size,
                       minibatch_size=self.batch_size, num_epochs=self.n_epochs,
                       lr=self.learning_rate, gamma=self.gamma, lambda_=self.gae_lambda,
@@ -140,12 +164,54 @@ def is_rllib_run(path: str | Path) -> bool:
     return _module_dir(Path(path)) is not None
 
 
-def _module_dir(path: Path) -> Path | None:
+def _checkpoint_root(path: Path) -> Path | None:
+    """The algorithm checkpoint of a training folder (its ``checkpoint/``) or ``path``
+    itself, if it holds one with a ``shared`` module."""
     for root in (path / "checkpoint", path):
-        module = root.joinpath(*_MODULE_PATH)
-        if (root / "rllib_checkpoint.json").is_file() and module.is_dir():
-            return module
+        if (root / "rllib_checkpoint.json").is_file() and root.joinpath(*_MODULE_PATH).is_dir():
+            return root
     return None
+
+
+def _module_dir(path: Path) -> Path | None:
+    root = _checkpoint_root(path)
+    return None if root is None else root.joinpath(*_MODULE_PATH)
+
+
+def filter_dir(checkpoint: Path) -> Path | None:
+    """The observation filter's folder in an algorithm checkpoint (``None``: trained
+    without one, by a version before observation normalisation)."""
+    for parts in _FILTER_PATHS:
+        found = checkpoint.joinpath(*parts)
+        if (found / "state.pkl").is_file():
+            return found
+    return None
+
+
+def policy_files(path: str | Path) -> tuple[Path, list[Path]] | None:
+    """``(checkpoint, files)``: every file the policy :class:`RLlibAgent` flies is loaded
+    from (the ``shared`` module and the observation filter's state), or ``None`` when
+    ``path`` holds no RLlib checkpoint."""
+    root = _checkpoint_root(Path(path))
+    if root is None:
+        return None
+    dirs = [root.joinpath(*_MODULE_PATH), filter_dir(root)]
+    return root, [p for d in dirs if d is not None for p in d.rglob("*") if p.is_file()]
+
+
+def load_filter_state(checkpoint: Path) -> dict[str, Any] | None:
+    """The observation filter's saved state (``get_state()`` of
+    :class:`~agents.training.rllib_obs_filter.SharedMeanStdFilter`) in an algorithm
+    checkpoint, or ``None`` when it has none. RLlib writes it with ``pickle`` (as it does
+    the module's state, which :meth:`RLModule.from_checkpoint` unpickles too): load only
+    checkpoints you trust."""
+    import pickle
+
+    found = filter_dir(checkpoint)
+    if found is None:
+        return None
+    with (found / "state.pkl").open("rb") as f:
+        return pickle.load(f)
 
 
 # --------------------------------------------------------------------------- the agent
@@ -153,10 +219,17 @@ def _module_dir(path: Path) -> Path | None:
 
 class RLlibAgent(PolicyAgent):
     """A policy trained with :func:`train_rllib` flying every live UAV; deterministic
-    actions (the mean of the Gaussian, clipped to the action box). Use :meth:`load`."""
+    actions (the mean of the Gaussian, clipped to the action box). Use :meth:`load`.
 
-    def __init__(self, module) -> None:
+    :param module: the ``shared`` RLModule.
+    :param obs_filter: the frozen observation filter the module was trained behind
+        (:func:`~agents.training.rllib_obs_filter.frozen_filter`), applied to every
+        observation with ``update=False``; ``None`` for a run trained without one.
+    """
+
+    def __init__(self, module, obs_filter=None) -> None:
         self.module = module
+        self.obs_filter = obs_filter
         self.obs_size = int(module.observation_space.shape[0])
 
     @classmethod
@@ -167,8 +240,8 @@ class RLlibAgent(PolicyAgent):
         :raises FileNotFoundError: ``path`` holds no RLlib checkpoint with a ``shared``
             module.
         """
-        module_dir = _module_dir(Path(path))
-        if module_dir is None:
+        root = _checkpoint_root(Path(path))
+        if root is None:
             raise FileNotFoundError(
                 f"{path}: no RLlib checkpoint with a {MODULE_ID!r} module"
                 " (expected DIR/checkpoint/rllib_checkpoint.json from uav-tw train --engine"
@@ -177,13 +250,23 @@ class RLlibAgent(PolicyAgent):
         require_rllib()
         from ray.rllib.core.rl_module.rl_module import RLModule
 
-        return cls(RLModule.from_checkpoint(module_dir))
+        from .rllib_obs_filter import frozen_filter
+
+        state = load_filter_state(root)
+        return cls(RLModule.from_checkpoint(root.joinpath(*_MODULE_PATH)),
+                   None if state is None else frozen_filter(state))
+
+    def normalise(self, obs: np.ndarray) -> np.ndarray:
+        """Observations as the module sees them: through the frozen filter (float32)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        return obs if self.obs_filter is None else self.obs_filter(obs, update=False)
 
     def act_array(self, obs: np.ndarray) -> np.ndarray:
         """``(n, O)`` observations -> ``(n, 3)`` deterministic actions."""
         import torch
 
         self.check_size(obs.shape[-1])
+        obs = self.normalise(obs)
         with torch.no_grad():
             out = self.module.forward_inference({"obs": torch.as_tensor(obs,
                                                                          dtype=torch.float32)})
@@ -292,6 +375,11 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
         last = _last_checkpoint(out)
         if last is None:
             raise FileNotFoundError(f"--resume {out}: no checkpoint in {out / 'checkpoints'}")
+        if filter_dir(last) is None:
+            raise ValueError(
+                f"--resume {out}: its checkpoint {last.name} has no observation filter (trained"
+                " by a version before observation normalisation), which this version would"
+                " start from scratch under the trained policy; train into another --out")
     config.write_config(out, "rllib")
 
     torch.set_num_threads(config.torch_threads)
