@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .value_cache import ValueCache
+
 __all__ = ["GRAPH_KINDS", "complete_graph", "make_adjacency", "neighbour_table", "ring_graph",
            "shared_neighbour_table"]
 
@@ -48,19 +50,13 @@ def make_adjacency(graph: str | object, n: int) -> np.ndarray:
     return a
 
 
-_VALID: dict[tuple, None] = {}  # the last 64 distinct matrices found valid (by value)
+_VALID = ValueCache()  # the last 64 distinct matrices found valid (by value)
 
 
 def validate_adjacency(a: np.ndarray, n: int) -> None:
     """Raise ``ValueError`` naming the problem when ``a`` is not a valid balanced graph
     (a matrix found valid before is recognised by its value and not checked again)."""
-    key = (n, a.shape, a.dtype.str, a.tobytes())
-    if key in _VALID:
-        return
-    _check_adjacency(a, n)
-    if len(_VALID) >= _TABLES_KEPT:
-        del _VALID[next(iter(_VALID))]  # the oldest
-    _VALID[key] = None
+    _VALID.get((n, a.shape, a.dtype.str, a.tobytes()), lambda: _check_adjacency(a, n))
 
 
 def _check_adjacency(a: np.ndarray, n: int) -> None:
@@ -98,8 +94,7 @@ def neighbour_table(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return idx, valid
 
 
-_TABLES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
-_TABLES_KEPT = 64
+_TABLES = ValueCache()
 
 
 def shared_neighbour_table(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -107,13 +102,10 @@ def shared_neighbour_table(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     matrix (by value; the last 64 distinct ones are kept), since every reset of an env
     asks for the table of the same graph again."""
     a = np.asarray(a)
-    key = (a.shape, a.dtype.str, a.tobytes())
-    table = _TABLES.get(key)
-    if table is None:
-        idx, valid = neighbour_table(a)
-        idx.setflags(write=False)
-        valid.setflags(write=False)
-        if len(_TABLES) >= _TABLES_KEPT:
-            del _TABLES[next(iter(_TABLES))]  # the oldest
-        table = _TABLES[key] = (idx, valid)
-    return table
+    return _TABLES.get((a.shape, a.dtype.str, a.tobytes()), lambda: _read_only(neighbour_table(a)))
+
+
+def _read_only(arrays):
+    for x in arrays:
+        x.setflags(write=False)
+    return arrays

@@ -50,6 +50,7 @@ import numpy as np
 from .graph import make_adjacency, validate_adjacency
 from .terrain import Terrain, TerrainConfig
 from .validation import integer, non_negative, positive
+from .value_cache import ValueCache
 
 __all__ = [
     "DEFAULT_SLOT_RADIUS",
@@ -371,23 +372,19 @@ def goal_slots(goal: np.ndarray, starts: np.ndarray, radius: float) -> np.ndarra
     return slots
 
 
-_SLOTS: dict[tuple, np.ndarray] = {}  # the last 64 distinct (goal, starts, radius)
-_SLOTS_KEPT = 64
+_SLOTS = ValueCache()  # the last 64 distinct (goal, starts, radius)
 
 
 def _shared_goal_slots(goal: np.ndarray, starts: np.ndarray, radius: float) -> np.ndarray:
     """:func:`goal_slots`, read-only and shared: computed once per distinct ``(goal,
     starts, radius)`` (by value; the last 64 are kept). With a fixed goal and starts (the
     paper preset) every draw asks for the same slots; the caller copies what it keeps."""
-    key = (goal.tobytes(), starts.shape, starts.tobytes(), float(radius))
-    slots = _SLOTS.get(key)
-    if slots is None:
+    def make() -> np.ndarray:
         slots = goal_slots(goal, starts, radius)
         slots.setflags(write=False)
-        if len(_SLOTS) >= _SLOTS_KEPT:
-            del _SLOTS[next(iter(_SLOTS))]  # the oldest
-        _SLOTS[key] = slots
-    return slots
+        return slots
+
+    return _SLOTS.get((goal.tobytes(), starts.shape, starts.tobytes(), float(radius)), make)
 
 
 @dataclass(frozen=True)
