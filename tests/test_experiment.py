@@ -6,11 +6,9 @@ in ``test_results_store.py``; signals in ``test_interrupts.py``."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -103,21 +101,30 @@ def test_sigkill_then_resume_gives_the_uninterrupted_table(tmp_path):
     whole = tmp_path / "whole"
     assert main(["reproduce", *args, "--out", str(whole)]) == 0
     out = tmp_path / "killed"
-    code = "import sys; from agents.cli import main; sys.exit(main(sys.argv[1:]))"
-    proc = subprocess.Popen(
-        [sys.executable, "-c", code, "reproduce", *args, "--out", str(out)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    # The child kills itself with SIGKILL as its third run starts, so the kill lands
+    # after exactly two records however fast the machine is (a poll-then-kill came too
+    # late once the runs took milliseconds).
+    code = (
+        "import os, signal, sys\n"
+        "import baselines.experiment as ex\n"
+        "from agents.cli import main\n"
+        "real, calls = ex.run_one, [0]\n"
+        "def run_one(*a, **k):\n"
+        "    calls[0] += 1\n"
+        "    if calls[0] == 3:\n"
+        "        os.kill(os.getpid(), signal.SIGKILL)\n"
+        "    return real(*a, **k)\n"
+        "ex.run_one = run_one\n"
+        "sys.exit(main(sys.argv[1:]))\n"
     )
+    proc = subprocess.run(
+        [sys.executable, "-c", code, "reproduce", *args, "--out", str(out)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=300,
+    )
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
     runs = out / "runs.jsonl"
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        if runs.exists() and runs.read_text().count("\n") >= 3:  # the header and 2 records
-            break
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
     partial = load_runs(runs, repair=True)
-    assert 2 <= len(partial) < 8, "the kill came too late to test resuming"
+    assert len(partial) == 2
     assert main(["reproduce", *args, "--out", str(out)]) == 0
     records = load_runs(runs)
     keys = [(r["run"], r["algorithm"]) for r in records]

@@ -25,11 +25,12 @@ pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
 # as from a terminal: SIGINT not ignored even if this test runs in the background
 CODE = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
         " from agents.cli import main; sys.exit(main(sys.argv[1:]))")
-# long enough (hundreds of tasks) that the signal always comes in the middle
-REPRODUCE = ["reproduce", "--runs", "200", "--iterations", "20", "--pop-size", "20",
+# long enough (hundreds of tasks, ~15 s on 2 fast cores) that the signal always comes
+# in the middle: it is sent once the first record is written
+REPRODUCE = ["reproduce", "--runs", "200", "--iterations", "50", "--pop-size", "20",
              "--algorithms", "gwo,ga", "--no-figures"]
 EVALUATE = ["evaluate", "--agents", "straight,ga", "--episodes", "200",
-            "--planner-iterations", "5", "--planner-pop-size", "10", "--no-figures"]
+            "--planner-iterations", "20", "--planner-pop-size", "20", "--no-figures"]
 STOP_SECONDS = 20  # a loaded 2-core machine; before the fix: minutes, or never
 
 
