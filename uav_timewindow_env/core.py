@@ -153,10 +153,14 @@ class BatchedCore:
             setattr(self, name, column)
         self._loaded: list[Scenario | None] = [None] * b
         self.starts = np.zeros((b, u, 3))
-        self.start_psi = np.zeros((b, u))
-        self.start_speed = np.zeros((b, u))
-        self.start_clearance = np.zeros((b, u))
-        self.start_goal_dist = np.zeros((b, u))
+        # each slot's float state at a reset, in the layout of the state block (one copy
+        # resets it); the start_* arrays are rows of it
+        self._start_state = np.zeros((len(STATE_ROWS), b, u))
+        self._start_state[STATE_ROWS.index("arrival_time")] = np.nan
+        self._start_state[STATE_ROWS.index("min_separation")] = np.inf
+        start = self._start_state
+        self.start_psi, self.start_speed = start[0], start[2]
+        self.start_clearance, self.start_goal_dist = start[5], start[6]
         self.neighbours = np.zeros((b, u, self.n_neighbours), dtype=np.intp)
         self.neighbour_valid = np.zeros((b, u, self.n_neighbours), dtype=bool)
         self.pos = np.zeros((b, u, 3))
@@ -231,16 +235,8 @@ class BatchedCore:
         # the dynamic state, for all reset slots at once (a slice when all: no gather)
         sel = slice(None) if index is None else idx
         self.pos[sel] = self.starts[sel]
-        self.psi[sel] = self.start_psi[sel]
-        self.gamma[sel] = 0.0
-        self.speed[sel] = self.start_speed[sel]
+        self._state[: len(STATE_ROWS), sel] = self._start_state[:, sel]
         self.status[sel] = FLYING
-        self.arrival_time[sel] = np.nan
-        self.path_length[sel] = 0.0
-        self.clearance[sel] = self.start_clearance[sel]
-        self.min_clearance[sel] = self.start_clearance[sel]
-        self.goal_dist[sel] = self.start_goal_dist[sel]
-        self.min_separation[sel] = np.inf
         self.time[sel] = 0.0
         self.steps[sel] = 0
 
@@ -280,12 +276,11 @@ class BatchedCore:
         self.neighbours[i] = nbr
         self.neighbour_valid[i] = valid
         self.starts[i] = s.starts
-        self.start_psi[i] = s.start_headings
-        self.start_speed[i] = s.start_speeds
-        self.start_clearance[i] = s.starts[:, 2] - s.terrain.height(
-            s.starts[:, 0], s.starts[:, 1]
-        )
-        self.start_goal_dist[i] = np.linalg.norm(s.goals - s.starts, axis=-1)
+        start = self._start_state[:, i]
+        start[0] = s.start_headings
+        start[2] = s.start_speeds
+        start[5] = start[7] = s.starts[:, 2] - s.terrain.height(s.starts[:, 0], s.starts[:, 1])
+        start[6] = np.linalg.norm(s.goals - s.starts, axis=-1)
         self._loaded[i] = s
 
     # ------------------------------------------------------------------ queries

@@ -281,6 +281,70 @@ def add_peak_if_clear(x, y, peak, current, ceiling):
     return True
 
 
+@_kernel
+def _points_fit(points, lower, upper, base, peaks, floor):
+    """Every row of ``points`` ``(N, 3)`` finite, inside the box and more than ``floor``
+    above the terrain."""
+    for i in range(points.shape[0]):
+        for k in range(3):
+            v = points[i, k]
+            if not (math.isfinite(v) and lower[k] <= v <= upper[k]):
+                return False
+        if not points[i, 2] - terrain_height(points[i, 0], points[i, 1], base, peaks) > floor:
+            return False
+    return True
+
+
+@_kernel
+def scenario_fits(lower, upper, starts, goals, windows, headings, speeds, common, base,
+                  peaks, min_height, v_min, v_max, safe_distance):
+    """Whether a :class:`~uav_timewindow_env.Scenario`'s arrays pass every check of its
+    validation that looks at their values (all finite, ``lower < upper``, starts and goals
+    inside the box and more than ``max(min_height, 0)`` above the terrain, ``0 <= lo <= hi``
+    for every window, start speeds in ``[v_min, v_max]``, starts at least
+    ``safe_distance`` apart), in one pass: the cheap all-is-well answer of a reset.
+    ``False`` says only that some check fails; the caller then runs the checks one by one
+    to name it."""
+    for k in range(3):
+        if not (math.isfinite(lower[k]) and math.isfinite(upper[k])
+                and math.isfinite(common[k]) and lower[k] < upper[k]):
+            return False
+    floor = max(min_height, 0.0)
+    if not (_points_fit(starts, lower, upper, base, peaks, floor)
+            and _points_fit(goals, lower, upper, base, peaks, floor)):
+        return False
+    n = starts.shape[0]
+    for i in range(n):
+        lo, hi = windows[i, 0], windows[i, 1]
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
+            return False
+        if not (math.isfinite(headings[i]) and v_min <= speeds[i] <= v_max):
+            return False
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = starts[i, 0] - starts[j, 0]
+            dy = starts[i, 1] - starts[j, 1]
+            dz = starts[i, 2] - starts[j, 2]
+            if not math.sqrt(dx * dx + dy * dy + dz * dz) >= safe_distance:
+                return False
+    return True
+
+
+@_kernel
+def peaks_fit(base, peaks):
+    """Whether a :class:`~uav_timewindow_env.Terrain`'s values pass its validation: the
+    base height and every peak finite, heights ``>= 0``, spreads ``> 0``."""
+    if not math.isfinite(base):
+        return False
+    for j in range(peaks.shape[0]):
+        for k in range(5):
+            if not math.isfinite(peaks[j, k]):
+                return False
+        if not (peaks[j, 2] >= 0.0 and peaks[j, 3] > 0.0 and peaks[j, 4] > 0.0):
+            return False
+    return True
+
+
 PLACED = -1  # place_peaks: every peak placed
 NEED_MORE = -2  # place_peaks: the uniform numbers ran out before it was done
 

@@ -188,9 +188,26 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         scenario = (options or {}).get("scenario")
-        if scenario is None:
+        if scenario is None:  # drawn from this env's config: its size and graph by construction
             scenario = self.config.sample(self.np_random)
-        elif not isinstance(scenario, Scenario):
+        else:
+            self._check_given(scenario)
+        if self._batch is None:
+            self._batch = BatchedEnv([scenario], self.reward_weights)
+        obs = self._batch.reset(None, [scenario])[0]
+        self.agents = self.possible_agents[:]
+        self._live_rows = [(a, i) for i, a in enumerate(self.agents)]
+        self._slots = self.possible_agents[:]
+        core = self._batch.core
+        self._episode = (core.windows[0].tolist(), float(core.fitness_rate[0, 0]))
+        self._obs = obs
+        self._trails = [self._batch.core.pos[0].copy()]
+        return dict(zip(self.agents, obs, strict=True)), self._reset_infos()
+
+    def _check_given(self, scenario: Any) -> None:
+        """``options["scenario"]`` as it enters: a :class:`Scenario` of this env's size
+        and graph degree."""
+        if not isinstance(scenario, Scenario):
             raise TypeError(
                 f"options['scenario'] must be a Scenario, got {type(scenario).__name__}"
             )
@@ -205,17 +222,6 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
                 f"options['scenario'] has a communication graph of largest out-degree {degree};"
                 f" this env's observation space was built for {self._n_neighbours}"
             )
-        if self._batch is None:
-            self._batch = BatchedEnv([scenario], self.reward_weights)
-        obs = self._batch.reset(None, [scenario])[0]
-        self.agents = self.possible_agents[:]
-        self._live_rows = [(a, i) for i, a in enumerate(self.agents)]
-        self._slots = self.possible_agents[:]
-        core = self._batch.core
-        self._episode = (core.windows[0].tolist(), float(core.fitness_rate[0, 0]))
-        self._obs = obs
-        self._trails = [self._batch.core.pos[0].copy()]
-        return dict(zip(self.agents, obs, strict=True)), self._reset_infos()
 
     def step(self, actions: dict[str, Any]):
         if self._batch is None:
@@ -301,16 +307,17 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         now = self._batch.core.time.item()
         names, parts = STATUS_NAMES, REWARD_PARTS
         infos = {}
-        for a, i in pairs:
+        for a, i in pairs:  # as little Python as a dict per UAV allows
             v = values[i]
-            code = status[i]
             lo, hi = windows[i]
+            code = status[i]
             if code == ARRIVED:
                 when = v[_ARRIVAL]
-                violation = max(lo - when, 0.0) + max(when - hi, 0.0)
+                violation = ((lo - when if when < lo else 0.0)
+                             + (when - hi if when > hi else 0.0))
             else:  # not arrived (yet): the lateness so far
                 when = None
-                violation = max(now - hi, 0.0)
+                violation = now - hi if now > hi else 0.0
             path = v[_PATH]
             infos[a] = {
                 "arrival_time": when,
@@ -320,7 +327,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
                 "min_separation": v[_SEPARATION],
                 "window_violation": violation,
                 "status": names[code],
-                "reward_parts": dict(zip(parts, v[PARTS_ROW:], strict=True)),
+                "reward_parts": dict(zip(parts, v[PARTS_ROW:], strict=False)),  # 8 and 8
             }
         return infos
 

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from . import kernels
 from .graph import make_adjacency, validate_adjacency
 from .terrain import Terrain, TerrainConfig
 from .validation import integer, non_negative, positive
@@ -217,6 +218,62 @@ class Scenario:
     oil_per_mile: float = 1.0
 
     def __post_init__(self) -> None:
+        # a reset draws and validates a new scenario: one kernel pass answers whether all
+        # is well; only when not do the checks run one by one, in their order, to raise
+        # the first that fails (the same errors as ever)
+        if not self._fast_init():
+            self._checked_init()
+
+    def _fast_init(self) -> bool:
+        """Convert and check every field in one pass (:func:`.kernels.scenario_fits`);
+        ``False``, with nothing set, when any conversion or check fails."""
+        terrain, lim = self.terrain, self.limits
+        if not (isinstance(terrain, Terrain) and isinstance(lim, UAVLimits)):
+            return False
+        f64 = np.float64
+        try:
+            lower, upper = np.array(self.lower, dtype=f64), np.array(self.upper, dtype=f64)
+            starts, goals = np.array(self.starts, dtype=f64), np.array(self.goals, dtype=f64)
+            windows = np.array(self.windows, dtype=f64)
+            headings = np.array(self.start_headings, dtype=f64)
+            speeds = np.array(self.start_speeds, dtype=f64)
+            n = starts.shape[0] if starts.ndim == 2 else 0
+            if not (n >= 1 and lower.shape == upper.shape == (3,) and starts.shape
+                    == goals.shape == (n, 3) and windows.shape == (n, 2)
+                    and headings.shape == speeds.shape == (n,)):
+                return False
+            common = (goals.mean(axis=0) if self.common_goal is None
+                      else np.array(self.common_goal, dtype=f64))
+            adj = make_adjacency("ring", n) if self.adjacency is None else np.array(
+                self.adjacency, dtype=f64)
+            validate_adjacency(adj, n)
+            positive("dt", self.dt)
+            integer("max_steps", self.max_steps, 1)
+            _check_max_steps(int(self.max_steps), "given")
+            positive("arrival_radius", self.arrival_radius)
+            non_negative("separation_waiver_radius", self.separation_waiver_radius)
+            _check_fitness_weights(self.mile_weight, self.oil_per_mile)
+        except (TypeError, ValueError, OverflowError):
+            return False
+        if common.shape != (3,) or not kernels.scenario_fits(
+                lower, upper, starts, goals, windows, headings, speeds, common,
+                terrain.base_height, terrain._kernel_peaks[0], lim.min_height, lim.v_min,
+                lim.v_max, lim.safe_distance):
+            return False
+        set_ = object.__setattr__
+        for name, value in (("lower", lower), ("upper", upper), ("starts", starts),
+                            ("goals", goals), ("windows", windows),
+                            ("start_headings", headings), ("start_speeds", speeds),
+                            ("adjacency", adj), ("common_goal", common)):
+            value.setflags(write=False)
+            set_(self, name, value)
+        set_(self, "dt", float(self.dt))
+        set_(self, "max_steps", int(self.max_steps))
+        return True
+
+    def _checked_init(self) -> None:
+        """Every check in its order, raising the first that fails (what
+        :meth:`_fast_init` falls back to)."""
         set_ = object.__setattr__
         set_(self, "lower", _array(self.lower, "lower", (3,)))
         set_(self, "upper", _array(self.upper, "upper", (3,)))
@@ -373,6 +430,7 @@ def goal_slots(goal: np.ndarray, starts: np.ndarray, radius: float) -> np.ndarra
 
 
 _SLOTS = ValueCache()  # the last 64 distinct (goal, starts, radius)
+_PARTS = ValueCache()  # ScenarioConfig._parts of the last 64 (config, fixed goal, starts)
 
 
 def _shared_goal_slots(goal: np.ndarray, starts: np.ndarray, radius: float) -> np.ndarray:
@@ -544,18 +602,15 @@ class ScenarioConfig:
         upper = np.array(self.upper, dtype=np.float64)
         goal = self._draw_goal(rng, lower, upper)
         starts = self._draw_starts(rng, lower, upper, goal)
-        slots = _shared_goal_slots(goal, starts, self.slot_radius)
+        if self.goal is not None and self.starts is not None:  # the same every draw
+            parts = _PARTS.get((self, goal.tobytes(), starts.tobytes()),
+                               lambda: self._parts(goal, starts))
+        else:
+            parts = self._parts(goal, starts)
+        slots, windows, headings, adjacency, max_steps = parts
         terrain = self.terrain.sample(
             rng, lower, upper, np.concatenate([starts, slots]), self.limits.min_height
         )
-        windows = self._windows(starts, slots)
-        rel = slots - starts
-        max_steps = self.max_steps
-        if max_steps is None:
-            hi = float(windows[:, 1].max())
-            max_steps = math.ceil(2.0 * hi / self.dt)
-            _check_max_steps(max_steps, f"derived: 2 * latest window end {hi:g} / dt={self.dt:g}")
-        waiver = self.limits.safe_distance if self.slot_radius == 0 else 0.0
         return Scenario(
             lower=lower,
             upper=upper,
@@ -563,18 +618,34 @@ class ScenarioConfig:
             starts=starts,
             goals=slots,
             windows=windows,
-            start_headings=np.arctan2(rel[:, 1], rel[:, 0]),
+            start_headings=headings,
             start_speeds=np.full(self.n_uavs, self.limits.v_mid),
             limits=self.limits,
-            adjacency=make_adjacency(self.graph, self.n_uavs),
+            adjacency=adjacency,
             dt=self.dt,
-            max_steps=max(1, max_steps),
+            max_steps=max_steps,
             arrival_radius=self.arrival_radius,
-            separation_waiver_radius=waiver,
+            separation_waiver_radius=self.limits.safe_distance if self.slot_radius == 0
+            else 0.0,
             common_goal=goal,
             mile_weight=self.mile_weight,
             oil_per_mile=self.oil_per_mile,
         )
+
+    def _parts(self, goal: np.ndarray, starts: np.ndarray) -> tuple[Any, ...]:
+        """What a draw derives from its goal and starts before the terrain: the slots,
+        windows, start headings, adjacency and ``max_steps`` (the caller copies the
+        arrays it keeps: a fixed goal and fixed starts share one result)."""
+        slots = _shared_goal_slots(goal, starts, self.slot_radius)
+        windows = self._windows(starts, slots)
+        rel = slots - starts
+        max_steps = self.max_steps
+        if max_steps is None:
+            hi = float(windows[:, 1].max())
+            max_steps = math.ceil(2.0 * hi / self.dt)
+            _check_max_steps(max_steps, f"derived: 2 * latest window end {hi:g} / dt={self.dt:g}")
+        return (slots, windows, np.arctan2(rel[:, 1], rel[:, 0]),
+                make_adjacency(self.graph, self.n_uavs), max(1, max_steps))
 
     def _windows(self, starts: np.ndarray, slots: np.ndarray) -> np.ndarray:
         if self.windows is not None:

@@ -23,6 +23,7 @@ import numpy as np
 
 from . import kernels
 from .validation import integer
+from .value_cache import ValueCache
 
 __all__ = ["Terrain", "TerrainConfig", "terrain_height"]
 
@@ -103,6 +104,33 @@ class Terrain:
     peaks: np.ndarray
 
     def __post_init__(self) -> None:
+        # one kernel pass when all is well (a reset draws a new terrain); else the checks
+        # one by one, raising the first that fails
+        if not self._fast():
+            self._checked_init()
+
+    def _fast(self) -> bool:
+        """Convert and check the fields in one pass (:func:`.kernels.peaks_fit`);
+        ``False``, with nothing set, when that fails."""
+        if not isinstance(self.base_height, (int, float, np.number)):
+            return False
+        base = float(self.base_height)
+        try:
+            peaks = np.array(self.peaks, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            return False
+        if not (peaks.ndim == 2 and peaks.shape[1] == 5 and kernels.peaks_fit(base, peaks)):
+            return False
+        kernel_peaks = np.array(peaks)[None]
+        peaks.setflags(write=False)
+        object.__setattr__(self, "base_height", base)
+        object.__setattr__(self, "peaks", peaks)
+        object.__setattr__(self, "_kernel_peaks", kernel_peaks)
+        object.__setattr__(self, "_kernel_base", np.full(1, base))
+        return True
+
+    def _checked_init(self) -> None:
+        """Every check in its order, raising the first that fails."""
         if not np.isfinite(self.base_height):
             raise ValueError(f"base_height must be finite, got {self.base_height}")
         object.__setattr__(self, "base_height", float(self.base_height))
@@ -215,19 +243,11 @@ class TerrainConfig:
 
         :raises RuntimeError: when a peak cannot be placed in ``max_tries`` draws.
         """
-        probes = _clear_probes(keep_clear, self.keep_clear_radius)
-        ceiling = np.repeat(keep_clear[:, 2] - min_height, probes.shape[1])
-        px = probes[..., 0].reshape(-1)
-        py = probes[..., 1].reshape(-1)
-        if (self.base_height > ceiling).any():
-            raise RuntimeError(
-                f"terrain base_height={self.base_height} leaves less than min_height={min_height}"
-                f" below a start or goal (lowest z {keep_clear[:, 2].min()})"
-            )
+        px, py, ceiling, box, ranges = _PROBES.get(
+            (self, keep_clear.shape, keep_clear.tobytes(), lower.tobytes(), upper.tobytes(),
+             float(min_height)),
+            lambda: self._probes(lower, upper, keep_clear, min_height))
         current = np.full(px.shape, self.base_height)
-        px, py = np.ascontiguousarray(px), np.ascontiguousarray(py)
-        box = np.array([lower[:2] + self.margin, upper[:2] - self.margin])
-        ranges = np.array([self.height_range, self.spread_range], dtype=np.float64)
         peaks = np.empty((self.n_peaks, 5))
         used = np.zeros(1, dtype=np.int64)
         # Every try takes 5 uniform numbers in a fixed order: the centre's x and y, the
@@ -257,6 +277,30 @@ class TerrainConfig:
                 f"{self.keep_clear_radius}"
             )
         return Terrain(base_height=self.base_height, peaks=peaks)
+
+    def _probes(self, lower: np.ndarray, upper: np.ndarray, keep_clear: np.ndarray,
+                min_height: float) -> tuple[np.ndarray, ...]:
+        """What :meth:`sample`'s kernel reads besides the random numbers: the probe
+        points' x and y, the ceiling at each, the centres' box and the height and spread
+        ranges; shared by every draw with the same inputs (the paper preset's every draw),
+        which only read them.
+
+        :raises RuntimeError: the base height already breaks a ceiling.
+        """
+        probes = _clear_probes(keep_clear, self.keep_clear_radius)
+        ceiling = np.repeat(keep_clear[:, 2] - min_height, probes.shape[1])
+        if (self.base_height > ceiling).any():
+            raise RuntimeError(
+                f"terrain base_height={self.base_height} leaves less than min_height={min_height}"
+                f" below a start or goal (lowest z {keep_clear[:, 2].min()})"
+            )
+        return (np.ascontiguousarray(probes[..., 0].reshape(-1)),
+                np.ascontiguousarray(probes[..., 1].reshape(-1)), ceiling,
+                np.array([lower[:2] + self.margin, upper[:2] - self.margin]),
+                np.array([self.height_range, self.spread_range], dtype=np.float64))
+
+
+_PROBES = ValueCache()  # the kernel inputs of the last 64 (config, points, box, min height)
 
 
 def _clear_probes(points: np.ndarray, radius: float) -> np.ndarray:

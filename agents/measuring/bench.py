@@ -160,25 +160,37 @@ class FloorEnv(ParallelEnv):
 # ---------------------------------------------------------------------- the loops
 
 
+#: joint random actions drawn ahead of a timed loop and cycled through: the loop then
+#: pays a dict build per step, not the sampler (``Generator.uniform`` with array bounds
+#: took 12 us a step here, more than our env's whole step)
+ACTION_BLOCK = 1024
+
+
 def _parallel_env_steps(env: ParallelEnv, seconds: float, seed: int) -> tuple[int, float]:
     """``(agent-steps, seconds)`` of ``env`` under random actions, the live agents counted
-    before each step. The actions are drawn uniformly in the first agent's action box."""
+    before each step. The actions are drawn uniformly in the first agent's action box,
+    :data:`ACTION_BLOCK` joint actions ahead (float32 rows, one per possible agent), and
+    cycled through; the ``i``-th live agent takes the ``i``-th row."""
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     space = env.action_space(env.possible_agents[0])
     low, high = space.low, space.high
+    block = rng.uniform(low, high, size=(ACTION_BLOCK, len(env.possible_agents),
+                                         *low.shape)).astype(np.float32)
+    joint = [list(rows) for rows in block]  # per step: the agents' action arrays
     env.step({a: env.action_space(a).sample() for a in env.agents})  # untimed: JIT/cache
     env.reset(seed=seed)
     n = 0
+    k = 0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         live = list(env.agents)  # a copy: counted before the step
         if not live:
             env.reset()
             continue
-        acts = rng.uniform(low, high, size=(len(live), *low.shape)).astype(np.float32)
-        env.step({a: acts[i] for i, a in enumerate(live)})
+        env.step(dict(zip(live, joint[k % ACTION_BLOCK], strict=False)))  # fewer live
         n += len(live)
+        k += 1
     return n, time.perf_counter() - t0
 
 
@@ -196,16 +208,18 @@ def _gymnasium_steps(config: Any, seconds: float, seed: int) -> tuple[int, float
     multi = env.unwrapped.multi
     rng = np.random.default_rng(seed)
     shape = env.action_space.shape
+    block = list(rng.uniform(-1.0, 1.0, size=(ACTION_BLOCK, *shape)).astype(np.float32))
     env.reset(seed=seed)
     env.step(np.zeros(shape, dtype=np.float32))  # untimed; the env checker's first step
     env.reset(seed=seed)
     n = 0
+    k = 0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         live = len(multi.agents)  # UAVs flying before the step
-        _, _, terminated, truncated, _ = env.step(
-            rng.uniform(-1.0, 1.0, size=shape).astype(np.float32))
+        _, _, terminated, truncated, _ = env.step(block[k % ACTION_BLOCK])
         n += live
+        k += 1
         if terminated or truncated:
             env.reset()
     return n, time.perf_counter() - t0
