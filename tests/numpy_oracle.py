@@ -465,8 +465,10 @@ class OracleEnv(BatchedEnv):
         )
         reward = sum(parts.values())
         truncated = events.active & ~events.terminated & events.truncated[:, None]
+        obs = self.observe()
+        obs[~events.active] = 0.0  # the idle observation of the UAVs ended before the step
         return StepOutput(
-            obs=self.observe(),
+            obs=obs,
             reward=reward,
             parts=parts,
             terminated=events.terminated,

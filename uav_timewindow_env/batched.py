@@ -65,7 +65,9 @@ def check_actions(actions: object, shape: tuple[int, ...], name: str = "actions"
 class StepOutput:
     """Result of one batched step (``(B, U)`` arrays unless noted).
 
-    :param obs: ``(B, U, O)`` float32 observations after the step.
+    :param obs: ``(B, U, O)`` float32 observations after the step; zeros (the idle
+        observation) for the UAVs that had ended before it (those that end in it get
+        their last observation).
     :param reward: total reward of each UAV (0 for UAVs that did not fly).
     :param parts: the named reward parts.
     :param terminated: the UAV's flight ended this step (arrival or failure).
@@ -216,7 +218,7 @@ class BatchedEnv:
                                       events.collided, events.out_of_bounds)
             flags[TERMINATED_ROW] = events.terminated
             flags[TRUNCATED_ROW] = events.active & ~events.terminated & events.truncated[:, None]
-            return self.observe(), floats, flags, events
+            return observe(core, self.eta, ~events.active), floats, flags, events
         obs = np.empty((b, u, self.obs_size), dtype=np.float32)
         finite = kernels.step_env(
             actions, core.goals, core.windows, core.lower, core.upper, core.base_height,

@@ -610,10 +610,13 @@ def neighbour_flag(code):
 @_kernel
 def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goals, windows,
             lower, upper, base_height, peaks, dt, v_min, v_max, max_climb, arrival_radius,
-            max_steps, neighbours, neighbour_valid, lookahead, route, out):
+            max_steps, neighbours, neighbour_valid, lookahead, route, idle, out):
     """Every UAV's observation (the table of :mod:`.observations`) into the float32
     ``out`` ``(B, U, 22 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times,
     ``route`` the fractions of the straight line to the slot where the terrain is probed.
+    A UAV with ``idle[b, u]`` (a step's UAVs that were no longer flying when it began)
+    gets zeros, the idle observation, and costs no terrain probes; its state still
+    enters its neighbours' observations.
     The terrain along both lines comes from :func:`two_line_heights` (equal to Eq 1 point
     by point up to rounding), so the ``lookahead`` distances must be whole multiples of
     the first and ``route`` the multiples 1, 2, ... of its first entry (as
@@ -661,12 +664,15 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
             lo = windows[b, u, 0]
             hi = windows[b, u, 1]
             t_c = 0.5 * (lo + hi)
-            left = t_c - t
-            to_go = max(goal_dist[b, u] - arrival_radius[b, 0], 0.0)
-            on_time = to_go / left if left > 0.0 else math.inf
             eta_off = 0.0 if math.isnan(eta[b, u]) else eta[b, u] - t_c
             eta_err[u] = eta_off / horizon
             o = out[b, u]
+            if idle[b, u]:
+                o[:] = 0.0
+                continue
+            left = t_c - t
+            to_go = max(goal_dist[b, u] - arrival_radius[b, 0], 0.0)
+            on_time = to_go / left if left > 0.0 else math.inf
             o[0] = saturate(2.0 * (p[0] - lower[b, 0, 0]) / ex - 1.0)
             o[1] = saturate(2.0 * (p[1] - lower[b, 0, 1]) / ey - 1.0)
             o[2] = saturate(2.0 * (p[2] - lower[b, 0, 2]) / ez - 1.0)
@@ -708,6 +714,8 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
             o[21] = saturate(climb_need)
         two_v = 2.0 * v_max[b, 0]
         for u in range(n_uavs):
+            if idle[b, u]:
+                continue
             o = out[b, u]
             p = pos[b, u]
             for k in range(n_nb):
@@ -923,10 +931,12 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
     v_max = limits[2]
     arrival_radius = limits[9]
     failed_before = np.empty((n_envs, n_uavs), dtype=np.bool_)
+    idle = np.empty((n_envs, n_uavs), dtype=np.bool_)
     for b in range(n_envs):
         for u in range(n_uavs):
             code = status[b, u]
             failed_before[b, u] = CRASHED <= code <= OUT_OF_BOUNDS
+            idle[b, u] = code != FLYING
     step_world(
         actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, limits[3],
         limits[4], limits[5], limits[8], arrival_radius, limits[10], limits[11], any_waiver,
@@ -953,5 +963,5 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
     observe(floats[12], new_pos, floats[0], floats[1], floats[2], new_status, floats[5],
             floats[6], new_time, goals, windows, lower, upper, base_height, peaks, dt, v_min,
             v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
-            lookahead, route, obs)
+            lookahead, route, idle, obs)
     return True

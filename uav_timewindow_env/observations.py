@@ -47,6 +47,11 @@ index  name               value
 
 The observation dimension is ``22 + 8 K`` (30 for the default ring).
 
+After a step, a UAV that had already ended before it gets zeros, the idle observation:
+no API passes it on (the PettingZoo env drops ended agents, the SB3 adapter feeds zeros to
+its idle slots), so the step spends no terrain probes on it. One that ends in the step
+gets its last observation, as above.
+
 Why the route features: the timing features measure the distance still to fly in a
 straight line, so a mountain on the way shows as lateness only once the detour is flown;
 ``route_block`` and ``route_climb`` show it before, while speed can still buy the time.
@@ -127,16 +132,21 @@ def estimated_arrival(core: BatchedCore | CoreRows) -> np.ndarray:
     return out
 
 
-def observe(core: BatchedCore | CoreRows, eta: np.ndarray) -> np.ndarray:
+def observe(core: BatchedCore | CoreRows, eta: np.ndarray,
+            idle: np.ndarray | None = None) -> np.ndarray:
     """``(B, U, 22 + 8K)`` float32 observations of every UAV (see the module table).
 
     :param core: the core, or some of its rows (:meth:`BatchedCore.rows`).
     :param eta: ``(B, U)`` estimated arrival times (:func:`estimated_arrival`).
+    :param idle: ``(B, U)`` bool, the UAVs that get zeros, the idle observation (a step's
+        UAVs that had ended before it: :meth:`BatchedEnv.step`); ``None``: none.
     """
     b, u, k = core.n_envs, core.n_uavs, core.n_neighbours
     eta = np.ascontiguousarray(eta, dtype=np.float64)
     if eta.shape != (b, u):
         raise ValueError(f"eta must have shape {(b, u)}, got {eta.shape}")
+    idle = (np.zeros((b, u), dtype=bool) if idle is None
+            else np.ascontiguousarray(idle, dtype=bool))
     out = np.empty((b, u, observation_size(k)), dtype=np.float32)
     kernel = kernels.observe_parallel if use_parallel(b, core.threads) else kernels.observe
     kernel(
@@ -144,6 +154,6 @@ def observe(core: BatchedCore | CoreRows, eta: np.ndarray) -> np.ndarray:
         core.goal_dist, core.time, core.goals, core.windows, core.lower, core.upper,
         core.base_height, core.peaks, core.dt, core.v_min, core.v_max, core.max_climb,
         core.arrival_radius, core.max_steps, core.neighbours, core.neighbour_valid,
-        LOOKAHEAD, ROUTE, out,
+        LOOKAHEAD, ROUTE, idle, out,
     )
     return out
