@@ -189,7 +189,8 @@ class BatchedEnv:
         ``collided``, ``out_of_bounds``, then :data:`TERMINATED_ROW`,
         :data:`TRUNCATED_ROW`). The serial kernels run as one call; the parallel ones as
         four, their results copied into the same layout. ``events=False``: no
-        :class:`StepEvents` (``None``; the PettingZoo env needs none).
+        :class:`StepEvents` (``None``; the PettingZoo env needs none), and ``flags``
+        is a buffer the next such step overwrites (read it before).
 
         Returns ``None``, with nothing advanced, when an action is not finite (the step
         kernel checks; the caller then finds the culprit and raises)."""
@@ -197,9 +198,11 @@ class BatchedEnv:
         b, u = core.n_envs, core.n_uavs
         prev, eta_prev = core.pos, self.eta
         weights, centre, speed_estimate = self._kernel_settings()
-        new = core._next_arrays(PARTS_ROW + len(REWARD_PARTS), TRUNCATED_ROW + 1)
+        parallel = use_parallel(b, core.threads)
+        new = core._next_arrays(PARTS_ROW + len(REWARD_PARTS), TRUNCATED_ROW + 1,
+                                fresh_events=events or parallel)
         floats, flags = new[1], new[2]
-        if use_parallel(b, core.threads):
+        if parallel:
             if not np.isfinite(actions).all():
                 return None
             dist_prev = core.goal_dist

@@ -347,15 +347,27 @@ class BatchedCore:
         )
         return self._commit(prev, *new)
 
-    def _next_arrays(self, n_floats: int = 12, n_flags: int = 5) -> tuple[np.ndarray, ...]:
-        """Fresh arrays for the state after a step and for its events (see
+    def _next_arrays(self, n_floats: int = 12, n_flags: int = 5,
+                     fresh_events: bool = True) -> tuple[np.ndarray, ...]:
+        """Arrays for the state after a step and for its events (see
         :func:`.kernels.step_env` for the blocks): ``new_pos``, ``floats``
         ``(n_floats, B, U)``, ``flags`` ``(n_flags, B, U)``, ``status``, ``time``,
-        ``steps``, ``truncated``. Few allocations: at ``B = 1`` they add up."""
+        ``steps``, ``truncated``. The state's are fresh (arrays held from before keep the
+        old state); ``fresh_events=False`` reuses one ``flags`` and ``truncated`` from
+        step to step, for a caller that reads them before the next step and keeps
+        nothing (the PettingZoo env). Few allocations: at ``B = 1`` they add up."""
         b, u = self.n_envs, self.n_uavs
-        return (np.empty((b, u, 3)), np.empty((n_floats, b, u)),
-                np.empty((n_flags, b, u), dtype=bool), np.empty((b, u), dtype=np.int8),
-                np.empty(b), np.empty(b, dtype=np.int64), np.empty(b, dtype=bool))
+        if fresh_events:
+            flags, truncated = np.empty((n_flags, b, u), dtype=bool), np.empty(b, dtype=bool)
+        else:
+            scratch = getattr(self, "_event_scratch", None)
+            if scratch is None or scratch[0].shape[0] != n_flags:
+                scratch = self._event_scratch = (np.empty((n_flags, b, u), dtype=bool),
+                                                 np.empty(b, dtype=bool))
+            flags, truncated = scratch
+        return (np.empty((b, u, 3)), np.empty((n_floats, b, u)), flags,
+                np.empty((b, u), dtype=np.int8), np.empty(b), np.empty(b, dtype=np.int64),
+                truncated)
 
     def _commit(self, prev: np.ndarray, new_pos: np.ndarray, floats: np.ndarray,
                 flags: np.ndarray, status: np.ndarray, time: np.ndarray, steps: np.ndarray,
