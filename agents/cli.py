@@ -435,7 +435,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench_sub = bench.add_subparsers(dest="target", required=True, metavar="TARGET")
     benv = bench_sub.add_parser("env", help="env agent-steps/s next to MPE2")
     benv.add_argument("--preset", choices=PRESETS, default="paper", help="scenario preset")
-    benv.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement")
+    benv.add_argument("--seconds", type=_positive_float, default=3.0,
+                      help="measured time per row, over all rounds")
+    benv.add_argument("--rounds", type=_positive_int, default=5,
+                      help="the rows run interleaved, --seconds/--rounds each per round")
     benv.add_argument("--batch-sizes", type=_batch_sizes, default=(1, 64, 1024), metavar="N,N",
                       help="comma-separated BatchedEnv batch sizes, one row each")
     benv.add_argument("--seed", type=_non_negative_int, default=0,
@@ -762,7 +765,8 @@ def _bench(args: argparse.Namespace) -> int:
     try:
         report = bench_env(args.preset, args.batch_sizes, args.seconds, args.seed,
                            threads=args.threads, sb3_scenarios=args.sb3_scenarios,
-                           vmas_envs=args.vmas_envs, startup=not args.no_startup)
+                           vmas_envs=args.vmas_envs, startup=not args.no_startup,
+                           rounds=args.rounds)
     except ValueError as exc:  # e.g. --threads above NUMBA_NUM_THREADS
         print(f"uav-tw bench env: error: {exc}", file=sys.stderr)
         return 2

@@ -72,6 +72,25 @@ def test_same_seed_same_everything(preset, seed, equal_outputs):
     assert env1.scenario == env2.scenario
 
 
+@pytest.mark.parametrize("preset", PRESETS)
+def test_float32_actions_fly_as_their_float64_values(preset, equal_outputs):
+    """float32 actions reach the step kernel uncast; the same values given as float64
+    (or as lists) fly the same episodes to the bit."""
+    envs = {kind: U.parallel_env(preset=preset) for kind in ("f32", "f64", "list")}
+    outs = {kind: [env.reset(seed=5)] for kind, env in envs.items()}
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        if not envs["f32"].agents:
+            for kind, env in envs.items():
+                outs[kind].append(env.reset())
+        acts = {a: rng.uniform(-1.2, 1.2, 3).astype(np.float32) for a in envs["f32"].agents}
+        outs["f32"].append(envs["f32"].step(acts))
+        outs["f64"].append(envs["f64"].step({a: v.astype(np.float64) for a, v in acts.items()}))
+        outs["list"].append(envs["list"].step({a: v.tolist() for a, v in acts.items()}))
+    for a, b, c in zip(outs["f32"], outs["f64"], outs["list"], strict=True):
+        assert equal_outputs(a, b) and equal_outputs(a, c)
+
+
 def test_equal_outputs_helper_detects_differences(equal_outputs):
     # the comparison used above must be able to fail
     rec, _ = run_episodes(0, "paper", n_episodes=1)

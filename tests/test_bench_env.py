@@ -114,7 +114,12 @@ def test_bench_env_with_peers_gives_their_rows_and_the_ratio(monkeypatch):
     fake_mpe2 = types.SimpleNamespace(parallel_env=EmptiedInPlace)
     monkeypatch.setattr(bench, "_import_mpe2", lambda: (fake_mpe2, "simple_spread_v4", "9.9"))
     monkeypatch.setattr(bench, "_import_vmas", lambda: "vmas")
-    monkeypatch.setattr(bench, "_vmas_steps", lambda vmas, b, s, seed, t: (4 * b, 0.5))
+    def fake_vmas(vmas, b, seed, t):  # 4 agents in each of b environments, 0.5 s a slice
+        yield 0, 0.0
+        while True:
+            yield 4 * b, 0.5
+
+    monkeypatch.setattr(bench, "_vmas_loop", fake_vmas)
     extra = []
     if numba.config.NUMBA_NUM_THREADS >= 2:
         monkeypatch.setattr(threads, "PARALLEL_MIN_BATCH", 2)
@@ -141,3 +146,63 @@ def test_the_start_up_time_comes_from_a_fresh_process(tmp_path):
     # without the JIT: the process and its timing, not the compile
     seconds = bench._start_time(tmp_path, "paper", {"NUMBA_DISABLE_JIT": "1"})
     assert 0 < seconds < 600
+
+
+def test_the_rows_run_interleaved_in_rounds_and_add_up(monkeypatch):
+    order = []
+
+    def recorder(label):
+        def loop(*args, **kwargs):
+            seconds = yield 0, 0.0
+            while True:
+                order.append((label, seconds))
+                seconds = yield 10, 2.0
+
+        return loop
+
+    monkeypatch.setattr(bench, "_parallel_env_loop", lambda env, seed: recorder(
+        type(env).__name__)())
+    monkeypatch.setattr(bench, "_gymnasium_loop", recorder("gym"))
+    monkeypatch.setattr(bench, "_batched_loop", recorder("batched"))
+    monkeypatch.setattr(bench, "_sb3_loop", recorder("sb3"))
+    monkeypatch.setattr(bench, "_import_mpe2", lambda: None)
+    monkeypatch.setattr(bench, "_import_vmas", lambda: None)
+    report = bench.bench_env("paper", (1,), 0.3, 0, startup=False, rounds=3)
+    one_round = ["FloorEnv", "UAVTimeWindowParallelEnv", "gym", "batched", "sb3"]
+    assert [label for label, _ in order] == one_round * 3
+    assert {seconds for _, seconds in order} == {0.3 / 3}
+    assert all(r.rate == 5.0 for r in report.rows if r.rate is not None)  # 30 in 6 s
+    with pytest.raises(ValueError, match="rounds must be an integer >= 1, got 0"):
+        bench.bench_env(rounds=0)
+
+
+def test_the_vmas_rows_threads_hold_only_while_it_runs(monkeypatch):
+    torch = pytest.importorskip("torch")
+    seen = []
+
+    class FakeEnv:
+        def __init__(self):
+            self.agents = ["a"]
+
+        def reset(self):
+            seen.append(torch.get_num_threads())
+
+        def get_random_action(self, agent):
+            return torch.zeros(2)
+
+        def step(self, actions):
+            seen.append(torch.get_num_threads())
+            return None, None, torch.zeros(2, dtype=torch.bool), None
+
+    fake = types.SimpleNamespace(make_env=lambda *a, **k: FakeEnv())
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        loop = bench._vmas_loop(fake, 2, 0, 2)
+        next(loop)
+        assert torch.get_num_threads() == 1
+        n, _ = loop.send(0.01)
+        assert torch.get_num_threads() == 1 and n > 0 and n % 2 == 0
+        assert set(seen) == {2}
+    finally:
+        torch.set_num_threads(before)

@@ -582,3 +582,32 @@ def test_observation_neighbour_flags(make_scenario, make_env):
     assert o[-1] == 0.5
     # arrived neighbour: its actual arrival time (1/3 s: 1 of 3 to the sphere) in eta_error
     assert o[-2] == pytest.approx((1.0 / 3.0 - 12.0) / 50.0, abs=1e-6)
+
+
+def test_a_pickled_core_keeps_its_views_and_loads_new_scenarios_as_the_original():
+    """The limit columns and the start arrays are views of one block each; a pickle copies
+    arrays apart, so the core binds them again (before: a clone's kernel read the limits
+    of its last scenario, while a reset wrote the new ones beside them)."""
+    import pickle
+
+    from uav_timewindow_env import BatchedEnv, kernels, make_config
+
+    cfg = make_config("random", n_uavs=3)
+    rng = np.random.default_rng(4)
+    env = BatchedEnv([cfg.sample(rng) for _ in range(2)])
+    clone = pickle.loads(pickle.dumps(env))
+    core = clone.core
+    for name, column in zip(kernels.LIMITS, core._limits, strict=True):
+        assert np.shares_memory(getattr(core, name), column), name
+    for name in ("start_psi", "start_speed", "start_clearance", "start_goal_dist"):
+        assert np.shares_memory(getattr(core, name), core._start_state), name
+    new = [cfg.sample(rng) for _ in range(2)]
+    assert {s.max_steps for s in new} != {s.max_steps for s in env.core.scenarios}
+    a, b = env.reset(None, new), clone.reset(None, new)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(core.max_steps, env.core.max_steps)
+    for _ in range(30):
+        acts = rng.uniform(-1, 1, (2, 3, 3))
+        x, y = env.step(acts), clone.step(acts)
+        np.testing.assert_array_equal(x.obs, y.obs)
+        np.testing.assert_array_equal(x.reward, y.reward)

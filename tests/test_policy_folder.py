@@ -163,9 +163,17 @@ def test_doctored_statistics_and_metadata_are_refused(trained, tmp_path):
 
 
 def test_evaluate_loads_a_trained_folder_without_any_opt_in(trained, tmp_path, capsys):
+    import torch
+
     out = tmp_path / "eval"
-    assert main(["evaluate", "--agents", f"ppo={trained}", "--episodes", "1", "--workers",
-                 "1", "--out", str(out), "--no-figures"]) == 0
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        assert main(["evaluate", "--agents", f"ppo={trained}", "--episodes", "1", "--workers",
+                     "1", "--out", str(out), "--no-figures"]) == 0
+        assert torch.get_num_threads() == 1  # a policy acts on one torch thread
+    finally:
+        torch.set_num_threads(before)
     assert "trust_pickle" not in json.loads((out / "config.json").read_text())
     assert "ppo=" in (out / "comparison.md").read_text()
     capsys.readouterr()

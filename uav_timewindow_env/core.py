@@ -149,8 +149,6 @@ class BatchedCore:
         self.windows = np.zeros((b, u, 2))
         # the limit columns are views of one block, which the fused step kernel reads
         self._limits = np.zeros((len(kernels.LIMITS), b, 1))
-        for name, column in zip(kernels.LIMITS, self._limits, strict=True):
-            setattr(self, name, column)
         self._loaded: list[Scenario | None] = [None] * b
         self.starts = np.zeros((b, u, 3))
         # each slot's float state at a reset, in the layout of the state block (one copy
@@ -158,9 +156,7 @@ class BatchedCore:
         self._start_state = np.zeros((len(STATE_ROWS), b, u))
         self._start_state[STATE_ROWS.index("arrival_time")] = np.nan
         self._start_state[STATE_ROWS.index("min_separation")] = np.inf
-        start = self._start_state
-        self.start_psi, self.start_speed = start[0], start[2]
-        self.start_clearance, self.start_goal_dist = start[5], start[6]
+        self._bind_views()
         self.neighbours = np.zeros((b, u, self.n_neighbours), dtype=np.intp)
         self.neighbour_valid = np.zeros((b, u, self.n_neighbours), dtype=bool)
         self.pos = np.zeros((b, u, 3))
@@ -169,6 +165,29 @@ class BatchedCore:
         self.time = np.zeros(b)
         self.steps = np.zeros(b, dtype=np.int64)
         self.reset()
+
+    # the attributes that are views of a block (a pickle would copy them apart)
+    _VIEWS = (*kernels.LIMITS, "start_psi", "start_speed", "start_clearance",
+              "start_goal_dist")
+
+    def _bind_views(self) -> None:
+        """The limit columns as views of ``_limits``, the ``start_*`` arrays as rows of
+        ``_start_state`` (made at construction and again after unpickling)."""
+        for name, column in zip(kernels.LIMITS, self._limits, strict=True):
+            setattr(self, name, column)
+        start = self._start_state
+        self.start_psi, self.start_speed = start[0], start[2]
+        self.start_clearance, self.start_goal_dist = start[5], start[6]
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for name in self._VIEWS:
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     @staticmethod
     def _check_scenarios(scenarios: Sequence[Scenario], name: str, like: Scenario) -> None:
@@ -254,19 +273,11 @@ class BatchedCore:
         self.upper[i, 0] = s.upper
         self.goals[i] = s.goals
         self.windows[i] = s.windows
-        self.dt[i] = s.dt
-        self.v_min[i] = lim.v_min
-        self.v_max[i] = lim.v_max
-        self.max_turn[i] = lim.max_turn
-        self.max_climb[i] = lim.max_climb
-        self.min_turn_radius[i] = lim.min_turn_radius
-        self.min_height[i] = lim.min_height
-        self.safe_distance[i] = lim.safe_distance
-        self.collision_distance[i] = lim.collision_distance
-        self.arrival_radius[i] = s.arrival_radius
-        self.waiver_radius[i] = s.separation_waiver_radius
-        self.max_steps[i] = s.max_steps
-        self.fitness_rate[i] = s.mile_weight + (1.0 - s.mile_weight) * s.oil_per_mile
+        self._limits[:, i, 0] = (  # the columns of kernels.LIMITS, in its order
+            s.dt, lim.v_min, lim.v_max, lim.max_turn, lim.max_climb, lim.min_turn_radius,
+            lim.min_height, lim.safe_distance, lim.collision_distance, s.arrival_radius,
+            s.separation_waiver_radius, s.max_steps,
+            s.mile_weight + (1.0 - s.mile_weight) * s.oil_per_mile)
         nbr, valid = shared_neighbour_table(s.adjacency)
         if nbr.shape[1] != self.n_neighbours:
             raise ValueError(

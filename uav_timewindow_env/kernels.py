@@ -512,8 +512,9 @@ def step_world(
                 arrived[b, u] = False
                 continue
             p_psi, p_gamma, p_speed, dx, dy, dz = integrate(
-                saturate(actions[b, u, 0]), saturate(actions[b, u, 1]),
-                saturate(actions[b, u, 2]), psi[b, u], t_dt,
+                # float(): float32 actions read as the doubles they are, compiled or not
+                saturate(float(actions[b, u, 0])), saturate(float(actions[b, u, 1])),
+                saturate(float(actions[b, u, 2])), psi[b, u], t_dt,
                 v_min[b, 0], v_max[b, 0], max_turn[b, 0], max_climb[b, 0],
                 min_turn_radius[b, 0],
             )

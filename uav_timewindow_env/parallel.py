@@ -255,7 +255,10 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
             stacked = None
         stepped = None
         if stacked is not None and stacked.dtype.kind in "biuf" and stacked.shape == (1, n, 3):
-            joint = stacked.astype(np.float64, copy=False)
+            # float32 (the action space's dtype) goes to the kernel as it is: it reads each
+            # value as a double, the same number a cast gives, without the cast's copy
+            joint = (stacked if stacked.dtype == np.float32
+                     else stacked.astype(np.float64, copy=False))
             stepped = batch._advance(joint, events=False)  # None: not all finite
         if stepped is None:
             for a in live:  # find the culprit and raise its error

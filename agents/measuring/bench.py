@@ -1,8 +1,11 @@
 """Benchmarks (``uav-tw bench ...``): measurements, never timed tests.
 
-``bench env`` (:func:`bench_env`, printed by :func:`format_env_report`) measures, one
-after the other in one process, each for ``seconds`` of random actions after an untimed
-first step, the agent-steps per second of (one row each):
+``bench env`` (:func:`bench_env`, printed by :func:`format_env_report`) measures in one
+process, each for ``seconds`` of random actions after an untimed first step, the
+agent-steps per second of (one row each; the rows run interleaved, ``rounds`` slices of
+``seconds / rounds`` each in turn, so that a drift of the machine's speed weighs on
+every row alike; random actions are drawn ahead in blocks, so the timed loops pay a
+dict build and not the sampler):
 
 - ``floor``: :class:`FloorEnv`, a ``ParallelEnv`` with our env's agents, spaces, dicts and
   infos (the same info keys and ``reward_parts`` dict) and no physics: the ceiling of any
@@ -47,6 +50,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Generator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -166,11 +170,26 @@ class FloorEnv(ParallelEnv):
 ACTION_BLOCK = 1024
 
 
-def _parallel_env_steps(env: ParallelEnv, seconds: float, seed: int) -> tuple[int, float]:
-    """``(agent-steps, seconds)`` of ``env`` under random actions, the live agents counted
-    before each step. The actions are drawn uniformly in the first agent's action box,
-    :data:`ACTION_BLOCK` joint actions ahead (float32 rows, one per possible agent), and
-    cycled through; the ``i``-th live agent takes the ``i``-th row."""
+#: ``loop.send(seconds)`` -> ``(agent-steps, seconds)`` of one more timed slice; a loop is
+#: primed with ``next(loop)``, which builds its env and takes the untimed first step
+Loop = Generator[tuple[int, float], float, None]
+
+
+def _run_once(loop: Loop, seconds: float) -> tuple[int, float]:
+    """One timed slice of ``seconds`` of a fresh ``loop``."""
+    next(loop)
+    try:
+        return loop.send(seconds)
+    finally:
+        loop.close()
+
+
+def _parallel_env_loop(env: ParallelEnv, seed: int) -> Loop:
+    """Slices of ``env`` under random actions, the live agents counted before each step.
+    The actions are drawn uniformly in the first agent's action box, :data:`ACTION_BLOCK`
+    joint actions ahead (float32 rows, one per possible agent), and cycled through; the
+    ``i``-th live agent takes the ``i``-th row. Each slice goes on where the last one
+    stopped."""
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     space = env.action_space(env.possible_agents[0])
@@ -180,18 +199,25 @@ def _parallel_env_steps(env: ParallelEnv, seconds: float, seed: int) -> tuple[in
     joint = [list(rows) for rows in block]  # per step: the agents' action arrays
     env.step({a: env.action_space(a).sample() for a in env.agents})  # untimed: JIT/cache
     env.reset(seed=seed)
-    n = 0
     k = 0
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        live = list(env.agents)  # a copy: counted before the step
-        if not live:
-            env.reset()
-            continue
-        env.step(dict(zip(live, joint[k % ACTION_BLOCK], strict=False)))  # fewer live
-        n += len(live)
-        k += 1
-    return n, time.perf_counter() - t0
+    seconds = yield 0, 0.0
+    while True:
+        n = 0
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            live = list(env.agents)  # a copy: counted before the step
+            if not live:
+                env.reset()
+                continue
+            env.step(dict(zip(live, joint[k % ACTION_BLOCK], strict=False)))  # fewer live
+            n += len(live)
+            k += 1
+        seconds = yield n, time.perf_counter() - t0
+
+
+def _parallel_env_steps(env: ParallelEnv, seconds: float, seed: int) -> tuple[int, float]:
+    """``(agent-steps, seconds)`` of one slice of :func:`_parallel_env_loop`."""
+    return _run_once(_parallel_env_loop(env, seed), seconds)
 
 
 def _rate(steps_and_seconds: tuple[int, float]) -> float:
@@ -199,7 +225,7 @@ def _rate(steps_and_seconds: tuple[int, float]) -> float:
     return n / elapsed
 
 
-def _gymnasium_steps(config: Any, seconds: float, seed: int) -> tuple[int, float]:
+def _gymnasium_loop(config: Any, seed: int) -> Loop:
     import gymnasium
 
     from uav_timewindow_env import GYM_ID
@@ -212,21 +238,22 @@ def _gymnasium_steps(config: Any, seconds: float, seed: int) -> tuple[int, float
     env.reset(seed=seed)
     env.step(np.zeros(shape, dtype=np.float32))  # untimed; the env checker's first step
     env.reset(seed=seed)
-    n = 0
     k = 0
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        live = len(multi.agents)  # UAVs flying before the step
-        _, _, terminated, truncated, _ = env.step(block[k % ACTION_BLOCK])
-        n += live
-        k += 1
-        if terminated or truncated:
-            env.reset()
-    return n, time.perf_counter() - t0
+    seconds = yield 0, 0.0
+    while True:
+        n = 0
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            live = len(multi.agents)  # UAVs flying before the step
+            _, _, terminated, truncated, _ = env.step(block[k % ACTION_BLOCK])
+            n += live
+            k += 1
+            if terminated or truncated:
+                env.reset()
+        seconds = yield n, time.perf_counter() - t0
 
 
-def _batched_steps(config, n_envs: int, seconds: float, seed: int,
-                   threads: int | None = None) -> tuple[int, float]:
+def _batched_loop(config, n_envs: int, seed: int, threads: int | None = None) -> Loop:
     from uav_timewindow_env import BatchedEnv
 
     rng = np.random.default_rng(seed)
@@ -236,38 +263,47 @@ def _batched_steps(config, n_envs: int, seconds: float, seed: int,
     actions = rng.uniform(-1.0, 1.0, size=(16, n_envs, u, 3))
     env.step(actions[0])  # untimed: the kernels' first call compiles or loads them
     env.reset(return_obs=False)
-    n = 0
     k = 0
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        active = env.core.flying  # a new array: the UAVs flying before the step
-        env.step(actions[k % 16])
-        n += int(active.sum())
-        k += 1
-        done = ~env.core.flying.any(axis=1)
-        if done.any():
-            env.reset(np.flatnonzero(done), return_obs=False)
-    return n, time.perf_counter() - t0
+    seconds = yield 0, 0.0
+    while True:
+        n = 0
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            active = env.core.flying  # a new array: the UAVs flying before the step
+            env.step(actions[k % 16])
+            n += int(active.sum())
+            k += 1
+            done = ~env.core.flying.any(axis=1)
+            if done.any():
+                env.reset(np.flatnonzero(done), return_obs=False)
+        seconds = yield n, time.perf_counter() - t0
 
 
-def _sb3_steps(config, n_scenarios: int, seconds: float, seed: int,
-               threads: int | None = None) -> tuple[int, float]:
+def _batched_steps(config, n_envs: int, seconds: float, seed: int,
+                   threads: int | None = None) -> tuple[int, float]:
+    """``(agent-steps, seconds)`` of one slice of :func:`_batched_loop`."""
+    return _run_once(_batched_loop(config, n_envs, seed, threads), seconds)
+
+
+def _sb3_loop(config, n_scenarios: int, seed: int) -> Loop:
     from ..training.sb3_vec_env import UAVVecEnv
 
-    venv = UAVVecEnv(n_scenarios, preset=config, seed=seed, threads=threads)
+    venv = UAVVecEnv(n_scenarios, preset=config, seed=seed)
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1.0, 1.0, size=(16, venv.num_envs, 3)).astype(np.float32)
     venv.reset()
     venv.step(actions[0])  # untimed
-    n = 0
     k = 0
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        live = int(venv.batch.core.flying.sum())  # slots flying (not idle) before the step
-        venv.step(actions[k % 16])
-        n += live
-        k += 1
-    return n, time.perf_counter() - t0
+    seconds = yield 0, 0.0
+    while True:
+        n = 0
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            live = int(venv.batch.core.flying.sum())  # slots flying (not idle) before the step
+            venv.step(actions[k % 16])
+            n += live
+            k += 1
+        seconds = yield n, time.perf_counter() - t0
 
 
 def _import_mpe2() -> tuple[Any, str, str] | None:
@@ -294,18 +330,31 @@ def _import_vmas() -> Any | None:
     return vmas
 
 
-def _vmas_steps(vmas: Any, n_envs: int, seconds: float, seed: int,
-                threads: int) -> tuple[int, float]:
+def _vmas_loop(vmas: Any, n_envs: int, seed: int, threads: int) -> Loop:
+    """Slices of VMAS's ``simple_spread``, torch on ``threads`` threads while a slice runs
+    (and while it is built); the process's own setting is put back between slices, so
+    the rows around it keep theirs."""
     import torch
 
-    before = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
+    def on_threads(fn):
+        before = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            return fn()
+        finally:
+            torch.set_num_threads(before)
+
+    def build():
         env = vmas.make_env("simple_spread", num_envs=n_envs, device="cpu",
                             continuous_actions=True, n_agents=4, max_steps=25, seed=seed)
         env.reset()
         env.step([env.get_random_action(a) for a in env.agents])  # untimed
         env.reset()
+        return env
+
+    env = on_threads(build)
+
+    def run(seconds: float) -> tuple[int, float]:
         n = 0
         t0 = time.perf_counter()
         while time.perf_counter() - t0 < seconds:
@@ -319,8 +368,10 @@ def _vmas_steps(vmas: Any, n_envs: int, seconds: float, seed: int,
                     for i in torch.nonzero(dones).flatten().tolist():
                         env.reset_at(i)
         return n, time.perf_counter() - t0
-    finally:
-        torch.set_num_threads(before)
+
+    seconds = yield 0, 0.0
+    while True:
+        seconds = yield on_threads(lambda s=seconds: run(s))
 
 
 # ---------------------------------------------------------------------- start-up
@@ -331,7 +382,7 @@ t0 = time.perf_counter()
 import uav_timewindow_env as U
 env = U.parallel_env(preset={preset!r})
 env.reset(seed=0)
-env.step({{a: [0.0, 0.0, 0.0] for a in env.agents}})
+env.step({{a: env.action_space(a).sample() for a in env.agents}})  # float32, as policies give
 print("START", time.perf_counter() - t0, U.__file__)
 """
 
@@ -372,8 +423,14 @@ def bench_env(
     sb3_scenarios: int = 16,
     vmas_envs: int = 1024,
     startup: bool = True,
+    rounds: int = 5,
 ) -> EnvReport:
     """Run the env benchmark (see the module docstring).
+
+    :param seconds: measured time per row, in ``rounds`` slices.
+    :param rounds: the rows run interleaved, ``seconds / rounds`` each per round, so a
+        change of the machine's speed during the run (single runs here moved by 30% on
+        unchanged code) weighs on every row alike and not on one row's ratio.
 
     :param threads: numba threads for the extra parallel-kernel rows (1: none) and torch
         threads for VMAS; every other row of ours runs the default, serial kernels.
@@ -383,53 +440,66 @@ def bench_env(
     from uav_timewindow_env.threads import PARALLEL_MIN_BATCH, check_threads
 
     check_threads(threads)  # before any measurement
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
+        raise ValueError(f"rounds must be an integer >= 1, got {rounds!r}")
     config = make_config(preset)
     report = EnvReport()
-    rows = report.rows
-
-    rows.append(EnvRow("floor: a ParallelEnv with our API contract, no physics",
-                       _rate(_parallel_env_steps(FloorEnv(config), seconds, seed))))
-    rows.append(EnvRow("PettingZoo env (parallel_env)", _rate(_parallel_env_steps(
-        parallel_env(preset=config), seconds, seed))))
-    rows.append(EnvRow("Gymnasium view (gymnasium.make)",
-                       _rate(_gymnasium_steps(config, seconds, seed))))
-    for b in batch_sizes:
-        rows.append(EnvRow(f"BatchedEnv B={b}", _rate(_batched_steps(config, b, seconds, seed))))
+    loops: list[tuple[str, Loop | None]] = [
+        ("floor: a ParallelEnv with our API contract, no physics",
+         _parallel_env_loop(FloorEnv(config), seed)),
+        ("PettingZoo env (parallel_env)", _parallel_env_loop(parallel_env(preset=config), seed)),
+        ("Gymnasium view (gymnasium.make)", _gymnasium_loop(config, seed)),
+    ]
+    loops += [(f"BatchedEnv B={b}", _batched_loop(config, b, seed)) for b in batch_sizes]
     if threads > 1:
-        for b in batch_sizes:
-            if b >= PARALLEL_MIN_BATCH:
-                rows.append(EnvRow(
-                    f"BatchedEnv B={b}, {threads} threads (prange)",
-                    _rate(_batched_steps(config, b, seconds, seed, threads=threads))))
+        loops += [(f"BatchedEnv B={b}, {threads} threads (prange)",
+                   _batched_loop(config, b, seed, threads=threads))
+                  for b in batch_sizes if b >= PARALLEL_MIN_BATCH]
     name = f"SB3 adapter UAVVecEnv.step ({sb3_scenarios} scenarios)"
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
-        rows.append(EnvRow(name, None, "not installed"))
+        loops.append((name, None))
         report.missing.append(
             "!!! stable-baselines3 is NOT INSTALLED: no SB3 adapter row"
             " (pip install 'uav-timewindow[rl]')")
     else:
-        rows.append(EnvRow(name, _rate(_sb3_steps(config, sb3_scenarios, seconds, seed))))
+        loops.append((name, _sb3_loop(config, sb3_scenarios, seed)))
     found = _import_mpe2()
     if found is None:
-        rows.append(EnvRow("MPE2 simple_spread (continuous)", None, "not installed"))
+        loops.append(("MPE2 simple_spread (continuous)", None))
         report.missing.append(
             f"!!! mpe2 is NOT INSTALLED: no MPE2 row and no ratios ({INSTALL_HINT})")
     else:
         module, version_name, version = found
         name = f"MPE2 {version_name} (continuous, 3 agents; mpe2 {version})"
-        env = module.parallel_env(continuous_actions=True)
-        rows.append(EnvRow(name, _rate(_parallel_env_steps(env, seconds, seed))))
+        loops.append((name, _parallel_env_loop(module.parallel_env(continuous_actions=True),
+                                               seed)))
         report.reference = name
     vmas = _import_vmas()
     name = f"VMAS simple_spread B={vmas_envs} (torch CPU, {threads} thread(s), 4 agents)"
     if vmas is None:
-        rows.append(EnvRow(name, None, "not installed"))
+        loops.append((name, None))
         report.missing.append(f"!!! vmas is NOT INSTALLED: no VMAS row ({INSTALL_HINT})")
     else:
-        rows.append(EnvRow(name, _rate(_vmas_steps(vmas, vmas_envs, seconds, seed,
-                                                   threads))))
+        loops.append((name, _vmas_loop(vmas, vmas_envs, seed, threads)))
+    live = [(name, loop) for name, loop in loops if loop is not None]
+    for _, loop in live:  # build every env and take its untimed first step
+        next(loop)
+    totals = {name: [0, 0.0] for name, _ in live}
+    for _ in range(rounds):  # interleaved: a drift of the machine's speed meets every row
+        for name, loop in live:
+            n, elapsed = loop.send(seconds / rounds)
+            totals[name][0] += n
+            totals[name][1] += elapsed
+    for _, loop in live:
+        loop.close()
+    for name, loop in loops:
+        if loop is None:
+            report.rows.append(EnvRow(name, None, "not installed"))
+        else:
+            n, elapsed = totals[name]
+            report.rows.append(EnvRow(name, n / elapsed))
     if startup:
         with tempfile.TemporaryDirectory(prefix="uav_tw_numba_cache_") as cache:
             report.cold_start = _start_time(cache, preset)

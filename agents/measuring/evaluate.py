@@ -108,8 +108,19 @@ def agent_label(spec: str) -> str:
 
 def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = False):
     """The agent an ``--agents`` entry names (``trust_pickle``: see
-    :meth:`agents.acting.ppo_agent.PPOAgent.load`)."""
+    :meth:`agents.acting.ppo_agent.PPOAgent.load`).
+
+    A learned policy (``ppo=DIR``, ``rllib=DIR``) sets this process's torch to one thread:
+    a small MLP acts fastest so, and the evaluation's workers already take every core
+    (with torch's default of one thread per core, two workers on two cores ran four
+    threads, and a policy's compute per episode grew with the number of policies
+    evaluated together)."""
     from ..acting.reference import RandomAgent, StraightLineAgent
+
+    if spec.startswith(("ppo=", "rllib=")):
+        import torch
+
+        torch.set_num_threads(1)
 
     if spec == "straight":
         return StraightLineAgent()
