@@ -812,6 +812,9 @@ def main(argv: list[str] | None = None) -> int:
         return commands[args.command](args)  # argparse enforces the choices
     except SweepInterrupted as exc:  # a resumable sweep stopped by SIGINT/SIGTERM
         return _interrupted(args.command, argv, exc)
+    except KeyboardInterrupt:  # Ctrl-C in a command that is not a resumable sweep
+        print(f"\nuav-tw {args.command}: interrupted by Ctrl-C", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -244,3 +244,16 @@ def test_a_signal_never_cuts_a_record_short():
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(1)
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_ctrl_c_stops_a_benchmark_with_one_line():
+    """A command that is not a resumable sweep (here ``bench env``) stops on Ctrl-C with
+    one line and exit code 130, not a traceback."""
+    proc = _start(["bench", "env", "--seconds", "120", "--no-startup", "--batch-sizes", "1"])
+    time.sleep(10)  # past the imports: building the rows or measuring them
+    assert proc.poll() is None, proc.communicate()[1][-2000:]
+    code, err, seconds = _stop(proc, lambda: os.killpg(proc.pid, signal.SIGINT))
+    assert code == 130, err[-3000:]
+    assert "Traceback" not in err, err[-3000:]
+    assert err.strip().splitlines()[-1] == "uav-tw bench: interrupted by Ctrl-C"
+    assert seconds < STOP_SECONDS
