@@ -240,9 +240,15 @@ def test_a_signal_never_cuts_a_record_short():
             steps.append("written")
         steps.append("not reached")
     assert steps == ["written"] and exc.value.exit_code == 143
-    with pytest.raises(SweepInterrupted), StopSignals():
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(1)
+    # SIGINT as from a terminal: a background job (nohup ... &) inherits it ignored, and
+    # StopSignals rightly leaves an ignored signal alone
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(SweepInterrupted), StopSignals():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+    finally:
+        signal.signal(signal.SIGINT, old_int)
     assert signal.getsignal(signal.SIGTERM) is before
 
 
