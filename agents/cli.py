@@ -813,7 +813,14 @@ def main(argv: list[str] | None = None) -> int:
     except SweepInterrupted as exc:  # a resumable sweep stopped by SIGINT/SIGTERM
         return _interrupted(args.command, argv, exc)
     except KeyboardInterrupt:  # Ctrl-C in a command that is not a resumable sweep
-        print(f"\nuav-tw {args.command}: interrupted by Ctrl-C", file=sys.stderr)
+        line = f"uav-tw {args.command}: interrupted by Ctrl-C"
+        if args.command == "train":  # it checkpoints as it goes
+            import shlex
+
+            again = argv if "--resume" in argv else [*argv, "--resume"]
+            line += (f"; the checkpoints in {args.out / 'checkpoints'} stay; resume with:"
+                     f" uav-tw {shlex.join(again)}")
+        print(f"\n{line}", file=sys.stderr)
         return 130
 
 

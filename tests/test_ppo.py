@@ -100,8 +100,10 @@ def test_a_killed_run_resumes_to_where_an_uninterrupted_one_ends(trained, tmp_pa
 
     monkeypatch.setattr(ppo_checkpoint, "write_checkpoint", write_then_die)
     run = tmp_path / "run"
-    with pytest.raises(KeyboardInterrupt):
-        main(["train", *TINY, "--out", str(run)])
+    assert main(["train", *TINY, "--out", str(run)]) == 130  # as Ctrl-C would end it
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last.startswith("uav-tw train: interrupted by Ctrl-C; the checkpoints in ")
+    assert last.endswith(f"resume with: uav-tw train {' '.join(TINY)} --out {run} --resume")
     monkeypatch.undo()
     assert [p.name for p in (run / "checkpoints").iterdir()] == ["step_512.pt"]
     assert main(["train", *TINY, "--out", str(run)]) == 2  # a new run would overwrite it

@@ -280,3 +280,28 @@ def test_start_exactly_min_height_above_the_terrain_is_accepted(make_scenario):
     with pytest.raises(ValueError, match=r"goals\[1\]=\[80\.0, 20\.0, -1\.0\] lies outside"):
         build_scenario([[10.0, 10.0, 5.0], [10.0, 90.0, 20.0]],
                        [[80.0, 80.0, 30.0], [80.0, 20.0, -1.0]])
+
+
+def test_configs_with_list_or_array_fields_draw_as_their_tuple_twins():
+    """The draw keeps what a fixed goal and fixed starts derive, and the terrain's probe
+    inputs, on the config itself: never by hashing it, whose fields may be lists or
+    arrays (a hash of such a config raised TypeError at the first reset)."""
+    from uav_timewindow_env import TerrainConfig
+
+    starts = [[10, 10, 10], [10, 90, 10], [90, 10, 10], [90, 90, 10]]
+    twins = [
+        ({"starts": starts}, {"starts": tuple(map(tuple, starts))}),
+        ({"starts": np.array(starts, dtype=float)}, {"starts": tuple(map(tuple, starts))}),
+        ({"terrain": TerrainConfig(height_range=[20, 60])}, {}),
+        ({"graph": np.ones((4, 4)) - np.eye(4)}, {"graph": "complete"}),
+        ({"windows": [[1, 50]] * 4}, {"windows": ((1, 50),) * 4}),
+    ]
+    for loose, strict in twins:
+        a, b = make_config("paper", **loose), make_config("paper", **strict)
+        ra, rb = np.random.default_rng(3), np.random.default_rng(3)
+        for _ in range(3):  # the kept values serve the later draws
+            assert a.sample(ra) == b.sample(rb)
+    cfg = make_config("paper")
+    first = cfg.sample(np.random.default_rng(0))
+    assert cfg == make_config("paper") and "_kept_parts" not in repr(cfg)
+    assert first == make_config("paper").sample(np.random.default_rng(0))

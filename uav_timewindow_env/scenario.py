@@ -430,7 +430,6 @@ def goal_slots(goal: np.ndarray, starts: np.ndarray, radius: float) -> np.ndarra
 
 
 _SLOTS = ValueCache()  # the last 64 distinct (goal, starts, radius)
-_PARTS = ValueCache()  # ScenarioConfig._parts of the last 64 (config, fixed goal, starts)
 
 
 def _shared_goal_slots(goal: np.ndarray, starts: np.ndarray, radius: float) -> np.ndarray:
@@ -603,8 +602,12 @@ class ScenarioConfig:
         goal = self._draw_goal(rng, lower, upper)
         starts = self._draw_starts(rng, lower, upper, goal)
         if self.goal is not None and self.starts is not None:  # the same every draw
-            parts = _PARTS.get((self, goal.tobytes(), starts.tobytes()),
-                               lambda: self._parts(goal, starts))
+            key = (goal.tobytes(), starts.tobytes())
+            kept = self.__dict__.get("_kept_parts")  # not a field: this config's last draw
+            if kept is None or kept[0] != key:
+                kept = (key, self._parts(goal, starts))
+                object.__setattr__(self, "_kept_parts", kept)
+            parts = kept[1]
         else:
             parts = self._parts(goal, starts)
         slots, windows, headings, adjacency, max_steps = parts
@@ -635,7 +638,9 @@ class ScenarioConfig:
     def _parts(self, goal: np.ndarray, starts: np.ndarray) -> tuple[Any, ...]:
         """What a draw derives from its goal and starts before the terrain: the slots,
         windows, start headings, adjacency and ``max_steps`` (the caller copies the
-        arrays it keeps: a fixed goal and fixed starts share one result)."""
+        arrays it keeps: with a fixed goal and fixed starts every draw of this config
+        shares one result, kept on the instance; not by hashing the config, whose fields
+        may be lists or arrays)."""
         slots = _shared_goal_slots(goal, starts, self.slot_radius)
         windows = self._windows(starts, slots)
         rel = slots - starts

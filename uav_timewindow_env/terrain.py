@@ -23,7 +23,6 @@ import numpy as np
 
 from . import kernels
 from .validation import integer
-from .value_cache import ValueCache
 
 __all__ = ["Terrain", "TerrainConfig", "terrain_height"]
 
@@ -243,10 +242,13 @@ class TerrainConfig:
 
         :raises RuntimeError: when a peak cannot be placed in ``max_tries`` draws.
         """
-        px, py, ceiling, box, ranges = _PROBES.get(
-            (self, keep_clear.shape, keep_clear.tobytes(), lower.tobytes(), upper.tobytes(),
-             float(min_height)),
-            lambda: self._probes(lower, upper, keep_clear, min_height))
+        key = (keep_clear.shape, keep_clear.tobytes(), lower.tobytes(), upper.tobytes(),
+               float(min_height))
+        kept = self.__dict__.get("_kept_probes")  # not a field: this config's last inputs
+        if kept is None or kept[0] != key:
+            kept = (key, self._probes(lower, upper, keep_clear, min_height))
+            object.__setattr__(self, "_kept_probes", kept)
+        px, py, ceiling, box, ranges = kept[1]
         current = np.full(px.shape, self.base_height)
         peaks = np.empty((self.n_peaks, 5))
         used = np.zeros(1, dtype=np.int64)
@@ -282,8 +284,8 @@ class TerrainConfig:
                 min_height: float) -> tuple[np.ndarray, ...]:
         """What :meth:`sample`'s kernel reads besides the random numbers: the probe
         points' x and y, the ceiling at each, the centres' box and the height and spread
-        ranges; shared by every draw with the same inputs (the paper preset's every draw),
-        which only read them.
+        ranges; kept on the instance for the next draw with the same inputs (the paper
+        preset's every draw), which only reads them.
 
         :raises RuntimeError: the base height already breaks a ceiling.
         """
@@ -298,9 +300,6 @@ class TerrainConfig:
                 np.ascontiguousarray(probes[..., 1].reshape(-1)), ceiling,
                 np.array([lower[:2] + self.margin, upper[:2] - self.margin]),
                 np.array([self.height_range, self.spread_range], dtype=np.float64))
-
-
-_PROBES = ValueCache()  # the kernel inputs of the last 64 (config, points, box, min height)
 
 
 def _clear_probes(points: np.ndarray, radius: float) -> np.ndarray:
