@@ -84,15 +84,21 @@ def test_seed_gives_identical_rollouts():
     assert not np.array_equal(a[0], c[0])
 
 
+def _stepped(adapter: UAVVecEnv, steps: int) -> tuple[UAVVecEnv, np.random.Generator]:
+    """``adapter`` reset and stepped ``steps`` times with seeded random actions, and the
+    generator of the actions, to go on with."""
+    adapter.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        adapter.step(rng.uniform(-1, 1, (adapter.num_envs, 3)))
+    return adapter, rng
+
+
 def test_set_state_continues_bit_for_bit_across_resets():
     """An adapter given another's get_state() steps on identically, through crashes and
     the auto-resets that draw new scenarios from the restored generator."""
     cfg = make_config("paper", max_steps=15)
-    a = UAVVecEnv(2, config=cfg, seed=3)
-    a.reset()
-    rng = np.random.default_rng(0)
-    for _ in range(9):
-        a.step(rng.uniform(-1, 1, (8, 3)))
+    a, rng = _stepped(UAVVecEnv(2, config=cfg, seed=3), 9)
     b = UAVVecEnv(2, config=cfg, seed=99)  # another seed: other scenarios until restored
     b.reset()
     b.set_state(a.get_state())
@@ -170,3 +176,39 @@ def test_the_supersuit_route_runs_ppo_to_the_end_of_episodes():
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=256, n_epochs=1, device="cpu")
     model.learn(1024)  # > 2 episodes of max_steps: the route must reset at episode ends
     assert model.num_timesteps >= 1024
+
+
+def test_set_state_rebinds_the_views_and_takes_a_state_saved_before_the_start_block():
+    """set_state keeps the core's limit columns and start arrays views of their blocks
+    (a restored copy beside the block went stale at the next scenario with another
+    max_steps), and a state saved without ``core._start_state`` (session 7's format,
+    in checkpoints of runs to resume) continues as the full state does."""
+    from uav_timewindow_env import kernels
+
+    cfg = make_config("random", n_uavs=4)
+    a, rng = _stepped(UAVVecEnv(2, preset=cfg, seed=3), 5)
+    state = a.get_state()
+    old = {**state, "arrays": {k: v for k, v in state["arrays"].items()
+                               if k != "core._start_state"}}
+    clones = []
+    for given in (state, old):
+        b = UAVVecEnv(2, preset=cfg, seed=99)
+        b.reset()
+        b.set_state(given)
+        core = b.batch.core
+        for name, column in zip(kernels.LIMITS, core._limits, strict=True):
+            assert np.shares_memory(getattr(core, name), column), name
+        assert np.shares_memory(core.start_psi, core._start_state)
+        np.testing.assert_array_equal(core._start_state, a.batch.core._start_state)
+        clones.append(b)
+    steps = set()
+    for _ in range(80):  # through auto-resets to new random scenarios
+        act = rng.uniform(-1, 1, (8, 3))
+        want = a.step(act)
+        for b in clones:
+            got = b.step(act)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+            np.testing.assert_array_equal(b.batch.core.max_steps, a.batch.core.max_steps)
+        steps.add(tuple(a.batch.core.max_steps.ravel()))
+    assert len(steps) > 1  # scenarios with other max_steps were loaded

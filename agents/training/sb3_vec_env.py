@@ -133,7 +133,9 @@ class UAVVecEnv(VecEnv):
         :raises ValueError: a state of another shape or generator, naming the entry.
         """
         core = self.batch.core
-        arrays = state["arrays"]
+        arrays = dict(state["arrays"])
+        if "core._start_state" not in arrays and "core.start_psi" in arrays:
+            arrays["core._start_state"] = _start_block(arrays)  # saved before the block
         mine = self.get_state()["arrays"]
         if set(arrays) != set(mine):
             raise ValueError(f"state: arrays {sorted(set(arrays) ^ set(mine))} do not match"
@@ -153,6 +155,7 @@ class UAVVecEnv(VecEnv):
                 core._state = block
             elif name.startswith("core."):
                 setattr(core, name[5:], np.array(value))
+        core._bind_views()  # the limit columns and start arrays: views of their blocks
         self.batch.eta = np.array(arrays["eta"])
         self._returns[:] = arrays["returns"]
         self._lengths[:] = arrays["lengths"]
@@ -260,3 +263,19 @@ class UAVVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper],
                        indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
+
+
+def _start_block(arrays: dict[str, Any]) -> np.ndarray:
+    """The core's ``_start_state`` block from the ``start_*`` arrays of a state saved
+    before the core kept them as one block (session 7 and before): a reset's float state,
+    rows :data:`~uav_timewindow_env.core.STATE_ROWS`."""
+    psi = np.asarray(arrays["core.start_psi"], dtype=np.float64)
+    block = np.zeros((len(STATE_ROWS), *psi.shape))
+    block[STATE_ROWS.index("psi")] = psi
+    block[STATE_ROWS.index("speed")] = arrays["core.start_speed"]
+    block[STATE_ROWS.index("arrival_time")] = np.nan
+    block[STATE_ROWS.index("clearance")] = arrays["core.start_clearance"]
+    block[STATE_ROWS.index("goal_dist")] = arrays["core.start_goal_dist"]
+    block[STATE_ROWS.index("min_clearance")] = arrays["core.start_clearance"]
+    block[STATE_ROWS.index("min_separation")] = np.inf
+    return block
