@@ -611,3 +611,20 @@ def test_a_pickled_core_keeps_its_views_and_loads_new_scenarios_as_the_original(
         x, y = env.step(acts), clone.step(acts)
         np.testing.assert_array_equal(x.obs, y.obs)
         np.testing.assert_array_equal(x.reward, y.reward)
+
+
+def test_a_core_pickled_before_the_start_block_loads():
+    """A pickle of session 7's core holds the start arrays and no ``_start_state``: it
+    loads with the block rebuilt from them, the same as a reset makes it."""
+    from uav_timewindow_env import BatchedEnv, make_config
+
+    env = BatchedEnv([make_config("paper").sample(np.random.default_rng(i)) for i in range(2)])
+    core = env.core
+    state = core.__getstate__()
+    block = state.pop("_start_state")
+    for name in ("start_psi", "start_speed", "start_clearance", "start_goal_dist"):
+        state[name] = getattr(core, name).copy()  # as the old pickles held them
+    old = object.__new__(type(core))
+    old.__setstate__(state)
+    np.testing.assert_array_equal(old._start_state, block)
+    assert np.shares_memory(old.start_psi, old._start_state)

@@ -52,6 +52,7 @@ __all__ = [
     "BatchedCore",
     "CoreRows",
     "StepEvents",
+    "start_block",
 ]
 
 # the rows of the (B, U) float state in its block (BatchedCore._state; .kernels.step_env)
@@ -60,6 +61,24 @@ STATE_ROWS = ("psi", "gamma", "speed", "arrival_time", "path_length", "clearance
 
 # status codes FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = 0 ... 5
 STATUS_NAMES = ("flying", "arrived", "crashed", "collided", "out_of_bounds", "timeout")
+
+
+def start_block(psi: np.ndarray, speed: np.ndarray, clearance: np.ndarray,
+                goal_dist: np.ndarray) -> np.ndarray:
+    """A reset's float state in the layout of the state block (rows :data:`STATE_ROWS`)
+    from its four varying parts, each ``(B, U)``: heading, speed, clearance (also the
+    lowest clearance so far) and distance to the slot; level, nothing flown, not arrived
+    (NaN), no approach yet (inf). What :class:`BatchedCore` keeps as ``_start_state``."""
+    psi = np.asarray(psi, dtype=np.float64)
+    block = np.zeros((len(STATE_ROWS), *psi.shape))
+    block[STATE_ROWS.index("psi")] = psi
+    block[STATE_ROWS.index("speed")] = speed
+    block[STATE_ROWS.index("arrival_time")] = np.nan
+    block[STATE_ROWS.index("clearance")] = clearance
+    block[STATE_ROWS.index("goal_dist")] = goal_dist
+    block[STATE_ROWS.index("min_clearance")] = clearance
+    block[STATE_ROWS.index("min_separation")] = np.inf
+    return block
 
 
 def _state_row(row: int, doc: str) -> property:
@@ -153,9 +172,8 @@ class BatchedCore:
         self.starts = np.zeros((b, u, 3))
         # each slot's float state at a reset, in the layout of the state block (one copy
         # resets it); the start_* arrays are rows of it
-        self._start_state = np.zeros((len(STATE_ROWS), b, u))
-        self._start_state[STATE_ROWS.index("arrival_time")] = np.nan
-        self._start_state[STATE_ROWS.index("min_separation")] = np.inf
+        zeros = np.zeros((b, u))
+        self._start_state = start_block(zeros, zeros, zeros, zeros)
         self._bind_views()
         self.neighbours = np.zeros((b, u, self.n_neighbours), dtype=np.intp)
         self.neighbour_valid = np.zeros((b, u, self.n_neighbours), dtype=bool)
@@ -186,6 +204,10 @@ class BatchedCore:
         return state
 
     def __setstate__(self, state: dict) -> None:
+        if "_start_state" not in state:  # pickled before the start block (session 7)
+            state = {**state, "_start_state": start_block(
+                state["start_psi"], state["start_speed"], state["start_clearance"],
+                state["start_goal_dist"])}
         self.__dict__.update(state)
         self._bind_views()
 

@@ -54,7 +54,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from uav_timewindow_env import BatchedEnv, RewardWeights, ScenarioConfig, make_config
-from uav_timewindow_env.core import ARRIVED, STATE_ROWS, STATUS_NAMES
+from uav_timewindow_env.core import ARRIVED, STATE_ROWS, STATUS_NAMES, start_block
 from uav_timewindow_env.observations import estimated_arrival, observe
 from uav_timewindow_env.rewards import window_distance
 from uav_timewindow_env.scenario import preset_argument
@@ -265,17 +265,9 @@ class UAVVecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
+
 def _start_block(arrays: dict[str, Any]) -> np.ndarray:
     """The core's ``_start_state`` block from the ``start_*`` arrays of a state saved
-    before the core kept them as one block (session 7 and before): a reset's float state,
-    rows :data:`~uav_timewindow_env.core.STATE_ROWS`."""
-    psi = np.asarray(arrays["core.start_psi"], dtype=np.float64)
-    block = np.zeros((len(STATE_ROWS), *psi.shape))
-    block[STATE_ROWS.index("psi")] = psi
-    block[STATE_ROWS.index("speed")] = arrays["core.start_speed"]
-    block[STATE_ROWS.index("arrival_time")] = np.nan
-    block[STATE_ROWS.index("clearance")] = arrays["core.start_clearance"]
-    block[STATE_ROWS.index("goal_dist")] = arrays["core.start_goal_dist"]
-    block[STATE_ROWS.index("min_clearance")] = arrays["core.start_clearance"]
-    block[STATE_ROWS.index("min_separation")] = np.inf
-    return block
+    before the core kept them as one block (session 7 and before)."""
+    return start_block(arrays["core.start_psi"], arrays["core.start_speed"],
+                       arrays["core.start_clearance"], arrays["core.start_goal_dist"])
