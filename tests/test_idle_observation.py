@@ -44,7 +44,7 @@ def test_observe_marks_only_what_it_is_told():
     eta = estimated_arrival(env.core)
     full = observe(env.core, eta)
     idle = np.array([[False, True, False, True]])
-    some = observe(env.core, eta, idle)
+    some = observe(env.core, eta, ~idle)  # observed: all but the idle ones
     assert not some[idle].any()
     np.testing.assert_array_equal(some[~idle], full[~idle])
     assert (env.core.status == FLYING).all() and full.any(axis=-1).all()

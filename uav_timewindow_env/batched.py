@@ -221,7 +221,7 @@ class BatchedEnv:
                                       events.collided, events.out_of_bounds)
             flags[TERMINATED_ROW] = events.terminated
             flags[TRUNCATED_ROW] = events.active & ~events.terminated & events.truncated[:, None]
-            return observe(core, self.eta, ~events.active), floats, flags, events
+            return observe(core, self.eta, events.active), floats, flags, events
         obs = np.empty((b, u, self.obs_size), dtype=np.float32)
         finite = kernels.step_env(
             actions, core.goals, core.windows, core.lower, core.upper, core.base_height,

@@ -611,12 +611,12 @@ def neighbour_flag(code):
 @_kernel
 def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goals, windows,
             lower, upper, base_height, peaks, dt, v_min, v_max, max_climb, arrival_radius,
-            max_steps, neighbours, neighbour_valid, lookahead, route, idle, out):
+            max_steps, neighbours, neighbour_valid, lookahead, route, observed, out):
     """Every UAV's observation (the table of :mod:`.observations`) into the float32
     ``out`` ``(B, U, 22 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times,
     ``route`` the fractions of the straight line to the slot where the terrain is probed.
-    A UAV with ``idle[b, u]`` (a step's UAVs that were no longer flying when it began)
-    gets zeros, the idle observation, and costs no terrain probes; its state still
+    A UAV without ``observed[b, u]`` (in a step: one that was no longer flying when it
+    began) gets zeros, the idle observation, and costs no terrain probes; its state still
     enters its neighbours' observations.
     The terrain along both lines comes from :func:`two_line_heights` (equal to Eq 1 point
     by point up to rounding), so the ``lookahead`` distances must be whole multiples of
@@ -668,7 +668,7 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
             eta_off = 0.0 if math.isnan(eta[b, u]) else eta[b, u] - t_c
             eta_err[u] = eta_off / horizon
             o = out[b, u]
-            if idle[b, u]:
+            if not observed[b, u]:
                 o[:] = 0.0
                 continue
             left = t_c - t
@@ -715,7 +715,7 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
             o[21] = saturate(climb_need)
         two_v = 2.0 * v_max[b, 0]
         for u in range(n_uavs):
-            if idle[b, u]:
+            if not observed[b, u]:
                 continue
             o = out[b, u]
             p = pos[b, u]
@@ -932,12 +932,10 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
     v_max = limits[2]
     arrival_radius = limits[9]
     failed_before = np.empty((n_envs, n_uavs), dtype=np.bool_)
-    idle = np.empty((n_envs, n_uavs), dtype=np.bool_)
     for b in range(n_envs):
         for u in range(n_uavs):
             code = status[b, u]
             failed_before[b, u] = CRASHED <= code <= OUT_OF_BOUNDS
-            idle[b, u] = code != FLYING
     step_world(
         actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, limits[3],
         limits[4], limits[5], limits[8], arrival_radius, limits[10], limits[11], any_waiver,
@@ -964,5 +962,5 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
     observe(floats[12], new_pos, floats[0], floats[1], floats[2], new_status, floats[5],
             floats[6], new_time, goals, windows, lower, upper, base_height, peaks, dt, v_min,
             v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
-            lookahead, route, idle, obs)
+            lookahead, route, flags[0], obs)  # observed: the UAVs that flew
     return True

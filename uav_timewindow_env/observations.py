@@ -133,20 +133,21 @@ def estimated_arrival(core: BatchedCore | CoreRows) -> np.ndarray:
 
 
 def observe(core: BatchedCore | CoreRows, eta: np.ndarray,
-            idle: np.ndarray | None = None) -> np.ndarray:
+            observed: np.ndarray | None = None) -> np.ndarray:
     """``(B, U, 22 + 8K)`` float32 observations of every UAV (see the module table).
 
     :param core: the core, or some of its rows (:meth:`BatchedCore.rows`).
     :param eta: ``(B, U)`` estimated arrival times (:func:`estimated_arrival`).
-    :param idle: ``(B, U)`` bool, the UAVs that get zeros, the idle observation (a step's
-        UAVs that had ended before it: :meth:`BatchedEnv.step`); ``None``: none.
+    :param observed: ``(B, U)`` bool, the UAVs observed; the others get zeros, the idle
+        observation (in :meth:`BatchedEnv.step`: the UAVs that had ended before the
+        step); ``None``: every UAV.
     """
     b, u, k = core.n_envs, core.n_uavs, core.n_neighbours
     eta = np.ascontiguousarray(eta, dtype=np.float64)
     if eta.shape != (b, u):
         raise ValueError(f"eta must have shape {(b, u)}, got {eta.shape}")
-    idle = (np.zeros((b, u), dtype=bool) if idle is None
-            else np.ascontiguousarray(idle, dtype=bool))
+    observed = (np.ones((b, u), dtype=bool) if observed is None
+                else np.ascontiguousarray(observed, dtype=bool))
     out = np.empty((b, u, observation_size(k)), dtype=np.float32)
     kernel = kernels.observe_parallel if use_parallel(b, core.threads) else kernels.observe
     kernel(
@@ -154,6 +155,6 @@ def observe(core: BatchedCore | CoreRows, eta: np.ndarray,
         core.goal_dist, core.time, core.goals, core.windows, core.lower, core.upper,
         core.base_height, core.peaks, core.dt, core.v_min, core.v_max, core.max_climb,
         core.arrival_radius, core.max_steps, core.neighbours, core.neighbour_valid,
-        LOOKAHEAD, ROUTE, idle, out,
+        LOOKAHEAD, ROUTE, observed, out,
     )
     return out

@@ -50,7 +50,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -170,8 +170,9 @@ class FloorEnv(ParallelEnv):
 ACTION_BLOCK = 1024
 
 
-#: ``loop.send(seconds)`` -> ``(agent-steps, seconds)`` of one more timed slice; a loop is
-#: primed with ``next(loop)``, which builds its env and takes the untimed first step
+#: ``loop.send(seconds)`` -> ``(agent-steps, seconds)`` of one more timed slice, after
+#: ``next(loop)`` primes it (the env is built, and its untimed first step taken, when the
+#: loop is made)
 Loop = Generator[tuple[int, float], float, None]
 
 
@@ -182,6 +183,25 @@ def _run_once(loop: Loop, seconds: float) -> tuple[int, float]:
         return loop.send(seconds)
     finally:
         loop.close()
+
+
+def _timed(step: Callable[[], int],
+           around: Callable[[Callable[[], tuple[int, float]]], tuple[int, float]]
+           | None = None) -> Loop:
+    """The slices of every row: ``step()`` takes one step of a built env and returns the
+    agent-steps it counts; a slice steps until its seconds are up. ``around`` runs each
+    whole slice (VMAS: under its torch threads)."""
+    def one_slice(seconds: float) -> tuple[int, float]:
+        n = 0
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            n += step()
+        return n, time.perf_counter() - t0
+
+    seconds = yield 0, 0.0
+    while True:
+        seconds = yield (one_slice(seconds) if around is None
+                         else around(lambda s=seconds: one_slice(s)))
 
 
 def _parallel_env_loop(env: ParallelEnv, seed: int) -> Loop:
@@ -200,19 +220,18 @@ def _parallel_env_loop(env: ParallelEnv, seed: int) -> Loop:
     env.step({a: env.action_space(a).sample() for a in env.agents})  # untimed: JIT/cache
     env.reset(seed=seed)
     k = 0
-    seconds = yield 0, 0.0
-    while True:
-        n = 0
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            live = list(env.agents)  # a copy: counted before the step
-            if not live:
-                env.reset()
-                continue
-            env.step(dict(zip(live, joint[k % ACTION_BLOCK], strict=False)))  # fewer live
-            n += len(live)
-            k += 1
-        seconds = yield n, time.perf_counter() - t0
+
+    def step() -> int:
+        nonlocal k
+        live = list(env.agents)  # a copy: counted before the step
+        if not live:
+            env.reset()
+            return 0
+        env.step(dict(zip(live, joint[k % ACTION_BLOCK], strict=False)))  # fewer live
+        k += 1
+        return len(live)
+
+    return _timed(step)
 
 
 def _parallel_env_steps(env: ParallelEnv, seconds: float, seed: int) -> tuple[int, float]:
@@ -239,18 +258,17 @@ def _gymnasium_loop(config: Any, seed: int) -> Loop:
     env.step(np.zeros(shape, dtype=np.float32))  # untimed; the env checker's first step
     env.reset(seed=seed)
     k = 0
-    seconds = yield 0, 0.0
-    while True:
-        n = 0
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            live = len(multi.agents)  # UAVs flying before the step
-            _, _, terminated, truncated, _ = env.step(block[k % ACTION_BLOCK])
-            n += live
-            k += 1
-            if terminated or truncated:
-                env.reset()
-        seconds = yield n, time.perf_counter() - t0
+
+    def step() -> int:
+        nonlocal k
+        live = len(multi.agents)  # UAVs flying before the step
+        _, _, terminated, truncated, _ = env.step(block[k % ACTION_BLOCK])
+        k += 1
+        if terminated or truncated:
+            env.reset()
+        return live
+
+    return _timed(step)
 
 
 def _batched_loop(config, n_envs: int, seed: int, threads: int | None = None) -> Loop:
@@ -264,19 +282,18 @@ def _batched_loop(config, n_envs: int, seed: int, threads: int | None = None) ->
     env.step(actions[0])  # untimed: the kernels' first call compiles or loads them
     env.reset(return_obs=False)
     k = 0
-    seconds = yield 0, 0.0
-    while True:
-        n = 0
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            active = env.core.flying  # a new array: the UAVs flying before the step
-            env.step(actions[k % 16])
-            n += int(active.sum())
-            k += 1
-            done = ~env.core.flying.any(axis=1)
-            if done.any():
-                env.reset(np.flatnonzero(done), return_obs=False)
-        seconds = yield n, time.perf_counter() - t0
+
+    def step() -> int:
+        nonlocal k
+        active = env.core.flying  # a new array: the UAVs flying before the step
+        env.step(actions[k % 16])
+        k += 1
+        done = ~env.core.flying.any(axis=1)
+        if done.any():
+            env.reset(np.flatnonzero(done), return_obs=False)
+        return int(active.sum())
+
+    return _timed(step)
 
 
 def _batched_steps(config, n_envs: int, seconds: float, seed: int,
@@ -294,16 +311,15 @@ def _sb3_loop(config, n_scenarios: int, seed: int) -> Loop:
     venv.reset()
     venv.step(actions[0])  # untimed
     k = 0
-    seconds = yield 0, 0.0
-    while True:
-        n = 0
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            live = int(venv.batch.core.flying.sum())  # slots flying (not idle) before the step
-            venv.step(actions[k % 16])
-            n += live
-            k += 1
-        seconds = yield n, time.perf_counter() - t0
+
+    def step() -> int:
+        nonlocal k
+        live = int(venv.batch.core.flying.sum())  # slots flying (not idle) before the step
+        venv.step(actions[k % 16])
+        k += 1
+        return live
+
+    return _timed(step)
 
 
 def _import_mpe2() -> tuple[Any, str, str] | None:
@@ -354,24 +370,18 @@ def _vmas_loop(vmas: Any, n_envs: int, seed: int, threads: int) -> Loop:
 
     env = on_threads(build)
 
-    def run(seconds: float) -> tuple[int, float]:
-        n = 0
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            live = len(env.agents) * n_envs  # every environment runs until all end
-            _, _, dones, _ = env.step([env.get_random_action(a) for a in env.agents])
-            n += live
-            if bool(dones.any()):
-                if bool(dones.all()):
-                    env.reset()
-                else:
-                    for i in torch.nonzero(dones).flatten().tolist():
-                        env.reset_at(i)
-        return n, time.perf_counter() - t0
+    def step() -> int:
+        live = len(env.agents) * n_envs  # every environment runs until all end
+        _, _, dones, _ = env.step([env.get_random_action(a) for a in env.agents])
+        if bool(dones.any()):
+            if bool(dones.all()):
+                env.reset()
+            else:
+                for i in torch.nonzero(dones).flatten().tolist():
+                    env.reset_at(i)
+        return live
 
-    seconds = yield 0, 0.0
-    while True:
-        seconds = yield on_threads(lambda s=seconds: run(s))
+    return _timed(step, around=on_threads)
 
 
 # ---------------------------------------------------------------------- start-up
@@ -484,7 +494,7 @@ def bench_env(
     else:
         loops.append((name, _vmas_loop(vmas, vmas_envs, seed, threads)))
     live = [(name, loop) for name, loop in loops if loop is not None]
-    for _, loop in live:  # build every env and take its untimed first step
+    for _, loop in live:  # every env is built by now: ready the slices
         next(loop)
     totals = {name: [0, 0.0] for name, _ in live}
     for _ in range(rounds):  # interleaved: a drift of the machine's speed meets every row

@@ -135,7 +135,9 @@ class UAVVecEnv(VecEnv):
         core = self.batch.core
         arrays = dict(state["arrays"])
         if "core._start_state" not in arrays and "core.start_psi" in arrays:
-            arrays["core._start_state"] = _start_block(arrays)  # saved before the block
+            # saved before the core kept its start arrays as one block (session 7)
+            arrays["core._start_state"] = start_block(*(
+                arrays[f"core.start_{n}"] for n in ("psi", "speed", "clearance", "goal_dist")))
         mine = self.get_state()["arrays"]
         if set(arrays) != set(mine):
             raise ValueError(f"state: arrays {sorted(set(arrays) ^ set(mine))} do not match"
@@ -263,11 +265,3 @@ class UAVVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper],
                        indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
-
-
-
-def _start_block(arrays: dict[str, Any]) -> np.ndarray:
-    """The core's ``_start_state`` block from the ``start_*`` arrays of a state saved
-    before the core kept them as one block (session 7 and before)."""
-    return start_block(arrays["core.start_psi"], arrays["core.start_speed"],
-                       arrays["core.start_clearance"], arrays["core.start_goal_dist"])
