@@ -797,7 +797,7 @@ def _interrupted(command: str, argv: list[str], exc) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from baselines.worker_pool import SweepInterrupted
+    from baselines.worker_pool import SweepInterrupted, ctrl_c_outside_compiles
 
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
@@ -809,7 +809,8 @@ def main(argv: list[str] | None = None) -> int:
     commands = {"reproduce": _reproduce, "evaluate": _evaluate, "readings": _readings,
                 "plan": _plan, "train": _train, "render": _render, "bench": _bench}
     try:
-        return commands[args.command](args)  # argparse enforces the choices
+        with ctrl_c_outside_compiles():  # never lost in numba's first compile of a kernel
+            return commands[args.command](args)  # argparse enforces the choices
     except SweepInterrupted as exc:  # a resumable sweep stopped by SIGINT/SIGTERM
         return _interrupted(args.command, argv, exc)
     except KeyboardInterrupt:  # Ctrl-C in a command that is not a resumable sweep

@@ -193,6 +193,7 @@ def run_resumable(
                             records.append(append_record(f, record, sweep.schema, sid))
                         if bar is not None:
                             bar.update()
+                        stop.check()  # a signal deferred, or swallowed where it landed
             except SweepInterrupted as exc:
                 if bar is not None:
                     bar.end_line()

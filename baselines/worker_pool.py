@@ -16,6 +16,18 @@
   was ignored when the sweep began (``nohup``, a background job) stays ignored.
   :func:`signals_deferred` defers them around a wait in an extension that cannot take an
   exception from a handler (Ray's).
+- A handler runs in whatever Python frame is executing, and some frames swallow what it
+  raises: a finalizer (``__del__``: "Exception ignored in"), a ctypes callback (llvmlite
+  calls numba's object cache that way while a kernel compiles or loads), or a library's
+  ``except Exception``. Seen here: a Ctrl-C landing in numba's first compile of a kernel
+  was swallowed and the sweep ran to its end with exit status 0, or it cut an llvmlite
+  object's construction short and its finalizer printed a traceback after the resume
+  line. So a signal whose frame stack holds a finalizer or numba's or llvmlite's code is
+  deferred, and the sweep's loop calls :meth:`StopSignals.check` after every record: the
+  stop then comes at the next record, and a swallowed raise can never lose it.
+- :func:`ctrl_c_outside_compiles` does the same for a command that is not a sweep (it has
+  no records to wait for): a Ctrl-C landing in such a frame is sent again 0.1 s later,
+  until it lands where ``KeyboardInterrupt`` reaches the command.
 """
 
 from __future__ import annotations
@@ -32,8 +44,8 @@ from contextlib import AbstractContextManager, contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
-__all__ = ["StopSignals", "SweepInterrupted", "die_with_parent", "run_local",
-           "signals_deferred"]
+__all__ = ["StopSignals", "SweepInterrupted", "ctrl_c_outside_compiles", "die_with_parent",
+           "run_local", "signals_deferred"]
 
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 _WATCH_SECONDS = 0.5  # how often the portable watch looks at the parent pid
@@ -178,10 +190,17 @@ class StopSignals:
             os.write(2, f"\n{signal.Signals(signum).name} again: stopping at once\n".encode())
             os._exit(128 + self.signum)
         self.signum = signum
-        if self._deferring:
+        if self._deferring or _swallowing(frame):
             self._pending = True
             return
         raise SweepInterrupted(signum)
+
+    def check(self) -> None:
+        """Raise :class:`SweepInterrupted` if a signal came and was not raised yet (it was
+        deferred, or a frame it was raised in swallowed it); call it between tasks."""
+        if self.signum is not None:
+            self._pending = False
+            raise SweepInterrupted(self.signum)
 
     @contextmanager
     def deferred(self) -> Iterator[None]:
@@ -197,6 +216,54 @@ class StopSignals:
 
 
 _ACTIVE: StopSignals | None = None  # the innermost StopSignals in force
+
+#: packages whose Python code runs under ctypes callbacks and broad ``except`` clauses
+#: while numba compiles or loads a kernel (see the module docstring)
+_SWALLOWING_PACKAGES = ("numba", "llvmlite")
+
+
+def _swallowing(frame: Any) -> bool:
+    """Whether an exception raised in ``frame`` may be swallowed on its way out: a frame
+    on its stack is a finalizer, or lies in one of :data:`_SWALLOWING_PACKAGES` (looked
+    up only among the modules already imported)."""
+    roots = tuple(os.path.dirname(file) + os.sep for file in (
+        getattr(sys.modules.get(name), "__file__", None) for name in _SWALLOWING_PACKAGES)
+        if file)
+    while frame is not None:
+        code = frame.f_code
+        if code.co_name == "__del__" or (roots and code.co_filename.startswith(roots)):
+            return True
+        frame = frame.f_back
+    return False
+
+
+_RESEND_SECONDS = 0.1  # a Ctrl-C that landed in a swallowing frame comes again this late
+
+
+def _keyboard_interrupt(signum: int, frame: Any) -> None:
+    if _swallowing(frame):
+        timer = threading.Timer(_RESEND_SECONDS, os.kill, (os.getpid(), signum))
+        timer.daemon = True
+        timer.start()
+        return
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def ctrl_c_outside_compiles() -> Iterator[None]:
+    """Within the block, SIGINT raises ``KeyboardInterrupt`` as Python's default handler
+    does, except in a frame that would swallow it (see the module docstring), where it is
+    sent again a little later. Nothing changes outside the main thread or when SIGINT was
+    not Python's default handler (ignored, or someone else's)."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+    signal.signal(signal.SIGINT, _keyboard_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def signals_deferred() -> AbstractContextManager[None]:

@@ -263,3 +263,99 @@ def test_ctrl_c_stops_a_benchmark_with_one_line():
     assert "Traceback" not in err, err[-3000:]
     assert err.strip().splitlines()[-1] == "uav-tw bench: interrupted by Ctrl-C"
     assert seconds < STOP_SECONDS
+
+
+def _swallowed_sweep(tmp_path, swallow):
+    """A serial sweep of 5 tasks whose second task takes a SIGTERM inside ``swallow``."""
+    from baselines.results_store import RecordSchema
+    from baselines.sweep import Sweep, run_resumable
+
+    ran = []
+
+    def task(args):
+        _, n = args
+        ran.append(n)
+        if n == 1:
+            swallow(lambda: (os.kill(os.getpid(), signal.SIGTERM), time.sleep(0.05)))
+        return {"n": n}
+
+    sweep = Sweep(command="test", config={"count": 5}, extent="count", file_name="r.jsonl",
+                  schema=RecordSchema({"n": "int"}, ("n",)), tasks=[(n,) for n in range(5)])
+    return ran, lambda: run_resumable(tmp_path, sweep, task, workers=1, progress=False,
+                                      label="t")
+
+
+def _in_a_library_catching_everything(send):
+    try:
+        send()
+    except Exception:  # what a library's broad except does to the handler's raise
+        pass
+
+
+class _Finalized:
+    def __init__(self, send):
+        self.send = send
+
+    def __del__(self):
+        self.send()
+
+
+def _in_a_finalizer(send):
+    _Finalized(send)  # dropped at once: its __del__ runs here
+
+
+@pytest.mark.parametrize("swallow", [_in_a_library_catching_everything, _in_a_finalizer])
+def test_a_signal_swallowed_where_it_landed_still_stops_the_sweep_at_the_next_record(
+        tmp_path, swallow, capfd):
+    """Seen in CI: a Ctrl-C that landed in numba's first compile of a kernel (a ctypes
+    callback of llvmlite) was swallowed and the sweep ran to its end with status 0. The
+    sweep now stops after the record of the task the signal came in, keeping it."""
+    from baselines.worker_pool import SweepInterrupted
+
+    ran, run = _swallowed_sweep(tmp_path, swallow)
+    with pytest.raises(SweepInterrupted) as exc:
+        run()
+    assert ran == [0, 1] and exc.value.kept == 2 and exc.value.exit_code == 143
+    assert "Exception ignored" not in capfd.readouterr().err  # deferred, not raised there
+
+
+def test_a_signal_in_numbas_code_or_a_finalizer_is_deferred_not_raised_there():
+    """The frames where a raise would be swallowed: numba's and llvmlite's Python code
+    (its compiler, llvmlite's ctypes callbacks) and finalizers, anywhere on the stack."""
+    import numba
+
+    from baselines.worker_pool import _swallowing
+
+    assert not _swallowing(sys._getframe())
+    inside = {}
+    code = compile("import sys\nframe = sys._getframe()\n",
+                   os.path.join(os.path.dirname(numba.__file__), "core", "compiler.py"), "exec")
+    exec(code, inside)
+    assert _swallowing(inside["frame"])
+
+    class Dropped:
+        def __del__(self):
+            inside["del"] = _swallowing(sys._getframe())
+
+    Dropped()
+    assert inside["del"] is True
+
+
+def test_a_ctrl_c_that_lands_in_a_finalizer_is_sent_again_and_stops_the_command(capfd):
+    """A command that is not a sweep (bench, train, plan, render): the Ctrl-C a finalizer
+    would swallow comes again 0.1 s later and raises ``KeyboardInterrupt`` outside it."""
+    from baselines.worker_pool import ctrl_c_outside_compiles
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal
+    reached = []
+    try:
+        with pytest.raises(KeyboardInterrupt), ctrl_c_outside_compiles():
+            _in_a_finalizer(lambda: os.kill(os.getpid(), signal.SIGINT))
+            reached.append("past the finalizer")
+            time.sleep(5)  # the signal comes again in here
+            reached.append("not reached")
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert reached == ["past the finalizer"]
+    assert "Exception ignored" not in capfd.readouterr().err
