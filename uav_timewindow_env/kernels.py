@@ -116,7 +116,7 @@ def _parallel_twin(kernel, name):
 # ---------------------------------------------------------------------- kinematics
 
 
-@_kernel
+@_kernel(inline="always")
 def saturate(x):
     """``x`` clipped to ``[-1, 1]`` (NaN stays NaN, as with ``np.clip``)."""
     if x < -1.0:
@@ -126,13 +126,13 @@ def saturate(x):
     return x
 
 
-@_kernel
+@_kernel(inline="always")
 def wrap_angle(a):
     """An angle wrapped to ``[-pi, pi)``."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-@_kernel
+@_kernel(inline="always")
 def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
               min_turn_radius):
     """One UAV's kinematic step: ``(psi', gamma', v', dx, dy, dz)``."""
@@ -166,7 +166,7 @@ def integrate_many(action, psi, dt, v_min, v_max, max_turn, max_climb, min_turn_
 # ---------------------------------------------------------------------- terrain
 
 
-@_kernel
+@_kernel(inline="always")
 def terrain_height(x, y, base, peaks):
     """Eq 1 (usual form) at one point; ``peaks`` ``(P, 5)``."""
     total = 0.0
@@ -174,6 +174,18 @@ def terrain_height(x, y, base, peaks):
         ex = (x - peaks[j, 0]) / peaks[j, 3]
         ey = (y - peaks[j, 1]) / peaks[j, 4]
         total += math.exp(-(ex * ex + ey * ey)) * peaks[j, 2]
+    return base + total
+
+
+@_kernel(inline="always")
+def _terrain_height_of(x, y, base, peaks, b):
+    """:func:`terrain_height` of scenario ``b``'s terrain, ``peaks`` ``(B, P, 5)`` read
+    in place (the same operations in the same order: the same number)."""
+    total = 0.0
+    for j in range(peaks.shape[1]):
+        ex = (x - peaks[b, j, 0]) / peaks[b, j, 3]
+        ey = (y - peaks[b, j, 1]) / peaks[b, j, 4]
+        total += math.exp(-(ex * ex + ey * ey)) * peaks[b, j, 2]
     return base + total
 
 
@@ -185,7 +197,7 @@ def terrain_height(x, y, base, peaks):
 _FACTOR_LIMIT = 300.0
 
 
-@_kernel
+@_kernel(inline="always")
 def _line_terms(ax, ay, e0, a, x, y, ux, uy, px, py, h, isx, isy, out):
     """Add one peak's term of Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ...
     len(out)``, to ``out``: the peak at ``(px, py)``, of height ``h`` and reciprocal
@@ -216,7 +228,7 @@ def _line_terms(ax, ay, e0, a, x, y, ux, uy, px, py, h, isx, isy, out):
             out[m] += math.exp(-(ex * ex + ey * ey)) * h
 
 
-@_kernel
+@_kernel(inline="always")
 def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
     """Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ... len(out_u)``, into
     ``out_u`` and at ``(x, y) + m (wx, wy)``, ``m = 1 ... len(out_w)``, into ``out_w``:
@@ -389,13 +401,14 @@ def place_peaks(uniform, box, ranges, max_tries, x, y, current, ceiling, peaks, 
 # ---------------------------------------------------------------------- world step
 
 
-@_kernel
-def arrival_fraction(pos, goal, dx, dy, dz, radius):
-    """Where the segment ``p -> p + d`` first meets the slot sphere: ``(arrives, s)``,
-    ``s`` in ``[0, 1]`` the fraction of the step flown when it arrives."""
-    rx = pos[0] - goal[0]
-    ry = pos[1] - goal[1]
-    rz = pos[2] - goal[2]
+@_kernel(inline="always")
+def arrival_fraction(pos, goals, b, u, dx, dy, dz, radius):
+    """Where UAV ``u``'s segment ``p -> p + d`` (``p = pos[b, u]``) first meets its slot
+    sphere: ``(arrives, s)``, ``s`` in ``[0, 1]`` the fraction of the step flown when it
+    arrives."""
+    rx = pos[b, u, 0] - goals[b, u, 0]
+    ry = pos[b, u, 1] - goals[b, u, 1]
+    rz = pos[b, u, 2] - goals[b, u, 2]
     a = dx * dx + dy * dy + dz * dz  # >= (v_min dt)^2 > 0
     half_b = rx * dx + ry * dy + rz * dz
     c = rx * rx + ry * ry + rz * rz - radius * radius
@@ -406,31 +419,34 @@ def arrival_fraction(pos, goal, dx, dy, dz, radius):
     return disc >= 0.0 and 0.0 <= s <= 1.0, s
 
 
-@_kernel
-def outside_box(p, lower, upper):
-    """The point ``p`` lies outside ``[lower, upper]``."""
+@_kernel(inline="always")
+def outside_box(pos, b, u, lower, upper):
+    """The point ``pos[b, u]`` lies outside scenario ``b``'s box ``[lower, upper]``
+    (``(B, 1, 3)``)."""
     for k in range(3):
-        if p[k] < lower[k] or p[k] > upper[k]:
+        if pos[b, u, k] < lower[b, 0, k] or pos[b, u, k] > upper[b, 0, k]:
             return True
     return False
 
 
-@_kernel
-def terrain_clearance(p, base, peaks):
-    """Height of the point ``p`` above the terrain."""
-    return p[2] - terrain_height(p[0], p[1], base, peaks)
+@_kernel(inline="always")
+def terrain_clearance(pos, b, u, base, peaks):
+    """Height of the point ``pos[b, u]`` above scenario ``b``'s terrain (``base`` ``(B,)``,
+    ``peaks`` ``(B, P, 5)``)."""
+    return pos[b, u, 2] - _terrain_height_of(pos[b, u, 0], pos[b, u, 1], base[b], peaks, b)
 
 
-@_kernel
-def closest_approach(prev_i, new_i, prev_j, new_j):
-    """Closest distance of two UAVs flying ``prev -> new`` linearly during one step."""
-    rx = prev_i[0] - prev_j[0]
-    ry = prev_i[1] - prev_j[1]
-    rz = prev_i[2] - prev_j[2]
+@_kernel(inline="always")
+def closest_approach(prev, new, b, i, j):
+    """Closest distance of UAVs ``i`` and ``j`` of scenario ``b`` flying ``prev -> new``
+    (``(B, U, 3)``) linearly during one step."""
+    rx = prev[b, i, 0] - prev[b, j, 0]
+    ry = prev[b, i, 1] - prev[b, j, 1]
+    rz = prev[b, i, 2] - prev[b, j, 2]
     # relative displacement, from each UAV's own displacement new - prev
-    dx = (new_i[0] - prev_i[0]) - (new_j[0] - prev_j[0])
-    dy = (new_i[1] - prev_i[1]) - (new_j[1] - prev_j[1])
-    dz = (new_i[2] - prev_i[2]) - (new_j[2] - prev_j[2])
+    dx = (new[b, i, 0] - prev[b, i, 0]) - (new[b, j, 0] - prev[b, j, 0])
+    dy = (new[b, i, 1] - prev[b, i, 1]) - (new[b, j, 1] - prev[b, j, 1])
+    dz = (new[b, i, 2] - prev[b, i, 2]) - (new[b, j, 2] - prev[b, j, 2])
     dd = dx * dx + dy * dy + dz * dz
     s = -(rx * dx + ry * dy + rz * dz) / (dd + 1e-300)
     s = min(max(s, 0.0), 1.0)
@@ -440,37 +456,39 @@ def closest_approach(prev_i, new_i, prev_j, new_j):
     return math.sqrt(cx * cx + cy * cy + cz * cz)
 
 
-@_kernel
-def near_slot(p, goal, radius):
-    """The point ``p`` lies within ``radius`` of the slot ``goal``."""
-    ox = p[0] - goal[0]
-    oy = p[1] - goal[1]
-    oz = p[2] - goal[2]
+@_kernel(inline="always")
+def near_slot(pos, goals, b, u, radius):
+    """The point ``pos[b, u]`` lies within ``radius`` of UAV ``u``'s slot."""
+    ox = pos[b, u, 0] - goals[b, u, 0]
+    oy = pos[b, u, 1] - goals[b, u, 1]
+    oz = pos[b, u, 2] - goals[b, u, 2]
     return ox * ox + oy * oy + oz * oz <= radius * radius
 
 
-@_kernel
-def separation(prev, new, active, goals, waiver_radius, any_waiver, out):
-    """One scenario's closest approach of every UAV to any other during the step, over
+@_kernel(inline="always")
+def separation(prev, new, active, goals, b, waiver_radius, any_waiver, out):
+    """Scenario ``b``'s closest approach of every UAV to any other during the step, over
     the unique pairs of UAVs both flying and not both near their slots (``inf`` when no
-    pair counts); ``prev``, ``new``, ``goals`` ``(U, 3)``, ``active``, ``out`` ``(U,)``."""
-    n_uavs = active.shape[0]
+    pair counts), into ``out[b]``; ``prev``, ``new``, ``goals`` ``(B, U, 3)``, ``active``,
+    ``out`` ``(B, U)``. Every array is indexed in place: no views (each costs an atomic
+    reference count in and out, more than the arithmetic here)."""
+    n_uavs = active.shape[1]
     for u in range(n_uavs):
-        out[u] = math.inf
+        out[b, u] = math.inf
     for i in range(n_uavs):
-        if not active[i]:
+        if not active[b, i]:
             continue
-        near_i = any_waiver and near_slot(new[i], goals[i], waiver_radius)
+        near_i = any_waiver and near_slot(new, goals, b, i, waiver_radius)
         for j in range(i + 1, n_uavs):
-            if not active[j]:
+            if not active[b, j]:
                 continue
-            if near_i and near_slot(new[j], goals[j], waiver_radius):
+            if near_i and near_slot(new, goals, b, j, waiver_radius):
                 continue
-            d = closest_approach(prev[i], new[i], prev[j], new[j])
-            if d < out[i]:
-                out[i] = d
-            if d < out[j]:
-                out[j] = d
+            d = closest_approach(prev, new, b, i, j)
+            if d < out[b, i]:
+                out[b, i] = d
+            if d < out[b, j]:
+                out[b, j] = d
 
 
 @_kernel
@@ -503,7 +521,9 @@ def step_world(
             fly = status[b, u] == FLYING
             active[b, u] = fly
             if not fly:  # frozen where its flight ended
-                new_pos[b, u] = pos[b, u]
+                new_pos[b, u, 0] = pos[b, u, 0]
+                new_pos[b, u, 1] = pos[b, u, 1]
+                new_pos[b, u, 2] = pos[b, u, 2]
                 new_psi[b, u] = psi[b, u]
                 new_gamma[b, u] = gamma[b, u]
                 new_speed[b, u] = speed[b, u]
@@ -518,8 +538,7 @@ def step_world(
                 v_min[b, 0], v_max[b, 0], max_turn[b, 0], max_climb[b, 0],
                 min_turn_radius[b, 0],
             )
-            hit, s_hit = arrival_fraction(pos[b, u], goals[b, u], dx, dy, dz,
-                                          arrival_radius[b, 0])
+            hit, s_hit = arrival_fraction(pos, goals, b, u, dx, dy, dz, arrival_radius[b, 0])
             frac = s_hit if hit else 1.0
             new_pos[b, u, 0] = pos[b, u, 0] + frac * dx
             new_pos[b, u, 1] = pos[b, u, 1] + frac * dy
@@ -532,17 +551,17 @@ def step_world(
             # interpolated inside the step
             new_arrival_time[b, u] = time[b] + frac * t_dt if hit else arrival_time[b, u]
         # 5: separation over the unique pairs
-        separation(pos[b], new_pos[b], active[b], goals[b], waiver_radius[b, 0], any_waiver,
-                   step_separation[b])
+        separation(pos, new_pos, active, goals, b, waiver_radius[b, 0], any_waiver,
+                   step_separation)
         # 3-4: box and terrain; terminations; the rest of the state
         for u in range(n_uavs):
             if active[b, u]:
-                height = terrain_clearance(new_pos[b, u], base_height[b], peaks[b])
+                height = terrain_clearance(new_pos, b, u, base_height, peaks)
             else:  # frozen: the clearance computed where its flight ended
                 height = clearance[b, u]
             step_clearance[b, u] = height
             going = active[b, u] and not arrived[b, u]
-            oob = going and outside_box(new_pos[b, u], lower[b, 0], upper[b, 0])
+            oob = going and outside_box(new_pos, b, u, lower, upper)
             going = going and not oob
             crash = going and height <= 0.0
             going = going and not crash
@@ -597,7 +616,7 @@ def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_ti
                 out[b, u] = math.nan
 
 
-@_kernel
+@_kernel(inline="always")
 def neighbour_flag(code):
     """A neighbour's status flag: 1 flying (or timed out, still in the air), 0.5 arrived,
     0 failed."""
@@ -638,8 +657,6 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
     look_rows = np.empty((n_envs, n_look))
     route_rows = np.empty((n_envs, n_route))
     for b in prange(n_envs):
-        vel = vel_rows[b]
-        eta_err = eta_err_rows[b]
         look_ground = look_rows[b]
         route_ground = route_rows[b]
         ex = upper[b, 0, 0] - lower[b, 0, 0]
@@ -651,88 +668,91 @@ def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goa
         lo_v = v_min[b, 0]
         v_span = max(v_max[b, 0] - lo_v, 1e-12)
         z_scale = 5.0 / ez
+        tan_climb = math.tan(max_climb[b, 0])
         for u in range(n_uavs):
-            p = pos[b, u]
             cos_g = math.cos(gamma[b, u])
             sin_g = math.sin(gamma[b, u])
             cos_p = math.cos(psi[b, u])
             sin_p = math.sin(psi[b, u])
             d0 = cos_g * cos_p
             d1 = cos_g * sin_p
-            vel[u, 0] = speed[b, u] * d0
-            vel[u, 1] = speed[b, u] * d1
-            vel[u, 2] = speed[b, u] * sin_g
+            vel_rows[b, u, 0] = speed[b, u] * d0
+            vel_rows[b, u, 1] = speed[b, u] * d1
+            vel_rows[b, u, 2] = speed[b, u] * sin_g
             lo = windows[b, u, 0]
             hi = windows[b, u, 1]
             t_c = 0.5 * (lo + hi)
             eta_off = 0.0 if math.isnan(eta[b, u]) else eta[b, u] - t_c
-            eta_err[u] = eta_off / horizon
-            o = out[b, u]
+            eta_err_rows[b, u] = eta_off / horizon
             if not observed[b, u]:
-                o[:] = 0.0
+                for k in range(out.shape[2]):
+                    out[b, u, k] = 0.0
                 continue
+            x0 = pos[b, u, 0]
+            y0 = pos[b, u, 1]
+            z0 = pos[b, u, 2]
             left = t_c - t
             to_go = max(goal_dist[b, u] - arrival_radius[b, 0], 0.0)
             on_time = to_go / left if left > 0.0 else math.inf
-            o[0] = saturate(2.0 * (p[0] - lower[b, 0, 0]) / ex - 1.0)
-            o[1] = saturate(2.0 * (p[1] - lower[b, 0, 1]) / ey - 1.0)
-            o[2] = saturate(2.0 * (p[2] - lower[b, 0, 2]) / ez - 1.0)
-            o[3] = saturate(cos_p)
-            o[4] = saturate(sin_p)
-            o[5] = saturate(gamma[b, u] / max_climb[b, 0])
-            o[6] = saturate(2.0 * (speed[b, u] - lo_v) / v_span - 1.0)
-            o[7] = saturate((goals[b, u, 0] - p[0]) / ex)
-            o[8] = saturate((goals[b, u, 1] - p[1]) / ey)
-            o[9] = saturate((goals[b, u, 2] - p[2]) / ez)
-            o[10] = saturate(goal_dist[b, u] / diagonal)
-            o[11] = saturate((lo - t) / horizon)
-            o[12] = saturate((hi - t) / horizon)
-            o[13] = saturate(2.0 * (on_time - lo_v) / v_span - 1.0)
-            o[14] = saturate(eta_err[u])
-            o[15] = saturate(eta_off / (hi - lo + 2.0 * dt[b, 0]))
-            o[16] = saturate(clearance[b, u] * z_scale)
-            gx = goals[b, u, 0] - p[0]
-            gy = goals[b, u, 1] - p[1]
-            gz = goals[b, u, 2] - p[2]
+            out[b, u, 0] = saturate(2.0 * (x0 - lower[b, 0, 0]) / ex - 1.0)
+            out[b, u, 1] = saturate(2.0 * (y0 - lower[b, 0, 1]) / ey - 1.0)
+            out[b, u, 2] = saturate(2.0 * (z0 - lower[b, 0, 2]) / ez - 1.0)
+            out[b, u, 3] = saturate(cos_p)
+            out[b, u, 4] = saturate(sin_p)
+            out[b, u, 5] = saturate(gamma[b, u] / max_climb[b, 0])
+            out[b, u, 6] = saturate(2.0 * (speed[b, u] - lo_v) / v_span - 1.0)
+            out[b, u, 7] = saturate((goals[b, u, 0] - x0) / ex)
+            out[b, u, 8] = saturate((goals[b, u, 1] - y0) / ey)
+            out[b, u, 9] = saturate((goals[b, u, 2] - z0) / ez)
+            out[b, u, 10] = saturate(goal_dist[b, u] / diagonal)
+            out[b, u, 11] = saturate((lo - t) / horizon)
+            out[b, u, 12] = saturate((hi - t) / horizon)
+            out[b, u, 13] = saturate(2.0 * (on_time - lo_v) / v_span - 1.0)
+            out[b, u, 14] = saturate(eta_err_rows[b, u])
+            out[b, u, 15] = saturate(eta_off / (hi - lo + 2.0 * dt[b, 0]))
+            out[b, u, 16] = saturate(clearance[b, u] * z_scale)
+            gx = goals[b, u, 0] - x0
+            gy = goals[b, u, 1] - y0
+            gz = goals[b, u, 2] - z0
             # the terrain under the look-ahead probes and along the line to the slot
-            two_line_heights(p[0], p[1], look_unit * d0, look_unit * d1, route_unit * gx,
+            two_line_heights(x0, y0, look_unit * d0, look_unit * d1, route_unit * gx,
                              route_unit * gy, base_height[b], peaks[b], look_ground,
                              route_ground)
             for k in range(n_probe):
                 step = lookahead[k]
-                pz = p[2] + step * sin_g
+                pz = z0 + step * sin_g
                 ground = look_ground[look_at[k]]
-                o[17 + k] = saturate((pz - ground) * z_scale)
-            climb_room = math.sqrt(gx * gx + gy * gy) * math.tan(max_climb[b, 0])
+                out[b, u, 17 + k] = saturate((pz - ground) * z_scale)
+            climb_room = math.sqrt(gx * gx + gy * gy) * tan_climb
             above_line = -math.inf
             climb_need = -math.inf
             for k in range(n_route):
                 s = route[k]
                 ground = route_ground[k]
-                above_line = max(above_line, ground - (p[2] + s * gz))
-                climb_need = max(climb_need, (ground - p[2]) / max(s * climb_room, 1e-9))
-            o[20] = saturate(above_line * z_scale)
-            o[21] = saturate(climb_need)
+                above_line = max(above_line, ground - (z0 + s * gz))
+                climb_need = max(climb_need, (ground - z0) / max(s * climb_room, 1e-9))
+            out[b, u, 20] = saturate(above_line * z_scale)
+            out[b, u, 21] = saturate(climb_need)
         two_v = 2.0 * v_max[b, 0]
         for u in range(n_uavs):
             if not observed[b, u]:
                 continue
-            o = out[b, u]
-            p = pos[b, u]
+            x0 = pos[b, u, 0]
+            y0 = pos[b, u, 1]
+            z0 = pos[b, u, 2]
             for k in range(n_nb):
                 j = neighbours[b, u, k]
                 flag = neighbour_flag(status[b, j]) * (1.0 if neighbour_valid[b, u, k] else 0.0)
                 keep = 1.0 if flag > 0.0 else 0.0
                 at = _OWN + _NEIGHBOUR * k
-                q = pos[b, j]
-                o[at + 0] = saturate((q[0] - p[0]) / ex * keep)
-                o[at + 1] = saturate((q[1] - p[1]) / ey * keep)
-                o[at + 2] = saturate((q[2] - p[2]) / ez * keep)
-                o[at + 3] = saturate((vel[j, 0] - vel[u, 0]) / two_v * keep)
-                o[at + 4] = saturate((vel[j, 1] - vel[u, 1]) / two_v * keep)
-                o[at + 5] = saturate((vel[j, 2] - vel[u, 2]) / two_v * keep)
-                o[at + 6] = saturate(eta_err[j] * keep)
-                o[at + 7] = saturate(flag * keep)
+                out[b, u, at + 0] = saturate((pos[b, j, 0] - x0) / ex * keep)
+                out[b, u, at + 1] = saturate((pos[b, j, 1] - y0) / ey * keep)
+                out[b, u, at + 2] = saturate((pos[b, j, 2] - z0) / ez * keep)
+                out[b, u, at + 3] = saturate((vel_rows[b, j, 0] - vel_rows[b, u, 0]) / two_v * keep)
+                out[b, u, at + 4] = saturate((vel_rows[b, j, 1] - vel_rows[b, u, 1]) / two_v * keep)
+                out[b, u, at + 5] = saturate((vel_rows[b, j, 2] - vel_rows[b, u, 2]) / two_v * keep)
+                out[b, u, at + 6] = saturate(eta_err_rows[b, j] * keep)
+                out[b, u, at + 7] = saturate(flag * keep)
 
 
 observe_parallel = _parallel_twin(observe, "observe_parallel")
@@ -741,7 +761,7 @@ observe_parallel = _parallel_twin(observe, "observe_parallel")
 # ---------------------------------------------------------------------- rewards
 
 
-@_kernel
+@_kernel(inline="always")
 def timing_error(early, late, lo, hi, centre):
     """The window potential's error of the arrival interval ``[early, late]``: its
     distance from ``t_c`` (``centre``) or from ``[lo, hi]``."""
@@ -757,7 +777,7 @@ def timing_errors(early, late, lo, hi, centre, out):
         out[n] = timing_error(early[n], late[n], lo[n], hi[n], centre)
 
 
-@_kernel
+@_kernel(inline="always")
 def sync_potential(offset, member):
     """Mean of ``|o_i - o_j|`` over the pairs of members (0 with < 2 members); ``offset``
     of non-members may be anything, NaN included."""
