@@ -55,7 +55,10 @@ def test_set_num_threads_sets_the_process_default(monkeypatch):
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
 def test_one_and_two_threads_give_the_same_numbers(monkeypatch):
     monkeypatch.setattr(threads, "PARALLEL_MIN_BATCH", 2)  # a small batch runs them too
-    calls = {"step_world": 0, "observe": 0, "reward_parts": 0}
+    calls = {"step_env": 0, "observe": 0}
+    scope = getattr(kernels.step_env_parallel, "py_func", kernels.step_env_parallel).__globals__
+    twins = {n: getattr(kernels, f"{n}_parallel") for n in ("step_world", "reward_parts",
+                                                           "observe")}
     for name in calls:
         twin = getattr(kernels, f"{name}_parallel")
 
@@ -89,8 +92,10 @@ def test_one_and_two_threads_give_the_same_numbers(monkeypatch):
             for env in envs.values():
                 env.reset(done, new, return_obs=False)
     assert resets > 0
-    # the 2-thread env ran the twins (observe: once more, before the first step)
-    assert calls == {"step_world": 60, "observe": 61, "reward_parts": 60}, calls
+    # the 2-thread env ran the parallel step (and observed before the first step on the
+    # parallel twin), which calls the twins of the world step, the rewards and observe
+    assert calls == {"step_env": 60, "observe": 1}, calls
+    assert all(scope[name] is twin for name, twin in twins.items())
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf])

@@ -15,7 +15,7 @@ import numpy as np
 from . import kernels
 from .core import CRASHED, OUT_OF_BOUNDS, TIMEOUT, BatchedCore, StepEvents
 from .observations import LOOKAHEAD, ROUTE, estimated_arrival, observation_size, observe
-from .rewards import REWARD_PARTS, RewardWeights, _weight_vector, reward_arrays
+from .rewards import REWARD_PARTS, RewardWeights, _weight_vector
 from .scenario import Scenario
 from .threads import use_parallel
 
@@ -187,8 +187,9 @@ class BatchedEnv:
         clearance and separation, then :data:`ETA_ROW`, :data:`REWARD_ROW`, from
         :data:`PARTS_ROW` the parts; flags ``active``, ``arrived``, ``crashed``,
         ``collided``, ``out_of_bounds``, then :data:`TERMINATED_ROW`,
-        :data:`TRUNCATED_ROW`). The serial kernels run as one call; the parallel ones as
-        four, their results copied into the same layout. ``events=False``: no
+        :data:`TRUNCATED_ROW`). One kernel call: :func:`.kernels.step_env`, or
+        :func:`.kernels.step_env_parallel` where the batch runs on threads (the same
+        steps, each on its parallel twin). ``events=False``: no
         :class:`StepEvents` (``None``; the PettingZoo env needs none), and ``flags``
         is a buffer the next such step overwrites (read it before).
 
@@ -198,32 +199,13 @@ class BatchedEnv:
         b, u = core.n_envs, core.n_uavs
         prev, eta_prev = core.pos, self.eta
         weights, centre, speed_estimate = self._kernel_settings()
-        parallel = use_parallel(b, core.threads)
+        step = (kernels.step_env_parallel if use_parallel(b, core.threads)
+                else kernels.step_env)
         new = core._next_arrays(PARTS_ROW + len(REWARD_PARTS), TRUNCATED_ROW + 1,
-                                fresh_events=events or parallel)
+                                fresh_events=events)
         floats, flags = new[1], new[2]
-        if parallel:
-            if not np.isfinite(actions).all():
-                return None
-            dist_prev = core.goal_dist
-            failed_before = _FAILED[core.status]
-            events = core.step(actions)
-            self._refresh()
-            parts, reward = reward_arrays(
-                core, events, self.reward_weights, dist_prev, core.goal_dist, eta_prev,
-                self.eta, failed_before,
-            )
-            floats[:ETA_ROW] = core._state
-            floats[ETA_ROW] = self.eta
-            floats[REWARD_ROW] = reward
-            floats[PARTS_ROW:] = parts
-            flags[:TERMINATED_ROW] = (events.active, events.arrived, events.crashed,
-                                      events.collided, events.out_of_bounds)
-            flags[TERMINATED_ROW] = events.terminated
-            flags[TRUNCATED_ROW] = events.active & ~events.terminated & events.truncated[:, None]
-            return observe(core, self.eta, events.active), floats, flags, events
         obs = np.empty((b, u, self.obs_size), dtype=np.float32)
-        finite = kernels.step_env(
+        finite = step(
             actions, core.goals, core.windows, core.lower, core.upper, core.base_height,
             core.peaks, core._limits, core.neighbours, core.neighbour_valid, LOOKAHEAD, ROUTE,
             weights, core._any_waiver, centre, speed_estimate,

@@ -59,6 +59,7 @@ __all__ = [
     "reward_parts",
     "reward_parts_parallel",
     "step_env",
+    "step_env_parallel",
     "step_world",
     "step_world_parallel",
     "sync_potentials",
@@ -102,15 +103,18 @@ def _kernel(fn=None, **options):
     return njit(**options)(fn)
 
 
-def _parallel_twin(kernel, name):
-    """The Python function behind ``kernel`` compiled again with ``parallel=True`` under
-    its own name (so that numba caches the two apart)."""
+def _parallel_twin(kernel, name, calls=None):
+    """The Python function behind ``kernel`` compiled again under its own name (so that
+    numba caches the two apart): with ``parallel=True``, or, given ``calls``
+    ``{name: kernel}``, as a serial kernel that calls those kernels (the parallel twins)
+    by those names instead of the module's."""
     fn = getattr(kernel, "py_func", kernel)  # plain Python with NUMBA_DISABLE_JIT=1
-    twin = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__,
-                              fn.__closure__)
+    scope = fn.__globals__ if calls is None else {**fn.__globals__, **calls}
+    twin = types.FunctionType(fn.__code__, scope, name, fn.__defaults__, fn.__closure__)
     twin.__qualname__ = name
-    twin.__doc__ = f":func:`{fn.__name__}` with its ``prange`` run on threads."
-    return _kernel(twin, parallel=True)
+    twin.__doc__ = (f":func:`{fn.__name__}` calling the parallel twins of {', '.join(calls)}."
+                    if calls else f":func:`{fn.__name__}` with its ``prange`` run on threads.")
+    return _kernel(twin) if calls else _kernel(twin, parallel=True)
 
 
 # ---------------------------------------------------------------------- kinematics
@@ -984,3 +988,8 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
             v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
             lookahead, route, flags[0], obs)  # observed: the UAVs that flew
     return True
+
+
+step_env_parallel = _parallel_twin(step_env, "step_env_parallel", {
+    "step_world": step_world_parallel, "reward_parts": reward_parts_parallel,
+    "observe": observe_parallel})
