@@ -33,6 +33,10 @@ _NO_ACTION = np.zeros(3)
 _ARRIVAL, _PATH, _CLEARANCE, _SEPARATION = (
     STATE_ROWS.index(n) for n in ("arrival_time", "path_length", "min_clearance",
                                   "min_separation"))
+# the reward parts' names, and their rows from PARTS_ROW on, for a dict display (a third
+# of the time of dict(zip(...)) a UAV and step); eight of them, or the import fails here
+(_P0, _P1, _P2, _P3, _P4, _P5, _P6, _P7) = REWARD_PARTS
+(_R0, _R1, _R2, _R3, _R4, _R5, _R6, _R7) = range(PARTS_ROW, PARTS_ROW + 8)
 
 
 class UAVTimeWindowParallelEnv(ParallelEnv):
@@ -308,7 +312,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         of :meth:`BatchedEnv._advance`), ``status[row]`` its status code."""
         windows, rate = self._episode
         now = self._batch.core.time.item()
-        names, parts = STATUS_NAMES, REWARD_PARTS
+        names = STATUS_NAMES
         infos = {}
         for a, i in pairs:  # as little Python as a dict per UAV allows
             v = values[i]
@@ -330,7 +334,8 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
                 "min_separation": v[_SEPARATION],
                 "window_violation": violation,
                 "status": names[code],
-                "reward_parts": dict(zip(parts, v[PARTS_ROW:], strict=False)),  # 8 and 8
+                "reward_parts": {_P0: v[_R0], _P1: v[_R1], _P2: v[_R2], _P3: v[_R3],
+                                 _P4: v[_R4], _P5: v[_R5], _P6: v[_R6], _P7: v[_R7]},
             }
         return infos
 
