@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .core import CRASHED, OUT_OF_BOUNDS, TIMEOUT, BatchedCore, StepEvents
+from .core import BatchedCore, StepEvents
 from .observations import LOOKAHEAD, ROUTE, estimated_arrival, observation_size, observe
 from .rewards import REWARD_PARTS, RewardWeights, _weight_vector
 from .scenario import Scenario
@@ -25,11 +25,6 @@ __all__ = ["BatchedEnv", "StepOutput", "check_actions"]
 # after the core's STATE_ROWS and the step's length, clearance and separation
 ETA_ROW, REWARD_ROW, PARTS_ROW = 12, 13, 14
 TERMINATED_ROW, TRUNCATED_ROW = 5, 6
-
-# status code -> failed (crashed, collided or out of the box)
-_FAILED = np.zeros(TIMEOUT + 1, dtype=bool)
-_FAILED[CRASHED : OUT_OF_BOUNDS + 1] = True
-
 
 def check_actions(actions: object, shape: tuple[int, ...], name: str = "actions") -> np.ndarray:
     """Validate actions as they enter: right shape, finite; then clip into ``[-1, 1]``.

@@ -22,13 +22,19 @@ which the serial kernels compile as ``range``; their ``*_parallel`` twins are th
 code compiled with ``parallel=True`` (compiled only when first called). Each scenario is
 computed on its own rows (per-scenario scratch rows, no reduction across the batch), so
 both give the same numbers to the bit. Which one runs, with how many threads, is
-:mod:`.threads`'s decision (the serial kernels by default). With the serial kernels,
-``BatchedEnv.step`` makes one call, :func:`step_env`, which runs ``step_world``,
-``estimated_arrival``, ``reward_parts`` and ``observe`` in that order
-(at ``B = 1`` numba's cost per call and per argument is most of the time, so it takes
-few arguments: state, outputs and limits as blocks). :func:`place_peaks` places a
-random terrain's peaks (:class:`~uav_timewindow_env.TerrainConfig`) from uniform
-numbers drawn ahead.
+:mod:`.threads`'s decision (the serial kernels by default). ``BatchedEnv.step`` makes
+one call, :func:`step_env`, which runs ``step_world``, ``estimated_arrival``,
+``reward_parts`` and ``observe`` in that order (at ``B = 1`` numba's cost per call and
+per argument is most of the time, so it takes few arguments: state, outputs and limits
+as blocks), or on threads :func:`step_env_parallel`, the same code calling the
+``*_parallel`` twins. :func:`place_peaks` places a random terrain's peaks
+(:class:`~uav_timewindow_env.TerrainConfig`) from uniform numbers drawn ahead.
+
+Inside the per-UAV loops the kernels index the batch arrays in place (``pos[b, u, 0]``)
+rather than take views (``pos[b, u]``): every numba view is a new array whose reference
+count goes up and down by atomic operations, which cost more than the arithmetic of a
+small helper. The small helpers are inlined (``inline="always"``); the four kernels
+``step_env`` calls are not (numba cannot inline a call with that many arguments).
 """
 
 from __future__ import annotations
