@@ -232,8 +232,8 @@ def _int_tuple(text: str) -> tuple[int, ...]:
 def _add_reading_flags(parser: argparse.ArgumentParser, many: bool = False) -> None:
     """The readings of the paper's open points (:mod:`baselines.readings`); ``many``: each
     flag takes a comma-separated list (``uav-tw readings`` runs every combination)."""
-    from baselines.experiment import SCENARIOS
-    from baselines.time_sync import SPEED_STARTS, SYNC_ROUNDS
+    from baselines.paper.experiment import SCENARIOS
+    from baselines.planning.time_sync import SPEED_STARTS, SYNC_ROUNDS
 
     def add(flag, kind, default, text):
         # the parser's formatter appends the default where the text does not give it
@@ -297,7 +297,7 @@ def _add_planning_flags(parser: argparse.ArgumentParser) -> None:
 
 def _add_budget_flags(parser: argparse.ArgumentParser) -> None:
     """The optimisers' budget (``reproduce``, ``plan``, ``readings``)."""
-    from baselines.experiment import EQUAL_EVALS
+    from baselines.paper.experiment import EQUAL_EVALS
 
     parser.add_argument("--budget", choices=("paper", "equal-evals"), default="paper",
                         help="paper: Table 1 (100 individuals, 100 generations);"
@@ -311,7 +311,7 @@ def _add_budget_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from baselines.experiment import ALGORITHMS
+    from baselines.paper.experiment import ALGORITHMS
     from baselines.planner import SYNC_MODES
     from uav_timewindow_env.scenario import PRESETS
 
@@ -511,7 +511,7 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from baselines.experiment import ExperimentConfig, run_experiment, write_outputs
+    from baselines.paper.experiment import ExperimentConfig, run_experiment, write_outputs
 
     try:
         config = ExperimentConfig(
@@ -626,8 +626,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _plan(args: argparse.Namespace) -> int:
     import json
 
-    from baselines.experiment import ExperimentConfig, run_one
-    from baselines.figures import write_figures
+    from baselines.paper.experiment import ExperimentConfig, run_one
+    from baselines.paper.figures import write_figures
 
     try:
         config = ExperimentConfig(
@@ -652,8 +652,8 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def _readings(args: argparse.Namespace) -> int:
-    from baselines.experiment import ExperimentConfig
-    from baselines.readings import (
+    from baselines.paper.experiment import ExperimentConfig
+    from baselines.paper.readings import (
         earlier_readings,
         reading_grid,
         reading_name,
@@ -797,7 +797,7 @@ def _interrupted(command: str, argv: list[str], exc) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from baselines.worker_pool import SweepInterrupted, ctrl_c_outside_compiles
+    from baselines.runs.worker_pool import SweepInterrupted, ctrl_c_outside_compiles
 
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)

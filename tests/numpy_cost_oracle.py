@@ -1,9 +1,9 @@
-"""The numpy path cost that the compiled kernel (``baselines/cost_kernels.py``) replaced:
+"""The numpy path cost that the compiled kernel (``baselines/planning/cost_kernels.py``) replaced:
 the oracle of ``tests/test_cost_kernels.py``.
 
 This is ``PathProblem.evaluate`` as it was in numpy (the terms, the pruning, the penalty
-scheme of ``baselines/problem.py``'s docstring), written as functions of a
-:class:`~baselines.problem.PathProblem` (``self``): only tests import it.
+scheme of ``baselines/planning/problem.py``'s docstring), written as functions of a
+:class:`~baselines.planning.problem.PathProblem` (``self``): only tests import it.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from baselines.problem import _BLOCK, _MARGIN, PathCost, PathProblem, Traffic
+from baselines.planning.problem import _BLOCK, _MARGIN, PathCost, PathProblem, Traffic
 
 __all__ = ["evaluate"]
 

@@ -537,7 +537,7 @@ def test_bad_reset_seeds(seed):
 
 @pytest.mark.parametrize("seed", [-1, 2.5, "x", True])
 def test_minimize_bad_seed_names_seed(seed):
-    from baselines.minimize import minimize
+    from baselines.optimizers.minimize import minimize
 
     with pytest.raises(ValueError, match="seed must be None, an integer >= 0 or a numpy"
                                          " Generator, got"):

@@ -1,7 +1,7 @@
-"""The compiled path cost (``baselines/cost_kernels.py``) against the numpy cost it
+"""The compiled path cost (``baselines/planning/cost_kernels.py``) against the numpy cost it
 replaced (``tests/numpy_cost_oracle.py``), on calls recorded from every optimiser's
 planning, and the kernels (with the GA's, AFSA's, WPA's and the ask/tell loop's:
-``baselines/variation_kernels.py``, ``afsa_kernels.py``, ``wpa_kernels.py``,
+``baselines/optimizers/ga_kernels.py``, ``afsa_kernels.py``, ``wpa_kernels.py``,
 ``box_kernels.py``) run as plain Python (``NUMBA_DISABLE_JIT=1``)."""
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from baselines import planner
-from baselines.minimize import OPTIMIZERS
-from baselines.problem import PathCost, PathProblem, Traffic
+from baselines.optimizers.minimize import OPTIMIZERS
+from baselines.planning.problem import PathCost, PathProblem, Traffic
 from tests import numpy_cost_oracle as oracle
 from uav_timewindow_env import make_config
 
@@ -112,7 +112,7 @@ CALL = """
 import json, sys
 import numpy as np
 from numba import config
-from baselines.problem import PathProblem
+from baselines.planning.problem import PathProblem
 from uav_timewindow_env import make_config
 p = PathProblem(make_config("paper").sample(np.random.default_rng(5)))
 rng = np.random.default_rng(6)
@@ -123,13 +123,13 @@ x = np.concatenate([np.clip(p.straight_line(i) + rng.normal(0, 3.0, (5, p.dim)),
                             p.upper) for i in range(4)])
 c = p.evaluate(np.repeat(np.arange(4), 5), x, rng.uniform(1.5, 2.5, 20), traffic)
 terms = {k: v.tolist() for k, v in vars(c).items()}
-# the GA's SBX and mutation kernels (baselines/variation_kernels.py) on a small problem
+# the GA's SBX and mutation kernels (baselines/optimizers/ga_kernels.py) on a small problem
 from baselines import minimize
 ga = minimize(lambda x: ((x - 0.3) ** 2).sum(1), np.zeros(6), np.ones(6), algorithm="ga",
               pop_size=10, max_evals=200, seed=1)
 terms["ga_x"] = ga.x.tolist()
-# the AFSA's (baselines/afsa_kernels.py; a wide sight, so fish swarm and follow), the WPA's
-# (baselines/wpa_kernels.py) and the ask/tell loop's (baselines/box_kernels.py) kernels
+# the AFSA's (baselines/optimizers/afsa_kernels.py; a wide sight, so fish swarm and
+# follow), the WPA's (wpa_kernels.py) and the ask/tell loop's (box_kernels.py) kernels
 for name, params in (("afsa", {"visual": 0.9, "delta": 2.0}), ("wpa", {})):
     run = minimize(lambda x: ((x - 0.3) ** 2).sum(1), np.zeros(6), np.ones(6),
                    algorithm=name, pop_size=10, max_evals=300, seed=1, **params)
@@ -160,7 +160,7 @@ def test_one_compiled_specialisation_whatever_the_arrays():
     """A read-only ``x`` or speed, strided UAV indices and a user-built (writable)
     Traffic are handed to the kernel as the arrays ``traffic()`` and the optimisers make:
     no second compilation, and the same terms."""
-    from baselines import cost_kernels
+    from baselines.planning import cost_kernels
 
     p = PathProblem(make_config("paper").sample(np.random.default_rng(0)))
     flights = [(p.decode(j, p.straight_line(j)[None])[0], 2.0) for j in range(4)]

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from agents.cli import main
-from baselines.experiment import (
+from baselines.paper.experiment import (
     ExperimentConfig,
     holm,
     load_runs,
@@ -106,7 +106,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_table(tmp_path):
     # late once the runs took milliseconds).
     code = (
         "import os, signal, sys\n"
-        "import baselines.experiment as ex\n"
+        "import baselines.paper.experiment as ex\n"
         "from agents.cli import main\n"
         "real, calls = ex.run_one, [0]\n"
         "def run_one(*a, **k):\n"
@@ -185,7 +185,8 @@ def test_plan_command_writes_its_figures(tmp_path):
 def test_cli_startup_and_planning_do_not_import_torch():
     code = (
         "import sys; from agents.cli import build_parser, main; build_parser();"
-        "from baselines.planner import plan; from baselines.experiment import scenario_for_run;"
+        "from baselines.planner import plan;"
+        "from baselines.paper.experiment import scenario_for_run;"
         "plan(scenario_for_run(0, 0), 'ga', iterations=2, pop_size=8);"
         "heavy = [m for m in ('torch', 'stable_baselines3') if m in sys.modules];"
         "assert not heavy, heavy"

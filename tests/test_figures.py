@@ -12,8 +12,8 @@ import pytest
 from matplotlib.colors import to_rgba
 
 from agents.acting.reference import StraightLineAgent, run_episode
-from baselines import figures as F
-from baselines.experiment import ExperimentConfig, run_one, scenario_for_run
+from baselines.paper import figures as F
+from baselines.paper.experiment import ExperimentConfig, run_one, scenario_for_run
 from uav_timewindow_env import parallel_env
 from uav_timewindow_env.rendering import UAV_COLOURS, uav_colour
 

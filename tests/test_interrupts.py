@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from agents.measuring.evaluate import EPISODE_SCHEMA
-from baselines.experiment import load_runs
-from baselines.results_store import read_results
+from baselines.paper.experiment import load_runs
+from baselines.runs.results_store import read_results
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
                                 reason="finds the workers through /proc")
@@ -184,7 +184,7 @@ def test_ctrl_c_stops_an_evaluation(tmp_path):
 # a parent that starts one child running the pool initializer, then waits
 _PARENT = (
     "import multiprocessing as mp, os, sys, time\n"
-    "from baselines.worker_pool import die_with_parent\n"
+    "from baselines.runs.worker_pool import die_with_parent\n"
     "def child(parent, use_prctl):\n"
     "    die_with_parent(parent, use_prctl)\n"
     "    print(os.getpid(), flush=True)\n"
@@ -229,7 +229,7 @@ def test_sigterm_stops_a_sweep_on_ray(tmp_path):
 def test_a_signal_never_cuts_a_record_short():
     """Inside ``deferred`` (a record being written) the signal waits for the block's end;
     outside it is raised at once; the handlers are put back afterwards."""
-    from baselines.worker_pool import StopSignals, SweepInterrupted
+    from baselines.runs.worker_pool import StopSignals, SweepInterrupted
 
     before = signal.getsignal(signal.SIGTERM)
     steps = []
@@ -267,8 +267,8 @@ def test_ctrl_c_stops_a_benchmark_with_one_line():
 
 def _swallowed_sweep(tmp_path, swallow):
     """A serial sweep of 5 tasks whose second task takes a SIGTERM inside ``swallow``."""
-    from baselines.results_store import RecordSchema
-    from baselines.sweep import Sweep, run_resumable
+    from baselines.runs.results_store import RecordSchema
+    from baselines.runs.sweep import Sweep, run_resumable
 
     ran = []
 
@@ -310,7 +310,7 @@ def test_a_signal_swallowed_where_it_landed_still_stops_the_sweep_at_the_next_re
     """Seen in CI: a Ctrl-C that landed in numba's first compile of a kernel (a ctypes
     callback of llvmlite) was swallowed and the sweep ran to its end with status 0. The
     sweep now stops after the record of the task the signal came in, keeping it."""
-    from baselines.worker_pool import SweepInterrupted
+    from baselines.runs.worker_pool import SweepInterrupted
 
     ran, run = _swallowed_sweep(tmp_path, swallow)
     with pytest.raises(SweepInterrupted) as exc:
@@ -324,7 +324,7 @@ def test_a_signal_in_numbas_code_or_a_finalizer_is_deferred_not_raised_there():
     (its compiler, llvmlite's ctypes callbacks) and finalizers, anywhere on the stack."""
     import numba
 
-    from baselines.worker_pool import _swallowing
+    from baselines.runs.worker_pool import _swallowing
 
     assert not _swallowing(sys._getframe())
     inside = {}
@@ -344,7 +344,7 @@ def test_a_signal_in_numbas_code_or_a_finalizer_is_deferred_not_raised_there():
 def test_a_ctrl_c_that_lands_in_a_finalizer_is_sent_again_and_stops_the_command(capfd):
     """A command that is not a sweep (bench, train, plan, render): the Ctrl-C a finalizer
     would swallow comes again 0.1 s later and raises ``KeyboardInterrupt`` outside it."""
-    from baselines.worker_pool import ctrl_c_outside_compiles
+    from baselines.runs.worker_pool import ctrl_c_outside_compiles
 
     old = signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal
     reached = []

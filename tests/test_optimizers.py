@@ -202,7 +202,7 @@ def test_ga_survival_modes() -> None:
     """``plus``: parents and offspring compete, so the population's sorted costs never get
     worse; ``generational``: pop_size - n_elite offspring
     and the elites kept."""
-    from baselines.ga import GA
+    from baselines.optimizers.ga import GA
 
     ga = GA(LO, HI, pop_size=20, max_iters=30, seed=4)
     ga.step(sphere)
@@ -217,7 +217,7 @@ def test_ga_survival_modes() -> None:
 
 
 def test_ga_children_do_not_copy_their_parents() -> None:
-    from baselines.ga import GA
+    from baselines.optimizers.ga import GA
 
     ga = GA(LO, HI, pop_size=40, max_iters=5, seed=1, p_c=0.0, p_m=0.0)  # copies only
     ga.step(sphere)

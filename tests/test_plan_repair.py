@@ -17,7 +17,7 @@ from agents.acting.plan_timing import window_speeds
 from agents.acting.planner_agent import PlannerAgent
 from agents.acting.reference import run_episode
 from baselines.planner import PlanResult
-from baselines.problem import PathProblem
+from baselines.planning.problem import PathProblem
 from uav_timewindow_env import Scenario, Terrain
 
 BUDGET = {"pop_size": 30, "iterations": 30}
@@ -41,7 +41,7 @@ def straight_paths(s: Scenario) -> np.ndarray:
 
 
 def closest_approach(paths, speeds, t_end, step=0.01) -> float:
-    from baselines.problem import path_positions
+    from baselines.planning.problem import path_positions
 
     pos = path_positions(paths, speeds, np.arange(0.0, t_end, step))
     return float(np.linalg.norm(pos[0] - pos[1], axis=-1).min())

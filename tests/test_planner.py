@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from baselines.planner import plan
-from baselines.time_sync import adjust_speeds
+from baselines.planning.time_sync import adjust_speeds
 from uav_timewindow_env import make_config
 
 
@@ -38,7 +38,7 @@ def test_paper_protocol_scores_all_uavs_in_each_cost_call(scenario, algorithm, m
     """The UAVs' iterations see the others' paths of the last generation (module
     docstring), so their batches are scored together: with one batch per iteration, every
     cost call holds rows of every UAV."""
-    from baselines.problem import PathProblem
+    from baselines.planning.problem import PathProblem
 
     seen = []
     real = PathProblem.evaluate

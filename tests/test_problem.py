@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from baselines.problem import PathProblem, PenaltyWeights, path_positions
+from baselines.planning.problem import PathProblem, PenaltyWeights, path_positions
 from uav_timewindow_env import Scenario, Terrain, UAVLimits, make_config
 
 FLAT = Terrain(base_height=0.0, peaks=np.zeros((0, 5)))

@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip("ray")
 
-from baselines.experiment import ExperimentConfig, load_runs, run_experiment, summarise
+from baselines.paper.experiment import ExperimentConfig, load_runs, run_experiment, summarise
 
 CFG = ExperimentConfig(runs=2, algorithms=("gwo", "ga"), iterations=3, pop_size=8)
 

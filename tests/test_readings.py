@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from agents.cli import main
-from baselines.experiment import (
+from baselines.paper.experiment import (
     FIXED_PEAKS,
     PAPER_TABLE3,
     ExperimentConfig,
@@ -19,10 +19,10 @@ from baselines.experiment import (
     run_one,
     scenario_for_run,
 )
+from baselines.paper.readings import reading_grid, reading_name, sensitivity_rows
 from baselines.planner import plan
-from baselines.problem import PathProblem
-from baselines.readings import reading_grid, reading_name, sensitivity_rows
-from baselines.time_sync import flight_lengths, generation_speeds
+from baselines.planning.problem import PathProblem
+from baselines.planning.time_sync import flight_lengths, generation_speeds
 from uav_timewindow_env.graph import ring_graph
 from uav_timewindow_env.scenario import PAPER_GOAL, PAPER_STARTS
 from uav_timewindow_env.terrain import _clear_probes

@@ -18,9 +18,9 @@ from agents.measuring.evaluate import (
     model_fingerprint,
     run_evaluation,
 )
-from baselines.experiment import ExperimentConfig, load_runs, run_experiment, summarise
-from baselines.folder_lock import FolderLock
-from baselines.results_store import open_results
+from baselines.paper.experiment import ExperimentConfig, load_runs, run_experiment, summarise
+from baselines.runs.folder_lock import FolderLock
+from baselines.runs.results_store import open_results
 
 CFG = ExperimentConfig(runs=2, algorithms=("gwo", "ga"), iterations=2, pop_size=8)
 
@@ -220,7 +220,7 @@ def test_a_folder_of_another_command_is_refused(tmp_path):
 
 # ----------------------------------------------------------------------- the folder lock
 
-_HOLD = ("import sys, time; from baselines.folder_lock import FolderLock;"
+_HOLD = ("import sys, time; from baselines.runs.folder_lock import FolderLock;"
          " FolderLock(sys.argv[1], 'uav-tw reproduce').acquire(); print('held', flush=True);"
          " time.sleep(120)")
 

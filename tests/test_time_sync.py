@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.time_sync import adjust_speeds, flight_time_error, flight_time_spread
+from baselines.planning.time_sync import adjust_speeds, flight_time_error, flight_time_spread
 from uav_timewindow_env.graph import complete_graph, ring_graph
 
 

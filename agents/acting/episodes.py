@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.time_sync import flight_time_error, flight_time_spread
+from baselines.planning.time_sync import flight_time_error, flight_time_spread
 from uav_timewindow_env.metrics import on_time_success, timing_summary, wilson_interval
 
 __all__ = ["fly_episode", "held_out_scenarios", "summarise"]

@@ -4,7 +4,7 @@ constraint.
 An optimiser's best path need not be feasible: in 100 held-out episodes of seed 2024
 (consensus sync, ``separation_margin`` 1.5, window timing, Table 1's budget) 49 of the 51
 failed episodes of GWO, PSO and GA had a UAV whose plan itself broke a constraint of
-:class:`~baselines.problem.PathProblem`: a path too long to reach its window at ``v_max``
+:class:`~baselines.planning.problem.PathProblem`: a path too long to reach its window at ``v_max``
 (GWO's late arrivals, up to ~18 s), a turn sharper than ``phi_max`` next to the box (flown
 wide, out of the box), a pass below the terrain (crashed), or two planned paths closer
 than the safe distance (PSO's separation violations; flown, they are as close as planned).
@@ -14,7 +14,7 @@ plan.
 **Check.** A plan is checked *as it will be flown*: every path at the speed the agent
 flies it (``speeds_of(paths)``, e.g. :func:`~agents.acting.plan_timing.window_speeds`), against
 the other UAVs' paths at their flown speeds, with every term of
-:meth:`~baselines.problem.PathProblem.evaluate` (the problem is built on the scenario the
+:meth:`~baselines.planning.problem.PathProblem.evaluate` (the problem is built on the scenario the
 agent plans with, so the separation term uses the planning safe distance, margin
 included). UAV ``i``'s violation ``g_i`` is the sum of its unweighted constraint terms.
 
@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from baselines import minimize
-from baselines.problem import CONSTRAINT_TERMS, PathProblem
+from baselines.planning.problem import CONSTRAINT_TERMS, PathProblem
 
 from .plan_timing import sphere_entry_times
 

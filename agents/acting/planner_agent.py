@@ -74,7 +74,7 @@ import numpy as np
 from baselines import OPTIMIZERS
 from baselines.planner import PAPER_BUDGET, PlanResult
 from baselines.planner import plan as plan_paths
-from baselines.problem import PathProblem
+from baselines.planning.problem import PathProblem
 from uav_timewindow_env.kinematics import speed_to_action, turn_limit, wrap_angle
 from uav_timewindow_env.observations import feature_slice
 from uav_timewindow_env.validation import non_negative

@@ -602,7 +602,7 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     import ray
     import torch
 
-    from baselines.ray_backend import start_ray
+    from baselines.runs.ray_backend import start_ray
 
     from ..training.rllib_ppo import RLlibTrainConfig, _agent_steps, require_rllib
 

@@ -154,7 +154,7 @@ class _Problem:
 
 
 def _path_problem() -> _Problem:
-    from baselines.problem import PathProblem
+    from baselines.planning.problem import PathProblem
     from uav_timewindow_env import make_config
 
     scenario = make_config("paper").sample(np.random.default_rng(0))

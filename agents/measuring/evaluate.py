@@ -41,10 +41,10 @@ from typing import Any
 
 import numpy as np
 
-from baselines.minimize import OPTIMIZERS
+from baselines.optimizers.minimize import OPTIMIZERS
 from baselines.planner import SYNC_MODES
-from baselines.results_store import RecordSchema, fingerprint_files
-from baselines.sweep import Sweep, backend_map, run_resumable
+from baselines.runs.results_store import RecordSchema, fingerprint_files
+from baselines.runs.sweep import Sweep, backend_map, run_resumable
 from uav_timewindow_env.validation import non_negative
 
 from ..acting.episodes import fly_episode, held_out_scenarios, summarise
@@ -368,7 +368,7 @@ def write_outputs(records, config: EvaluationConfig, out: str | Path,
 
 
 def _figures(records, agents, config, out: Path) -> dict[str, Path]:
-    from baselines.figures import path_rows_figure
+    from baselines.paper.figures import path_rows_figure
     from uav_timewindow_env.core import STATUS_NAMES
     from uav_timewindow_env.rendering import FAILED_STATUSES, require_matplotlib
 

@@ -367,7 +367,7 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
     import ray
     import torch
 
-    from baselines.ray_backend import start_ray
+    from baselines.runs.ray_backend import start_ray
 
     out = Path(out)
     config.check_run_folder(out, resume, "rllib", "checkpoint")

@@ -2,7 +2,7 @@
 summoning runs, the siege's candidates, the greedy acceptance and the Manhattan
 distances to the lead wolf.
 
-Their spec is :class:`baselines.wpa.WPA`'s docstring. The WPA draws every random number
+Their spec is :class:`baselines.optimizers.wpa.WPA`'s docstring. The WPA draws every random number
 with its own Generator, as before these kernels existed, and passes them in; the kernels
 do the arithmetic with numpy's floating-point operations in numpy's order (``fastmath``
 off, sums as numpy's pairwise reduction), so the pack is the same to the bit as with the
@@ -16,7 +16,7 @@ import numpy as np
 
 from uav_timewindow_env.kernels import _kernel
 
-from .cost_kernels import _max, _min, _row_sum
+from .numpy_kernels import maximum, minimum, row_sum
 
 __all__ = ["accept_better", "far_from", "scout_candidates", "scout_moves", "siege",
            "summon", "summon_moves"]
@@ -24,7 +24,7 @@ __all__ = ["accept_better", "far_from", "scout_candidates", "scout_moves", "sieg
 
 @_kernel
 def _clipped(v, lo, hi):
-    return _min(_max(v, lo), hi)
+    return minimum(maximum(v, lo), hi)
 
 
 @_kernel
@@ -74,7 +74,7 @@ def far_from(X, lead, fierce, d_near, running, reset):
     for i in range(X.shape[0]):
         for c in range(d):
             diff[c] = abs(X[i, c] - X[lead, c])
-        far = _row_sum(diff, d) > d_near
+        far = row_sum(diff, d) > d_near
         if reset:
             running[i] = fierce[i] and far and i != lead
         else:

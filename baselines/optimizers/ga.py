@@ -7,8 +7,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from . import variation_kernels
-from .optimizer import Batches, Optimizer
+from . import ga_kernels
+from .base import Batches, Optimizer
 
 __all__ = ["GA"]
 
@@ -112,7 +112,7 @@ class GA(Optimizer):
         children = np.empty((m, d))
         mask = np.empty((m, d), dtype=bool)
         copy = np.empty(m, dtype=bool)
-        n_mask, n_copy = variation_kernels.select_cross(
+        n_mask, n_copy = ga_kernels.select_cross(
             self.X, self.f, entrants, draws, self.p_c, self.p_m, self.lower, self.upper,
             self.eta_c, self.plus, winners, children, mask, copy)
         if self.plus:
@@ -122,14 +122,14 @@ class GA(Optimizer):
             if n_copy:
                 mask[np.flatnonzero(copy), rng.integers(0, d, n_copy)] = True
         out = np.empty_like(children)
-        dup = variation_kernels.mutate_distinct(
+        dup = ga_kernels.mutate_distinct(
             children, mask, rng.random(n_mask + n_copy), self.lower, self.upper, self.eta_m,
             self.X, winners, self.plus, out)
         children = self._distinct(out, dup, winners)
         f = yield children
         if self.plus:
             X, f_new = np.empty_like(self.X), np.empty(n)
-            variation_kernels.survive_plus(self.X, self.f, children, f, X, f_new)
+            ga_kernels.survive_plus(self.X, self.f, children, f, X, f_new)
             self.X, self.f = X, f_new
         else:
             elite = np.argsort(self.f, kind="stable")[: self.n_elite]
@@ -147,7 +147,7 @@ class GA(Optimizer):
             one = np.zeros(children.shape, dtype=bool)
             one[dup, self.rng.integers(0, self.dim, dup.size)] = True
             out = np.empty_like(children)
-            dup = variation_kernels.mutate_distinct(
+            dup = ga_kernels.mutate_distinct(
                 children, one, self.rng.random(dup.size), self.lower, self.upper,
                 self.eta_m, self.X, winners, True, out)
             children = out

@@ -1,7 +1,7 @@
 """The compiled kernels (numba) of the GA: tournaments, bounded SBX, polynomial mutation,
 the children-equal-to-a-parent check and the ``(mu + lambda)`` survival.
 
-Their spec is :class:`baselines.ga.GA`'s docstring (steps 1 to 4). The GA draws every
+Their spec is :class:`baselines.optimizers.ga.GA`'s docstring (steps 1 to 4). The GA draws every
 random number with its own Generator, in the same order and count as before these
 kernels existed, and passes them in; the kernels only do the arithmetic, with numpy's
 floating-point operations in numpy's order (``fastmath`` off), so the children are the
@@ -16,7 +16,7 @@ import numpy as np
 
 from uav_timewindow_env.kernels import _kernel
 
-from .cost_kernels import _max, _min
+from .numpy_kernels import maximum, minimum
 
 __all__ = ["mutate_distinct", "polynomial_mutation", "sbx", "select_cross", "survive_plus"]
 
@@ -30,10 +30,10 @@ def _child(room, diff, u, eta1, mid, side, lo, hi):
     beta = beta + 1.0
     alpha = 2.0 - beta ** (-eta1)
     ua = u * alpha
-    inner = ua if u <= 1.0 / alpha else 1.0 / _max(2.0 - ua, 1e-300)
+    inner = ua if u <= 1.0 / alpha else 1.0 / maximum(2.0 - ua, 1e-300)
     bq = inner ** (1.0 / eta1)
     child = mid - 0.5 * bq * diff if side < 0.0 else mid + 0.5 * bq * diff
-    return _min(_max(child, lo), hi)
+    return minimum(maximum(child, lo), hi)
 
 
 @_kernel
@@ -50,8 +50,8 @@ def sbx(p1, p2, lower, upper, eta_c, cross_pair, cross_var, u, swap, c1, c2, cro
             a, b = p1[r, c], p2[r, c]
             c1[r, c] = a
             c2[r, c] = b
-            y1 = _min(a, b)
-            y2 = _max(a, b)
+            y1 = minimum(a, b)
+            y2 = maximum(a, b)
             diff = y2 - y1
             if not (cross_pair[r] and cross_var[r, c] and diff > 1e-14):
                 continue
@@ -88,10 +88,10 @@ def polynomial_mutation(y, mutate, u, lower, upper, eta_m, out):
             d2 = (hi - v) / span
             if ur < 0.5:
                 low_val = 2.0 * ur + (1.0 - 2.0 * ur) * (1.0 - d1) ** eta1
-                dq = _max(low_val, 0.0) ** (1.0 / eta1) - 1.0
+                dq = maximum(low_val, 0.0) ** (1.0 / eta1) - 1.0
             else:
                 high_val = 2.0 * (1.0 - ur) + 2.0 * (ur - 0.5) * (1.0 - d2) ** eta1
-                dq = 1.0 - _max(high_val, 0.0) ** (1.0 / eta1)
+                dq = 1.0 - maximum(high_val, 0.0) ** (1.0 / eta1)
             out[r, c] = v + dq * span
 
 
@@ -162,7 +162,7 @@ def mutate_distinct(y, mask, u, lower, upper, eta_m, X, winners, check, out):
     n_pairs = winners.shape[0] // 2
     for q in range(m):
         for c in range(d):
-            out[q, c] = _min(_max(out[q, c], lower[c]), upper[c])
+            out[q, c] = minimum(maximum(out[q, c], lower[c]), upper[c])
     dup = np.empty(m if check else 0, dtype=np.intp)
     n_dup = 0
     if check:

@@ -6,9 +6,9 @@ from collections.abc import Callable
 from typing import Any
 
 from .afsa import AFSA
+from .base import DEFAULT_MAX_ITERS, CostFunction, Optimizer, OptimizeResult, check_budget
 from .ga import GA
 from .gwo import GWO
-from .optimizer import DEFAULT_MAX_ITERS, CostFunction, Optimizer, OptimizeResult, check_budget
 from .pso import PSO
 from .wpa import WPA
 
@@ -51,7 +51,7 @@ def minimize(
             iteration ends with it), so ``n_evals == max_evals`` unless ``max_iters`` or
             the callback stopped the run first.
         max_iters: iteration budget. With neither budget, ``max_iters =``
-            :data:`~baselines.optimizer.DEFAULT_MAX_ITERS` (100). With both, the first
+            :data:`~baselines.optimizers.base.DEFAULT_MAX_ITERS` (100). With both, the first
             reached stops the run. Iteration 1 evaluates the random initial population.
         seed: ``None``, an int, or a :class:`numpy.random.Generator`; same seed, same
             result bit for bit.

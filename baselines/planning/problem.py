@@ -29,7 +29,7 @@ vector stacks all UAVs' vectors in UAV order. A UAV flies its path at one consta
   speeds given), pairs near their own slots exempt as in the env.
 
 **Computation**: one compiled kernel per :meth:`PathProblem.evaluate` call scores every
-row (:func:`baselines.cost_kernels.path_costs`; the numpy version it replaced is the
+row (:func:`baselines.planning.cost_kernels.path_costs`; the numpy version it replaced is the
 oracle of ``tests/test_cost_kernels.py``). Every term equals the plain computation above,
 bit for bit: the same floating-point operations run for every sample that can contribute.
 Terrain: each sample is first compared with an upper bound on the ground (per cell of a
@@ -59,7 +59,7 @@ traffics whole (:meth:`PathProblem.traffic`).
 :class:`Traffic` whose flights name their owners; each row is then scored exactly as a
 call of its own UAV against the flights it does not own (test:
 ``test_rows_of_several_uavs_in_one_call_match_their_own_calls``). The paper protocol
-scores all UAVs' batches so (:mod:`baselines.planner`), which divides the number of calls
+scores all UAVs' batches so (:mod:`baselines.planning.planner`), which divides the number of calls
 (each with a fixed cost: ~0.1 ms for a call of 4 rows on the loaded 2-core machine,
 against ~1.3 ms for the numpy cost measured alongside) by about the number of UAVs.
 

@@ -6,9 +6,9 @@ Each *run* draws one ``paper`` scenario (random mountains) from
 seeds); every algorithm plans that same scenario (so comparisons are paired), seeded by
 ``SeedSequence([seed, run, crc32(name)])``. The readings of the paper's open points
 (where the speeds start each generation, how often Eqs 18-20 run, the scenario, the goal
-slots' radius, the free waypoints per UAV; :mod:`baselines.readings`) are fields of
+slots' radius, the free waypoints per UAV; :mod:`baselines.paper.readings`) are fields of
 :class:`ExperimentConfig`. The sweep is resumable
-(:func:`baselines.sweep.run_resumable`): runs go to a process pool (or Ray), the parent
+(:func:`baselines.runs.sweep.run_resumable`): runs go to a process pool (or Ray), the parent
 appends one JSON line per (run, algorithm) to ``DIR/runs.jsonl`` as each finishes, under a
 header naming the sweep (seed, budget, protocol, sync, the readings, algorithms, every
 other argument but ``runs``, the scenario config, the package version), so a killed sweep
@@ -23,7 +23,7 @@ median, std, spread, path length, violation rate and wall time, next to the pape
 numbers), ``stats.md`` (a Friedman test over the algorithms paired by run with their mean
 ranks, and pairwise Wilcoxon signed-rank tests with Holm's correction as its post-hoc), and
 the figures ``fig3_fitness.png``, ``fig4_flight_time.png``, ``fig5_paths.png``,
-``fig6_boxplots.png`` (:mod:`baselines.figures`).
+``fig6_boxplots.png`` (:mod:`baselines.paper.figures`).
 """
 
 from __future__ import annotations
@@ -39,11 +39,11 @@ import numpy as np
 from uav_timewindow_env.scenario import make_config
 from uav_timewindow_env.terrain import Terrain
 
-from .minimize import OPTIMIZERS
-from .planner import PAPER_BUDGET, plan
-from .results_store import RecordSchema, read_results
-from .sweep import Sweep, backend_map, run_resumable
-from .time_sync import SYNC_PRESETS, resolve_sync
+from ..optimizers.minimize import OPTIMIZERS
+from ..planning.planner import PAPER_BUDGET, plan
+from ..planning.time_sync import SYNC_PRESETS, resolve_sync
+from ..runs.results_store import RecordSchema, read_results
+from ..runs.sweep import Sweep, backend_map, run_resumable
 
 __all__ = [
     "ALGORITHMS",
@@ -100,7 +100,7 @@ class ExperimentConfig:
         ``sync_rounds``: ``"paper"`` (carry, once) or ``"consensus"`` (on_time,
         fixed_point).
     :param speed_start: where each generation's speeds start, overriding the preset's:
-        ``"carry"``, ``"v_mid"`` or ``"on_time"`` (:mod:`baselines.time_sync`); ``None``
+        ``"carry"``, ``"v_mid"`` or ``"on_time"`` (:mod:`baselines.planning.time_sync`); ``None``
         keeps the preset's.
     :param sync_rounds: rounds of Eqs 18-20 per generation, overriding the preset's:
         ``"once"`` or ``"fixed_point"``; ``None`` keeps the preset's.
@@ -272,7 +272,7 @@ RUN_SCHEMA = RecordSchema(
 
 
 def load_runs(path: Path, *, repair: bool = False) -> list[dict[str, Any]]:
-    """Read and check a ``runs.jsonl`` (:func:`baselines.results_store.read_results`
+    """Read and check a ``runs.jsonl`` (:func:`baselines.runs.results_store.read_results`
     against its own header).
 
     :param repair: drop (and truncate away) a last line cut short by a kill; otherwise
@@ -292,15 +292,15 @@ def run_experiment(
     ray_address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run (or resume, or extend to more runs) the sweep into ``out``; returns every
-    record (:func:`baselines.sweep.run_resumable`).
+    record (:func:`baselines.runs.sweep.run_resumable`).
 
     :param workers: processes of the local pool (default: all cores); 1 runs in this
         process; with ``backend="ray"``, the CPUs of a local Ray instance.
     :param backend: ``"local"`` (a process pool) or ``"ray"`` (Ray tasks,
-        :mod:`baselines.ray_backend`); both append to the same resumable file.
+        :mod:`baselines.runs.ray_backend`); both append to the same resumable file.
     :param ray_address: the Ray cluster (``None``: start a local instance).
     :raises ValueError: ``out`` holds another sweep or a bad line, or is in use.
-    :raises baselines.worker_pool.SweepInterrupted: SIGINT or SIGTERM.
+    :raises baselines.runs.worker_pool.SweepInterrupted: SIGINT or SIGTERM.
     """
     sweep = Sweep(
         command="reproduce", config=config.to_json(), extent="runs",

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from uav_timewindow_env.kernels import _kernel
 
-from .cost_kernels import _max, _min
+from .numpy_kernels import maximum, minimum
 
 __all__ = ["clip_rows", "first_nan"]
 
@@ -22,7 +22,7 @@ def clip_rows(x, lower, upper):
     """Clip the ``(N, D)`` batch ``x`` to ``[lower, upper]`` in place."""
     for i in range(x.shape[0]):
         for c in range(x.shape[1]):
-            x[i, c] = _min(_max(x[i, c], lower[c]), upper[c])
+            x[i, c] = minimum(maximum(x[i, c], lower[c]), upper[c])
 
 
 @_kernel

@@ -1,7 +1,7 @@
 """The readings of the paper's open points, and the sensitivity sweep over them.
 
 The paper leaves open several things that decide the size of Table 3's flight-time
-errors. Each is an :class:`~baselines.experiment.ExperimentConfig` field (and a flag of
+errors. Each is an :class:`~baselines.paper.experiment.ExperimentConfig` field (and a flag of
 ``uav-tw reproduce`` / ``plan``); :func:`reading_grid` makes every combination of the
 values asked for, :func:`run_readings` runs each as its own resumable Table 3 sweep
 (``OUT/NAME/``, :func:`reading_name`) and :func:`sensitivity_markdown` puts their Table 3
@@ -18,7 +18,7 @@ rows next to the paper's (``uav-tw readings``).
 - ``scenario`` (``fresh``, ``fixed``): Section 4's space "includes randomly generated
   obstacles", which favours new mountains per run (``fresh``); the paper shows one
   terrain, and its 400 runs may be 400 optimiser seeds on it (``fixed``:
-  :func:`~baselines.experiment.fixed_scenario`, runs differing only by the seeds);
+  :func:`~baselines.paper.experiment.fixed_scenario`, runs differing only by the seeds);
 - ``goal_slot_radius`` (``0``, ``5``; any >= 0): Section 4 gives one goal point for all
   four UAVs (``0``, separation waived near it); ``5`` gives each UAV its own slot around it;
 - ``n_waypoints`` (``1`` to ``4``; any >= 1): Table 1's "Dimensions 3" reads as one free
@@ -26,7 +26,7 @@ rows next to the paper's (``uav-tw readings``).
 
 Section 4's starts ``(10,10,10), (10,90,10), (90,10,10), (90,90,10)`` and common goal
 ``(50,50,50)`` hold in every reading. ``sync="paper"`` is ``carry`` + ``once`` and
-``sync="consensus"`` is ``on_time`` + ``fixed_point`` (:mod:`baselines.time_sync`).
+``sync="consensus"`` is ``on_time`` + ``fixed_point`` (:mod:`baselines.planning.time_sync`).
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from ..planning.time_sync import SPEED_STARTS, SYNC_ROUNDS
 from .experiment import (
     PAPER_TABLE3,
     SCENARIOS,
@@ -49,7 +50,6 @@ from .experiment import (
     summarise,
     write_outputs,
 )
-from .time_sync import SPEED_STARTS, SYNC_ROUNDS
 
 __all__ = [
     "PAPER_NAMES",
@@ -207,7 +207,7 @@ def sensitivity_markdown(results: Sequence[tuple[ExperimentConfig, list[dict]]])
         "",
         "Flight-time error of a run = mean over UAV pairs of |t_i - t_j| (seconds); a"
         " reading is `speed_start-sync_rounds-scenario-r<goal slot radius>-wp<free"
-        " waypoints>` (baselines/readings.py). Each reading's own table3.md and stats.md"
+        " waypoints>` (baselines/paper/readings.py). Each reading's own table3.md and stats.md"
         " are in its folder.",
         "",
         "| reading | runs | algorithm | optimal | mean | worst | variance | median |"

@@ -1,6 +1,6 @@
 """Running the sweeps' tasks as Ray tasks (``--backend ray``).
 
-:func:`ray_map` is an executor for :func:`baselines.sweep.run_resumable`: it submits
+:func:`ray_map` is an executor for :func:`baselines.runs.sweep.run_resumable`: it submits
 every task to a Ray cluster (``address`` given: an existing cluster, e.g.
 ``ray://head:10001`` or ``auto``; ``None``: a local Ray instance started for the sweep)
 and yields the records as they finish, so the parent appends them to the same resumable

@@ -6,7 +6,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .optimizer import Batches, Optimizer
+from .base import Batches, Optimizer
 
 __all__ = ["PSO"]
 

@@ -1,7 +1,7 @@
 """The compiled kernel (numba) of the planners' batched path cost, and its helpers.
 
-Its spec is :mod:`baselines.problem`'s docstring (the cost terms, the pruning and the
-penalty scheme); :meth:`PathProblem.evaluate <baselines.problem.PathProblem.evaluate>`
+Its spec is :mod:`baselines.planning.problem`'s docstring (the cost terms, the pruning and the
+penalty scheme); :meth:`PathProblem.evaluate <baselines.planning.problem.PathProblem.evaluate>`
 validates the input and calls :func:`path_costs` once per call, for every row at once.
 This module is the only copy of that arithmetic in the package;
 ``tests/numpy_cost_oracle.py`` keeps the numpy version it replaced and
@@ -16,10 +16,11 @@ compiled specialisation (``PathProblem.evaluate`` sees to it).
 
 The floating-point operations are those of the numpy computation, in its order, so
 that the terms agree to the bit: sums over a row follow numpy's pairwise summation
-(:func:`_row_sum`), ``max``/``min`` numpy's ``maximum``/``minimum`` (a NaN propagates),
-and a position on a polyline is ``P_0 + sum_k frac_k seg_k`` accumulated with fused
-multiply-adds in segment order (:func:`_fma`), which is what the BLAS ``matmul`` behind
-:func:`baselines.problem.path_positions` computes on x86-64 with FMA. Under
+(:func:`~baselines.optimizers.numpy_kernels.row_sum`), ``max``/``min`` numpy's
+``maximum``/``minimum`` (a NaN propagates), and a position on a polyline is
+``P_0 + sum_k frac_k seg_k`` accumulated with fused multiply-adds in segment order
+(:func:`_fma`), which is what the BLAS ``matmul`` behind
+:func:`baselines.planning.problem.path_positions` computes on x86-64 with FMA. Under
 ``NUMBA_DISABLE_JIT=1`` the fused multiply-add is computed exactly with fractions (same
 value, slowly).
 """
@@ -33,6 +34,10 @@ import numpy as np
 from numba import config
 
 from uav_timewindow_env.kernels import _kernel, terrain_height
+
+from ..optimizers.numpy_kernels import maximum as _max
+from ..optimizers.numpy_kernels import minimum as _min
+from ..optimizers.numpy_kernels import row_sum as _row_sum
 
 __all__ = ["LIMITS", "TERMS", "path_costs"]
 
@@ -83,51 +88,6 @@ else:
     def _fma(a, b, c):
         """``a * b + c`` rounded once."""
         return _fma_intrinsic(a, b, c)
-
-
-@_kernel
-def _max(a, b):
-    """``numpy.maximum`` of two floats (``a`` when it is NaN)."""
-    return a if (a >= b or a != a) else b
-
-
-@_kernel
-def _min(a, b):
-    """``numpy.minimum`` of two floats (``a`` when it is NaN)."""
-    return a if (a <= b or a != a) else b
-
-
-@_kernel
-def _row_sum(a, n):
-    """``numpy.sum`` of ``a[:n]`` (contiguous): pairwise, 8 partial sums per block of at
-    most 128, as numpy's reduction does."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[i]
-        return res
-    if n <= 128:
-        r0, r1, r2, r3 = a[0], a[1], a[2], a[3]
-        r4, r5, r6, r7 = a[4], a[5], a[6], a[7]
-        i = 8
-        while i < n - (n % 8):
-            r0 += a[i]
-            r1 += a[i + 1]
-            r2 += a[i + 2]
-            r3 += a[i + 3]
-            r4 += a[i + 4]
-            r5 += a[i + 5]
-            r6 += a[i + 6]
-            r7 += a[i + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res += a[i]
-            i += 1
-        return res
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _row_sum(a, n2) + _row_sum(a[n2:], n - n2)
 
 
 @_kernel
@@ -209,7 +169,7 @@ def _approx_dist2(pts, seg, cum, inv, i, s, q):
 def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times, positions,
                 ends, their_goals, step_move, owners, passing, n_pass, slack, own):
     """Eqs 7-9 term of one path flown at ``speed`` against the traffic (module
-    docstring of :mod:`baselines.problem`: the exact filters, then the samples left,
+    docstring of :mod:`baselines.planning.problem`: the exact filters, then the samples left,
     summed in (flight, sample) order).
 
     ``passing[j, :n_pass[j]]`` are the blocks filter 1 keeps for flight ``j``, in order
@@ -358,7 +318,7 @@ def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
 def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fractions,
                bound, slope, shift, cells, base, peaks, lim, weights, times, positions,
                ends, their_goals, step_move, owners, out):
-    """Every cost term of ``N`` candidate paths (:mod:`baselines.problem`'s docstring).
+    """Every cost term of ``N`` candidate paths (:mod:`baselines.planning.problem`'s docstring).
 
     :param x: ``(N, 3 W)`` decision vectors; ``uav`` ``(N,)`` their UAVs.
     :param speed: ``(N,)`` speeds; ignored where ``on_time`` (each row then flies at its
@@ -369,7 +329,7 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
         bound of ``cells + 2`` squared cells, ``slope``, ``shift`` ``(2,)`` its cell map;
         ``base``, ``peaks`` ``(P, 5)`` the terrain (Eq 1).
     :param lim: the scalars of :data:`LIMITS`; ``weights`` ``(7,)`` the penalty weights
-        in :data:`baselines.problem.CONSTRAINT_TERMS` order.
+        in :data:`baselines.planning.problem.CONSTRAINT_TERMS` order.
     :param times: ``(K,)``, ``positions`` ``(J, K, 3)``, ``ends``, ``step_move``,
         ``owners`` ``(J,)``, ``their_goals`` ``(J, 3)``: the traffic.
     :param out: ``(10, N)``, rows :data:`TERMS`.

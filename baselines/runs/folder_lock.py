@@ -5,7 +5,7 @@ into it and holds an exclusive ``fcntl.flock`` on it while the sweep runs. A sec
 process on the same folder finds the flock taken and is refused with a message naming
 the owner. The kernel drops a flock when its process ends, however it ends (SIGKILL
 included), and the lock file is removed on every exit the process survives (return,
-exception, the signals :mod:`baselines.worker_pool` turns into exceptions); so a lock
+exception, the signals :mod:`baselines.runs.worker_pool` turns into exceptions); so a lock
 file whose flock is free was left by a process that died, and is taken over with a
 message naming that process. Where ``fcntl`` is missing (Windows) the file is created
 exclusively instead, and a leftover file is refused with the owner's pid and the advice

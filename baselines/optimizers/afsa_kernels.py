@@ -1,10 +1,10 @@
 """The compiled kernels (numba) of the AFSA's phases: neighbourhoods, centres, behaviours,
 moves, prey offsets, the swarm/follow choice and the prey bookkeeping.
 
-Their spec is :class:`baselines.afsa.AFSA`'s docstring. The AFSA draws every random number
-with its own Generator, in the same order and count as the numpy version, and passes them
-in; the two matrix products (``X @ X.T`` for the distances, the neighbour sums of the
-centres) stay numpy's (BLAS sums in its own order). The kernels do the rest with numpy's
+Their spec is :class:`baselines.optimizers.afsa.AFSA`'s docstring. The AFSA draws every
+random number with its own Generator, in the same order and count as the numpy version,
+and passes them in; the two matrix products (``X @ X.T`` for the distances, the neighbour
+sums of the centres) stay numpy's (BLAS sums in its own order). The kernels do the rest with numpy's
 floating-point operations in numpy's order (``fastmath`` off, sums as numpy's pairwise
 reduction), so the fish are the same to the bit as with the numpy expressions they
 replaced. Conventions as in :mod:`uav_timewindow_env.kernels`: arrays in, preallocated
@@ -19,7 +19,7 @@ import numpy as np
 
 from uav_timewindow_env.kernels import _kernel
 
-from .cost_kernels import _max, _min, _row_sum
+from .numpy_kernels import maximum, minimum, row_sum
 
 __all__ = ["behaviours", "centres", "move", "neighbours", "offset", "prey_found", "take_moves"]
 
@@ -37,13 +37,13 @@ def neighbours(X, f, gram, visual2, delta, nb, n_f, ok, best, y_best):
     for i in range(n):
         for c in range(d):
             prod[c] = X[i, c] * X[i, c]
-        sq[i] = _row_sum(prod, d)
+        sq[i] = row_sum(prod, d)
     for i in range(n):
         count = 0
         jb = 0
         yb = math.inf
         for k in range(n):
-            d2 = _max(sq[i] + sq[k] - 2.0 * gram[i, k], 0.0)
+            d2 = maximum(sq[i] + sq[k] - 2.0 * gram[i, k], 0.0)
             near = d2 < visual2 and k != i
             nb[i, k] = near
             if near:
@@ -69,11 +69,11 @@ def move(X, rows, T, targets, r, step, lower, upper, out, at):
         for c in range(d):
             diff[c] = T[t, c] - X[i, c]
             sq[c] = diff[c] * diff[c]
-        norm = math.sqrt(_row_sum(sq, d))
+        norm = math.sqrt(row_sum(sq, d))
         rs = r[q] * step
         for c in range(d):
             unit = diff[c] / norm if norm > 0 else 0.0
-            out[at + q, c] = _min(_max(X[i, c] + rs * unit, lower[c]), upper[c])
+            out[at + q, c] = minimum(maximum(X[i, c] + rs * unit, lower[c]), upper[c])
 
 
 @_kernel
@@ -83,7 +83,7 @@ def offset(X, rows, visual, u, lower, upper, out):
     for q in range(rows.shape[0]):
         i = rows[q]
         for c in range(X.shape[1]):
-            out[q, c] = _min(_max(X[i, c] + visual * u[q, c], lower[c]), upper[c])
+            out[q, c] = minimum(maximum(X[i, c] + visual * u[q, c], lower[c]), upper[c])
 
 
 @_kernel
@@ -136,7 +136,7 @@ def centres(sums, n_f, has, lower, upper, centre, out):
     for q in range(has.shape[0]):
         i = has[q]
         for c in range(sums.shape[1]):
-            v = _min(_max(sums[q, c] / n_f[i], lower[c]), upper[c])
+            v = minimum(maximum(sums[q, c] / n_f[i], lower[c]), upper[c])
             centre[i, c] = v
             out[q, c] = v
 

@@ -2,13 +2,13 @@
 
 A :class:`Sweep` names its command, its arguments (the JSON of its config dataclass), the
 one argument that only counts the tasks (its *extent*: ``runs``, ``episodes``), its results
-file, the file's :class:`~baselines.results_store.RecordSchema` and its tasks.
+file, the file's :class:`~baselines.runs.results_store.RecordSchema` and its tasks.
 :func:`run_resumable` then
 
-1. takes the folder's lock (:class:`~baselines.folder_lock.FolderLock`): a second process
+1. takes the folder's lock (:class:`~baselines.runs.folder_lock.FolderLock`): a second process
    on the same folder is refused;
 2. reads the results file and checks every line against the sweep's *identity*
-   (:mod:`baselines.results_store`): the command, the package version, every argument
+   (:mod:`baselines.runs.results_store`): the command, the package version, every argument
    but the extent, and what the sweep adds (fingerprints of model files). Another sweep's
    file is refused with the arguments that differ; a line with a task the sweep does not
    ask for (e.g. a run beyond ``--runs``) is refused naming it;
@@ -16,13 +16,13 @@ file, the file's :class:`~baselines.results_store.RecordSchema` and its tasks.
    ``config.json`` of another command in the folder is refused, so that e.g. a training
    run's folder is never overwritten);
 4. runs the tasks not yet in the file, ``(config, *key)`` each, on the local pool
-   (:func:`~baselines.worker_pool.run_local`) or another executor (``--backend ray``:
-   :func:`baselines.ray_backend.ray_map`), appending each record as it finishes.
+   (:func:`~baselines.runs.worker_pool.run_local`) or another executor (``--backend ray``:
+   :func:`baselines.runs.ray_backend.ray_map`), appending each record as it finishes.
 
 So a rerun with the same arguments resumes, and one with a larger extent (``--runs 400``
 after 20) runs only the missing tasks. SIGINT or SIGTERM stop the sweep within a moment
-(:class:`~baselines.worker_pool.StopSignals`): queued tasks are cancelled, the workers
-killed, and :class:`~baselines.worker_pool.SweepInterrupted` says how many records the
+(:class:`~baselines.runs.worker_pool.StopSignals`): queued tasks are cancelled, the workers
+killed, and :class:`~baselines.runs.worker_pool.SweepInterrupted` says how many records the
 file keeps.
 """
 

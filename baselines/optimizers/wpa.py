@@ -8,7 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import wpa_kernels
-from .optimizer import Batches, Optimizer
+from .base import Batches, Optimizer
 
 __all__ = ["WPA"]
 
@@ -51,7 +51,7 @@ class WPA(Optimizer):
        ``[n/(2 beta), n/beta]``, are replaced by new uniform random wolves (evaluated).
 
     All candidates are clipped to the box. Every evaluation counts; a budget may cut an
-    iteration in any phase (see :mod:`baselines.optimizer`).
+    iteration in any phase (see :mod:`baselines.optimizers.base`).
 
     Parameters (defaults; the paper's Table 1 where it gives one):
 

@@ -60,7 +60,7 @@ class SweepInterrupted(Exception):
     def __init__(self, signum: int) -> None:
         self.signum = signum
         self.exit_code = 128 + signum  # the shell's convention: 130 for SIGINT
-        # set by baselines.sweep.run_resumable: records in the file, tasks, the file
+        # set by baselines.runs.sweep.run_resumable: records in the file, tasks, the file
         self.kept: int = 0
         self.total: int = 0
         self.path: Path | None = None

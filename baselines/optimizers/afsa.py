@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import afsa_kernels
-from .optimizer import Batches, Optimizer
+from .base import Batches, Optimizer
 
 __all__ = ["AFSA"]
 

@@ -37,7 +37,7 @@ import numpy as np
 
 from uav_timewindow_env.rendering import TERRAIN_CMAP, uav_colour
 
-from .time_sync import SYNC_PRESETS
+from ..planning.time_sync import SYNC_PRESETS
 
 __all__ = [
     "FIGURES",
@@ -154,7 +154,7 @@ def _penalty_text() -> str:
     """The penalised cost the sweeps use (:class:`PenaltyWeights`' defaults), in words."""
     from dataclasses import astuple
 
-    from .problem import PenaltyWeights
+    from ..planning.problem import PenaltyWeights
 
     weights = set(astuple(PenaltyWeights()))
     if len(weights) == 1:

@@ -5,7 +5,7 @@ time is ``t_i = A_i / v_i`` with ``A_i = max(mile_i - R, 0)`` (:func:`flight_len
 length flown until the arrival sphere of radius ``R = arrival_radius`` around its slot,
 where the env records the arrival. One definition for every number that says when a UAV
 arrives: the planner's flight times (Eqs 18-20 and Table 3), the on-time speed
-(:meth:`~baselines.problem.PathProblem.on_time_speed`, ``A_i / t_c``) and the cost's window
+(:meth:`~baselines.planning.problem.PathProblem.on_time_speed`, ``A_i / t_c``) and the cost's window
 term (``[A_i / v_max, A_i / v_min]``) all use ``A_i``, and the env's arrival time of a UAV
 that flies the path exactly is ``A_i / v_i`` whenever the path's last segment is at least
 ``R`` long and no earlier point of it comes within ``R`` of the slot (the sphere is then
