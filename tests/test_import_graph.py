@@ -1,5 +1,7 @@
 """The house's import rules, read from the source: no import circle between modules, and
-imports run downhill only, uav_timewindow_env <- baselines <- agents, and inside agents
+imports run downhill only, uav_timewindow_env <- baselines <- agents; inside baselines
+optimizers and runs (side by side, neither importing the other) <- planning <- paper <- the
+package's own modules (its ``__init__`` and the ``planner`` entry point), and inside agents
 acting <- training <- measuring <- cli. Every import counts, also those inside a function
 (a lazy import that closes a circle is still a circle). Each module imports in a fresh
 process, and the env package's modules never import torch, SB3 or matplotlib."""
@@ -15,9 +17,13 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("uav_timewindow_env", "baselines", "agents")
-# the floor of each package, and of each part of agents (higher may import lower)
-FLOORS = {"uav_timewindow_env": 0, "baselines": 1, "agents.acting": 2, "agents.training": 3,
-          "agents.measuring": 4, "agents.cli": 5, "agents": 5}
+# the floor of each package and of each room in it: a module imports from its own room and
+# from rooms on lower floors; two rooms on one floor import nothing from each other
+FLOORS = {"uav_timewindow_env": 0,
+          "baselines.optimizers": 1, "baselines.runs": 1, "baselines.planning": 2,
+          "baselines.paper": 3, "baselines": 4,
+          "agents.acting": 5, "agents.training": 6, "agents.measuring": 7, "agents.cli": 8,
+          "agents": 8}
 # modules whose import needs an optional extra that the main venv may lack
 OPTIONAL = {"agents.training.rllib_env": ("ray", "tree"),
             "agents.training.rllib_obs_filter": ("ray", "tree")}
@@ -60,16 +66,24 @@ def imports_of(name: str, path: Path, known: set[str]) -> set[str]:
     return out
 
 
+def room(name: str) -> str:
+    """The longest entry of FLOORS that ``name`` is or lies under."""
+    return max((k for k in FLOORS if name == k or name.startswith(k + ".")), key=len)
+
+
 def floor(name: str) -> int:
-    """The floor of the longest entry of FLOORS that ``name`` is or lies under."""
-    best = max((k for k in FLOORS if name == k or name.startswith(k + ".")), key=len)
-    return FLOORS[best]
+    """The floor of ``name``'s room."""
+    return FLOORS[room(name)]
 
 
 def test_floors_of_parts():
     assert floor("uav_timewindow_env.core") == 0
-    assert floor("agents.acting.episodes") == 2 < floor("agents.training.ppo") == 3
-    assert floor("agents.measuring.evaluate") == 4 < floor("agents.cli") == 5
+    assert floor("baselines.optimizers.ga_kernels") == floor("baselines.runs.sweep") == 1
+    assert room("baselines.optimizers.ga_kernels") != room("baselines.runs.sweep")
+    assert floor("baselines.planning.problem") == 2 < floor("baselines.paper.experiment") == 3
+    assert floor("baselines.planner") == floor("baselines") == 4
+    assert floor("agents.acting.episodes") == 5 < floor("agents.training.ppo") == 6
+    assert floor("agents.measuring.evaluate") == 7 < floor("agents.cli") == 8
 
 
 def graph() -> dict[str, set[str]]:
@@ -116,10 +130,33 @@ def test_no_import_cycle():
     assert find_cycle(graph()) is None
 
 
+def not_downhill(edges: dict[str, set[str]]) -> list[str]:
+    """Every import ``a -> b`` of ``edges`` that leaves ``a``'s room for a room not on a
+    lower floor."""
+    return [f"{a} -> {b}" for a, targets in sorted(edges.items()) for b in sorted(targets)
+            if room(b) != room(a) and floor(b) >= floor(a)]
+
+
+def test_the_floor_check_flags_planted_imports():
+    planted = {
+        "baselines.optimizers.gwo": {"baselines.planning.problem",  # up a floor
+                                     "baselines.optimizers.base"},  # own room
+        "baselines.runs.sweep": {"baselines.optimizers.minimize"},  # beside, other room
+        "baselines.planning.planner": {"baselines"},  # the package's own modules: above
+        "baselines.paper.experiment": {"baselines.runs.sweep",  # down
+                                       "baselines.planning.planner"},
+        "uav_timewindow_env.core": {"baselines.runs.sweep"},
+    }
+    assert not_downhill(planted) == [
+        "baselines.optimizers.gwo -> baselines.planning.problem",
+        "baselines.planning.planner -> baselines",
+        "baselines.runs.sweep -> baselines.optimizers.minimize",
+        "uav_timewindow_env.core -> baselines.runs.sweep",
+    ]
+
+
 def test_imports_run_downhill():
-    uphill = [f"{a} -> {b}" for a, targets in graph().items() for b in sorted(targets)
-              if floor(b) > floor(a)]
-    assert uphill == []
+    assert not_downhill(graph()) == []
 
 
 def test_every_module_imports_and_the_env_stays_light():
