@@ -653,7 +653,7 @@ def _plan(args: argparse.Namespace) -> int:
 
 def _readings(args: argparse.Namespace) -> int:
     from baselines.paper.experiment import ExperimentConfig
-    from baselines.paper.readings import (
+    from baselines.paper.open_points import (
         earlier_readings,
         reading_grid,
         reading_name,

@@ -77,15 +77,15 @@ Batches = Generator[np.ndarray, np.ndarray, None]
 class OptimizeResult:
     """The outcome of :func:`baselines.minimize`.
 
-    Attributes:
-        x: best point found, shape ``(D,)``.
-        fun: its cost.
-        n_evals: number of points evaluated (equals ``max_evals`` when that budget ended
-            the run).
-        n_iters: number of iterations run (a truncated last iteration counts).
-        history: best cost after each iteration, shape ``(n_iters,)``, non-increasing.
-        algorithm: the registry name of the optimiser.
-        message: why the run stopped (``"max_evals"``, ``"max_iters"`` or ``"callback"``).
+    :param x: best point found, shape ``(D,)``.
+    :param fun: its cost.
+    :param n_evals: number of points evaluated (equals ``max_evals`` when that budget
+        ended the run).
+    :param n_iters: number of iterations run (a truncated last iteration counts).
+    :param history: best cost after each iteration, shape ``(n_iters,)``, non-increasing.
+    :param algorithm: the registry name of the optimiser.
+    :param message: why the run stopped (``"max_evals"``, ``"max_iters"`` or
+        ``"callback"``).
     """
 
     x: np.ndarray
@@ -215,18 +215,19 @@ def evaluate(fun: CostFunction, x: np.ndarray) -> np.ndarray:
 class Optimizer:
     """Base class: population state, evaluation count, best-so-far, the ask/tell loop.
 
-    Args:
-        lower, upper: the box, shape ``(D,)`` each (a scalar broadcasts), finite,
-            ``lower < upper`` everywhere.
-        pop_size: population size (at least the algorithm's ``min_pop_size``).
-        seed: ``None``, an int (or anything :func:`numpy.random.default_rng` takes), or a
-            :class:`numpy.random.Generator`, used as is.
-        max_iters, max_evals: the planned run length. The optimiser never stops by itself;
-            these only set schedules that need the planned number of iterations (GWO's
-            ``a``, PSO's inertia weight): ``max_iters``, or ``max_evals // pop_size``, the
-            smaller if both are given, else :data:`DEFAULT_MAX_ITERS`.
-        **params: the algorithm's parameters (see the subclass's ``defaults``); an unknown
-            name raises :class:`ValueError`.
+    :param lower: the box's lower corner, shape ``(D,)`` (a scalar broadcasts), finite.
+    :param upper: its upper corner, likewise, ``lower < upper`` everywhere.
+    :param pop_size: population size (at least the algorithm's ``min_pop_size``).
+    :param seed: ``None``, an int (or anything :func:`numpy.random.default_rng` takes), or
+        a :class:`numpy.random.Generator`, used as is.
+    :param max_iters: the planned run length in iterations. The optimiser never stops by
+        itself; this and ``max_evals`` only set schedules that need the planned number of
+        iterations (GWO's ``a``, PSO's inertia weight): ``max_iters``, or
+        ``max_evals // pop_size``, the smaller if both are given, else
+        :data:`DEFAULT_MAX_ITERS`.
+    :param max_evals: the planned run length in evaluations (see ``max_iters``).
+    :param params: the algorithm's parameters (see the subclass's ``defaults``); an
+        unknown name raises :class:`ValueError`.
 
     Subclasses set ``name``, ``min_pop_size`` and ``defaults``, and implement
     :meth:`_iterate` (a generator: ``costs = yield batch``) and, where they keep state

@@ -39,28 +39,27 @@ def minimize(
 ) -> OptimizeResult:
     """Minimise ``fun`` over the box ``[lower, upper]`` with one of :data:`OPTIMIZERS`.
 
-    Args:
-        fun: maps an ``(N, D)`` array to ``(N,)`` costs; called on whole batches only, and
-            only with points inside the box. Its output is checked on every call (shape,
-            NaN: :class:`ValueError` naming the first bad row).
-        lower, upper: bounds, shape ``(D,)`` (a scalar broadcasts), ``lower < upper``.
-        algorithm: ``"gwo"``, ``"wpa"``, ``"pso"``, ``"afsa"`` or ``"ga"``.
-        pop_size: population size.
-        max_evals: evaluation budget. The run stops exactly there: the last batch is cut
-            to the evaluations left (only its first ``k`` candidates are evaluated; the
-            iteration ends with it), so ``n_evals == max_evals`` unless ``max_iters`` or
-            the callback stopped the run first.
-        max_iters: iteration budget. With neither budget, ``max_iters =``
-            :data:`~baselines.optimizers.base.DEFAULT_MAX_ITERS` (100). With both, the first
-            reached stops the run. Iteration 1 evaluates the random initial population.
-        seed: ``None``, an int, or a :class:`numpy.random.Generator`; same seed, same
-            result bit for bit.
-        callback: ``callback(optimizer)`` after every iteration; a true return stops.
-        **params: the algorithm's parameters (see its class docstring); an unknown name
-            raises :class:`ValueError`.
-
-    Returns:
-        :class:`OptimizeResult` with ``x``, ``fun``, ``n_evals``, ``n_iters``, ``history``.
+    :param fun: maps an ``(N, D)`` array to ``(N,)`` costs; called on whole batches only,
+        and only with points inside the box. Its output is checked on every call (shape,
+        NaN: :class:`ValueError` naming the first bad row).
+    :param lower: lower bounds, shape ``(D,)`` (a scalar broadcasts).
+    :param upper: upper bounds, likewise, ``lower < upper``.
+    :param algorithm: ``"gwo"``, ``"wpa"``, ``"pso"``, ``"afsa"`` or ``"ga"``.
+    :param pop_size: population size.
+    :param max_evals: evaluation budget. The run stops exactly there: the last batch is
+        cut to the evaluations left (only its first ``k`` candidates are evaluated; the
+        iteration ends with it), so ``n_evals == max_evals`` unless ``max_iters`` or the
+        callback stopped the run first.
+    :param max_iters: iteration budget. With neither budget, ``max_iters =``
+        :data:`~baselines.optimizers.base.DEFAULT_MAX_ITERS` (100). With both, the first
+        reached stops the run. Iteration 1 evaluates the random initial population.
+    :param seed: ``None``, an int, or a :class:`numpy.random.Generator`; same seed, same
+        result bit for bit.
+    :param callback: ``callback(optimizer)`` after every iteration; a true return stops.
+    :param params: the algorithm's parameters (see its class docstring); an unknown name
+        raises :class:`ValueError`.
+    :returns: :class:`OptimizeResult` with ``x``, ``fun``, ``n_evals``, ``n_iters``,
+        ``history``.
     """
     if not isinstance(algorithm, str) or algorithm not in OPTIMIZERS:
         raise ValueError(f"unknown algorithm {algorithm!r}; valid algorithms: "

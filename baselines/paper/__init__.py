@@ -3,6 +3,6 @@
 
 - :mod:`.experiment`: the runs of Table 3, their statistics and tables;
 - :mod:`.figures`: the paper's figures from the runs;
-- :mod:`.readings`: the readings of the points the paper leaves open, and their
+- :mod:`.open_points`: the points the paper leaves open, our readings of each, and their
   sensitivity table.
 """

@@ -6,7 +6,7 @@ Each *run* draws one ``paper`` scenario (random mountains) from
 seeds); every algorithm plans that same scenario (so comparisons are paired), seeded by
 ``SeedSequence([seed, run, crc32(name)])``. The readings of the paper's open points
 (where the speeds start each generation, how often Eqs 18-20 run, the scenario, the goal
-slots' radius, the free waypoints per UAV; :mod:`baselines.paper.readings`) are fields of
+slots' radius, the free waypoints per UAV; :mod:`baselines.paper.open_points`) are fields of
 :class:`ExperimentConfig`. The sweep is resumable
 (:func:`baselines.runs.sweep.run_resumable`): runs go to a process pool (or Ray), the parent
 appends one JSON line per (run, algorithm) to ``DIR/runs.jsonl`` as each finishes, under a

@@ -207,7 +207,7 @@ def sensitivity_markdown(results: Sequence[tuple[ExperimentConfig, list[dict]]])
         "",
         "Flight-time error of a run = mean over UAV pairs of |t_i - t_j| (seconds); a"
         " reading is `speed_start-sync_rounds-scenario-r<goal slot radius>-wp<free"
-        " waypoints>` (baselines/paper/readings.py). Each reading's own table3.md and stats.md"
+        " waypoints>` (baselines/paper/open_points.py). Each reading's own table3.md and stats.md"
         " are in its folder.",
         "",
         "| reading | runs | algorithm | optimal | mean | worst | variance | median |"

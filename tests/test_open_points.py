@@ -19,7 +19,7 @@ from baselines.paper.experiment import (
     run_one,
     scenario_for_run,
 )
-from baselines.paper.readings import reading_grid, reading_name, sensitivity_rows
+from baselines.paper.open_points import reading_grid, reading_name, sensitivity_rows
 from baselines.planner import plan
 from baselines.planning.problem import PathProblem
 from baselines.planning.time_sync import flight_lengths, generation_speeds
