@@ -429,8 +429,7 @@ def test_registry() -> None:
     assert OPTIMIZERS == {"gwo": GWO, "wpa": WPA, "pso": PSO, "afsa": AFSA, "ga": GA}
     for name, cls in OPTIMIZERS.items():
         assert cls.name == name
-        doc = cls.__doc__ or ""
-        assert "Reference" in doc and "Parameters" in doc
+        assert "Reference" in (cls.__doc__ or "")  # its parameters: the test below
 
 
 def test_wpa_scouting_interpretation() -> None:
@@ -470,8 +469,6 @@ INVALID = [
     (dict(max_evals=-10), r"max_evals.*-10"),
     (dict(max_iters=2.5), r"max_iters.*2\.5"),
     (dict(algorithm="cmaes"), r"unknown algorithm 'cmaes'.*gwo, wpa, pso, afsa, ga"),
-    (dict(algorithm="pso", inertia=0.5), r"unknown parameter 'inertia'.*pso.*w_max"),
-    (dict(algorithm="gwo", a=2.0), r"unknown parameter 'a'.*gwo"),
     (dict(algorithm="pso", variant="ring"), r"variant.*'ring'"),
     (dict(algorithm="pso", vmax=-1.0), r"vmax.*-1\.0"),
     (dict(algorithm="ga", p_c=1.5), r"p_c.*1\.5"),
@@ -497,6 +494,72 @@ def test_invalid_input_raises_naming_it(kwargs: dict, match: str) -> None:
     fun, lower, upper = kw.pop("fun"), kw.pop("lower"), kw.pop("upper")
     with pytest.raises(ValueError, match=match):
         minimize(fun, lower, upper, **kw)
+
+
+# every algorithm's own parameters: explicit keywords of its class, each documented
+PARAMETERS = {
+    "gwo": (),
+    "wpa": ("alpha", "step_factor", "h", "omega", "t_max", "beta", "summon_rounds"),
+    "pso": ("variant", "w_max", "w_min", "c1", "c2", "chi", "vmax"),
+    "afsa": ("visual", "step", "delta", "try_number", "shrink"),
+    "ga": ("eta_c", "p_c", "eta_m", "p_m", "n_elite", "tournament_size", "survival"),
+}
+COMMON = ("lower", "upper", "pop_size", "seed", "max_iters", "max_evals")
+
+
+@pytest.mark.parametrize("alg", ALGS)
+def test_parameters_are_explicit_keywords_each_documented(alg: str) -> None:
+    import inspect
+
+    cls = OPTIMIZERS[alg]
+    sig = inspect.signature(cls)
+    names = [n for n in sig.parameters if n not in COMMON]
+    assert tuple(names) == PARAMETERS[alg]
+    assert not any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+    assert all(sig.parameters[n].kind is inspect.Parameter.KEYWORD_ONLY for n in names)
+    for name in names:
+        assert f":param {name}:" in (cls.__doc__ or ""), name
+    for name in COMMON:
+        assert f":param {name}:" in (baselines.Optimizer.__doc__ or ""), name
+
+
+def test_explicit_defaults_are_the_documented_ones() -> None:
+    pso = PSO(LO, HI, 10)
+    assert (pso.variant, pso.w_max, pso.w_min, pso.c1, pso.c2, pso.chi) == (
+        "inertia", 0.9, 0.4, 2.0, 2.0, 0.7298)
+    np.testing.assert_array_equal(pso.vmax, 0.2 * (HI - LO))
+    assert (PSO(LO, HI, 10, variant="constriction").c1, PSO(LO, HI, 10, c2=1.5).c2) == (
+        2.05, 1.5)
+    ga = GA(LO, HI, 10)
+    assert (ga.eta_c, ga.p_c, ga.eta_m, ga.p_m, ga.n_elite, ga.tournament_size,
+            ga.survival) == (15.0, 0.9, 20.0, 1.0 / D, 2, 2, "plus")
+    wpa = WPA(LO, HI, 10)
+    assert (wpa.alpha, wpa.step_factor, wpa.h, wpa.omega, wpa.t_max, wpa.beta,
+            wpa.summon_rounds) == (0.5, 20.0, 20, 10.0, 10, 6.0, 10)  # ceil(20 / 2)
+    afsa = AFSA(LO, HI, 10)
+    visual = 0.05 * float(np.linalg.norm(HI - LO))
+    assert (afsa.visual, afsa.step_size, afsa.delta, afsa.try_number, afsa.shrink) == (
+        visual, visual, 0.618, 5, 1.0)
+
+
+@pytest.mark.parametrize(("alg", "name"), [("pso", "inertia"), ("gwo", "a"), ("ga", "eta"),
+                                           ("wpa", "seeds"), ("afsa", "max_iter")])
+def test_an_unknown_parameter_is_a_one_line_type_error_naming_it(alg: str, name: str) -> None:
+    pattern = rf"^\S+ got an unexpected keyword argument '{name}'$"
+    with pytest.raises(TypeError, match=pattern):
+        minimize(sphere, LO, HI, algorithm=alg, max_iters=2, **{name: 1.0})
+    with pytest.raises(TypeError, match=pattern):
+        OPTIMIZERS[alg](LO, HI, 10, **{name: 1.0})
+
+
+def test_plan_names_an_unknown_parameter_before_optimising() -> None:
+    from baselines.planner import plan
+    from uav_timewindow_env import make_config
+
+    scenario = make_config("paper").sample(np.random.default_rng(0))
+    for protocol in ("paper", "joint"):
+        with pytest.raises(TypeError, match=r"unexpected keyword argument 'inertia'$"):
+            plan(scenario, "pso", protocol=protocol, iterations=2, pop_size=6, inertia=0.5)
 
 
 def test_fun_checked_on_every_call() -> None:

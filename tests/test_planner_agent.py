@@ -1,8 +1,9 @@
 """agents.acting.planner_agent.PlannerAgent: plans at reset, tracks the plan, arrives on schedule.
 
-Measured with the defaults (lookahead 1.5 steps, min look-ahead r_min tan(phi_max / 2) +
-v_min dt = 2.73, schedule gain 1), deviation |p(t) - plan.positions(t)| over the UAVs still
-flying after each step:
+The tracking is measured on the plan as the optimiser left it (``AS_PLANNED``: no margin,
+no repair, the plan's own speeds), with the guidance law's defaults (lookahead 1.5 steps,
+min look-ahead r_min tan(phi_max / 2) + v_min dt = 2.73, schedule gain 1), deviation
+|p(t) - plan.positions(t)| over the UAVs still flying after each step:
 
 - flat ground, GWO 50 x 50, consensus sync, the 7 feasible plans among seeds 0-29: max 2.07
   (the first steps: the env starts each UAV heading at its slot, the plan's first segment
@@ -32,6 +33,13 @@ from uav_timewindow_env import Scenario, Terrain
 
 FLAT_BUDGET = {"iterations": 50, "pop_size": 50, "sync": "consensus"}
 SMALL_BUDGET = {"iterations": 15, "pop_size": 30}
+# the plan flown as the optimiser left it, with the planner's own time adjustment
+AS_PLANNED = {"sync": "paper", "separation_margin": 0.0, "timing": "plan", "repair_rounds": 0}
+
+
+def as_planned(algorithm: str, **options) -> PlannerAgent:
+    """A PlannerAgent that flies its plan as planned (``AS_PLANNED``, then ``options``)."""
+    return PlannerAgent(algorithm, **{**AS_PLANNED, **SMALL_BUDGET, **options})
 
 
 def flat_scenario() -> Scenario:
@@ -86,7 +94,7 @@ def flat_runs():
     runs = []
     for seed in range(30):
         env = U.parallel_env(preset="paper")
-        agent = PlannerAgent("gwo", **FLAT_BUDGET)
+        agent = as_planned("gwo", **FLAT_BUDGET)
         env.reset(options={"scenario": scenario})
         agent.reset(env, seed=seed)
         if not agent.plan.feasible:
@@ -159,7 +167,7 @@ def test_tracks_the_plan_on_the_paper_preset():
     for sync in ("paper", "consensus"):
         for seed in (0, 1):
             env = U.parallel_env(preset="paper")
-            agent = PlannerAgent("gwo", sync=sync, **SMALL_BUDGET)
+            agent = as_planned("gwo", sync=sync)
             pos, times, live, _, progress = fly(env, agent, seed)
             dev = deviations(agent, pos, times, live)
             assert dev.size > 50
@@ -203,6 +211,57 @@ def test_bad_arguments_and_act_before_reset():
         PlannerAgent(seed=3)
     with pytest.raises(RuntimeError, match="before reset"):
         PlannerAgent().act({"uav_0": np.zeros(30, np.float32)})
+    with pytest.raises(ValueError, match=r"sync must be one of \(.*\), got 'late'"):
+        PlannerAgent(sync="late")
+
+
+def test_the_defaults_are_the_settings_the_comparison_flies():
+    from agents.measuring.evaluate import EvaluationConfig
+
+    agent = PlannerAgent("ga")
+    settings = (agent.sync, agent.separation_margin, agent.timing, agent.repair_rounds)
+    assert settings == ("consensus", 1.5, "window", 2)
+    config = EvaluationConfig()
+    assert settings == (config.planner_sync, config.planner_separation_margin,
+                        config.planner_timing, config.planner_repairs)
+    assert agent.planner_options == {}  # plan's Table 1 budget, as evaluate's 100 x 100
+
+
+def test_planner_agent_with_its_defaults_flies_as_evaluate_does():
+    from agents.acting.episodes import fly_episode, held_out_scenarios
+    from agents.measuring.evaluate import EvaluationConfig, run_episode_record
+
+    config = EvaluationConfig(agents=("ga",), episodes=1, planner_iterations=6,
+                              planner_pop_size=10)
+    record = run_episode_record(config, 0, "ga")
+    scenario = held_out_scenarios("paper", config.seed, [0])[0]
+    own = fly_episode(PlannerAgent("ga", iterations=6, pop_size=10), "paper", scenario,
+                      seed=0, trajectory=True)
+    del record["compute_time"], own["compute_time"]
+    assert record == {"episode": 0, "agent": "ga", **own}
+
+
+def test_a_repair_keeps_the_plan_options_out_of_the_algorithm(monkeypatch):
+    import agents.acting.planner_agent as pa
+
+    seen = []
+    real = pa.repair_plan
+
+    def spy(*args, **kw):
+        seen.append(kw)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(pa, "repair_plan", spy)
+    env = U.parallel_env(preset="paper")
+    env.reset(seed=4)
+    agent = PlannerAgent("pso", speed_start="on_time", sync_rounds="once", protocol="paper",
+                         variant="constriction", **SMALL_BUDGET)
+    agent.reset(env, seed=0)
+    assert agent.repair is not None and len(seen) == 1
+    assert seen[0]["variant"] == "constriction"
+    assert not {"speed_start", "sync_rounds", "protocol", "sync"} & set(seen[0])
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'inertia'$"):
+        PlannerAgent("pso", inertia=0.5, **SMALL_BUDGET).reset(env, seed=0)
 
 
 @pytest.mark.parametrize("bad", [-0.5, float("nan"), float("inf"), True, "2"])
@@ -225,8 +284,8 @@ def test_separation_margin_plans_with_a_larger_safe_distance(monkeypatch):
     env = U.parallel_env(preset="paper")
     env.reset(seed=4)
     flown = env.unwrapped.scenario
-    PlannerAgent("gwo", separation_margin=2.5, **SMALL_BUDGET).reset(env, seed=0)
-    PlannerAgent("gwo", **SMALL_BUDGET).reset(env, seed=0)
+    as_planned("gwo", separation_margin=2.5).reset(env, seed=0)
+    as_planned("gwo").reset(env, seed=0)
     with_margin, without = seen
     assert with_margin.limits.safe_distance == flown.limits.safe_distance + 2.5
     assert without is flown
@@ -240,9 +299,9 @@ def test_window_timing_reaches_the_arrival_sphere_at_the_window_centre():
     env = U.parallel_env(preset="paper")
     env.reset(seed=4)
     s = env.unwrapped.scenario
-    plain = PlannerAgent("gwo", sync="consensus", **SMALL_BUDGET)
+    plain = as_planned("gwo", sync="consensus")
     plain.reset(env, seed=0)
-    timed = PlannerAgent("gwo", sync="consensus", timing="window", **SMALL_BUDGET)
+    timed = as_planned("gwo", sync="consensus", timing="window")
     timed.reset(env, seed=0)
     assert np.array_equal(plain.plan.paths, timed.plan.paths)  # the same plan
     np.testing.assert_allclose(timed._speeds, window_speeds(plain.plan.paths,

@@ -72,7 +72,7 @@ from typing import Any
 import numpy as np
 
 from baselines import OPTIMIZERS
-from baselines.planner import PAPER_BUDGET, PlanResult
+from baselines.planner import PAPER_BUDGET, SYNC_MODES, PlanResult
 from baselines.planner import plan as plan_paths
 from baselines.planning.problem import PathProblem
 from uav_timewindow_env.kinematics import speed_to_action, turn_limit, wrap_angle
@@ -82,9 +82,31 @@ from uav_timewindow_env.validation import non_negative
 from .plan_repair import RepairResult, repair_plan
 from .plan_timing import sphere_entry_times, window_speeds
 
-__all__ = ["TIMINGS", "PlannerAgent", "sphere_entry_times", "window_speeds"]
+__all__ = [
+    "REPAIR_ROUNDS",
+    "SEPARATION_MARGIN",
+    "SYNC",
+    "TIMING",
+    "TIMINGS",
+    "PlannerAgent",
+    "sphere_entry_times",
+    "window_speeds",
+]
 
 TIMINGS = ("plan", "window")
+# The settings that fly: PlannerAgent's defaults, and uav-tw evaluate's (one source).
+#: Time adjustment: Eqs 18-20 repeated to agreement from the on-time speeds; with the
+#: paper's literal rule the speeds drift to ``v_min`` and the UAVs arrive late or time out.
+SYNC = "consensus"
+#: Planning's extra safe distance: the plans' closest approaches sit right at the safe
+#: distance (the penalty starts there) and tracking deviates from the plan.
+SEPARATION_MARGIN = 1.5
+#: Re-timed to the window's centre: the time adjustment only slows UAVs down and can
+#: leave a synchronised plan late.
+TIMING = "window"
+#: Repair rounds: the optimisers' best paths can break a constraint (too long for the
+#: window, a turn too sharp, too close to another UAV), and flown so they fail.
+REPAIR_ROUNDS = 2
 
 _POS = feature_slice("position")
 _HEADING = feature_slice("heading")
@@ -93,6 +115,12 @@ _TIME = feature_slice("time_to_window")
 
 class PlannerAgent:
     """Plans with :func:`baselines.planner.plan` at reset, then tracks the plan.
+
+    The defaults are the settings that fly, those of ``uav-tw evaluate``
+    (:data:`SYNC`, :data:`SEPARATION_MARGIN`, :data:`TIMING`, :data:`REPAIR_ROUNDS`, each
+    with its reason), so ``PlannerAgent("ga")`` flies as the comparison's GA does with the
+    Table 1 budget. ``sync="paper", separation_margin=0, timing="plan", repair_rounds=0``
+    flies the paper's plan exactly as the optimiser left it.
 
     :param algorithm: a name in :data:`baselines.OPTIMIZERS`.
     :param lookahead: ``l``, the carrot's distance along the path in steps at the commanded
@@ -105,6 +133,9 @@ class PlannerAgent:
         half-step samples, so that the tracking error (up to ~2-3 units, module
         docstring) and the samples between them do not bring the flown paths closer than
         the safe distance the env judges. 0 plans with the env's own safe distance.
+    :param sync: the plan's time adjustment, a ``sync`` preset of
+        :func:`~baselines.planner.plan` (``"consensus"`` or the literal ``"paper"``);
+        ``speed_start`` / ``sync_rounds`` in ``planner_options`` override its parts.
     :param timing: the speed each UAV flies its planned path at: ``"plan"`` the plan's
         (synchronised) speed; ``"window"`` re-timed by :func:`window_speeds` to reach the
         arrival spheres at the window centre (or, when the longest path cannot, at one
@@ -115,15 +146,15 @@ class PlannerAgent:
         speed rule left outside the window (Eqs 18-20 only slow UAVs down, so one UAV at
         ``v_min`` makes all of them late).
     :param repair_rounds: rounds of :func:`~agents.acting.plan_repair.repair_plan` (an integer
-        >= 0; 0, the default, flies the plan as the optimiser left it): the UAVs whose
+        >= 0; 0 flies the plan as the optimiser left it): the UAVs whose
         path, flown at the speeds of ``timing``, breaks a constraint of the planning
         problem (terrain, turn, climb, radius, window, separation with the margin) are
         re-planned with the same algorithm and budget, the others fixed, aiming at the
         window centre (``timing="window"``) or, with ``timing="plan"``, at the time its
         UAV's plan reached its arrival sphere.
     :param planner_options: passed to :func:`~baselines.planner.plan` (``protocol``,
-        ``budget``, ``pop_size``, ``iterations``, ``sync``, ...); ``seed`` comes from
-        :meth:`reset`.
+        ``budget``, ``pop_size``, ``iterations``, the algorithm's parameters, ...);
+        ``seed`` comes from :meth:`reset`.
 
     After :meth:`reset`: ``plan`` (the :class:`~baselines.planner.PlanResult`),
     ``repair`` (the :class:`~agents.acting.plan_repair.RepairResult`, ``None`` without repair
@@ -140,9 +171,10 @@ class PlannerAgent:
         lookahead: float = 1.5,
         min_lookahead: float | None = None,
         schedule_gain: float = 1.0,
-        separation_margin: float = 0.0,
-        timing: str = "plan",
-        repair_rounds: int = 0,
+        separation_margin: float = SEPARATION_MARGIN,
+        sync: str = SYNC,
+        timing: str = TIMING,
+        repair_rounds: int = REPAIR_ROUNDS,
         **planner_options: Any,
     ) -> None:
         if algorithm not in OPTIMIZERS:
@@ -158,6 +190,8 @@ class PlannerAgent:
         if not (0 < schedule_gain <= 1):
             raise ValueError(f"schedule_gain must be in (0, 1], got {schedule_gain!r}")
         non_negative("separation_margin", separation_margin)
+        if sync not in SYNC_MODES:
+            raise ValueError(f"sync must be one of {SYNC_MODES}, got {sync!r}")
         if timing not in TIMINGS:
             raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
         if isinstance(repair_rounds, bool) or not isinstance(repair_rounds, int) or (
@@ -171,6 +205,7 @@ class PlannerAgent:
         self.min_lookahead = None if min_lookahead is None else float(min_lookahead)
         self.schedule_gain = float(schedule_gain)
         self.separation_margin = float(separation_margin)
+        self.sync = sync
         self.timing = timing
         self.repair_rounds = repair_rounds
         self.planner_options = dict(planner_options)
@@ -192,7 +227,8 @@ class PlannerAgent:
         if self.separation_margin > 0:
             planned = dataclasses.replace(s, limits=dataclasses.replace(
                 s.limits, safe_distance=s.limits.safe_distance + self.separation_margin))
-        result = plan_paths(planned, self.algorithm, seed=seed, **self.planner_options)
+        result = plan_paths(planned, self.algorithm, seed=seed, sync=self.sync,
+                            **self.planner_options)
         paths = np.asarray(result.paths, dtype=np.float64)
         speeds_of = self._speeds_of(result, s)
         self.repair = None
@@ -318,7 +354,8 @@ class PlannerAgent:
         budget = opts.pop("budget", "paper")
         pop_size = opts.pop("pop_size", None) or PAPER_BUDGET["pop_size"]
         iterations = opts.pop("iterations", None)
-        for name in ("protocol", "sync"):
+        # the plan's own options; what is left are the algorithm's parameters
+        for name in ("protocol", "speed_start", "sync_rounds"):
             opts.pop(name, None)
         if budget == "paper":
             iterations, max_evals = iterations or PAPER_BUDGET["iterations"], None

@@ -48,7 +48,7 @@ from baselines.runs.sweep import Sweep, backend_map, run_resumable
 from uav_timewindow_env.validation import non_negative
 
 from ..acting.episodes import fly_episode, held_out_scenarios, summarise
-from ..acting.planner_agent import TIMINGS
+from ..acting.planner_agent import REPAIR_ROUNDS, SEPARATION_MARGIN, SYNC, TIMING, TIMINGS
 
 __all__ = [
     "EPISODE_SCHEMA",
@@ -171,10 +171,10 @@ class EvaluationConfig:
     preset: str = "paper"
     planner_iterations: int = 100
     planner_pop_size: int = 100
-    planner_sync: str = "consensus"
-    planner_separation_margin: float = 1.5
-    planner_timing: str = "window"
-    planner_repairs: int = 2
+    planner_sync: str = SYNC
+    planner_separation_margin: float = SEPARATION_MARGIN
+    planner_timing: str = TIMING
+    planner_repairs: int = REPAIR_ROUNDS
     trust_pickle: bool = False
 
     def __post_init__(self) -> None:

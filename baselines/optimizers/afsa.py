@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import afsa_kernels
-from .base import Batches, Optimizer
+from .base import Batches, Optimizer, check_int, check_number
 
 __all__ = ["AFSA"]
 
@@ -50,36 +50,41 @@ class AFSA(Optimizer):
     ``n_f / N < delta`` (fewer than a fraction ``delta`` of the swarm in sight), the same
     test for following. With ``delta >= 1`` crowding never blocks a move.
 
-    Parameters (defaults): ``visual=None`` (``0.05 * ||upper - lower||``, 5% of the box's
-    diagonal), ``step=None`` (``= visual``), ``delta=0.618``, ``try_number=5``,
-    ``shrink=1.0``: ``visual`` and ``step`` are multiplied by ``shrink`` after every
-    iteration. ``shrink=1`` (the original) keeps them fixed, and fixed parameters limit the
-    precision to about the scale of ``visual``; a ``shrink`` below 1 (e.g. 0.98) is a
-    common extension for precision, not part of Li et al. The defaults for ``visual`` and
-    ``step`` (the reference gives none that scale with the box) were the best of a small
-    grid on 10-D sphere/Rastrigin with ``shrink=1``. ``pop_size >= 2``.
+    The defaults for ``visual`` and ``step`` (the reference gives none that scale with the
+    box) were the best of a small grid on 10-D sphere/Rastrigin with ``shrink=1``. The box,
+    ``pop_size`` (>= 2), ``seed`` and the planned length are
+    :class:`~baselines.optimizers.base.Optimizer`'s.
+
+    :param visual: the range of sight, > 0; ``None``: ``0.05 * ||upper - lower||``, 5% of
+        the box's diagonal.
+    :param step: the largest move, > 0; ``None``: ``visual``.
+    :param delta: the crowd factor, > 0 (``>= 1``: crowding never blocks a move).
+    :param try_number: the prey attempts before a random move, an integer >= 0.
+    :param shrink: ``visual`` and ``step`` are multiplied by it after every iteration, in
+        ``(0, 1]``. ``1`` (the original) keeps them fixed, and fixed parameters limit the
+        precision to about the scale of ``visual``; a ``shrink`` below 1 (e.g. 0.98) is a
+        common extension for precision, not part of Li et al.
     """
 
     name: ClassVar[str] = "afsa"
     min_pop_size: ClassVar[int] = 2
-    defaults: ClassVar[dict[str, Any]] = {
-        "visual": None,
-        "step": None,
-        "delta": 0.618,
-        "try_number": 5,
-        "shrink": 1.0,
-    }
 
-    def _setup(self) -> None:
-        if self.params["visual"] is None:
-            self.params["visual"] = 0.05 * float(np.linalg.norm(self.upper - self.lower))
-        self.visual = self._param_number("visual", low=0.0, low_open=True)
-        if self.params["step"] is None:
-            self.params["step"] = self.visual
-        self.step_size = self._param_number("step", low=0.0, low_open=True)
-        self.delta = self._param_number("delta", low=0.0, low_open=True)
-        self.try_number = self._param_int("try_number", low=0)
-        self.shrink = self._param_number("shrink", low=0.0, high=1.0, low_open=True)
+    def __init__(
+        self, lower: Any, upper: Any, pop_size: int = 100, *, visual: float | None = None,
+        step: float | None = None, delta: float = 0.618, try_number: int = 5,
+        shrink: float = 1.0,
+        seed: Any = None, max_iters: int | None = None, max_evals: int | None = None,
+    ) -> None:
+        super().__init__(lower, upper, pop_size, seed=seed, max_iters=max_iters,
+                         max_evals=max_evals)
+        if visual is None:
+            visual = 0.05 * float(np.linalg.norm(self.upper - self.lower))
+        self.visual = check_number("visual", visual, low=0.0, low_open=True)
+        self.step_size = check_number("step", self.visual if step is None else step,
+                                      low=0.0, low_open=True)
+        self.delta = check_number("delta", delta, low=0.0, low_open=True)
+        self.try_number = check_int("try_number", try_number, low=0)
+        self.shrink = check_number("shrink", shrink, low=0.0, high=1.0, low_open=True)
 
     def _iterate(self) -> Batches:
         n, d = self.pop_size, self.dim

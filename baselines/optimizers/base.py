@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Callable, Generator, Mapping
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -61,6 +61,8 @@ __all__ = [
     "Optimizer",
     "as_bounds",
     "check_budget",
+    "check_int",
+    "check_number",
     "evaluate",
 ]
 
@@ -107,6 +109,38 @@ def _as_int(name: str, value: Any) -> int:
         return operator.index(value)
     except TypeError:
         raise ValueError(f"{name} must be an integer, got {value!r}") from None
+
+
+def check_number(name: str, value: Any, *, low: float | None = None,
+                 high: float | None = None, low_open: bool = False,
+                 high_open: bool = False) -> float:
+    """``value`` as a finite float within the given limits (``low_open``: ``> low``, else
+    ``>= low``; likewise ``high``), else a :class:`ValueError` naming ``name`` and the
+    value."""
+    numeric = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
+    v = float(value) if numeric else math.nan
+    ok = math.isfinite(v)
+    conds = []
+    if low is not None:
+        conds.append(f"{'>' if low_open else '>='} {low}")
+        ok = ok and (v > low if low_open else v >= low)
+    if high is not None:
+        conds.append(f"{'<' if high_open else '<='} {high}")
+        ok = ok and (v < high if high_open else v <= high)
+    if not ok:
+        limits = (" " + " and ".join(conds)) if conds else ""
+        raise ValueError(f"{name} must be a finite number{limits}, got {value!r}")
+    return v
+
+
+def check_int(name: str, value: Any, *, low: int) -> int:
+    """``value`` as an integer ``>= low`` (not a bool), else a :class:`ValueError` naming
+    ``name`` and the value."""
+    n = _as_int(name, value)
+    if n < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return n
 
 
 def check_budget(name: str, value: Any) -> int | None:
@@ -226,10 +260,12 @@ class Optimizer:
         ``max_evals // pop_size``, the smaller if both are given, else
         :data:`DEFAULT_MAX_ITERS`.
     :param max_evals: the planned run length in evaluations (see ``max_iters``).
-    :param params: the algorithm's parameters (see the subclass's ``defaults``); an
-        unknown name raises :class:`ValueError`.
 
-    Subclasses set ``name``, ``min_pop_size`` and ``defaults``, and implement
+    Subclasses set ``name`` and ``min_pop_size``; their ``__init__`` takes these arguments
+    and the algorithm's own parameters as explicit keywords (each in the class docstring,
+    so an unknown name is Python's :class:`TypeError` naming it), calls this one, then
+    checks its parameters (:func:`check_number`, :func:`check_int`: a
+    :class:`ValueError` naming the parameter and its value). They implement
     :meth:`_iterate` (a generator: ``costs = yield batch``) and, where they keep state
     beyond the population, :meth:`_on_initialized`, :meth:`_rescore_points` and
     :meth:`_apply_rescore`. State must be committed only after the costs of a batch come
@@ -238,7 +274,6 @@ class Optimizer:
 
     name: ClassVar[str] = "optimizer"
     min_pop_size: ClassVar[int] = 1
-    defaults: ClassVar[Mapping[str, Any]] = {}
 
     def __init__(
         self,
@@ -249,7 +284,6 @@ class Optimizer:
         seed: Any = None,
         max_iters: int | None = None,
         max_evals: int | None = None,
-        **params: Any,
     ) -> None:
         self.lower, self.upper = as_bounds(lower, upper)
         self.dim = int(self.lower.shape[0])
@@ -260,12 +294,6 @@ class Optimizer:
         if max_evals is not None:
             planned.append(max(1, max_evals // self.pop_size))
         self.planned_iters = min(planned) if planned else DEFAULT_MAX_ITERS
-        unknown = [k for k in params if k not in self.defaults]
-        if unknown:
-            valid = ", ".join(self.defaults) if self.defaults else "none"
-            raise ValueError(f"unknown parameter {unknown[0]!r} (= {params[unknown[0]]!r}) "
-                             f"for algorithm {self.name!r}; valid parameters: {valid}")
-        self.params: dict[str, Any] = {**self.defaults, **params}
         self.rng = seed if isinstance(seed, np.random.Generator) else _seeded_rng(seed)
         self.X = np.empty((0, self.dim))  # population, set by the first iteration
         self.f = np.empty(0)  # its costs
@@ -277,7 +305,6 @@ class Optimizer:
         self._gen: Batches | None = None
         self._next: np.ndarray | None = None
         self._asked: np.ndarray | None = None
-        self._setup()
 
     # ----------------------------------------------------------------- public state
 
@@ -472,9 +499,6 @@ class Optimizer:
         np.maximum(x, self.lower, out=x)
         return np.minimum(x, self.upper, out=x)
 
-    def _setup(self) -> None:
-        """Validate :attr:`params` and precompute constants (subclass hook)."""
-
     def _initialize(self) -> Batches:
         """The first iteration: evaluate a uniform random population."""
         x = self._uniform(self.pop_size)
@@ -496,35 +520,6 @@ class Optimizer:
     def _apply_rescore(self, costs: list[np.ndarray]) -> None:
         """Store the new costs of :meth:`_rescore_points`'s arrays (same order)."""
         (self.f,) = costs
-
-    # parameter checks for subclasses
-
-    def _param_number(self, name: str, *, low: float | None = None, high: float | None = None,
-                      low_open: bool = False, high_open: bool = False) -> float:
-        """``params[name]`` as a finite float within the given limits, else ValueError."""
-        value = self.params[name]
-        numeric = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-            value, (bool, np.bool_))
-        v = float(value) if numeric else math.nan
-        ok = math.isfinite(v)
-        conds = []
-        if low is not None:
-            conds.append(f"{'>' if low_open else '>='} {low}")
-            ok = ok and (v > low if low_open else v >= low)
-        if high is not None:
-            conds.append(f"{'<' if high_open else '<='} {high}")
-            ok = ok and (v < high if high_open else v <= high)
-        if not ok:
-            limits = (" " + " and ".join(conds)) if conds else ""
-            raise ValueError(f"{name} must be a finite number{limits}, got {value!r}")
-        return v
-
-    def _param_int(self, name: str, *, low: int) -> int:
-        value = self.params[name]
-        n = _as_int(name, value)
-        if n < low:
-            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-        return n
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(dim={self.dim}, pop_size={self.pop_size}, "

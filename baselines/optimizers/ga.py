@@ -8,7 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import ga_kernels
-from .base import Batches, Optimizer
+from .base import Batches, Optimizer, check_int, check_number
 
 __all__ = ["GA"]
 
@@ -59,39 +59,44 @@ class GA(Optimizer):
     form with 2 elites trailed pymoo's GA by a factor 2.7); pymoo's removal of duplicate
     offspring is not done.
 
-    Parameters (defaults): ``eta_c=15``, ``p_c=0.9``, ``eta_m=20``, ``p_m=None`` (``1/D``),
-    ``tournament_size=2``, ``survival="plus"``, ``n_elite=2`` (generational only, where
-    ``pop_size`` must exceed it). ``pop_size >= 2``.
+    The box, ``pop_size`` (>= 2), ``seed`` and the planned length are
+    :class:`~baselines.optimizers.base.Optimizer`'s.
+
+    :param eta_c: SBX's distribution index ``eta_c`` (step 2), finite, >= 0.
+    :param p_c: the crossover probability per pair, in ``[0, 1]``.
+    :param eta_m: the polynomial mutation's distribution index ``eta_m`` (step 3), >= 0.
+    :param p_m: the mutation probability per variable, in ``[0, 1]``; ``None``: ``1/D``.
+    :param n_elite: the parents kept unchanged with ``survival="generational"`` (an
+        integer >= 0, below ``pop_size``); unused with ``"plus"``.
+    :param tournament_size: the individuals per tournament (step 1), an integer >= 1.
+    :param survival: ``"plus"`` or ``"generational"`` (step 4).
     """
 
     name: ClassVar[str] = "ga"
     min_pop_size: ClassVar[int] = 2
-    defaults: ClassVar[dict[str, Any]] = {
-        "eta_c": 15.0,
-        "p_c": 0.9,
-        "eta_m": 20.0,
-        "p_m": None,
-        "n_elite": 2,
-        "tournament_size": 2,
-        "survival": "plus",
-    }
 
-    def _setup(self) -> None:
-        self.eta_c = self._param_number("eta_c", low=0.0)
-        self.eta_m = self._param_number("eta_m", low=0.0)
-        self.p_c = self._param_number("p_c", low=0.0, high=1.0)
-        if self.params["p_m"] is None:
-            self.params["p_m"] = 1.0 / self.dim
-        self.p_m = self._param_number("p_m", low=0.0, high=1.0)
-        survival = self.params["survival"]
+    def __init__(
+        self, lower: Any, upper: Any, pop_size: int = 100, *, eta_c: float = 15.0,
+        p_c: float = 0.9, eta_m: float = 20.0, p_m: float | None = None, n_elite: int = 2,
+        tournament_size: int = 2, survival: str = "plus",
+        seed: Any = None, max_iters: int | None = None, max_evals: int | None = None,
+    ) -> None:
+        super().__init__(lower, upper, pop_size, seed=seed, max_iters=max_iters,
+                         max_evals=max_evals)
+        self.eta_c = check_number("eta_c", eta_c, low=0.0)
+        self.eta_m = check_number("eta_m", eta_m, low=0.0)
+        self.p_c = check_number("p_c", p_c, low=0.0, high=1.0)
+        self.p_m = check_number("p_m", 1.0 / self.dim if p_m is None else p_m, low=0.0,
+                                high=1.0)
         if survival not in ("plus", "generational"):
             raise ValueError(f"survival must be 'plus' or 'generational', got {survival!r}")
+        self.survival = survival
         self.plus = survival == "plus"
-        self.n_elite = self._param_int("n_elite", low=0)
+        self.n_elite = check_int("n_elite", n_elite, low=0)
         if not self.plus and self.n_elite >= self.pop_size:
             raise ValueError(f"n_elite must be < pop_size = {self.pop_size}, got "
-                             f"{self.params['n_elite']!r}")
-        self.tournament_size = self._param_int("tournament_size", low=1)
+                             f"{n_elite!r}")
+        self.tournament_size = check_int("tournament_size", tournament_size, low=1)
         self._deck: np.ndarray | None = None  # the tournaments' unshuffled entrants
 
     def _iterate(self) -> Batches:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
@@ -37,12 +37,12 @@ class GWO(Optimizer):
     or ``max_evals // pop_size``), as in the reference code: the ``l``-th position update
     (``l = 0, 1, ...``) uses ``a = 2 - 2 l / T``, clipped at 0 if the run goes on longer.
 
-    Parameters: none beyond ``pop_size`` (>= 3: three leaders) and the planned length.
+    No parameters of its own: the box, ``pop_size`` (>= 3: three leaders), ``seed`` and
+    the planned length are :class:`~baselines.optimizers.base.Optimizer`'s.
     """
 
     name: ClassVar[str] = "gwo"
     min_pop_size: ClassVar[int] = 3
-    defaults: ClassVar[dict[str, Any]] = {}
 
     def _on_initialized(self) -> None:
         self.leaders_x = np.empty((0, self.dim))

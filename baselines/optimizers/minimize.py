@@ -56,8 +56,8 @@ def minimize(
     :param seed: ``None``, an int, or a :class:`numpy.random.Generator`; same seed, same
         result bit for bit.
     :param callback: ``callback(optimizer)`` after every iteration; a true return stops.
-    :param params: the algorithm's parameters (see its class docstring); an unknown name
-        raises :class:`ValueError`.
+    :param params: the algorithm's parameters, keywords of its class (see its docstring);
+        one it does not take raises Python's :class:`TypeError` naming it.
     :returns: :class:`OptimizeResult` with ``x``, ``fun``, ``n_evals``, ``n_iters``,
         ``history``.
     """

@@ -6,7 +6,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import Batches, Optimizer
+from .base import Batches, Optimizer, check_number
 
 __all__ = ["PSO"]
 
@@ -35,37 +35,40 @@ class PSO(Optimizer):
     clipped to the box, velocities kept), and the personal bests are updated where the new
     cost is strictly lower. ``pop_size`` evaluations per iteration.
 
-    Parameters (defaults): ``variant="inertia"``, ``w_max=0.9``, ``w_min=0.4``,
-    ``c1``/``c2`` (``None``: 2.0 for inertia, 2.05 for constriction), ``chi=0.7298``,
-    ``vmax`` (``None``: ``0.2 * (upper - lower)``; a number or a ``(D,)`` array otherwise).
+    The box, ``pop_size``, ``seed`` and the planned length are
+    :class:`~baselines.optimizers.base.Optimizer`'s.
+
+    :param variant: ``"inertia"`` or ``"constriction"`` (above).
+    :param w_max: the inertia weight of the first update (``variant="inertia"``).
+    :param w_min: the inertia weight from the ``(T-1)``-th update on.
+    :param c1: the cognitive coefficient; ``None``: 2.0 for inertia, 2.05 for
+        constriction; finite, >= 0.
+    :param c2: the social coefficient; ``None`` as for ``c1``.
+    :param chi: the constriction factor (``variant="constriction"``), > 0.
+    :param vmax: the velocity clamp per dimension: a number or a ``(D,)`` array, finite
+        and > 0; ``None``: ``0.2 * (upper - lower)``.
     """
 
     name: ClassVar[str] = "pso"
     min_pop_size: ClassVar[int] = 1
-    defaults: ClassVar[dict[str, Any]] = {
-        "variant": "inertia",
-        "w_max": 0.9,
-        "w_min": 0.4,
-        "c1": None,
-        "c2": None,
-        "chi": 0.7298,
-        "vmax": None,
-    }
 
-    def _setup(self) -> None:
-        variant = self.params["variant"]
+    def __init__(
+        self, lower: Any, upper: Any, pop_size: int = 100, *, variant: str = "inertia",
+        w_max: float = 0.9, w_min: float = 0.4, c1: float | None = None,
+        c2: float | None = None, chi: float = 0.7298, vmax: Any = None,
+        seed: Any = None, max_iters: int | None = None, max_evals: int | None = None,
+    ) -> None:
+        super().__init__(lower, upper, pop_size, seed=seed, max_iters=max_iters,
+                         max_evals=max_evals)
         if variant not in ("inertia", "constriction"):
             raise ValueError(f"variant must be 'inertia' or 'constriction', got {variant!r}")
         self.variant = variant
-        self.w_max = self._param_number("w_max")
-        self.w_min = self._param_number("w_min")
-        self.chi = self._param_number("chi", low=0.0, low_open=True)
+        self.w_max = check_number("w_max", w_max)
+        self.w_min = check_number("w_min", w_min)
+        self.chi = check_number("chi", chi, low=0.0, low_open=True)
         default_c = 2.0 if variant == "inertia" else 2.05
-        for name in ("c1", "c2"):
-            if self.params[name] is None:
-                self.params[name] = default_c
-            setattr(self, name, self._param_number(name, low=0.0))
-        vmax = self.params["vmax"]
+        self.c1 = check_number("c1", default_c if c1 is None else c1, low=0.0)
+        self.c2 = check_number("c2", default_c if c2 is None else c2, low=0.0)
         if vmax is None:
             self.vmax = 0.2 * (self.upper - self.lower)
         else:

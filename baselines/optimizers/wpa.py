@@ -8,7 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import wpa_kernels
-from .base import Batches, Optimizer
+from .base import Batches, Optimizer, check_int, check_number
 
 __all__ = ["WPA"]
 
@@ -53,61 +53,60 @@ class WPA(Optimizer):
     All candidates are clipped to the box. Every evaluation counts; a budget may cut an
     iteration in any phase (see :mod:`baselines.optimizers.base`).
 
-    Parameters (defaults; the paper's Table 1 where it gives one):
+    The box, ``pop_size`` (>= 3: a lead, a scout, one more; Table 1 uses 100 wolves and
+    100 iterations), ``seed`` and the planned length are
+    :class:`~baselines.optimizers.base.Optimizer`'s. The defaults are the paper's Table 1
+    where it gives one.
 
-    * ``alpha=0.5``: scale factor of the scouting wolves. Wu & Zhang use ``alpha = 4``
-      with ``S_num`` in ``[n/(alpha+1), n/alpha]`` (20-25 scouts of 100). Table 1 gives 0.5,
-      for which ``n/alpha = 2n`` exceeds the pack. Decision: an ``alpha < 1`` is read as
-      the scouting *fraction*, i.e. as Wu & Zhang's factor ``1/alpha``, so ``S_num`` is in
-      ``[n alpha/(1+alpha), n alpha]`` (at most half the pack scouts for 0.5: 33-50 of
-      100). For ``alpha >= 1`` Wu & Zhang's formula applies as written. ``S_num`` is kept
-      in ``[1, n-1]``.
-    * ``step_factor=20`` (``S``, Table 1; Wu & Zhang use 1000).
-    * ``h=20``: number of directions (Table 1's "number of directions", 20). Eq 13 moves
-      every scout along the single direction ``step_a``; ``sin(2 pi p / h)`` takes each
-      non-zero value twice (``p`` and ``h/2 - p``) and is zero at ``p = h/2, h`` (the
-      wolf's own position). Decision: each distinct non-zero offset is evaluated once
-      (10 offsets for ``h = 20``). For a deterministic cost this gives the same moves as
-      evaluating all ``h``, with fewer evaluations. For the same reason a scout that finds
-      no better direction in a round stops scouting for the rest of the iteration (its
-      next round would evaluate the same points again).
-    * ``omega=10``: distance determination factor of Eq 15 (Table 1's "critical distance",
-      10; Wu & Zhang use 500).
-    * ``t_max=10``: maximum scouting rounds (Table 1's "maximum number of rounding up",
-      10, read as ``T_max``; Wu & Zhang use 20).
-    * ``beta=6``: renewal factor (Wu & Zhang; Table 1 gives none).
-    * ``summon_rounds=None``: bound on the summoning rounds per iteration; ``None`` means
-      ``ceil(S / 2)``, the rounds a wolf needs to come within ``step_b`` of the lead in
-      every dimension from anywhere in the box (Eq 14's fixed steps then overshoot and
-      may never bring the Manhattan distance under ``d_near``; the bound keeps this
-      finite).
-
-    ``pop_size`` must be >= 3 (a lead, a scout, one more); Table 1 uses 100 wolves and 100
-    iterations.
+    :param alpha: scale factor of the scouting wolves, > 0. Wu & Zhang use ``alpha = 4``
+        with ``S_num`` in ``[n/(alpha+1), n/alpha]`` (20-25 scouts of 100). Table 1 gives
+        0.5, for which ``n/alpha = 2n`` exceeds the pack. Decision: an ``alpha < 1`` is read
+        as the scouting *fraction*, i.e. as Wu & Zhang's factor ``1/alpha``, so ``S_num``
+        is in ``[n alpha/(1+alpha), n alpha]`` (at most half the pack scouts for 0.5: 33-50
+        of 100). For ``alpha >= 1`` Wu & Zhang's formula applies as written. ``S_num`` is
+        kept in ``[1, n-1]``.
+    :param step_factor: ``S``, > 0 (Table 1: 20; Wu & Zhang use 1000).
+    :param h: number of directions, an integer >= 1 (Table 1's "number of directions",
+        20). Eq 13 moves every scout along the single direction ``step_a``;
+        ``sin(2 pi p / h)`` takes each non-zero value twice (``p`` and ``h/2 - p``) and is
+        zero at ``p = h/2, h`` (the wolf's own position). Decision: each distinct non-zero
+        offset is evaluated once (10 offsets for ``h = 20``). For a deterministic cost this
+        gives the same moves as evaluating all ``h``, with fewer evaluations. For the same
+        reason a scout that finds no better direction in a round stops scouting for the
+        rest of the iteration (its next round would evaluate the same points again).
+    :param omega: distance determination factor of Eq 15, > 0 (Table 1's "critical
+        distance", 10; Wu & Zhang use 500).
+    :param t_max: maximum scouting rounds, an integer >= 0 (Table 1's "maximum number of
+        rounding up", 10, read as ``T_max``; Wu & Zhang use 20).
+    :param beta: renewal factor, >= 0.5 (Wu & Zhang's 6; Table 1 gives none).
+    :param summon_rounds: bound on the summoning rounds per iteration, an integer >= 0;
+        ``None`` means ``ceil(S / 2)``, the rounds a wolf needs to come within ``step_b``
+        of the lead in every dimension from anywhere in the box (Eq 14's fixed steps then
+        overshoot and may never bring the Manhattan distance under ``d_near``; the bound
+        keeps this finite).
     """
 
     name: ClassVar[str] = "wpa"
     min_pop_size: ClassVar[int] = 3
-    defaults: ClassVar[dict[str, Any]] = {
-        "alpha": 0.5,
-        "step_factor": 20.0,
-        "h": 20,
-        "omega": 10.0,
-        "t_max": 10,
-        "beta": 6.0,
-        "summon_rounds": None,
-    }
 
-    def _setup(self) -> None:
-        self.alpha = self._param_number("alpha", low=0.0, low_open=True)
-        s = self._param_number("step_factor", low=0.0, low_open=True)
-        self.h = self._param_int("h", low=1)
-        omega = self._param_number("omega", low=0.0, low_open=True)
-        self.t_max = self._param_int("t_max", low=0)
-        self.beta = self._param_number("beta", low=0.5)
-        if self.params["summon_rounds"] is None:
-            self.params["summon_rounds"] = max(1, math.ceil(s / 2.0))
-        self.summon_rounds = self._param_int("summon_rounds", low=0)
+    def __init__(
+        self, lower: Any, upper: Any, pop_size: int = 100, *, alpha: float = 0.5,
+        step_factor: float = 20.0, h: int = 20, omega: float = 10.0, t_max: int = 10,
+        beta: float = 6.0, summon_rounds: int | None = None,
+        seed: Any = None, max_iters: int | None = None, max_evals: int | None = None,
+    ) -> None:
+        super().__init__(lower, upper, pop_size, seed=seed, max_iters=max_iters,
+                         max_evals=max_evals)
+        self.alpha = check_number("alpha", alpha, low=0.0, low_open=True)
+        s = self.step_factor = check_number("step_factor", step_factor, low=0.0,
+                                            low_open=True)
+        self.h = check_int("h", h, low=1)
+        omega = self.omega = check_number("omega", omega, low=0.0, low_open=True)
+        self.t_max = check_int("t_max", t_max, low=0)
+        self.beta = check_number("beta", beta, low=0.5)
+        if summon_rounds is None:
+            summon_rounds = max(1, math.ceil(s / 2.0))
+        self.summon_rounds = check_int("summon_rounds", summon_rounds, low=0)
         span = self.upper - self.lower
         self.step_a = span / s
         self.step_b = 2.0 * self.step_a

@@ -180,8 +180,11 @@ def plan(
     :param sync_rounds: overrides the preset's rounds of Eqs 18-20 per generation:
         ``"once"`` or ``"fixed_point"``.
     :param seed: seeds the optimisers (``SeedSequence`` children, one per UAV).
-    :param params: algorithm parameters (e.g. ``variant="constriction"`` for PSO).
-    :raises ValueError: unknown algorithm, protocol, budget or time adjustment.
+    :param params: algorithm parameters, keywords of its class (e.g.
+        ``variant="constriction"`` for :class:`~baselines.optimizers.pso.PSO`).
+    :raises ValueError: unknown algorithm, protocol, budget or time adjustment, or a bad
+        parameter value.
+    :raises TypeError: a parameter the algorithm does not take (named).
     """
     if protocol not in PROTOCOLS:
         raise ValueError(f"unknown protocol {protocol!r}; choose one of {PROTOCOLS}")
