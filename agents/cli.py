@@ -686,7 +686,7 @@ def _readings(args: argparse.Namespace) -> int:
 
 
 def _bench_rllib(args: argparse.Namespace) -> int:
-    from .measuring.bench import bench_rl, bench_rllib
+    from .measuring.bench_rl import bench_rl, bench_rllib
 
     try:
         results = bench_rllib(args.steps, args.env_runners, seed=args.seed,
@@ -720,7 +720,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.target == "rl" and args.engine == "rllib":
         return _bench_rllib(args)
     if args.target == "rl":
-        from .measuring.bench import bench_rl
+        from .measuring.bench_rl import bench_rl
 
         rates = bench_rl(args.steps, args.n_envs, seed=args.seed)
         ours, theirs = rates["ours"], rates["supersuit"]
@@ -760,7 +760,7 @@ def _bench(args: argparse.Namespace) -> int:
             print(format_peer_comparison(pairs))
         print(f"\ntotal {time.perf_counter() - start:.1f} s")
         return 0
-    from .measuring.bench import bench_env, format_env_report
+    from .measuring.bench_env import bench_env, format_env_report
 
     try:
         report = bench_env(args.preset, args.batch_sizes, args.seconds, args.seed,

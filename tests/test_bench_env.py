@@ -1,5 +1,5 @@
-"""``bench env`` (:mod:`agents.measuring.bench`): the rows it returns, the floor env's API and fair
-counting; tiny durations, nothing timed."""
+"""``bench env`` (:mod:`agents.measuring.bench_env`): the rows it returns, the floor env's
+API and fair counting; tiny durations, nothing timed."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.test import parallel_api_test
 
 from agents.cli import main
-from agents.measuring import bench
+from agents.measuring import bench_env as bench
 from uav_timewindow_env import REWARD_PARTS, parallel_env, threads
 
 
@@ -206,3 +206,36 @@ def test_the_vmas_rows_threads_hold_only_while_it_runs(monkeypatch):
         assert set(seen) == {2}
     finally:
         torch.set_num_threads(before)
+
+
+def test_the_vmas_row_draws_its_actions_before_the_timed_slices(monkeypatch):
+    """As every other row: the sampler runs while the env is built, never in a slice."""
+    torch = pytest.importorskip("torch")
+    drawn = []
+
+    class FakeEnv:
+        agents = ("a", "b")
+
+        def reset(self):
+            pass
+
+        def get_random_action(self, agent):
+            drawn.append(agent)
+            return torch.full((3, 2), float(len(drawn)))
+
+        def step(self, actions):
+            stepped.append([float(a[0, 0]) for a in actions])
+            return None, None, torch.zeros(3, dtype=torch.bool), None
+
+    stepped: list[list[float]] = []
+    fake = types.SimpleNamespace(make_env=lambda *a, **k: FakeEnv())
+    loop = bench._vmas_loop(fake, 3, 0, 1)
+    next(loop)
+    before = len(drawn)
+    assert before == 2 + 2 * bench.BATCHED_ACTION_BLOCK  # the untimed first step, the block
+    stepped.clear()
+    n, _ = loop.send(0.02)
+    loop.close()
+    assert len(drawn) == before and n == 6 * len(stepped) > 0
+    block = [[3.0 + 2 * k, 4.0 + 2 * k] for k in range(bench.BATCHED_ACTION_BLOCK)]
+    assert stepped[:len(block)] == block[:len(stepped)]  # cycled in order

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from agents.measuring import bench_optimizers as bo
+from agents.measuring import optimizer_peers
 from baselines import OPTIMIZERS
 
 EVALS, POP, SEEDS = 500, 20, 1
@@ -82,7 +83,7 @@ def test_problem_definitions():
 
 
 def test_missing_peers_are_rows_not_errors(monkeypatch):
-    monkeypatch.setattr(bo, "_import_peer", lambda library: None)
+    monkeypatch.setattr(optimizer_peers, "import_peer", lambda library: None)
     rows = bo.bench_optimizers(evals=100, pop_size=POP, seeds=1, problems=("rastrigin30",))
     peers = [r for r in rows if not r["ours"]]
     assert [r["optimizer"] for r in peers] == list(bo.PEERS)
@@ -101,7 +102,7 @@ def test_import_peer_blocked_is_none(library, monkeypatch):
     for key in [k for k in sys.modules if k == library or k.startswith(library + ".")]:
         monkeypatch.setitem(sys.modules, key, None)
     monkeypatch.setitem(sys.modules, library, None)
-    assert bo._import_peer(library) is None
+    assert optimizer_peers.import_peer(library) is None
 
 
 def test_bad_arguments():
@@ -116,7 +117,8 @@ def test_peer_at_budget(library, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)  # pyswarms' default logging would write report.log here
     root = logging.getLogger()
     handlers = root.handlers[:]
-    with bo._keep_root_logging(), bo._pyswarms_quiet_logging():  # as the benchmark imports
+    # as the benchmark imports
+    with optimizer_peers.keep_root_logging(), optimizer_peers.pyswarms_quiet_logging():
         pytest.importorskip(library)
     state = np.random.get_state()  # noqa: NPY002 - pyswarms seeds it; must be restored
     py_state = random.getstate()

@@ -10,20 +10,10 @@ import numpy as np
 import pytest
 
 from agents.cli import main
-from agents.measuring.soak import (
-    FAULT_PHASES,
-    PHASES,
-    FaultFigures,
-    PhaseResult,
-    SoakReport,
-    check_observations,
-    check_step,
-    compare_records,
-    compare_tables,
-    fault_reproduce,
-    format_soak_report,
-    run_soak,
-)
+from agents.measuring.soak import FAULT_PHASES, PHASES, format_soak_report, run_soak
+from agents.measuring.soak_faults import compare_records, compare_tables, fault_reproduce
+from agents.measuring.soak_invariants import check_observations, check_step
+from agents.measuring.soak_report import FaultFigures, PhaseResult, SoakReport
 from uav_timewindow_env import BatchedEnv, make_config
 
 
@@ -114,9 +104,9 @@ def test_check_observations():
 
 
 def test_a_violation_fails_the_report(monkeypatch):
-    import agents.measuring.soak as soak
+    import agents.measuring.soak_invariants as soak_invariants
 
-    monkeypatch.setattr(soak, "check_step", lambda *a: ["slot 0 uav 0: planted"])
+    monkeypatch.setattr(soak_invariants, "check_step", lambda *a: ["slot 0 uav 0: planted"])
     report = run_soak({"batched": 600}, seed=0)
     assert not report.ok and report.phases[0].n_violations >= 1
     text = format_soak_report(report)

@@ -33,36 +33,17 @@ the best cost among the evaluated points (what each library reports as its best;
 mismatch is flagged in the row's note). Ours run through :func:`baselines.minimize` with
 ``max_evals=evals`` and must use exactly ``evals`` evaluations (checked).
 
-* pyswarms (batched): ``GlobalBestPSO(n_particles=pop_size)`` for
-  ``iters = evals // pop_size`` iterations (its objective takes ``(n_particles, D)``
-  arrays); options as our PSO's defaults: ``c1 = c2 = 2``, inertia linear 0.9 -> 0.4
-  (``oh_strategy={"w": "lin_variation"}``), velocity clamp ``0.2 (upper - lower)``,
-  positions clipped to the box (``bh_strategy="nearest"``).
-* niapy (per candidate): ``Task(problem=..., max_evals=evals)`` with a niapy ``Problem``
-  whose ``_evaluate(x)`` calls our batched cost on the one row; ``GreyWolfOptimizer`` with
-  its defaults, ``ParticleSwarmAlgorithm`` with its defaults (``c1 = c2 = 2``,
-  ``w = 0.7``) except the velocity limits, which are absolute (±1.5) in niapy and set
-  here to ``±0.2 (upper - lower)`` like ours.
-* pymoo (batched): ``minimize(problem, GA(pop_size=pop_size), termination=("n_eval",
-  evals), seed=seed)`` with pymoo's defaults (SBX, polynomial mutation, tournament,
-  duplicate elimination).
+The peers run with the settings :mod:`agents.measuring.optimizer_peers` gives (our
+optimisers' defaults where the library has them), through the same counting wrapper.
 
 Seeds and RNG state
 -------------------
 Run ``s`` of every optimiser uses seed ``s`` (``s = 0 .. seeds - 1``): ours through
 ``seed=`` (their own :class:`numpy.random.Generator`; ours never touch NumPy's global
-RNG), niapy and pymoo through their ``seed`` arguments. pyswarms draws from NumPy's global
-RNG only, so its runs are seeded with ``np.random.seed(s)`` and the global RNG state is
-restored afterwards (the same guard wraps pymoo, whose releases before 0.6.2 seeded
-NumPy's and Python's global RNGs in ``Algorithm.setup``). Seed loops are outermost, so a
-change in machine load hits every optimiser alike.
-
-The peers are imported lazily, inside functions; a peer that is not installed gets a row
-saying so, never an exception. Their side effects on the :mod:`logging` configuration are
-undone or avoided: niapy calls ``logging.basicConfig()`` at import; pyswarms' ``Reporter``
-(made at import and by every optimiser) applies a ``dictConfig`` that replaces the root
-logger's handlers and opens ``report.log`` in the working directory, so it is pointed at a
-no-op config through its ``LOG_CFG`` variable.
+RNG), the peers through theirs (pyswarms, which knows only NumPy's global RNG, with that
+RNG's state and :mod:`random`'s restored afterwards). Seed loops are outermost, so a
+change in machine load hits every optimiser alike. A peer that is not installed gets a
+row saying so, never an exception; the peers' side effects on :mod:`logging` are undone.
 
 Columns
 -------
@@ -87,18 +68,16 @@ Run it with ``uav-tw bench optimizers`` (``--help`` for the options).
 
 from __future__ import annotations
 
-import contextlib
-import logging
-import os
-import random
 import statistics
-import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from . import optimizer_peers
+from .optimizer_peers import NOT_INSTALLED, PEERS
 
 __all__ = [
     "NOT_INSTALLED",
@@ -111,19 +90,8 @@ __all__ = [
     "peer_comparison",
 ]
 
-#: Note of a peer whose library is not installed.
-NOT_INSTALLED = "not installed (pip install 'uav-timewindow[bench]')"
-
 #: Names of the benchmark problems.
 PROBLEMS = ("path", "rastrigin30")
-
-#: Peer row names, in report order, with the library each needs.
-PEERS = {
-    "pyswarms GlobalBestPSO": "pyswarms",
-    "niapy GreyWolfOptimizer": "niapy",
-    "niapy ParticleSwarmAlgorithm": "niapy",
-    "pymoo GA": "pymoo",
-}
 
 #: Each of ours next to the peers that implement the same algorithm.
 PEER_PAIRS = (
@@ -213,10 +181,6 @@ class _Budget:
         self.n_refused += x.shape[0] - max(k, 0)
         return out
 
-    def one(self, x: np.ndarray) -> float:
-        """Cost of one point ``(D,)``."""
-        return float(self(x[None, :])[0])
-
 
 @dataclass
 class _Run:
@@ -250,86 +214,6 @@ def _run_ours(algorithm: str, prob: _Problem, evals: int, pop_size: int, seed: i
 # --------------------------------------------------------------------------- peers
 
 
-@contextlib.contextmanager
-def _keep_root_logging() -> Iterator[None]:
-    """Undo changes to the root logger's handlers and level (niapy's ``basicConfig``)."""
-    root = logging.getLogger()
-    handlers, level = root.handlers[:], root.level
-    try:
-        yield
-    finally:
-        for h in root.handlers[:]:
-            if h not in handlers:
-                root.removeHandler(h)
-        for h in handlers:
-            if h not in root.handlers:
-                root.addHandler(h)
-        root.setLevel(level)
-
-
-def _import_peer(library: str) -> Any | None:
-    """The peer's entry points, or ``None`` when it cannot be imported."""
-    try:
-        with _keep_root_logging(), _pyswarms_quiet_logging():
-            if library == "pyswarms":
-                from pyswarms.single.global_best import GlobalBestPSO
-
-                return GlobalBestPSO
-            if library == "niapy":
-                from niapy.algorithms.basic import GreyWolfOptimizer, ParticleSwarmAlgorithm
-                from niapy.problems import Problem
-                from niapy.task import Task
-
-                return GreyWolfOptimizer, ParticleSwarmAlgorithm, Problem, Task
-            if library == "pymoo":
-                from pymoo.algorithms.soo.nonconvex.ga import GA
-                from pymoo.config import Config
-                from pymoo.core.problem import Problem
-                from pymoo.optimize import minimize
-
-                # the "compiled modules unavailable" hint would be printed mid-table
-                Config.warnings["not_compiled"] = False
-                return GA, Problem, minimize
-    except Exception:  # ImportError, or a broken install failing at import time
-        return None
-    raise ValueError(f"unknown peer library {library!r}")
-
-
-@contextlib.contextmanager
-def _global_numpy_seed(seed: int) -> Iterator[None]:
-    """Seed NumPy's global RNG (pyswarms uses only that one); restore it, and the
-    :mod:`random` module's state (pymoo < 0.6.2 seeds both), afterwards."""
-    # the legacy global-RNG calls are the point here (pyswarms knows no Generator)
-    state = np.random.get_state()  # noqa: NPY002
-    py_state = random.getstate()
-    np.random.seed(seed)  # noqa: NPY002
-    try:
-        yield
-    finally:
-        np.random.set_state(state)  # noqa: NPY002
-        random.setstate(py_state)
-
-
-@contextlib.contextmanager
-def _pyswarms_quiet_logging() -> Iterator[None]:
-    """Make pyswarms' ``Reporter`` (made at import and in every optimiser) load a no-op
-    logging config through its ``LOG_CFG`` variable instead of its default one, which
-    replaces the root logger's handlers and writes ``report.log`` in the working dir."""
-    old = os.environ.get("LOG_CFG")
-    with tempfile.TemporaryDirectory(prefix="bench_optimizers_") as tmp:
-        path = os.path.join(tmp, "pyswarms_logging.yml")
-        with open(path, "w", encoding="utf8") as f:
-            f.write("version: 1\nincremental: true\n")
-        os.environ["LOG_CFG"] = path
-        try:
-            yield
-        finally:
-            if old is None:
-                os.environ.pop("LOG_CFG", None)
-            else:
-                os.environ["LOG_CFG"] = old
-
-
 def _finish(fun: _Budget, seconds: float, reported: float) -> _Run:
     note = ""
     if fun.n_refused:
@@ -339,66 +223,14 @@ def _finish(fun: _Budget, seconds: float, reported: float) -> _Run:
     return _Run(seconds, fun.best, fun.n_evals, fun.seconds, note)
 
 
-def _run_pyswarms(entry: Any, prob: _Problem, evals: int, pop_size: int, seed: int) -> _Run:
-    global_best_pso = entry
+def _run_peer(run: Callable[..., float], entry: Any, prob: _Problem, evals: int,
+              pop_size: int, seed: int) -> _Run:
+    """One run of a peer's adapter (:data:`~agents.measuring.optimizer_peers.PEER_RUNS`)
+    on ``prob`` through the counting wrapper."""
     fun = _Budget(prob.fun, evals)
-    vmax = 0.2 * (prob.upper - prob.lower)
     t0 = time.perf_counter()
-    with _global_numpy_seed(seed), _pyswarms_quiet_logging():
-        opt = global_best_pso(
-            n_particles=pop_size, dimensions=prob.dim,
-            options={"c1": 2.0, "c2": 2.0, "w": 0.9}, bounds=(prob.lower, prob.upper),
-            oh_strategy={"w": "lin_variation"}, bh_strategy="nearest",
-            velocity_clamp=(-vmax, vmax),
-        )
-        cost, _ = opt.optimize(fun, iters=evals // pop_size, verbose=False)
-    return _finish(fun, time.perf_counter() - t0, float(cost))
-
-
-def _run_niapy(entry: Any, which: str, prob: _Problem, evals: int, pop_size: int,
-               seed: int) -> _Run:
-    gwo_cls, pso_cls, problem_base, task_cls = entry
-    fun = _Budget(prob.fun, evals)
-
-    class _NiapyProblem(problem_base):
-        def __init__(self) -> None:
-            super().__init__(dimension=prob.dim, lower=prob.lower, upper=prob.upper)
-
-        def _evaluate(self, x: np.ndarray) -> float:
-            return fun.one(x)
-
-    t0 = time.perf_counter()
-    with _keep_root_logging():
-        task = task_cls(problem=_NiapyProblem(), max_evals=evals)
-        if which == "gwo":
-            algo = gwo_cls(population_size=pop_size, seed=seed)
-        else:
-            vmax = 0.2 * (prob.upper - prob.lower)
-            algo = pso_cls(population_size=pop_size, min_velocity=-vmax, max_velocity=vmax,
-                           seed=seed)
-        _, cost = algo.run(task)
-    return _finish(fun, time.perf_counter() - t0, float(cost))
-
-
-def _run_pymoo(entry: Any, prob: _Problem, evals: int, pop_size: int, seed: int) -> _Run:
-    ga_cls, problem_base, pymoo_minimize = entry
-    fun = _Budget(prob.fun, evals)
-
-    class _PymooProblem(problem_base):
-        def __init__(self) -> None:
-            super().__init__(n_var=prob.dim, n_obj=1, xl=prob.lower, xu=prob.upper)
-
-        def _evaluate(self, x, out, *args, **kwargs):
-            out["F"] = fun(x)
-
-    t0 = time.perf_counter()
-    # pymoo 0.6.2 draws from its own Generator(seed); older releases seeded NumPy's and
-    # Python's global RNGs in ``Algorithm.setup``: keep both unchanged either way
-    with _global_numpy_seed(seed):
-        res = pymoo_minimize(_PymooProblem(), ga_cls(pop_size=pop_size),
-                             termination=("n_eval", evals), seed=seed, verbose=False)
-    seconds = time.perf_counter() - t0
-    return _finish(fun, seconds, float(np.min(res.F)))
+    reported = run(entry, fun, prob.lower, prob.upper, evals, pop_size, seed)
+    return _finish(fun, time.perf_counter() - t0, reported)
 
 
 # --------------------------------------------------------------------------- driver
@@ -443,18 +275,11 @@ def bench_optimizers(
         runners[f"{algorithm} (ours)"] = (
             lambda prob, seed, a=algorithm: _run_ours(a, prob, evals, pop_size, seed))
     if include_peers:
-        entries = {lib: _import_peer(lib) for lib in sorted(set(PEERS.values()))}
-        e = entries["pyswarms"]
-        runners["pyswarms GlobalBestPSO"] = None if e is None else (
-            lambda prob, seed, e=e: _run_pyswarms(e, prob, evals, pop_size, seed))
-        e = entries["niapy"]
-        runners["niapy GreyWolfOptimizer"] = None if e is None else (
-            lambda prob, seed, e=e: _run_niapy(e, "gwo", prob, evals, pop_size, seed))
-        runners["niapy ParticleSwarmAlgorithm"] = None if e is None else (
-            lambda prob, seed, e=e: _run_niapy(e, "pso", prob, evals, pop_size, seed))
-        e = entries["pymoo"]
-        runners["pymoo GA"] = None if e is None else (
-            lambda prob, seed, e=e: _run_pymoo(e, prob, evals, pop_size, seed))
+        entries = {lib: optimizer_peers.import_peer(lib) for lib in sorted(set(PEERS.values()))}
+        for name, (library, run) in optimizer_peers.PEER_RUNS.items():
+            e = entries[library]
+            runners[name] = None if e is None else (
+                lambda prob, seed, e=e, run=run: _run_peer(run, e, prob, evals, pop_size, seed))
 
     rows: list[dict[str, Any]] = []
     for pname in problems:

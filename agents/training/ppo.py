@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -196,94 +195,24 @@ def evaluation_score(result: dict[str, float]) -> tuple[float, float, float]:
 
 
 def _callbacks(config: TrainConfig, out: Path, raw, trainer: dict[str, Any]):
-    """SB3 callbacks of a run: telemetry with the held-out evaluations (``best/``) and
-    the checkpoints. ``trainer`` is the bookkeeping kept in checkpoints (``last_eval``:
-    steps of the last evaluation; ``best``: the best score so far and its steps)."""
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-    from stable_baselines3.common.logger import HParam
+    """SB3 callbacks of a run (:mod:`agents.training.ppo_callbacks`): the checkpoints,
+    then telemetry with the held-out evaluations (``best/``); returns the callback list
+    and the checkpoints (to save the last one). ``trainer`` is the bookkeeping kept in
+    checkpoints (``last_eval``: steps of the last evaluation; ``best``: the best score so
+    far and its steps; ``checkpoint_steps``: steps of the last checkpoint)."""
+    from stable_baselines3.common.callbacks import CallbackList
 
-    from ..acting.policy_folder import replace_folder, write_atomic, write_policy_folder
-    from . import ppo_checkpoint
+    from .ppo_callbacks import Checkpoints, Telemetry
 
     scenarios = held_out_scenarios(config.preset, config.eval_seed,
                                    range(config.eval_episodes))
 
-    class Telemetry(BaseCallback):
-        """Hyperparameters once; reward parts, agent-steps/s and held-out evaluations."""
+    def evaluate(agent: PPOAgent) -> tuple[dict[str, float], list[float]]:
+        result = evaluate_policy_episodes(agent, config.preset, scenarios)
+        return result, list(evaluation_score(result))
 
-        def __init__(self) -> None:
-            super().__init__()
-            self.t0 = time.perf_counter()
-            self.steps0 = 0
-
-        def _on_training_start(self) -> None:
-            self.t0 = time.perf_counter()
-            self.steps0 = self.num_timesteps
-            hp = {k: (str(v) if isinstance(v, (tuple, list)) else v)
-                  for k, v in config.to_json().items()}
-            self.logger.record("hparams", HParam(hp, {"eval/on_time_rate": 0.0,
-                                                      "eval/in_window_share": 0.0}),
-                               exclude=("stdout", "log", "json", "csv"))
-
-        def _on_step(self) -> bool:
-            for info in self.locals["infos"]:
-                ep = info.get("episode")
-                if ep is not None and "parts" in ep:
-                    for name, value in ep["parts"].items():
-                        self.logger.record_mean(f"reward_parts/{name}", value)
-            if self.num_timesteps - trainer["last_eval"] >= config.eval_every:
-                trainer["last_eval"] = self.num_timesteps
-                self._evaluate()
-            return True
-
-        def _on_rollout_end(self) -> None:
-            rate = (self.num_timesteps - self.steps0) / max(time.perf_counter() - self.t0, 1e-9)
-            self.logger.record("time/agent_steps_per_s", rate)
-
-        def _evaluate(self) -> None:
-            vn = self.model.get_vec_normalize_env()
-            agent = PPOAgent(self.model, vn.obs_rms, vn.clip_obs, vn.epsilon)
-            result = evaluate_policy_episodes(agent, config.preset, scenarios)
-            for k, v in result.items():
-                self.logger.record(f"eval/{k}", v)
-            score = list(evaluation_score(result))
-            best = trainer["best"]
-            if best is None or score > best["score"]:
-                trainer["best"] = {"score": score, "steps": self.num_timesteps}
-                staging = out / "best.new"
-                write_policy_folder(staging, self.model, vn, config.learning_rate,
-                                    config.lr_schedule, config.clip_range)
-                write_atomic(staging / "score.json", lambda tmp: tmp.write_text(json.dumps(
-                    {**trainer["best"], "result": result}, indent=2) + "\n"))
-                replace_folder(staging, out / "best")
-
-    class Checkpoints(BaseCallback):
-        """A checkpoint between an update and the next rollout, when due."""
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.last_steps = trainer["checkpoint_steps"]
-            self.last_time = time.monotonic()
-
-        def _on_step(self) -> bool:
-            return True
-
-        def _on_rollout_start(self) -> None:
-            steps = self.model.num_timesteps
-            due = (steps - self.last_steps >= config.checkpoint_every
-                   or time.monotonic() - self.last_time >= 60 * config.checkpoint_minutes)
-            if steps > self.last_steps and due:
-                self.save()
-
-        def save(self) -> None:
-            self.last_steps = trainer["checkpoint_steps"] = self.model.num_timesteps
-            self.last_time = time.monotonic()
-            state = ppo_checkpoint.capture(self.model, self.model.get_vec_normalize_env(),
-                                           raw, trainer)
-            ppo_checkpoint.write_checkpoint(out / "checkpoints", state)
-
-    checkpoints = Checkpoints()
-    return CallbackList([checkpoints, Telemetry()]), checkpoints
+    checkpoints = Checkpoints(config, out, raw, trainer)
+    return CallbackList([checkpoints, Telemetry(config, out, trainer, evaluate)]), checkpoints
 
 
 def _stored_best(out: Path) -> dict[str, Any] | None:
@@ -300,45 +229,75 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
     """Train (or, with ``resume``, continue) PPO into ``out``; returns ``out``. See the
     module docstring for what ``resume`` does; ``say`` gets its one-line messages.
 
+    The stages: check the folder (and, resuming, find the checkpoint to go on from), write
+    ``config.json``, build the env and the model, restore the checkpoint's state, learn
+    the remaining steps, write the final policy and the held-out report.
+
     :raises FileExistsError: ``out`` already holds a run and ``resume`` is not set.
     :raises FileNotFoundError: ``resume`` on a folder that holds no run.
     :raises ValueError: ``resume`` with a setting that may not change (named), a
         ``total_steps`` below the stored one, a folder of checkpoints in the older
         pickled format, or checkpoints none of which is readable.
     """
+    import stable_baselines3  # noqa: F401  (missing: raise before anything is written)
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
 
-    from ..acting.policy_folder import recover_folder, write_policy_folder
-    from . import ppo_checkpoint
-    from .sb3_vec_env import UAVVecEnv
+    from ..acting.policy_folder import write_policy_folder
 
     out = Path(out)
     torch.set_num_threads(config.torch_threads)
+    found = _checkpoint_to_resume(config, out, resume, say)
+    config.write_config(out, "sb3")
+    raw, venv, model = _build_model(config, out)
+    trainer = _restore_trainer(out, found, model, venv, raw, say)
+    _learn_remaining(config, out, model, raw, trainer, found is None, progress, say)
+    write_policy_folder(out, model, venv, config.learning_rate, config.lr_schedule,
+                        config.clip_range)
+    write_held_out_report(config, out)
+    return out
+
+
+def _checkpoint_to_resume(config: TrainConfig, out: Path, resume: bool, say
+                          ) -> tuple[Path, dict[str, Any]] | None:
+    """Check that ``out`` may be trained into (see :func:`train`'s errors); resuming, the
+    newest readable checkpoint as ``(path, state)`` (``None``: none yet, train from
+    scratch) and ``best/`` recovered from an interrupted replacement."""
+    from ..acting.policy_folder import recover_folder
+    from . import ppo_checkpoint
+
     try:
         config.check_run_folder(out, resume, "sb3", "model.zip")
     except FileExistsError as exc:
         raise FileExistsError(f"{exc} (--resume continues from its last checkpoint, or"
                               " restarts it when it was stopped before its first)") from None
-    found = None
-    if resume:
-        stored = TrainConfig.from_json(json.loads((out / "config.json").read_text()))
-        if config.total_steps < stored.total_steps:
-            raise ValueError(f"--resume {out}: total_steps may only grow, stored"
-                             f" {stored.total_steps}, given {config.total_steps}")
-        legacy = ppo_checkpoint.legacy_checkpoints(out / "checkpoints") + [
-            p for p in (out / "vecnormalize.pkl",) if p.exists()]
-        if legacy:
-            raise ValueError(
-                f"--resume {out}: it was written in the older pickled format ({legacy[0]}),"
-                " which this version does not resume (loading runs the files' code); train"
-                " into another --out")
-        found = ppo_checkpoint.load_latest(out / "checkpoints", say)
-        if found is None:
-            say(f"no checkpoint in {out / 'checkpoints'} yet: training {out} from scratch")
-        recover_folder(out / "best")
-    config.write_config(out, "sb3")
+    if not resume:
+        return None
+    stored = TrainConfig.from_json(json.loads((out / "config.json").read_text()))
+    if config.total_steps < stored.total_steps:
+        raise ValueError(f"--resume {out}: total_steps may only grow, stored"
+                         f" {stored.total_steps}, given {config.total_steps}")
+    legacy = ppo_checkpoint.legacy_checkpoints(out / "checkpoints") + [
+        p for p in (out / "vecnormalize.pkl",) if p.exists()]
+    if legacy:
+        raise ValueError(
+            f"--resume {out}: it was written in the older pickled format ({legacy[0]}),"
+            " which this version does not resume (loading runs the files' code); train"
+            " into another --out")
+    found = ppo_checkpoint.load_latest(out / "checkpoints", say)
+    if found is None:
+        say(f"no checkpoint in {out / 'checkpoints'} yet: training {out} from scratch")
+    recover_folder(out / "best")
+    return found
+
+
+def _build_model(config: TrainConfig, out: Path):
+    """The run's env (:class:`~agents.training.sb3_vec_env.UAVVecEnv`), its
+    ``VecNormalize`` and the PPO model on them, seeded from ``config``."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .sb3_vec_env import UAVVecEnv
+
     raw = UAVVecEnv(config.n_scenarios, preset=config.preset, seed=config.seed,
                     reward=config.reward_weights())
     venv = VecNormalize(raw, norm_obs=True, norm_reward=config.normalize_reward,
@@ -352,6 +311,16 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
         policy_kwargs={"net_arch": list(config.net_arch)},
         tensorboard_log=str(out / "tb"), verbose=0,
     )
+    return raw, venv, model
+
+
+def _restore_trainer(out: Path, found, model, venv, raw, say) -> dict[str, Any]:
+    """The trainer's bookkeeping (see :func:`_callbacks`): fresh, or restored with the
+    model's, the normaliser's and the env's state from the checkpoint ``found``; a
+    ``best/`` on disk that scores higher than the checkpoint's best (written after it)
+    stays the best."""
+    from . import ppo_checkpoint
+
     trainer: dict[str, Any] = {"last_eval": 0, "best": None, "checkpoint_steps": 0}
     if found is not None:
         path, state = found
@@ -362,20 +331,24 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
     if on_disk is not None and (trainer["best"] is None
                                 or on_disk["score"] > trainer["best"]["score"]):
         trainer["best"] = on_disk  # a best/ from after the checkpoint stays unless beaten
+    return trainer
+
+
+def _learn_remaining(config: TrainConfig, out: Path, model, raw, trainer: dict[str, Any],
+                     fresh: bool, progress: bool, say) -> None:
+    """Learn up to ``config.total_steps`` (``fresh``: the step count starts at 0) with the
+    callbacks, and take a last checkpoint when steps were learnt since the one before;
+    nothing to learn is said."""
     remaining = config.total_steps - model.num_timesteps
-    if remaining > 0:
-        callback, checkpoints = _callbacks(config, out, raw, trainer)
-        model.learn(remaining, callback=callback, progress_bar=progress,
-                    reset_num_timesteps=found is None, tb_log_name="ppo")
-        if model.num_timesteps > trainer["checkpoint_steps"]:
-            checkpoints.save()
-    else:
+    if remaining <= 0:
         say(f"{out} is already trained to {model.num_timesteps:,} steps; pass a larger"
             " --total-steps to train longer")
-    write_policy_folder(out, model, venv, config.learning_rate, config.lr_schedule,
-                        config.clip_range)
-    write_held_out_report(config, out)
-    return out
+        return
+    callback, checkpoints = _callbacks(config, out, raw, trainer)
+    model.learn(remaining, callback=callback, progress_bar=progress,
+                reset_num_timesteps=fresh, tb_log_name="ppo")
+    if model.num_timesteps > trainer["checkpoint_steps"]:
+        checkpoints.save()
 
 
 def write_held_out_report(config: TrainConfig, out: Path) -> dict[str, Any]:

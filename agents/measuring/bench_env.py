@@ -1,11 +1,12 @@
-"""Benchmarks (``uav-tw bench ...``): measurements, never timed tests.
+"""``uav-tw bench env``: agent-steps per second of our env and its peers; a measurement,
+never a timed test.
 
 ``bench env`` (:func:`bench_env`, printed by :func:`format_env_report`) measures in one
 process, each for ``seconds`` of random actions after an untimed first step, the
 agent-steps per second of (one row each; the rows run interleaved, ``rounds`` slices of
 ``seconds / rounds`` each in turn, so that a drift of the machine's speed weighs on
-every row alike; random actions are drawn ahead in blocks, so the timed loops pay a
-dict build and not the sampler):
+every row alike; the random actions of every row, VMAS's too, are drawn ahead in blocks,
+so the timed loops pay a dict build and not the sampler):
 
 - ``floor``: :class:`FloorEnv`, a ``ParallelEnv`` with our env's agents, spaces, dicts and
   infos (the same info keys and ``reward_parts`` dict) and no physics: the ceiling of any
@@ -34,12 +35,6 @@ With ``startup=True`` it also times the start of a fresh process: ``import
 uav_timewindow_env`` + ``parallel_env().reset()`` + one ``step``, first with an empty
 numba cache (``NUMBA_CACHE_DIR`` a new temporary directory: the cold compile) and then
 again with the cache that first start filled (the warm start), timed inside the process.
-
-``bench rl`` measures PPO training agent-steps per second through our SB3 adapter next to
-SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO for each count
-of remote env runners (``--env-runners``, default 0 and 2) and of scenarios per env runner
-(``--envs-per-runner``) next to our adapter, with RLlib's fixed start-up cost
-(:func:`bench_rllib`).
 """
 
 from __future__ import annotations
@@ -59,8 +54,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-__all__ = ["EnvReport", "EnvRow", "FloorEnv", "bench_env", "bench_rl", "bench_rllib",
-           "format_env_report"]
+__all__ = ["EnvReport", "EnvRow", "FloorEnv", "bench_env", "format_env_report"]
 
 INSTALL_HINT = "pip install 'uav-timewindow[bench]'"
 
@@ -168,6 +162,9 @@ class FloorEnv(ParallelEnv):
 #: pays a dict build per step, not the sampler (``Generator.uniform`` with array bounds
 #: took 12 us a step here, more than our env's whole step)
 ACTION_BLOCK = 1024
+#: the same for the batched rows (ours, the SB3 adapter's and VMAS's), whose one joint
+#: action already holds a whole batch
+BATCHED_ACTION_BLOCK = 16
 
 
 #: ``loop.send(seconds)`` -> ``(agent-steps, seconds)`` of one more timed slice, after
@@ -239,11 +236,6 @@ def _parallel_env_steps(env: ParallelEnv, seconds: float, seed: int) -> tuple[in
     return _run_once(_parallel_env_loop(env, seed), seconds)
 
 
-def _rate(steps_and_seconds: tuple[int, float]) -> float:
-    n, elapsed = steps_and_seconds
-    return n / elapsed
-
-
 def _gymnasium_loop(config: Any, seed: int) -> Loop:
     import gymnasium
 
@@ -278,7 +270,7 @@ def _batched_loop(config, n_envs: int, seed: int, threads: int | None = None) ->
     scenarios = [config.sample(rng) for _ in range(n_envs)]
     env = BatchedEnv(scenarios, threads=threads)
     u = env.n_uavs
-    actions = rng.uniform(-1.0, 1.0, size=(16, n_envs, u, 3))
+    actions = rng.uniform(-1.0, 1.0, size=(BATCHED_ACTION_BLOCK, n_envs, u, 3))
     env.step(actions[0])  # untimed: the kernels' first call compiles or loads them
     env.reset(return_obs=False)
     k = 0
@@ -286,7 +278,7 @@ def _batched_loop(config, n_envs: int, seed: int, threads: int | None = None) ->
     def step() -> int:
         nonlocal k
         active = env.core.flying  # a new array: the UAVs flying before the step
-        env.step(actions[k % 16])
+        env.step(actions[k % BATCHED_ACTION_BLOCK])
         k += 1
         done = ~env.core.flying.any(axis=1)
         if done.any():
@@ -296,18 +288,13 @@ def _batched_loop(config, n_envs: int, seed: int, threads: int | None = None) ->
     return _timed(step)
 
 
-def _batched_steps(config, n_envs: int, seconds: float, seed: int,
-                   threads: int | None = None) -> tuple[int, float]:
-    """``(agent-steps, seconds)`` of one slice of :func:`_batched_loop`."""
-    return _run_once(_batched_loop(config, n_envs, seed, threads), seconds)
-
-
 def _sb3_loop(config, n_scenarios: int, seed: int) -> Loop:
     from ..training.sb3_vec_env import UAVVecEnv
 
     venv = UAVVecEnv(n_scenarios, preset=config, seed=seed)
     rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1.0, 1.0, size=(16, venv.num_envs, 3)).astype(np.float32)
+    actions = rng.uniform(-1.0, 1.0, size=(BATCHED_ACTION_BLOCK, venv.num_envs, 3)
+                          ).astype(np.float32)
     venv.reset()
     venv.step(actions[0])  # untimed
     k = 0
@@ -315,7 +302,7 @@ def _sb3_loop(config, n_scenarios: int, seed: int) -> Loop:
     def step() -> int:
         nonlocal k
         live = int(venv.batch.core.flying.sum())  # slots flying (not idle) before the step
-        venv.step(actions[k % 16])
+        venv.step(actions[k % BATCHED_ACTION_BLOCK])
         k += 1
         return live
 
@@ -349,7 +336,10 @@ def _import_vmas() -> Any | None:
 def _vmas_loop(vmas: Any, n_envs: int, seed: int, threads: int) -> Loop:
     """Slices of VMAS's ``simple_spread``, torch on ``threads`` threads while a slice runs
     (and while it is built); the process's own setting is put back between slices, so
-    the rows around it keep theirs."""
+    the rows around it keep theirs. The random actions (VMAS's own
+    ``get_random_action``, every environment and agent) are drawn when the env is built,
+    :data:`BATCHED_ACTION_BLOCK` joint actions ahead, and cycled through, as the other
+    rows draw theirs."""
     import torch
 
     def on_threads(fn):
@@ -366,13 +356,18 @@ def _vmas_loop(vmas: Any, n_envs: int, seed: int, threads: int) -> Loop:
         env.reset()
         env.step([env.get_random_action(a) for a in env.agents])  # untimed
         env.reset()
-        return env
+        block = [[env.get_random_action(a) for a in env.agents]
+                 for _ in range(BATCHED_ACTION_BLOCK)]
+        return env, block
 
-    env = on_threads(build)
+    env, block = on_threads(build)
+    k = 0
 
     def step() -> int:
+        nonlocal k
         live = len(env.agents) * n_envs  # every environment runs until all end
-        _, _, dones, _ = env.step([env.get_random_action(a) for a in env.agents])
+        _, _, dones, _ = env.step(block[k % BATCHED_ACTION_BLOCK])
+        k += 1
         if bool(dones.any()):
             if bool(dones.all()):
                 env.reset()
@@ -446,14 +441,33 @@ def bench_env(
         threads for VMAS; every other row of ours runs the default, serial kernels.
     :param startup: also time a cold and a warm start in fresh processes.
     """
-    from uav_timewindow_env import make_config, parallel_env
-    from uav_timewindow_env.threads import PARALLEL_MIN_BATCH, check_threads
+    from uav_timewindow_env import make_config
+    from uav_timewindow_env.threads import check_threads
 
     check_threads(threads)  # before any measurement
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
         raise ValueError(f"rounds must be an integer >= 1, got {rounds!r}")
     config = make_config(preset)
     report = EnvReport()
+    loops = _our_loops(config, batch_sizes, seed, threads)
+    loops += _peer_loops(report, config, seed, sb3_scenarios, vmas_envs, threads)
+    totals = _run_interleaved(loops, seconds, rounds)
+    report.rows = [EnvRow(name, None, "not installed") if loop is None
+                   else EnvRow(name, totals[name][0] / totals[name][1])
+                   for name, loop in loops]
+    if startup:
+        report.cold_start, report.warm_start = _cold_and_warm_start(preset)
+    return report
+
+
+def _our_loops(config, batch_sizes: tuple[int, ...], seed: int, threads: int
+               ) -> list[tuple[str, Loop | None]]:
+    """The rows of ours, built: the floor, the PettingZoo env, the Gymnasium view, the
+    batched env at each batch size, and (``threads > 1``) the batch sizes that run the
+    parallel kernels on ``threads`` threads."""
+    from uav_timewindow_env import parallel_env
+    from uav_timewindow_env.threads import PARALLEL_MIN_BATCH
+
     loops: list[tuple[str, Loop | None]] = [
         ("floor: a ParallelEnv with our API contract, no physics",
          _parallel_env_loop(FloorEnv(config), seed)),
@@ -465,6 +479,15 @@ def bench_env(
         loops += [(f"BatchedEnv B={b}, {threads} threads (prange)",
                    _batched_loop(config, b, seed, threads=threads))
                   for b in batch_sizes if b >= PARALLEL_MIN_BATCH]
+    return loops
+
+
+def _peer_loops(report: EnvReport, config, seed: int, sb3_scenarios: int, vmas_envs: int,
+                threads: int) -> list[tuple[str, Loop | None]]:
+    """The rows of the SB3 adapter, MPE2 and VMAS, built; a ``None`` loop for each one
+    not installed, with its loud line added to ``report.missing``. Sets
+    ``report.reference`` to the MPE2 row's name when MPE2 is installed."""
+    loops: list[tuple[str, Loop | None]] = []
     name = f"SB3 adapter UAVVecEnv.step ({sb3_scenarios} scenarios)"
     try:
         import stable_baselines3  # noqa: F401
@@ -493,28 +516,36 @@ def bench_env(
         report.missing.append(f"!!! vmas is NOT INSTALLED: no VMAS row ({INSTALL_HINT})")
     else:
         loops.append((name, _vmas_loop(vmas, vmas_envs, seed, threads)))
+    return loops
+
+
+def _run_interleaved(loops: list[tuple[str, Loop | None]], seconds: float, rounds: int
+                     ) -> dict[str, list]:
+    """``{name: [agent-steps, seconds]}`` of every built loop, after ``rounds`` rounds in
+    which each loop runs one slice of ``seconds / rounds`` in turn (a drift of the
+    machine's speed meets every row alike). The loops are closed after."""
     live = [(name, loop) for name, loop in loops if loop is not None]
     for _, loop in live:  # every env is built by now: ready the slices
         next(loop)
     totals = {name: [0, 0.0] for name, _ in live}
-    for _ in range(rounds):  # interleaved: a drift of the machine's speed meets every row
-        for name, loop in live:
-            n, elapsed = loop.send(seconds / rounds)
-            totals[name][0] += n
-            totals[name][1] += elapsed
-    for _, loop in live:
-        loop.close()
-    for name, loop in loops:
-        if loop is None:
-            report.rows.append(EnvRow(name, None, "not installed"))
-        else:
-            n, elapsed = totals[name]
-            report.rows.append(EnvRow(name, n / elapsed))
-    if startup:
-        with tempfile.TemporaryDirectory(prefix="uav_tw_numba_cache_") as cache:
-            report.cold_start = _start_time(cache, preset)
-            report.warm_start = _start_time(cache, preset)
-    return report
+    try:
+        for _ in range(rounds):
+            for name, loop in live:
+                n, elapsed = loop.send(seconds / rounds)
+                totals[name][0] += n
+                totals[name][1] += elapsed
+    finally:
+        for _, loop in live:
+            loop.close()
+    return totals
+
+
+def _cold_and_warm_start(preset: str) -> tuple[float, float]:
+    """Seconds of a fresh process's start (:func:`_start_time`) with an empty numba cache
+    and then with the cache that first start filled."""
+    with tempfile.TemporaryDirectory(prefix="uav_tw_numba_cache_") as cache:
+        cold = _start_time(cache, preset)
+        return cold, _start_time(cache, preset)
 
 
 def format_env_report(report: EnvReport) -> str:
@@ -539,100 +570,3 @@ def format_env_report(report: EnvReport) -> str:
                   f"| cold: empty numba cache (compiles the kernels) | {report.cold_start:.1f} |",
                   f"| warm: the cache the cold start filled | {report.warm_start:.1f} |"]
     return "\n".join(lines)
-
-
-def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
-             batch_size: int = 2048, seed: int = 0,
-             supersuit: bool = True) -> dict[str, float | None]:
-    """PPO training agent-steps/s through our adapter and through SuperSuit +
-    ``black_death_v3``, same env, same PPO settings (``n_envs`` scenarios of 4 UAVs each,
-    ``torch.set_num_threads(1)``), measured one after the other in this process.
-
-    :returns: ``{"ours": rate, "supersuit": rate or None when not installed or not
-        asked for}``.
-    """
-    import torch
-    from stable_baselines3 import PPO
-
-    from ..training.sb3_vec_env import UAVVecEnv
-
-    torch.set_num_threads(1)
-    settings = {"n_steps": n_steps, "batch_size": batch_size, "n_epochs": 5, "device": "cpu",
-                "verbose": 0}
-
-    def rate(venv, **extra) -> float:
-        model = PPO("MlpPolicy", venv, **settings, **extra)
-        start = time.perf_counter()
-        model.learn(total_steps)
-        return model.num_timesteps / (time.perf_counter() - start)
-
-    rates: dict[str, float | None] = {"ours": rate(UAVVecEnv(n_envs, seed=seed), seed=seed)}
-    if not supersuit:
-        rates["supersuit"] = None
-        return rates
-    try:
-        from ..training.supersuit_route import make_supersuit_vec_env
-
-        venv = make_supersuit_vec_env(n_envs)
-    except ImportError:
-        rates["supersuit"] = None
-    else:
-        rates["supersuit"] = rate(venv)  # unseeded: the route cannot be seeded
-    return rates
-
-
-def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
-                batch_size: int = 2048, seed: int = 0, ray_address: str | None = None,
-                envs_per_runner: tuple[int, ...] = (1,),
-                setups: tuple[tuple[int, int], ...] | None = None,
-                ) -> dict[tuple[int, int], dict[str, float]]:
-    """RLlib PPO training agent-steps/s on the PettingZoo env
-    (:class:`agents.training.rllib_env.RLlibUAVEnv`, one shared policy, observations
-    normalised as in training) for each ``(remote env runners, scenarios per env runner)``
-    setup, one after the other in this process, with the settings of :func:`bench_rl`
-    where RLlib has them (minibatch ``batch_size``, 5 epochs, the default ``(128, 128)``
-    MLP, ``torch.set_num_threads(1)``) and 4,096 env steps per iteration.
-
-    :param setups: the ``(runners, envs)`` pairs to time; default: every runner count of
-        ``runners`` with every count of ``envs_per_runner``.
-    :returns: per ``(runners, envs)`` ``{"rate": agent-steps/s over the training
-        iterations, "startup": seconds to build the algorithm (its env runners included),
-        "ray_init": seconds to start or join Ray (the first entry only; 0 after)}``.
-    """
-    import ray
-    import torch
-
-    from baselines.ray_backend import start_ray
-
-    from ..training.rllib_ppo import RLlibTrainConfig, _agent_steps, require_rllib
-
-    require_rllib()
-    if setups is None:
-        setups = tuple((n, e) for n in runners for e in envs_per_runner)
-    torch.set_num_threads(1)
-    results: dict[tuple[int, int], dict[str, float]] = {}
-    start = time.perf_counter()
-    started = start_ray(ray_address, max([2, *(n for n, _ in setups)]))
-    ray_init = time.perf_counter() - start
-    try:
-        for n, envs in setups:
-            config = RLlibTrainConfig(train_batch_size=4096, batch_size=batch_size,
-                                      n_epochs=5, seed=seed, num_env_runners=n,
-                                      num_envs_per_env_runner=envs)
-            t0 = time.perf_counter()
-            algo = config.algorithm_config().build_algo()
-            startup = time.perf_counter() - t0
-            steps = 0
-            try:
-                t0 = time.perf_counter()
-                while steps < total_steps:
-                    steps += _agent_steps(algo.train())
-                rate = steps / (time.perf_counter() - t0)
-            finally:
-                algo.stop()
-            results[(n, envs)] = {"rate": rate, "startup": startup, "ray_init": ray_init}
-            ray_init = 0.0
-    finally:
-        if started:
-            ray.shutdown()
-    return results

@@ -1,0 +1,112 @@
+"""``uav-tw bench rl``: PPO training agent-steps per second; a measurement, never a timed
+test.
+
+``bench rl`` measures PPO training agent-steps per second through our SB3 adapter next to
+SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO for each count
+of remote env runners (``--env-runners``, default 0 and 2) and of scenarios per env runner
+(``--envs-per-runner``) next to our adapter, with RLlib's fixed start-up cost
+(:func:`bench_rllib`).
+"""
+
+from __future__ import annotations
+
+import time
+
+__all__ = ["bench_rl", "bench_rllib"]
+
+
+def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
+             batch_size: int = 2048, seed: int = 0,
+             supersuit: bool = True) -> dict[str, float | None]:
+    """PPO training agent-steps/s through our adapter and through SuperSuit +
+    ``black_death_v3``, same env, same PPO settings (``n_envs`` scenarios of 4 UAVs each,
+    ``torch.set_num_threads(1)``), measured one after the other in this process.
+
+    :returns: ``{"ours": rate, "supersuit": rate or None when not installed or not
+        asked for}``.
+    """
+    import torch
+    from stable_baselines3 import PPO
+
+    from ..training.sb3_vec_env import UAVVecEnv
+
+    torch.set_num_threads(1)
+    settings = {"n_steps": n_steps, "batch_size": batch_size, "n_epochs": 5, "device": "cpu",
+                "verbose": 0}
+
+    def rate(venv, **extra) -> float:
+        model = PPO("MlpPolicy", venv, **settings, **extra)
+        start = time.perf_counter()
+        model.learn(total_steps)
+        return model.num_timesteps / (time.perf_counter() - start)
+
+    rates: dict[str, float | None] = {"ours": rate(UAVVecEnv(n_envs, seed=seed), seed=seed)}
+    if not supersuit:
+        rates["supersuit"] = None
+        return rates
+    try:
+        from ..training.supersuit_route import make_supersuit_vec_env
+
+        venv = make_supersuit_vec_env(n_envs)
+    except ImportError:
+        rates["supersuit"] = None
+    else:
+        rates["supersuit"] = rate(venv)  # unseeded: the route cannot be seeded
+    return rates
+
+
+def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
+                batch_size: int = 2048, seed: int = 0, ray_address: str | None = None,
+                envs_per_runner: tuple[int, ...] = (1,),
+                setups: tuple[tuple[int, int], ...] | None = None,
+                ) -> dict[tuple[int, int], dict[str, float]]:
+    """RLlib PPO training agent-steps/s on the PettingZoo env
+    (:class:`agents.training.rllib_env.RLlibUAVEnv`, one shared policy, observations
+    normalised as in training) for each ``(remote env runners, scenarios per env runner)``
+    setup, one after the other in this process, with the settings of :func:`bench_rl`
+    where RLlib has them (minibatch ``batch_size``, 5 epochs, the default ``(128, 128)``
+    MLP, ``torch.set_num_threads(1)``) and 4,096 env steps per iteration.
+
+    :param setups: the ``(runners, envs)`` pairs to time; default: every runner count of
+        ``runners`` with every count of ``envs_per_runner``.
+    :returns: per ``(runners, envs)`` ``{"rate": agent-steps/s over the training
+        iterations, "startup": seconds to build the algorithm (its env runners included),
+        "ray_init": seconds to start or join Ray (the first entry only; 0 after)}``.
+    """
+    import ray
+    import torch
+
+    from baselines.ray_backend import start_ray
+
+    from ..training.rllib_ppo import RLlibTrainConfig, _agent_steps, require_rllib
+
+    require_rllib()
+    if setups is None:
+        setups = tuple((n, e) for n in runners for e in envs_per_runner)
+    torch.set_num_threads(1)
+    results: dict[tuple[int, int], dict[str, float]] = {}
+    start = time.perf_counter()
+    started = start_ray(ray_address, max([2, *(n for n, _ in setups)]))
+    ray_init = time.perf_counter() - start
+    try:
+        for n, envs in setups:
+            config = RLlibTrainConfig(train_batch_size=4096, batch_size=batch_size,
+                                      n_epochs=5, seed=seed, num_env_runners=n,
+                                      num_envs_per_env_runner=envs)
+            t0 = time.perf_counter()
+            algo = config.algorithm_config().build_algo()
+            startup = time.perf_counter() - t0
+            steps = 0
+            try:
+                t0 = time.perf_counter()
+                while steps < total_steps:
+                    steps += _agent_steps(algo.train())
+                rate = steps / (time.perf_counter() - t0)
+            finally:
+                algo.stop()
+            results[(n, envs)] = {"rate": rate, "startup": startup, "ray_init": ray_init}
+            ray_init = 0.0
+    finally:
+        if started:
+            ray.shutdown()
+    return results
