@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
+from optional_deps import MISSING
 
 import uav_timewindow_env as U
 from uav_timewindow_env import Scenario, Terrain, UAVLimits
@@ -141,3 +142,12 @@ def equal_outputs() -> Callable[[Any, Any], bool]:
 @pytest.fixture(scope="session")
 def make_env() -> Callable[..., Any]:
     return env_for
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    """Name every optional dependency that was missing (:func:`optional_deps.require`),
+    so that a skip for one is never silent."""
+    if MISSING:
+        terminalreporter.section("optional dependencies not installed: their tests skipped")
+        for module, extra in sorted(MISSING.items()):
+            terminalreporter.write_line(f"{module} (pip install 'uav-timewindow[{extra}]')")

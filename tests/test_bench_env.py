@@ -9,6 +9,7 @@ import numba
 import numpy as np
 import pytest
 from gymnasium import spaces
+from optional_deps import require
 from pettingzoo import ParallelEnv
 from pettingzoo.test import parallel_api_test
 
@@ -177,7 +178,7 @@ def test_the_rows_run_interleaved_in_rounds_and_add_up(monkeypatch):
 
 
 def test_the_vmas_rows_threads_hold_only_while_it_runs(monkeypatch):
-    torch = pytest.importorskip("torch")
+    torch = require("torch", "rl")
     seen = []
 
     class FakeEnv:
@@ -210,7 +211,7 @@ def test_the_vmas_rows_threads_hold_only_while_it_runs(monkeypatch):
 
 def test_the_vmas_row_draws_its_actions_before_the_timed_slices(monkeypatch):
     """As every other row: the sampler runs while the env is built, never in a slice."""
-    torch = pytest.importorskip("torch")
+    torch = require("torch", "rl")
     drawn = []
 
     class FakeEnv:

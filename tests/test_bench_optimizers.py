@@ -13,6 +13,7 @@ import sys
 
 import numpy as np
 import pytest
+from optional_deps import require
 
 from agents.measuring import bench_optimizers as bo
 from agents.measuring import optimizer_peers
@@ -119,7 +120,7 @@ def test_peer_at_budget(library, monkeypatch, tmp_path):
     handlers = root.handlers[:]
     # as the benchmark imports
     with optimizer_peers.keep_root_logging(), optimizer_peers.pyswarms_quiet_logging():
-        pytest.importorskip(library)
+        require(library, "bench")
     state = np.random.get_state()  # noqa: NPY002 - pyswarms seeds it; must be restored
     py_state = random.getstate()
     rows = bo.bench_optimizers(evals=EVALS, pop_size=POP, seeds=SEEDS)

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from optional_deps import require
 
 from agents.measuring.evaluate import EPISODE_SCHEMA
 from baselines.experiment import load_runs
@@ -214,7 +215,7 @@ def test_sigterm_stops_a_sweep_on_ray(tmp_path):
     """Ray's core replaces SIGTERM's handler with one that aborts (before: exit -6, a
     stack dump, no resume line), and a handler's exception inside ``ray.wait`` came out
     as a SystemError."""
-    pytest.importorskip("ray")
+    require("ray", "ray")
     out = tmp_path / "rep"
     argv = [*REPRODUCE, "--workers", "2", "--backend", "ray", "--out", str(out)]
     proc = _start(argv)

@@ -12,12 +12,13 @@ import zipfile
 
 import numpy as np
 import pytest
+from optional_deps import require
 
-pytest.importorskip("stable_baselines3")
+require("stable_baselines3", "rl")
 
-from agents.acting.policy_folder import UnsafePolicyError
-from agents.acting.ppo_agent import PPOAgent
-from agents.cli import main
+from agents.acting.policy_folder import UnsafePolicyError  # noqa: E402
+from agents.acting.ppo_agent import PPOAgent  # noqa: E402
+from agents.cli import main  # noqa: E402
 
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
         "256", "--n-epochs", "1", "--eval-every", "512", "--eval-episodes", "1",

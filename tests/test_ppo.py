@@ -8,14 +8,15 @@ import json
 
 import numpy as np
 import pytest
+from optional_deps import require
 
-pytest.importorskip("stable_baselines3")
+require("stable_baselines3", "rl")
 
-from agents.acting.ppo_agent import PPOAgent
-from agents.acting.reference import run_episode
-from agents.cli import main
-from agents.training.ppo import TrainConfig
-from uav_timewindow_env import parallel_env
+from agents.acting.ppo_agent import PPOAgent  # noqa: E402
+from agents.acting.reference import run_episode  # noqa: E402
+from agents.cli import main  # noqa: E402
+from agents.training.ppo import TrainConfig  # noqa: E402
+from uav_timewindow_env import parallel_env  # noqa: E402
 
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
         "256", "--n-epochs", "1", "--eval-every", "512", "--eval-episodes", "1",

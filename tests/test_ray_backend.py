@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import pytest
+from optional_deps import require
 
-pytest.importorskip("ray")
+require("ray", "ray")
 
-from baselines.experiment import ExperimentConfig, load_runs, run_experiment, summarise
+from baselines.experiment import ExperimentConfig, load_runs, run_experiment, summarise  # noqa: E402
 
 CFG = ExperimentConfig(runs=2, algorithms=("gwo", "ga"), iterations=3, pop_size=8)
 

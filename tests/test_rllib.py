@@ -11,6 +11,7 @@ import shutil
 
 import numpy as np
 import pytest
+from optional_deps import require
 
 try:
     import ray
@@ -21,12 +22,21 @@ except ImportError:
 else:
     HAVE_RLLIB = True
 
-# deselected with -m "not rllib" (the first CI venv); skipped with a reason elsewhere
-pytestmark = [pytest.mark.rllib, pytest.mark.skipif(
-    not HAVE_RLLIB, reason="needs ray[rllib] and torch: pip install 'uav-timewindow[rllib]'")]
+# deselected with -m "not rllib" (the first CI venv); where selected, ray[rllib] and torch
+# must import under CI=true, and are skipped with their names elsewhere (_needs_rllib)
+pytestmark = pytest.mark.rllib
 
 from agents.cli import main  # noqa: E402
 from uav_timewindow_env import parallel_env  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _needs_rllib() -> None:
+    """Checked when a test runs, not at import: the first CI venv, built without
+    ray[rllib], collects this file and deselects its tests."""
+    require("ray.rllib", "rllib")
+    require("torch", "rllib")
+
 
 if HAVE_RLLIB:
     from agents.training.rllib_env import RLlibUAVEnv, episode_end

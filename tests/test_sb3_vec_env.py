@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from optional_deps import require
 
-pytest.importorskip("stable_baselines3")
+require("stable_baselines3", "rl")
 
-from stable_baselines3 import PPO
+from stable_baselines3 import PPO  # noqa: E402
 
-from agents.training.sb3_vec_env import UAVVecEnv
-from uav_timewindow_env import make_config, parallel_env
+from agents.training.sb3_vec_env import UAVVecEnv  # noqa: E402
+from uav_timewindow_env import make_config, parallel_env  # noqa: E402
 
 
 def test_spaces_shapes_and_dtypes_follow_the_vecenv_contract():
@@ -168,7 +169,7 @@ def test_ppo_learns_through_the_adapter_with_a_seed():
 
 
 def test_the_supersuit_route_runs_ppo_to_the_end_of_episodes():
-    pytest.importorskip("supersuit")
+    require("supersuit", "rl")
     from agents.training.supersuit_route import make_supersuit_vec_env
 
     venv = make_supersuit_vec_env(2)
