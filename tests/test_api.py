@@ -192,7 +192,7 @@ def test_gymnasium_check_env():
     assert isinstance(env.unwrapped, U.single_agent.UAVTimeWindowEnv)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # any checker warning fails the test
-        check_env(env.unwrapped, skip_render_check=True)
+        check_env(env.unwrapped)
 
 
 def test_sb3_check_env():

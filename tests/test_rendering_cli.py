@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import pickle
+import subprocess
+import sys
+from typing import ClassVar
 
 import gymnasium
 import numpy as np
@@ -105,3 +108,85 @@ def test_cli_rejects_bad_arguments(argv, capsys):
 def test_cli_parses_bench():
     args = build_parser().parse_args(["bench", "env", "--batch-sizes", "1,8", "--seconds", "0.5"])
     assert args.batch_sizes == (1, 8) and args.seconds == 0.5 and args.preset == "paper"
+
+
+def test_rgb_array_leaves_the_users_backend_and_pyplot_alone():
+    """Off-screen frames come from the renderer's own Figure and Agg canvas: a user's
+    backend (here ``svg``) stays set, ``pyplot`` is not imported, and once the user has
+    imported it, no figure of ours appears among theirs."""
+    code = "\n".join([
+        "import sys, matplotlib",
+        "matplotlib.use('svg')",
+        "import uav_timewindow_env as U",
+        "env = U.parallel_env(preset='paper', render_mode='rgb_array')",
+        "env.reset(seed=0)",
+        "assert env.render().shape[2] == 3",
+        "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend()",
+        "assert 'matplotlib.pyplot' not in sys.modules",
+        "import matplotlib.pyplot as plt",
+        "env.step({a: [0.0, 0.0, 0.0] for a in env.agents})",
+        "env.render()",
+        "env.close()",
+        "assert plt.get_fignums() == [] and matplotlib.get_backend() == 'svg'",
+        "print('backend kept')",
+    ])
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.stdout.strip() == "backend kept"
+
+
+class CountingRenderer:
+    """Stands in for :class:`Renderer` (no window, headless): counts the frames drawn."""
+
+    made: ClassVar[list[CountingRenderer]] = []
+
+    def __init__(self, interactive: bool = False, size=(800, 520)) -> None:
+        self.interactive = interactive
+        self.trail_lengths: list[int] = []
+        CountingRenderer.made.append(self)
+
+    def draw(self, scenario, trails, status, names=None, arrival_times=None):
+        self.trail_lengths.append(len(trails))
+        return np.zeros((2, 2, 3), dtype=np.uint8)
+
+    def close(self) -> None:
+        pass
+
+
+def test_human_mode_renders_on_reset_and_on_every_step(monkeypatch):
+    from uav_timewindow_env import rendering
+
+    monkeypatch.setattr(CountingRenderer, "made", [])
+    monkeypatch.setattr(rendering, "Renderer", CountingRenderer)
+    env = gymnasium.make(U.GYM_ID, render_mode="human")
+    env.reset(seed=0)
+    (renderer,) = CountingRenderer.made
+    assert renderer.interactive and renderer.trail_lengths == [1]  # the start, drawn
+    for _ in range(3):
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert renderer.trail_lengths == [1, 2, 3, 4]
+    assert env.render() is None  # human mode draws to its window, returns no frame
+    env.reset(seed=1)
+    assert renderer.trail_lengths[-1] == 1  # the new episode's start
+    env.close()
+    pz = U.parallel_env(preset="paper", render_mode="human")
+    pz.reset(seed=0)
+    pz.step({a: np.zeros(3, dtype=np.float32) for a in pz.agents})
+    assert CountingRenderer.made[-1].trail_lengths[-1] == 2  # the step, drawn
+
+
+def test_the_title_counts_uavs_by_their_real_status():
+    from uav_timewindow_env import core as C
+    from uav_timewindow_env.rendering import Renderer, status_counts
+
+    status = np.array([C.ARRIVED, C.FLYING, C.TIMEOUT, C.CRASHED, C.COLLIDED, C.OUT_OF_BOUNDS,
+                       C.TIMEOUT])
+    assert status_counts(status) == "arrived 1   flying 1   timed out 2   failed 3"
+    env = U.parallel_env(preset="paper", render_mode="rgb_array")
+    env.reset(seed=0)
+    renderer = Renderer()
+    renderer.draw(env.scenario, np.array(env.unwrapped._trails),
+                  np.array([C.ARRIVED, C.FLYING, C.TIMEOUT, C.CRASHED]))
+    assert renderer.ax.get_title().endswith("arrived 1   flying 1   timed out 1   failed 1")
+    renderer.close()

@@ -19,7 +19,7 @@ from .core import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, STATUS_NAME
 from .scenario import Scenario
 
 __all__ = ["FAILED_STATUSES", "TERRAIN_CMAP", "UAV_COLOURS", "Renderer", "require_matplotlib",
-           "save_gif", "uav_colour"]
+           "save_gif", "status_counts", "uav_colour"]
 
 #: The UAVs' colours, by index (matplotlib's tab10; repeats after ten UAVs).
 UAV_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
@@ -35,18 +35,36 @@ def uav_colour(i: int) -> str:
     return UAV_COLOURS[i % len(UAV_COLOURS)]
 
 
-def require_matplotlib(interactive: bool = False):
-    """Import and return ``matplotlib.pyplot``, or say which extra to install."""
+def status_counts(status: np.ndarray) -> str:
+    """The frame title's count of the UAVs by status: ``arrived A   flying F   timed out
+    T   failed X`` (failed: :data:`FAILED_STATUSES`; a UAV that ran out of time is not
+    flying)."""
+    status = np.asarray(status)
+    arrived = int(np.sum(status == ARRIVED))
+    flying = int(np.sum(status == FLYING))
+    timed_out = int(np.sum(status == TIMEOUT))
+    failed = int(np.sum(np.isin(status, FAILED_STATUSES)))
+    return f"arrived {arrived}   flying {flying}   timed out {timed_out}   failed {failed}"
+
+
+def _import_matplotlib():
+    """Import and return ``matplotlib`` (never ``pyplot``), or say which extra to install."""
     try:
         import matplotlib
-
-        if not interactive:
-            matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise ImportError(
             "rendering needs matplotlib: pip install 'uav-timewindow[plot]'"
         ) from exc
+    return matplotlib
+
+
+def require_matplotlib():
+    """Import and return ``matplotlib.pyplot``, or say which extra to install. The
+    backend stays the one the user chose (matplotlib falls back to a non-interactive one
+    where there is no display); nothing here calls ``matplotlib.use``."""
+    _import_matplotlib()
+    import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -54,20 +72,29 @@ class Renderer:
     """Draws a scenario and its trails; reuses one figure and redraws only the terrain
     when the scenario changes.
 
+    Off-screen (``rgb_array``) it draws on its own :class:`matplotlib.figure.Figure` with
+    an Agg canvas: no ``pyplot``, no change to the user's backend or figures. Only a
+    window (``human``) goes through ``pyplot``, in interactive mode, on the user's backend.
+
     :param interactive: open a window (``human`` mode) instead of drawing off-screen.
     :param size: figure size in pixels ``(width, height)``.
     """
 
     def __init__(self, interactive: bool = False, size: tuple[int, int] = (800, 520)):
-        self._plt = require_matplotlib(interactive)
+        _import_matplotlib()
         self.interactive = interactive
         dpi = 100
+        figsize = (size[0] / dpi, size[1] / dpi)
         if interactive:
+            self._plt = require_matplotlib()
             self._plt.ion()
-        self.fig = self._plt.figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
-        if not interactive:
+            self.fig = self._plt.figure(figsize=figsize, dpi=dpi)
+        else:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
 
+            self._plt = None
+            self.fig = Figure(figsize=figsize, dpi=dpi)
             FigureCanvasAgg(self.fig)
         # the 3D view on the left, the legend in the column on the right; paths and
         # markers drawn above the terrain (computed_zorder off), so none hides behind it
@@ -126,7 +153,7 @@ class Renderer:
 
         :param trails: ``(T, U, 3)`` positions so far.
         :param status: ``(U,)`` status codes (the legend gives each UAV's, the title
-            counts arrivals and failures; a failed UAV gets a cross where it ended).
+            counts them, :func:`status_counts`; a failed UAV gets a cross where it ended).
         :param names: the UAVs' names in the legend (default ``uav_0``, ``uav_1``, ...).
         :param arrival_times: ``(U,)`` arrival times (NaN: not arrived), shown in the
             legend.
@@ -156,13 +183,10 @@ class Renderer:
         self._legend = self.fig.legend(
             [*self._lines, *self._keys], [*labels, *(k.get_label() for k in self._keys)],
             loc="center left", bbox_to_anchor=(0.71, 0.5), fontsize=9, frameon=False)
-        flying = int(np.sum((status == FLYING) | (status == TIMEOUT)))
-        arrived = int(np.sum(status == ARRIVED))
         t = (trails.shape[0] - 1) * scenario.dt
         w = scenario.windows
         window = (f"   arrival window {w[0, 0]:.1f}-{w[0, 1]:.1f} s" if np.all(w == w[0]) else "")
-        self.ax.set_title(f"t = {t:.1f} s{window}\narrived {arrived}   flying {flying}"
-                          f"   failed {failed.size}", fontsize=10)
+        self.ax.set_title(f"t = {t:.1f} s{window}\n{status_counts(status)}", fontsize=10)
         self.fig.canvas.draw()
         if self.interactive:
             self.fig.canvas.flush_events()
@@ -170,7 +194,8 @@ class Renderer:
         return np.ascontiguousarray(rgba[..., :3])
 
     def close(self) -> None:
-        self._plt.close(self.fig)
+        if self._plt is not None:  # a window; an off-screen figure needs no closing
+            self._plt.close(self.fig)
 
 
 def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: int = 10) -> Path:

@@ -32,7 +32,8 @@ class UAVTimeWindowEnv(gym.Env):
 
     :param preset: a preset name or a :class:`ScenarioConfig` (``config=``: deprecated alias).
     :param reward: :class:`RewardWeights`.
-    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+    :param render_mode: ``None``, ``"rgb_array"`` (:meth:`render` returns the frame) or
+        ``"human"`` (a window, drawn on every ``reset`` and ``step``).
     :param overrides: :class:`ScenarioConfig` fields (and ``n_uavs``, ``n_peaks``).
     """
 
@@ -70,6 +71,8 @@ class UAVTimeWindowEnv(gym.Env):
         obs, infos = self.multi.reset(seed=seed, options=options)
         for i, a in enumerate(self.multi.possible_agents):
             self._obs[i] = obs[a]
+        if self.render_mode == "human":  # Gymnasium: human mode renders on reset and step
+            self.render()
         return self._obs.reshape(-1).copy(), {"agents": infos}
 
     def step(self, action: np.ndarray):
