@@ -13,6 +13,7 @@ import pytest
 import uav_timewindow_env as U
 from uav_timewindow_env import ScenarioConfig, Terrain, TerrainConfig, UAVLimits, make_config
 from uav_timewindow_env.graph import complete_graph
+from uav_timewindow_env.scenario import SLOT_MARGIN
 
 
 @pytest.fixture
@@ -432,28 +433,39 @@ def test_env_usable_after_rejected_first_reset():
 
 
 def test_goal_slots_closer_than_safe_distance_refused():
-    # 8 slots on the radius-5 circle are 3.827 apart, below the safe distance of 4
+    # 8 slots on the radius-5 circle are 3.827 apart, below the safe distance of 4 plus
+    # the slots' margin of 1% (4.04 on a radius of 5.2785)
     want = (r"goal_slot_radius=5 puts the n_uavs=8 goal slots 3\.827 apart, below"
-            r" safe_distance=4; use goal_slot_radius >= 5\.226")
+            r" safe_distance=4 plus the slots' margin SLOT_MARGIN=1% \(4\.040\); use"
+            r" goal_slot_radius >= 5\.279")
     with pytest.raises(ValueError, match=want):
         make_config("random", n_uavs=8, goal_slot_radius=5.0)
+    # the radius that puts 12 slots exactly safe_distance apart leaves no margin: refused
+    with pytest.raises(ValueError, match=r"n_uavs=12 goal slots 4\.000 apart, below"
+                                         r" safe_distance=4 plus the slots' margin"):
+        make_config("random", n_uavs=12, goal_slot_radius=4.0 / (2 * math.sin(math.pi / 12)))
+    # the radius the message names is accepted
+    assert make_config("random", n_uavs=8, goal_slot_radius=5.279).slot_radius == 5.279
     with pytest.raises(ValueError, match="goal_slot_radius=5 puts the n_uavs=32"):
         U.parallel_env("random", n_uavs=32, goal_slot_radius=5.0)
 
 
-@pytest.mark.parametrize("n_uavs, radius", [(4, 5.0), (7, 5.0), (8, 5.226), (12, 7.727),
-                                            (32, 20.405)])
+@pytest.mark.parametrize("n_uavs, radius", [(4, 5.0), (7, 5.0), (8, 5.2785), (12, 7.8047),
+                                            (32, 20.6086)])
 def test_default_slot_radius_widens_with_n_uavs(n_uavs, radius):
+    # 4.04 / (2 sin(pi / n)) by hand: 8 UAVs 4.04 / 0.765367 = 5.2785, 12: 4.04 / 0.517638
     cfg = make_config("random", n_uavs=n_uavs, n_peaks=0, min_start_goal_distance=20.0)
-    assert cfg.slot_radius == pytest.approx(radius, abs=1e-3)
+    assert cfg.slot_radius == pytest.approx(radius, abs=1e-4)
     s = cfg.sample(np.random.default_rng(0))
     d = np.linalg.norm(s.goals[:, None] - s.goals[None], axis=-1)
     d[np.diag_indices(n_uavs)] = np.inf
-    assert d.min() >= s.limits.safe_distance - 1e-9
+    assert d.min() >= s.limits.safe_distance  # as computed, no tolerance: the margin holds
+    if n_uavs >= 8:  # widened: the nearest slots lie safe_distance plus the margin apart
+        assert d.min() == pytest.approx((1 + SLOT_MARGIN) * s.limits.safe_distance, rel=1e-12)
 
 
 def test_slot_circle_outside_the_box_refused():
-    with pytest.raises(ValueError, match=r"goal slot radius 76\.4.*n_uavs=120.*outside the box"):
+    with pytest.raises(ValueError, match=r"goal slot radius 77\.167.*n_uavs=120.*outside the box"):
         make_config("random", n_uavs=120)
     with pytest.raises(ValueError, match=r"goal slot radius .*outside the box"):
         make_config("paper", goal=(50.0, 3.0, 50.0))

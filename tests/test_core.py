@@ -628,3 +628,32 @@ def test_a_core_pickled_before_the_start_block_loads():
     old.__setstate__(state)
     np.testing.assert_array_equal(old._start_state, block)
     assert np.shares_memory(old.start_psi, old._start_state)
+
+
+# ------------------------------------------------------------------ separation at the goal
+
+
+def test_an_arrived_uav_has_left_the_airspace(make_scenario, make_env):
+    """Separation holds between UAVs in flight only (docs/environment.md): UAV 0 arrives
+    first and is frozen at (50, 48, 50); UAV 1 then flies past it 2 m away and arrives
+    at (52.5, 50, 50), 3.2 m from it, below the safe distance of 4: neither is a
+    separation violation, a penalty or a collision."""
+    s = make_scenario([[50.0, 40.0, 50.0], [30.0, 50.0, 50.0]],
+                      [[50.0, 50.0, 50.0], [54.5, 50.0, 50.0]], speeds=[3.0, 1.0])
+    assert s.arrival_radius == 2.0 and s.limits.safe_distance == 4.0
+    env, _, _ = make_env(s)
+    fast, slow = np.array([0.0, 0.0, 1.0], np.float32), np.array([0.0, 0.0, -1.0], np.float32)
+    penalties, last = [], {}
+    while env.agents:
+        actions = {a: fast if a == "uav_0" else slow for a in env.agents}
+        _, _, _, _, infos = env.step(actions)
+        penalties += [i["reward_parts"]["separation"] for i in infos.values()]
+        last.update(infos)
+    core = env.unwrapped.core
+    assert [last[a]["status"] for a in ("uav_0", "uav_1")] == ["arrived", "arrived"]
+    np.testing.assert_allclose(core.pos[0, 0], [50.0, 48.0, 50.0], atol=1e-9)
+    np.testing.assert_allclose(core.pos[0, 1], [52.5, 50.0, 50.0], atol=1e-9)
+    assert np.linalg.norm(core.pos[0, 0] - core.pos[0, 1]) == pytest.approx(math.hypot(2.5, 2))
+    # while both flew they stayed far apart; after UAV 0 arrived, no pair was checked
+    assert min(last[a]["min_separation"] for a in last) > s.limits.safe_distance
+    assert penalties and all(p == 0.0 for p in penalties)

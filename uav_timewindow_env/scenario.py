@@ -14,9 +14,16 @@ Presets (:func:`make_config`): ``paper`` (Section 4 of the paper) and ``random``
 
 Limits on what a recipe may build (each refused with a ``ValueError`` naming the field):
 an episode is at most :data:`MAX_STEPS` steps (a tiny ``dt`` or a huge window end would
-otherwise build billions), and adjacent goal slots lie at least ``safe_distance`` apart
-(the default slot radius widens with ``n_uavs`` to keep them so, see
-:func:`min_slot_radius`).
+otherwise build billions), and adjacent goal slots lie at least ``safe_distance`` apart,
+with a margin of :data:`SLOT_MARGIN` (the default slot radius widens with ``n_uavs`` to
+keep them so, see :func:`min_slot_radius`).
+
+Separation (Eqs 7-9) holds between UAVs in flight; a UAV that has arrived has left the
+airspace (it is frozen at its arrival point and no longer checked against any UAV, as
+the planners' cost stops checking a path at its arrival). Two arrived UAVs may therefore
+sit closer than ``safe_distance``: each stops on its slot's arrival sphere, up to
+``arrival_radius`` from the slot, and that is no violation. The slots' spacing keeps
+UAVs that aim at neighbouring slots apart while they fly there.
 
 Our reading of the paper's Table 2, which is garbled (a minimum velocity of 100 above a
 maximum velocity of 3, a maximum turning angle of 100 and a "downthrust" angle of 0.5):
@@ -57,6 +64,7 @@ __all__ = [
     "DEFAULT_SLOT_RADIUS",
     "MAX_STEPS",
     "PRESETS",
+    "SLOT_MARGIN",
     "Scenario",
     "ScenarioConfig",
     "UAVLimits",
@@ -78,6 +86,12 @@ MAX_STEPS = 1_000_000
 #: ``n_uavs`` is small enough (up to 7 UAVs at the default ``safe_distance`` of 4).
 DEFAULT_SLOT_RADIUS = 5.0
 
+#: Adjacent goal slots are placed ``(1 + SLOT_MARGIN) * safe_distance`` apart or more: 4.04
+#: at the default safe distance of 4 (4.0399... as computed), so that they lie at least
+#: ``safe_distance`` apart after rounding too (12 slots on the radius that puts them
+#: exactly 4 apart came out 3.9999... apart).
+SLOT_MARGIN = 0.01
+
 
 def _check_max_steps(max_steps: int, why: str) -> None:
     if max_steps > MAX_STEPS:
@@ -87,14 +101,18 @@ def _check_max_steps(max_steps: int, why: str) -> None:
         )
 
 
-def min_slot_radius(n_uavs: int, safe_distance: float) -> float:
+def min_slot_radius(n_uavs: int, safe_distance: float, margin: float = SLOT_MARGIN) -> float:
     """The smallest radius at which ``n_uavs`` slots evenly spaced on a circle lie at
-    least ``safe_distance`` apart: ``safe_distance / (2 sin(pi / n_uavs))`` (0 for one
-    UAV). Below it, UAVs arriving at neighbouring slots break separation by construction.
+    least ``(1 + margin) * safe_distance`` apart: ``(1 + margin) * safe_distance / (2
+    sin(pi / n_uavs))`` (0 for one UAV). Below it (``margin = 0``), UAVs arriving at
+    neighbouring slots break separation by construction.
+
+    :param margin: the slots' margin over ``safe_distance``, a fraction of it
+        (:data:`SLOT_MARGIN`; 0: exactly ``safe_distance`` apart).
     """
     if n_uavs < 2:
         return 0.0
-    return safe_distance / (2.0 * math.sin(math.pi / n_uavs))
+    return (1.0 + margin) * safe_distance / (2.0 * math.sin(math.pi / n_uavs))
 
 
 def _check_fitness_weights(mile_weight: float, oil_per_mile: float) -> None:
@@ -456,10 +474,11 @@ class ScenarioConfig:
     :param goal_slot_radius: radius of the circle of goal slots around the common goal;
         0 puts every UAV on the goal (the paper, literally) and waives separation there.
         ``None`` (the default): :data:`DEFAULT_SLOT_RADIUS` (5), widened for many UAVs to
-        :func:`min_slot_radius` so that adjacent slots lie ``safe_distance`` apart (5.23
-        for 8 UAVs, 7.73 for 12). A radius > 0 that puts adjacent slots closer than
-        ``safe_distance`` is refused, and so is a slot circle that leaves the box (for a
-        drawn goal: wider than a quarter of the box).
+        :func:`min_slot_radius` so that adjacent slots lie ``safe_distance`` apart with the
+        margin :data:`SLOT_MARGIN` (4.04 apart on a radius of 5.28 for 8 UAVs, 7.81 for
+        12). A radius > 0 that puts adjacent slots closer than that is refused, and so is
+        a slot circle that leaves the box (for a drawn goal: wider than a quarter of the
+        box).
     :param lower: lower box corner.
     :param upper: upper box corner.
     :param terrain: how the terrain is drawn.
@@ -575,13 +594,15 @@ class ScenarioConfig:
         if radius == 0 or self.n_uavs < 2:
             return
         need = min_slot_radius(self.n_uavs, self.limits.safe_distance)
-        if radius < need * (1.0 - 1e-12):
+        if radius < need:
             gap = 2.0 * radius * math.sin(math.pi / self.n_uavs)
+            safe = self.limits.safe_distance
             raise ValueError(
                 f"goal_slot_radius={radius:g} puts the n_uavs={self.n_uavs} goal slots"
-                f" {gap:.3f} apart, below safe_distance={self.limits.safe_distance:g}; use"
-                f" goal_slot_radius >= {need:.3f}, None (widened as needed) or 0 (all slots"
-                " on the goal, separation waived there)"
+                f" {gap:.3f} apart, below safe_distance={safe:g} plus the slots' margin"
+                f" SLOT_MARGIN={SLOT_MARGIN:.0%} ({(1.0 + SLOT_MARGIN) * safe:.3f}); use"
+                f" goal_slot_radius >= {math.ceil(need * 1000) / 1000:.3f}, None (widened as"
+                " needed) or 0 (all slots on the goal, separation waived there)"
             )
         if self.goal is not None:
             g = np.array(self.goal, dtype=np.float64)
