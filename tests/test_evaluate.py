@@ -109,3 +109,44 @@ def test_agent_labels_keep_several_policies_apart():
     assert agent_label("rllib=/tmp/rl/") == "rllib:rl"
     labels = {agent_label(f"ppo=runs/ppo_s{i}") for i in range(3)}
     assert len(labels) == 3
+
+
+def _rllib_folder(tmp_path, state: bytes):
+    """A training folder shaped as ``uav-tw train --engine rllib`` leaves it (the files
+    the loader looks for), whose observation filter's ``state.pkl`` holds ``state``."""
+    from agents.training.rllib_ppo import _FILTER_PATHS, _MODULE_PATH
+
+    root = tmp_path / "run" / "checkpoint"
+    root.joinpath(*_MODULE_PATH).mkdir(parents=True)
+    (root / "rllib_checkpoint.json").write_text("{}")
+    found = root.joinpath(*_FILTER_PATHS[0])
+    found.mkdir(parents=True)
+    (found / "state.pkl").write_bytes(state)
+    return tmp_path / "run", root, found / "state.pkl"
+
+
+@pytest.mark.parametrize("kind", ["truncated", "garbage", "not a dict"])
+def test_a_damaged_rllib_filter_state_is_a_one_line_error(kind, tmp_path, capsys):
+    """Before: a raw UnpicklingError or EOFError from deep inside the loader."""
+    import pickle
+
+    from agents.training.rllib_ppo import RLlibAgent, load_filter_state
+
+    whole = pickle.dumps({"shared": {"mean": [0.0] * 28, "count": 3}})
+    state = {"truncated": whole[: len(whole) // 2], "garbage": b"\x00not a pickle\xff" * 8,
+             "not a dict": pickle.dumps([1, 2, 3])}[kind]
+    run, root, pkl = _rllib_folder(tmp_path, state)
+    with pytest.raises(ValueError) as exc:
+        load_filter_state(root)
+    message = str(exc.value)
+    assert str(root) in message and str(pkl) in message and "\n" not in message
+    with pytest.raises(ValueError, match="observation filter's state"):
+        RLlibAgent.load(run)
+    out = tmp_path / "eval"
+    with pytest.raises(SystemExit) as stop:  # refused with the arguments, before any episode
+        main(["evaluate", "--agents", f"straight,rllib={run}", "--episodes", "1",
+              "--no-figures", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and not out.exists()
+    (line,) = [x for x in err.splitlines() if "error" in x]
+    assert "RLlib checkpoint" in line and str(pkl) in line and "Traceback" not in err

@@ -65,9 +65,11 @@ BUILTIN = ("straight", "random")
 def check_agent_spec(spec: str) -> str:
     """Validate one ``--agents`` entry; returns it.
 
-    :raises ValueError: unknown name, or ``ppo=DIR`` / ``rllib=DIR`` whose folder holds no
+    :raises ValueError: unknown name, ``ppo=DIR`` / ``rllib=DIR`` whose folder holds no
         trained model (a ``ppo=DIR`` in the pickled format passes here; whether it may be
-        loaded is :class:`EvaluationConfig`'s ``trust_pickle``).
+        loaded is :class:`EvaluationConfig`'s ``trust_pickle``), or ``rllib=DIR`` whose
+        observation filter's state is damaged
+        (:func:`~agents.training.rllib_ppo.load_filter_state`).
     """
     if spec in BUILTIN or spec in OPTIMIZERS:
         return spec
@@ -80,11 +82,13 @@ def check_agent_spec(spec: str) -> str:
             raise ValueError(f"agent {spec!r}: {exc}") from None
         return spec
     if spec.startswith("rllib="):
-        from ..training.rllib_ppo import is_rllib_run
+        from ..training.rllib_ppo import load_filter_state, policy_files
 
-        if not is_rllib_run(spec[6:]):
+        found = policy_files(spec[6:])
+        if found is None:
             raise ValueError(f"agent {spec!r}: no RLlib checkpoint in {spec[6:]}"
                              " (train one with uav-tw train --engine rllib)")
+        load_filter_state(found[0])  # a damaged filter state: refused before any episode
         return spec
     raise ValueError(
         f"unknown agent {spec!r}; choose from {', '.join(BUILTIN + tuple(OPTIMIZERS))}"

@@ -204,14 +204,31 @@ def load_filter_state(checkpoint: Path) -> dict[str, Any] | None:
     :class:`~agents.training.rllib_obs_filter.SharedMeanStdFilter`) in an algorithm
     checkpoint, or ``None`` when it has none. RLlib writes it with ``pickle`` (as it does
     the module's state, which :meth:`RLModule.from_checkpoint` unpickles too): load only
-    checkpoints you trust."""
+    checkpoints you trust.
+
+    :raises ValueError: the ``state.pkl`` is truncated, garbled or holds no state dict
+        (naming the checkpoint and the file).
+    """
     import pickle
 
     found = filter_dir(checkpoint)
     if found is None:
         return None
-    with (found / "state.pkl").open("rb") as f:
-        return pickle.load(f)
+    path = found / "state.pkl"
+    damaged = f"RLlib checkpoint {checkpoint}: its observation filter's state {path}"
+    try:
+        with path.open("rb") as f:
+            state = pickle.load(f)
+    except ImportError:  # a library the state needs is missing: not damage
+        raise
+    except Exception as exc:  # truncated or garbled bytes fail in many ways
+        raise ValueError(f"{damaged} cannot be read ({type(exc).__name__}: {exc}); the file"
+                         " is damaged or truncated: train again, or restore the checkpoint"
+                         " from a copy") from None
+    if not isinstance(state, dict):
+        raise ValueError(f"{damaged} holds a {type(state).__name__}, not the filter's state"
+                         " (a dict): the file is not the one RLlib wrote")
+    return state
 
 
 # --------------------------------------------------------------------------- the agent
@@ -239,6 +256,8 @@ class RLlibAgent(PolicyAgent):
 
         :raises FileNotFoundError: ``path`` holds no RLlib checkpoint with a ``shared``
             module.
+        :raises ValueError: its observation filter's state is damaged
+            (:func:`load_filter_state`).
         """
         root = _checkpoint_root(Path(path))
         if root is None:
@@ -247,12 +266,12 @@ class RLlibAgent(PolicyAgent):
                 " (expected DIR/checkpoint/rllib_checkpoint.json from uav-tw train --engine"
                 " rllib)"
             )
+        state = load_filter_state(root)  # a damaged file is said before RLlib's start-up
         require_rllib()
         from ray.rllib.core.rl_module.rl_module import RLModule
 
         from .rllib_obs_filter import frozen_filter
 
-        state = load_filter_state(root)
         return cls(RLModule.from_checkpoint(root.joinpath(*_MODULE_PATH)),
                    None if state is None else frozen_filter(state))
 
