@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import uav_timewindow_env as U
 
@@ -18,6 +19,7 @@ import uav_timewindow_env as U
 EPISODE = """
 import sys
 import numpy as np
+import pytest
 import uav_timewindow_env as U
 env = U.parallel_env(preset="paper")
 obs, _ = env.reset(seed=3)
@@ -37,6 +39,7 @@ print("COMPILED", hasattr(U.kernels.step_world, "py_func"))
 CACHE_STATS = """
 import json
 import numpy as np
+import pytest
 import uav_timewindow_env as U
 from uav_timewindow_env import kernels
 from numba.core.registry import CPUDispatcher
@@ -94,6 +97,7 @@ READ_ONLY = """
 import warnings
 warnings.simplefilter("always")
 import numpy as np
+import pytest
 import uav_timewindow_env as U
 env = U.parallel_env(preset="paper")
 env.reset(seed=1)
@@ -102,7 +106,7 @@ for _ in range(5):
     if env.agents:
         total += sum(env.step({a: np.full(3, 0.1, np.float32) for a in env.agents})[1].values())
 print("FROM", U.__file__)
-print("CACHED", U.kernels._CACHE)
+print("CACHED", U.kernel_cache.cache_enabled())
 print("TOTAL", repr(total))
 """
 
@@ -154,3 +158,69 @@ def test_a_read_only_install_caches_in_the_user_cache_dir_or_not_at_all(tmp_path
         assert out2.split("TOTAL")[1] == out.split("TOTAL")[1]  # the same flight
     finally:
         _restore(package)
+
+
+# a planner cost (baselines.cost_kernels.path_costs, which inlines the env's terrain_height
+# from another file) of one straight path through a fixed peak
+CROSS_FILE = """
+import numpy as np
+import pytest
+import uav_timewindow_env as U
+from baselines.problem import PathProblem
+terrain = U.Terrain(0.0, np.array([[50.0, 50.0, 40.0, 15.0, 15.0]]))
+scenario = U.Scenario(lower=np.zeros(3), upper=np.full(3, 100.0), terrain=terrain,
+                      starts=np.array([[5.0, 5.0, 10.0]]), goals=np.array([[95.0, 95.0, 10.0]]),
+                      windows=np.array([[40.0, 60.0]]), start_headings=np.zeros(1),
+                      start_speeds=np.full(1, 2.0))
+problem = PathProblem(scenario)
+cost = problem.evaluate(0, problem.straight_line(0)[None], 2.0)
+print("FROM", U.__file__)
+print("TERRAIN", repr(float(cost.terrain[0])))
+"""
+
+
+def test_editing_a_callee_recompiles_its_callers_in_other_files(tmp_path):
+    """Numba alone keys a cached kernel on its own file: after an edit to
+    ``terrain_height`` (kernels.py) it would load the old compiled ``path_costs``
+    (cost_kernels.py) and give the old cost. The kernel cache's stamp covers every kernel
+    module, so the edit recompiles the caller."""
+    site = tmp_path / "site"
+    for package in ("uav_timewindow_env", "baselines"):
+        source = Path(U.__file__).parent.parent / package
+        shutil.copytree(source, site / package, ignore=shutil.ignore_patterns("__pycache__"))
+    cache = tmp_path / "numba_cache"
+
+    def terrain_term() -> float:
+        res = subprocess.run([sys.executable, "-c", CROSS_FILE], capture_output=True,
+                             text=True, timeout=600, cwd=site,
+                             env={**os.environ, "PYTHONPATH": str(site),
+                                  "NUMBA_CACHE_DIR": str(cache)})
+        assert res.returncode == 0, res.stderr
+        assert f"FROM {site / 'uav_timewindow_env' / '__init__.py'}" in res.stdout
+        return float(res.stdout.split("TERRAIN", 1)[1])
+
+    before = terrain_term()
+    assert before > 0.0  # the path runs through the peak: the edit below must show
+    kernels_py = site / "uav_timewindow_env" / "kernels.py"
+    source = kernels_py.read_text()
+    marker = ("        total += math.exp(-(nx * nx + ny * ny)) * peaks[j, 2]\n"
+              "    return base + total\n")
+    assert source.count(marker) == 1  # terrain_height's last line
+    kernels_py.write_text(source.replace(marker, marker.replace("base + total",
+                                                                "base + total + 2.0")))
+    after = terrain_term()
+    # the ground 2 m higher under every sample: each sample short of H_min is 2 m shorter
+    assert after > before, (before, after)
+    assert after == terrain_term()  # and the recompiled caller is cached in its turn
+
+
+def test_a_kernel_outside_a_kernel_module_is_refused():
+    from uav_timewindow_env.kernel_cache import kernel, kernel_sources
+
+    def double(x):
+        return 2.0 * x
+
+    with pytest.raises(ValueError, match="is not a kernel module"):
+        kernel(double)
+    names = {p.name for p in kernel_sources()}
+    assert {"kernel_cache.py", "kernels.py", "cost_kernels.py"} <= names

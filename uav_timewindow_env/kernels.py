@@ -11,11 +11,10 @@ over the batch ``b``, the inner ones over UAVs ``u`` and pairs ``(i, j)``. The c
 validate shapes, dtypes and values; the kernels do not (a wrong shape reads out of
 bounds). ``fastmath`` is off (it would reorder the floating point the differential test
 checks) and division follows numpy (``error_model="numpy"``: no ``ZeroDivisionError``).
-Compiled code is cached on disk (``cache=True``), so only the first start compiles: in
-``NUMBA_CACHE_DIR`` when set, else in the package's ``__pycache__``, else in the user's
-cache directory (numba's order). Where none of them can be written (a read-only install
-and no writable home) the kernels compile at every start instead, with a warning, rather
-than failing at import.
+Every kernel is made by :func:`.kernel_cache.kernel`: compiled code is cached on disk,
+so only the first start compiles, and the cache is keyed on the source of every kernel
+module (an edit to a callee's file recompiles its callers; see :mod:`.kernel_cache` for
+where the cache lives and what happens where nothing can be written).
 
 ``step_world``, ``observe`` and ``reward_parts`` loop over the batch with ``prange``,
 which the serial kernels compile as ``range``; their ``*_parallel`` twins are the same
@@ -41,10 +40,13 @@ from __future__ import annotations
 
 import math
 import types
-import warnings
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from .kernel_cache import kernel
+
+_kernel = kernel  # the name the planners' kernel modules import
 
 __all__ = [
     "ARRIVED",
@@ -82,51 +84,24 @@ _OWN = 22
 _NEIGHBOUR = 8
 
 
-_CACHE = True  # False once numba found no writable cache directory (see the docstring)
-
-
-def _kernel(fn=None, **options):
-    """``njit(cache=True, error_model="numpy", **options)``, or the same without the cache
-    where numba has no writable cache directory for this file (it raises ``RuntimeError``
-    when the decorator runs)."""
-    global _CACHE
-    if fn is None:
-        return lambda f: _kernel(f, **options)
-    options = {"error_model": "numpy", **options}
-    if _CACHE:
-        try:
-            return njit(cache=True, **options)(fn)
-        except RuntimeError as exc:
-            if "no locator available" not in str(exc):
-                raise
-            _CACHE = False
-            warnings.warn(
-                "uav_timewindow_env: numba cannot cache the compiled kernels (the package"
-                " directory, NUMBA_CACHE_DIR and the user cache directory are not writable);"
-                " they compile at every start. Set NUMBA_CACHE_DIR to a writable directory.",
-                RuntimeWarning, stacklevel=2,
-            )
-    return njit(**options)(fn)
-
-
-def _parallel_twin(kernel, name, calls=None):
-    """The Python function behind ``kernel`` compiled again under its own name (so that
+def _parallel_twin(serial, name, calls=None):
+    """The Python function behind the kernel ``serial`` compiled again under its own name (so that
     numba caches the two apart): with ``parallel=True``, or, given ``calls``
     ``{name: kernel}``, as a serial kernel that calls those kernels (the parallel twins)
     by those names instead of the module's."""
-    fn = getattr(kernel, "py_func", kernel)  # plain Python with NUMBA_DISABLE_JIT=1
+    fn = getattr(serial, "py_func", serial)  # plain Python with NUMBA_DISABLE_JIT=1
     scope = fn.__globals__ if calls is None else {**fn.__globals__, **calls}
     twin = types.FunctionType(fn.__code__, scope, name, fn.__defaults__, fn.__closure__)
     twin.__qualname__ = name
     twin.__doc__ = (f":func:`{fn.__name__}` calling the parallel twins of {', '.join(calls)}."
                     if calls else f":func:`{fn.__name__}` with its ``prange`` run on threads.")
-    return _kernel(twin) if calls else _kernel(twin, parallel=True)
+    return kernel(twin) if calls else kernel(twin, parallel=True)
 
 
 # ---------------------------------------------------------------------- kinematics
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def saturate(x):
     """``x`` clipped to ``[-1, 1]`` (NaN stays NaN, as with ``np.clip``)."""
     if x < -1.0:
@@ -136,13 +111,13 @@ def saturate(x):
     return x
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def wrap_angle(a):
     """An angle wrapped to ``[-pi, pi)``."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
               min_turn_radius):
     """One UAV's kinematic step: ``(psi', gamma', v', dx, dy, dz)``."""
@@ -160,7 +135,7 @@ def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
             step * math.sin(gamma))
 
 
-@_kernel
+@kernel
 def integrate_many(action, psi, dt, v_min, v_max, max_turn, max_climb, min_turn_radius,
                    new_psi, new_gamma, new_speed, disp):
     """:func:`integrate` for ``N`` UAVs: ``action`` and ``disp`` ``(N, 3)``, the rest
@@ -176,26 +151,26 @@ def integrate_many(action, psi, dt, v_min, v_max, max_turn, max_climb, min_turn_
 # ---------------------------------------------------------------------- terrain
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def terrain_height(x, y, base, peaks):
     """Eq 1 (usual form) at one point; ``peaks`` ``(P, 5)``."""
     total = 0.0
     for j in range(peaks.shape[0]):
-        ex = (x - peaks[j, 0]) / peaks[j, 3]
-        ey = (y - peaks[j, 1]) / peaks[j, 4]
-        total += math.exp(-(ex * ex + ey * ey)) * peaks[j, 2]
+        nx = (x - peaks[j, 0]) / peaks[j, 3]
+        ny = (y - peaks[j, 1]) / peaks[j, 4]
+        total += math.exp(-(nx * nx + ny * ny)) * peaks[j, 2]
     return base + total
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def _terrain_height_of(x, y, base, peaks, b):
     """:func:`terrain_height` of scenario ``b``'s terrain, ``peaks`` ``(B, P, 5)`` read
     in place (the same operations in the same order: the same number)."""
     total = 0.0
     for j in range(peaks.shape[1]):
-        ex = (x - peaks[b, j, 0]) / peaks[b, j, 3]
-        ey = (y - peaks[b, j, 1]) / peaks[b, j, 4]
-        total += math.exp(-(ex * ex + ey * ey)) * peaks[b, j, 2]
+        nx = (x - peaks[b, j, 0]) / peaks[b, j, 3]
+        ny = (y - peaks[b, j, 1]) / peaks[b, j, 4]
+        total += math.exp(-(nx * nx + ny * ny)) * peaks[b, j, 2]
     return base + total
 
 
@@ -207,7 +182,7 @@ def _terrain_height_of(x, y, base, peaks, b):
 _FACTOR_LIMIT = 300.0
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def _line_terms(ax, ay, e0, a, x, y, ux, uy, px, py, h, isx, isy, out):
     """Add one peak's term of Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ...
     len(out)``, to ``out``: the peak at ``(px, py)``, of height ``h`` and reciprocal
@@ -233,12 +208,12 @@ def _line_terms(ax, ay, e0, a, x, y, ux, uy, px, py, h, isx, isy, out):
             out[m] += e * h
     else:  # far from the peak, or long steps: each point's exponent directly
         for m in range(n):
-            ex = (x + (m + 1) * ux - px) * isx
-            ey = (y + (m + 1) * uy - py) * isy
-            out[m] += math.exp(-(ex * ex + ey * ey)) * h
+            nx = (x + (m + 1) * ux - px) * isx
+            ny = (y + (m + 1) * uy - py) * isy
+            out[m] += math.exp(-(nx * nx + ny * ny)) * h
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
     """Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ... len(out_u)``, into
     ``out_u`` and at ``(x, y) + m (wx, wy)``, ``m = 1 ... len(out_w)``, into ``out_w``:
@@ -278,7 +253,7 @@ def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
         out_w[m] = base + out_w[m]
 
 
-@_kernel
+@kernel
 def terrain_heights(x, y, base, peaks, out):
     """Heights of ``N`` terrains at ``M`` points each: ``x``, ``y``, ``out`` ``(N, M)``,
     ``base`` ``(N,)``, ``peaks`` ``(N, P, 5)``."""
@@ -287,7 +262,7 @@ def terrain_heights(x, y, base, peaks, out):
             out[n, m] = terrain_height(x[n, m], y[n, m], base[n], peaks[n])
 
 
-@_kernel
+@kernel
 def add_peak_if_clear(x, y, peak, current, ceiling):
     """Add the terrain of ``peak`` ``(1, 5)`` to the heights ``current`` at the points
     ``x``, ``y`` (all ``(M,)``) if every sum stays at most ``ceiling``; whether it did
@@ -303,7 +278,7 @@ def add_peak_if_clear(x, y, peak, current, ceiling):
     return True
 
 
-@_kernel
+@kernel
 def _points_fit(points, lower, upper, base, peaks, floor):
     """Every row of ``points`` ``(N, 3)`` finite, inside the box and more than ``floor``
     above the terrain."""
@@ -317,7 +292,7 @@ def _points_fit(points, lower, upper, base, peaks, floor):
     return True
 
 
-@_kernel
+@kernel
 def scenario_fits(lower, upper, starts, goals, windows, headings, speeds, common, base,
                   peaks, min_height, v_min, v_max, safe_distance):
     """Whether a :class:`~uav_timewindow_env.Scenario`'s arrays pass every check of its
@@ -352,7 +327,7 @@ def scenario_fits(lower, upper, starts, goals, windows, headings, speeds, common
     return True
 
 
-@_kernel
+@kernel
 def peaks_fit(base, peaks):
     """Whether a :class:`~uav_timewindow_env.Terrain`'s values pass its validation: the
     base height and every peak finite, heights ``>= 0``, spreads ``> 0``."""
@@ -371,7 +346,7 @@ PLACED = -1  # place_peaks: every peak placed
 NEED_MORE = -2  # place_peaks: the uniform numbers ran out before it was done
 
 
-@_kernel
+@kernel
 def place_peaks(uniform, box, ranges, max_tries, x, y, current, ceiling, peaks, used):
     """:meth:`~uav_timewindow_env.TerrainConfig.sample`'s tries, in its order: peak after
     peak, each try drawn from the next 5 of ``uniform`` (numbers in ``[0, 1)``: centre x,
@@ -411,7 +386,7 @@ def place_peaks(uniform, box, ranges, max_tries, x, y, current, ceiling, peaks, 
 # ---------------------------------------------------------------------- world step
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def arrival_fraction(pos, goals, b, u, dx, dy, dz, radius):
     """Where UAV ``u``'s segment ``p -> p + d`` (``p = pos[b, u]``) first meets its slot
     sphere: ``(arrives, s)``, ``s`` in ``[0, 1]`` the fraction of the step flown when it
@@ -429,7 +404,7 @@ def arrival_fraction(pos, goals, b, u, dx, dy, dz, radius):
     return disc >= 0.0 and 0.0 <= s <= 1.0, s
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def outside_box(pos, b, u, lower, upper):
     """The point ``pos[b, u]`` lies outside scenario ``b``'s box ``[lower, upper]``
     (``(B, 1, 3)``)."""
@@ -439,14 +414,14 @@ def outside_box(pos, b, u, lower, upper):
     return False
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def terrain_clearance(pos, b, u, base, peaks):
     """Height of the point ``pos[b, u]`` above scenario ``b``'s terrain (``base`` ``(B,)``,
     ``peaks`` ``(B, P, 5)``)."""
     return pos[b, u, 2] - _terrain_height_of(pos[b, u, 0], pos[b, u, 1], base[b], peaks, b)
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def closest_approach(prev, new, b, i, j):
     """Closest distance of UAVs ``i`` and ``j`` of scenario ``b`` flying ``prev -> new``
     (``(B, U, 3)``) linearly during one step."""
@@ -466,7 +441,7 @@ def closest_approach(prev, new, b, i, j):
     return math.sqrt(cx * cx + cy * cy + cz * cz)
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def near_slot(pos, goals, b, u, radius):
     """The point ``pos[b, u]`` lies within ``radius`` of UAV ``u``'s slot."""
     ox = pos[b, u, 0] - goals[b, u, 0]
@@ -475,7 +450,7 @@ def near_slot(pos, goals, b, u, radius):
     return ox * ox + oy * oy + oz * oz <= radius * radius
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def separation(prev, new, active, goals, b, waiver_radius, any_waiver, out):
     """Scenario ``b``'s closest approach of every UAV to any other during the step, over
     the unique pairs of UAVs both flying and not both near their slots (``inf`` when no
@@ -501,7 +476,7 @@ def separation(prev, new, active, goals, b, waiver_radius, any_waiver, out):
                 out[b, j] = d
 
 
-@_kernel
+@kernel
 def step_world(
     actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, max_turn, max_climb,
     min_turn_radius, collision_distance, arrival_radius, waiver_radius, max_steps,
@@ -609,7 +584,7 @@ step_world_parallel = _parallel_twin(step_world, "step_world_parallel")
 # ---------------------------------------------------------------------- observations
 
 
-@_kernel
+@kernel
 def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_time, out):
     """``(B, U)`` estimated arrival times ``t + max(|g - p| - R, 0) / v`` while flying or
     timed out, the actual arrival time once arrived, NaN after a failure."""
@@ -626,7 +601,7 @@ def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_ti
                 out[b, u] = math.nan
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def neighbour_flag(code):
     """A neighbour's status flag: 1 flying (or timed out, still in the air), 0.5 arrived,
     0 failed."""
@@ -637,7 +612,7 @@ def neighbour_flag(code):
     return 0.0
 
 
-@_kernel
+@kernel
 def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goals, windows,
             lower, upper, base_height, peaks, dt, v_min, v_max, max_climb, arrival_radius,
             max_steps, neighbours, neighbour_valid, lookahead, route, observed, out):
@@ -771,7 +746,7 @@ observe_parallel = _parallel_twin(observe, "observe_parallel")
 # ---------------------------------------------------------------------- rewards
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def timing_error(early, late, lo, hi, centre):
     """The window potential's error of the arrival interval ``[early, late]``: its
     distance from ``t_c`` (``centre``) or from ``[lo, hi]``."""
@@ -780,14 +755,14 @@ def timing_error(early, late, lo, hi, centre):
     return max(early - hi, 0.0) + max(lo - late, 0.0)
 
 
-@_kernel
+@kernel
 def timing_errors(early, late, lo, hi, centre, out):
     """:func:`timing_error` of ``N`` intervals (all arrays ``(N,)``)."""
     for n in range(out.shape[0]):
         out[n] = timing_error(early[n], late[n], lo[n], hi[n], centre)
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def sync_potential(offset, member):
     """Mean of ``|o_i - o_j|`` over the pairs of members (0 with < 2 members); ``offset``
     of non-members may be anything, NaN included."""
@@ -804,14 +779,14 @@ def sync_potential(offset, member):
     return total / max(n * (n - 1), 1)  # each pair counted twice, in both orders
 
 
-@_kernel
+@kernel
 def sync_potentials(offset, member, out):
     """:func:`sync_potential` of each row of ``offset``, ``member`` ``(B, U)``."""
     for b in range(offset.shape[0]):
         out[b] = sync_potential(offset[b], member[b])
 
 
-@_kernel
+@kernel
 def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length, clearance,
                  min_separation, dist_prev, dist_new, eta_prev, eta_new, failed_before, time,
                  windows, dt, v_min, v_max, min_height, safe_distance, arrival_radius,
@@ -927,7 +902,7 @@ LIMITS = ("dt", "v_min", "v_max", "max_turn", "max_climb", "min_turn_radius", "m
           "max_steps", "fitness_rate")
 
 
-@_kernel
+@kernel
 def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, neighbours,
              neighbour_valid, lookahead, route, weights, any_waiver, centre_target,
              speed_estimate,
