@@ -14,17 +14,23 @@ import numpy as np
 
 from . import kernels
 from .core import BatchedCore, StepEvents
+from .layouts import (
+    E_TERMINATED,
+    E_TRUNCATED,
+    F_END_PARTS,
+    F_ETA,
+    F_FIRST_PART,
+    F_REWARD,
+    FLAG_ROWS,
+    FLOAT_ROWS,
+    REWARD_PARTS,
+)
 from .observations import LOOKAHEAD, ROUTE, estimated_arrival, observation_size, observe
-from .rewards import REWARD_PARTS, RewardWeights, _weight_vector
+from .rewards import RewardWeights, _weight_vector
 from .scenario import Scenario
 from .threads import use_parallel
 
 __all__ = ["BatchedEnv", "StepOutput", "check_actions"]
-
-# the rows of the blocks BatchedEnv._advance returns (the layout of kernels.step_env),
-# after the core's STATE_ROWS and the step's length, clearance and separation
-ETA_ROW, REWARD_ROW, PARTS_ROW = 12, 13, 14
-TERMINATED_ROW, TRUNCATED_ROW = 5, 6
 
 def check_actions(actions: object, shape: tuple[int, ...], name: str = "actions") -> np.ndarray:
     """Validate actions as they enter: right shape, finite; then clip into ``[-1, 1]``.
@@ -145,10 +151,10 @@ class BatchedEnv:
         obs, floats, flags, events = stepped
         return StepOutput(
             obs=obs,
-            reward=floats[REWARD_ROW],
-            parts=dict(zip(REWARD_PARTS, floats[PARTS_ROW:], strict=True)),
-            terminated=flags[TERMINATED_ROW],
-            truncated=flags[TRUNCATED_ROW],
+            reward=floats[F_REWARD],
+            parts=dict(zip(REWARD_PARTS, floats[F_FIRST_PART:F_END_PARTS], strict=True)),
+            terminated=flags[E_TERMINATED],
+            truncated=flags[E_TRUNCATED],
             events=events,
         )
 
@@ -177,12 +183,9 @@ class BatchedEnv:
 
     def _advance(self, actions: np.ndarray, events: bool = True):
         """Step checked actions (:meth:`_checked`): ``(obs, floats, flags, events)``,
-        ``floats`` ``(22, B, U)`` and ``flags`` ``(7, B, U)`` in the layout of
-        :func:`.kernels.step_env` (rows: :data:`.core.STATE_ROWS`, the step's length,
-        clearance and separation, then :data:`ETA_ROW`, :data:`REWARD_ROW`, from
-        :data:`PARTS_ROW` the parts; flags ``active``, ``arrived``, ``crashed``,
-        ``collided``, ``out_of_bounds``, then :data:`TERMINATED_ROW`,
-        :data:`TRUNCATED_ROW`). One kernel call: :func:`.kernels.step_env`, or
+        ``floats`` ``(len(FLOAT_ROWS), B, U)`` and ``flags`` ``(len(FLAG_ROWS), B, U)``,
+        the blocks of :func:`.kernels.step_env` (rows named in :mod:`.layouts`). One
+        kernel call: :func:`.kernels.step_env`, or
         :func:`.kernels.step_env_parallel` where the batch runs on threads (the same
         steps, each on its parallel twin). ``events=False``: no
         :class:`StepEvents` (``None``; the PettingZoo env needs none), and ``flags``
@@ -196,8 +199,7 @@ class BatchedEnv:
         weights, centre, speed_estimate = self._kernel_settings()
         step = (kernels.step_env_parallel if use_parallel(b, core.threads)
                 else kernels.step_env)
-        new = core._next_arrays(PARTS_ROW + len(REWARD_PARTS), TRUNCATED_ROW + 1,
-                                fresh_events=events)
+        new = core._next_arrays(len(FLOAT_ROWS), len(FLAG_ROWS), fresh_events=events)
         floats, flags = new[1], new[2]
         obs = np.empty((b, u, self.obs_size), dtype=np.float32)
         finite = step(
@@ -208,5 +210,5 @@ class BatchedEnv:
         )
         if not finite:
             return None
-        self.eta = floats[ETA_ROW]
+        self.eta = floats[F_ETA]
         return obs, floats, flags, core._commit(prev, *new, events=events)

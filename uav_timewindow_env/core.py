@@ -36,6 +36,29 @@ import numpy as np
 from . import kernels
 from .graph import shared_neighbour_table
 from .kernels import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, TIMEOUT
+from .layouts import (
+    CORE_FLAGS,
+    CORE_FLOATS,
+    E_ACTIVE,
+    E_ARRIVED,
+    E_COLLIDED,
+    E_CRASHED,
+    E_OUT_OF_BOUNDS,
+    F_STEP_CLEARANCE,
+    F_STEP_LENGTH,
+    F_STEP_SEPARATION,
+    LIMITS,
+    S_ARRIVAL_TIME,
+    S_CLEARANCE,
+    S_GAMMA,
+    S_GOAL_DIST,
+    S_MIN_CLEARANCE,
+    S_MIN_SEPARATION,
+    S_PATH_LENGTH,
+    S_PSI,
+    S_SPEED,
+    STATE_ROWS,
+)
 from .scenario import Scenario
 from .terrain import terrain_height
 from .threads import check_threads, use_parallel
@@ -52,12 +75,9 @@ __all__ = [
     "BatchedCore",
     "CoreRows",
     "StepEvents",
+    "limit_column",
     "start_block",
 ]
-
-# the rows of the (B, U) float state in its block (BatchedCore._state; .kernels.step_env)
-STATE_ROWS = ("psi", "gamma", "speed", "arrival_time", "path_length", "clearance", "goal_dist",
-              "min_clearance", "min_separation")
 
 # status codes FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = 0 ... 5
 STATUS_NAMES = ("flying", "arrived", "crashed", "collided", "out_of_bounds", "timeout")
@@ -71,14 +91,24 @@ def start_block(psi: np.ndarray, speed: np.ndarray, clearance: np.ndarray,
     (NaN), no approach yet (inf). What :class:`BatchedCore` keeps as ``_start_state``."""
     psi = np.asarray(psi, dtype=np.float64)
     block = np.zeros((len(STATE_ROWS), *psi.shape))
-    block[STATE_ROWS.index("psi")] = psi
-    block[STATE_ROWS.index("speed")] = speed
-    block[STATE_ROWS.index("arrival_time")] = np.nan
-    block[STATE_ROWS.index("clearance")] = clearance
-    block[STATE_ROWS.index("goal_dist")] = goal_dist
-    block[STATE_ROWS.index("min_clearance")] = clearance
-    block[STATE_ROWS.index("min_separation")] = np.inf
+    block[S_PSI] = psi
+    block[S_SPEED] = speed
+    block[S_ARRIVAL_TIME] = np.nan
+    block[S_CLEARANCE] = clearance
+    block[S_GOAL_DIST] = goal_dist
+    block[S_MIN_CLEARANCE] = clearance
+    block[S_MIN_SEPARATION] = np.inf
     return block
+
+
+def limit_column(s: Scenario) -> list[float]:
+    """Scenario ``s``'s values of the limit rows (:data:`.layouts.LIMITS`, in order): the
+    scenario's own (time step, arrival and waiver radius, episode length, Eqs 10-11's
+    fitness rate), and for every other row the attribute of that name of ``s.limits``."""
+    own = {"dt": s.dt, "arrival_radius": s.arrival_radius,
+           "waiver_radius": s.separation_waiver_radius, "max_steps": s.max_steps,
+           "fitness_rate": s.fitness_rate}
+    return [own[name] if name in own else getattr(s.limits, name) for name in LIMITS]
 
 
 def _state_row(row: int, doc: str) -> property:
@@ -167,7 +197,7 @@ class BatchedCore:
         self.goals = np.zeros((b, u, 3))
         self.windows = np.zeros((b, u, 2))
         # the limit columns are views of one block, which the fused step kernel reads
-        self._limits = np.zeros((len(kernels.LIMITS), b, 1))
+        self._limits = np.zeros((len(LIMITS), b, 1))
         self._loaded: list[Scenario | None] = [None] * b
         self.starts = np.zeros((b, u, 3))
         # each slot's float state at a reset, in the layout of the state block (one copy
@@ -179,23 +209,23 @@ class BatchedCore:
         self.neighbour_valid = np.zeros((b, u, self.n_neighbours), dtype=bool)
         self.pos = np.zeros((b, u, 3))
         self.status = np.zeros((b, u), dtype=np.int8)
-        self._state = np.zeros((12, b, u))  # the (B, U) float state (STATE_ROWS)
+        self._state = np.zeros((CORE_FLOATS, b, u))  # the (B, U) float state (STATE_ROWS)
         self.time = np.zeros(b)
         self.steps = np.zeros(b, dtype=np.int64)
         self.reset()
 
     # the attributes that are views of a block (a pickle would copy them apart)
-    _VIEWS = (*kernels.LIMITS, "start_psi", "start_speed", "start_clearance",
+    _VIEWS = (*LIMITS, "start_psi", "start_speed", "start_clearance",
               "start_goal_dist")
 
     def _bind_views(self) -> None:
         """The limit columns as views of ``_limits``, the ``start_*`` arrays as rows of
         ``_start_state`` (made at construction and again after unpickling)."""
-        for name, column in zip(kernels.LIMITS, self._limits, strict=True):
+        for name, column in zip(LIMITS, self._limits, strict=True):
             setattr(self, name, column)
         start = self._start_state
-        self.start_psi, self.start_speed = start[0], start[2]
-        self.start_clearance, self.start_goal_dist = start[5], start[6]
+        self.start_psi, self.start_speed = start[S_PSI], start[S_SPEED]
+        self.start_clearance, self.start_goal_dist = start[S_CLEARANCE], start[S_GOAL_DIST]
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -283,7 +313,6 @@ class BatchedCore:
 
     def _load(self, i: int, s: Scenario) -> None:
         """Copy scenario ``s``'s static data into slot ``i``."""
-        lim = s.limits
         p = s.terrain.n_peaks
         if p > self.peaks.shape[1]:
             self._alloc_peaks(p)
@@ -295,11 +324,7 @@ class BatchedCore:
         self.upper[i, 0] = s.upper
         self.goals[i] = s.goals
         self.windows[i] = s.windows
-        self._limits[:, i, 0] = (  # the columns of kernels.LIMITS, in its order
-            s.dt, lim.v_min, lim.v_max, lim.max_turn, lim.max_climb, lim.min_turn_radius,
-            lim.min_height, lim.safe_distance, lim.collision_distance, s.arrival_radius,
-            s.separation_waiver_radius, s.max_steps,
-            s.mile_weight + (1.0 - s.mile_weight) * s.oil_per_mile)
+        self._limits[:, i, 0] = limit_column(s)
         nbr, valid = shared_neighbour_table(s.adjacency)
         if nbr.shape[1] != self.n_neighbours:
             raise ValueError(
@@ -310,10 +335,11 @@ class BatchedCore:
         self.neighbour_valid[i] = valid
         self.starts[i] = s.starts
         start = self._start_state[:, i]
-        start[0] = s.start_headings
-        start[2] = s.start_speeds
-        start[5] = start[7] = s.starts[:, 2] - s.terrain.height(s.starts[:, 0], s.starts[:, 1])
-        start[6] = np.linalg.norm(s.goals - s.starts, axis=-1)
+        start[S_PSI] = s.start_headings
+        start[S_SPEED] = s.start_speeds
+        start[S_CLEARANCE] = start[S_MIN_CLEARANCE] = s.starts[:, 2] - s.terrain.height(
+            s.starts[:, 0], s.starts[:, 1])
+        start[S_GOAL_DIST] = np.linalg.norm(s.goals - s.starts, axis=-1)
         self._loaded[i] = s
 
     # ------------------------------------------------------------------ queries
@@ -380,7 +406,7 @@ class BatchedCore:
         )
         return self._commit(prev, *new)
 
-    def _next_arrays(self, n_floats: int = 12, n_flags: int = 5,
+    def _next_arrays(self, n_floats: int = CORE_FLOATS, n_flags: int = CORE_FLAGS,
                      fresh_events: bool = True) -> tuple[np.ndarray, ...]:
         """Arrays for the state after a step and for its events (see
         :func:`.kernels.step_env` for the blocks): ``new_pos``, ``floats``
@@ -413,31 +439,30 @@ class BatchedCore:
         self.pos, self.status, self.time, self.steps = new_pos, status, time, steps
         if not events:
             return None
-        step_length, step_clearance, step_separation = floats[9:12]
-        active, arrived, crashed, collided, out_of_bounds = flags[:5]
         return StepEvents(
-            active=active,
+            active=flags[E_ACTIVE],
             prev_pos=prev,
-            step_length=step_length,
-            clearance=step_clearance,
-            min_separation=step_separation,
-            arrived=arrived,
-            crashed=crashed,
-            collided=collided,
-            out_of_bounds=out_of_bounds,
+            step_length=floats[F_STEP_LENGTH],
+            clearance=floats[F_STEP_CLEARANCE],
+            min_separation=floats[F_STEP_SEPARATION],
+            arrived=flags[E_ARRIVED],
+            crashed=flags[E_CRASHED],
+            collided=flags[E_COLLIDED],
+            out_of_bounds=flags[E_OUT_OF_BOUNDS],
             truncated=truncated,
         )
 
     # the (B, U) float state: rows of the state block (a new block after every step)
-    psi = _state_row(0, "``(B, U)`` headings.")
-    gamma = _state_row(1, "``(B, U)`` climb angles.")
-    speed = _state_row(2, "``(B, U)`` speeds.")
-    arrival_time = _state_row(3, "``(B, U)`` arrival times (NaN until arrival).")
-    path_length = _state_row(4, "``(B, U)`` distance flown.")
-    clearance = _state_row(5, "``(B, U)`` height above the terrain now.")
-    goal_dist = _state_row(6, "``(B, U)`` straight distance to the slot now.")
-    min_clearance = _state_row(7, "``(B, U)`` lowest clearance so far.")
-    min_separation = _state_row(8, "``(B, U)`` closest approach to another UAV so far.")
+    psi = _state_row(S_PSI, "``(B, U)`` headings.")
+    gamma = _state_row(S_GAMMA, "``(B, U)`` climb angles.")
+    speed = _state_row(S_SPEED, "``(B, U)`` speeds.")
+    arrival_time = _state_row(S_ARRIVAL_TIME, "``(B, U)`` arrival times (NaN until arrival).")
+    path_length = _state_row(S_PATH_LENGTH, "``(B, U)`` distance flown.")
+    clearance = _state_row(S_CLEARANCE, "``(B, U)`` height above the terrain now.")
+    goal_dist = _state_row(S_GOAL_DIST, "``(B, U)`` straight distance to the slot now.")
+    min_clearance = _state_row(S_MIN_CLEARANCE, "``(B, U)`` lowest clearance so far.")
+    min_separation = _state_row(S_MIN_SEPARATION,
+                                "``(B, U)`` closest approach to another UAV so far.")
 
 
 class CoreRows:

@@ -45,6 +45,57 @@ import numpy as np
 from numba import prange
 
 from .kernel_cache import kernel
+from .layouts import (
+    E_ACTIVE,
+    E_ARRIVED,
+    E_COLLIDED,
+    E_CRASHED,
+    E_OUT_OF_BOUNDS,
+    E_TERMINATED,
+    E_TRUNCATED,
+    F_END_PARTS,
+    F_ETA,
+    F_FIRST_PART,
+    F_REWARD,
+    F_STEP_CLEARANCE,
+    F_STEP_LENGTH,
+    F_STEP_SEPARATION,
+    L_ARRIVAL_RADIUS,
+    L_COLLISION_DISTANCE,
+    L_DT,
+    L_FITNESS_RATE,
+    L_MAX_CLIMB,
+    L_MAX_STEPS,
+    L_MAX_TURN,
+    L_MIN_HEIGHT,
+    L_MIN_TURN_RADIUS,
+    L_SAFE_DISTANCE,
+    L_V_MAX,
+    L_V_MIN,
+    L_WAIVER_RADIUS,
+    LIMITS,
+    N_PARTS,
+    P_ARRIVAL,
+    P_CLEARANCE,
+    P_CRASH,
+    P_PROGRESS,
+    P_SEPARATION,
+    P_STEP_COST,
+    P_SYNC,
+    P_WINDOW,
+    S_ARRIVAL_TIME,
+    S_CLEARANCE,
+    S_GAMMA,
+    S_GOAL_DIST,
+    S_MIN_CLEARANCE,
+    S_MIN_SEPARATION,
+    S_PATH_LENGTH,
+    S_PSI,
+    S_SPEED,
+    W_SHAPING_GAMMA,
+    W_TIME_SCALE,
+    W_WINDOW_BONUS,
+)
 
 _kernel = kernel  # the name the planners' kernel modules import
 
@@ -791,23 +842,23 @@ def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length,
                  min_separation, dist_prev, dist_new, eta_prev, eta_new, failed_before, time,
                  windows, dt, v_min, v_max, min_height, safe_distance, arrival_radius,
                  fitness_rate, weights, centre_target, speed_estimate, parts, total):
-    """The reward parts of :mod:`.rewards` (in ``REWARD_PARTS`` order) into ``parts``
-    ``(8, B, U)`` and their sum into ``total`` ``(B, U)``.
+    """The reward parts of :mod:`.rewards` into ``parts`` ``(N_PARTS, B, U)`` (rows
+    ``P_*`` of :mod:`.layouts`) and their sum, in that order, into ``total`` ``(B, U)``.
 
-    ``weights``: progress, step_cost, clearance, separation, crash, arrival, window,
-    window_bonus, sync, time_scale, shaping_gamma. ``time`` is the clock after the step.
+    ``weights`` ``(len(WEIGHTS),)``: rows of :data:`.layouts.WEIGHTS`. ``time`` is the
+    clock after the step.
     """
-    w_progress = weights[0]
-    w_step = weights[1]
-    w_clear = weights[2]
-    w_sep = weights[3]
-    w_crash = weights[4]
-    w_arrival = weights[5]
-    w_window = weights[6]
-    w_bonus = weights[7]
-    w_sync = weights[8]
-    time_scale = weights[9]
-    g = weights[10]
+    w_progress = weights[P_PROGRESS]
+    w_step = weights[P_STEP_COST]
+    w_clear = weights[P_CLEARANCE]
+    w_sep = weights[P_SEPARATION]
+    w_crash = weights[P_CRASH]
+    w_arrival = weights[P_ARRIVAL]
+    w_window = weights[P_WINDOW]
+    w_sync = weights[P_SYNC]
+    w_bonus = weights[W_WINDOW_BONUS]
+    time_scale = weights[W_TIME_SCALE]
+    g = weights[W_SHAPING_GAMMA]
     n_envs, n_uavs = active.shape
     off_prev_rows = np.empty((n_envs, n_uavs))  # scratch, a row per scenario
     off_new_rows = np.empty((n_envs, n_uavs))
@@ -865,29 +916,20 @@ def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length,
                 window = w_window * (err_prev - g * err_new) * inv_tau + (
                     w_bonus * (1.0 if in_window else 0.0)
                 )
-            value = w_progress * (dist_prev[b, u] - g * dist_new[b, u]) * inv_step * act
-            parts[0, b, u] = value
-            acc = value
-            value = -w_step * fitness_rate[b, 0] * step_length[b, u] * inv_step
-            parts[1, b, u] = value
-            acc += value
-            value = -w_clear * clear_v * act
-            parts[2, b, u] = value
-            acc += value
-            value = -w_sep * sep_v
-            parts[3, b, u] = value
-            acc += value
-            value = -w_crash * (1.0 if failed else 0.0)
-            parts[4, b, u] = value
-            acc += value
-            value = w_arrival * (1.0 if arrived[b, u] else 0.0)
-            parts[5, b, u] = value
-            acc += value
-            parts[6, b, u] = window
-            acc += window
-            value = sync * (1.0 if timed else 0.0)
-            parts[7, b, u] = value
-            acc += value
+            parts[P_PROGRESS, b, u] = (w_progress * (dist_prev[b, u] - g * dist_new[b, u])
+                                       * inv_step * act)
+            parts[P_STEP_COST, b, u] = (-w_step * fitness_rate[b, 0] * step_length[b, u]
+                                        * inv_step)
+            parts[P_CLEARANCE, b, u] = -w_clear * clear_v * act
+            parts[P_SEPARATION, b, u] = -w_sep * sep_v
+            parts[P_CRASH, b, u] = -w_crash * (1.0 if failed else 0.0)
+            parts[P_ARRIVAL, b, u] = w_arrival * (1.0 if arrived[b, u] else 0.0)
+            parts[P_WINDOW, b, u] = window
+            parts[P_SYNC, b, u] = sync * (1.0 if timed else 0.0)
+            # the sum in the parts' order
+            acc = parts[0, b, u]
+            for k in range(1, N_PARTS):
+                acc += parts[k, b, u]
             total[b, u] = acc
 
 
@@ -895,12 +937,6 @@ reward_parts_parallel = _parallel_twin(reward_parts, "reward_parts_parallel")
 
 
 # ---------------------------------------------------------------------- the whole step
-
-# the (B, 1) limit columns of BatchedCore, in the order of its ``_limits`` block
-LIMITS = ("dt", "v_min", "v_max", "max_turn", "max_climb", "min_turn_radius", "min_height",
-          "safe_distance", "collision_distance", "arrival_radius", "waiver_radius",
-          "max_steps", "fitness_rate")
-
 
 @kernel
 def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, neighbours,
@@ -914,14 +950,12 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
     dispatch instead of four, and few arguments: at ``B = 1`` each costs; the numbers
     are theirs).
 
-    ``limits`` ``(13, B, 1)``: the columns named by :data:`LIMITS`. ``state``
-    ``(>= 9, B, U)``: ``psi``, ``gamma``, ``speed``, ``arrival_time``, ``path_length``,
-    ``clearance``, ``goal_dist``, ``min_clearance``, ``min_separation`` before the step;
-    ``eta`` the estimated arrival times before it. Out: ``floats`` ``(22, B, U)``, those
-    nine after the step, the step's ``step_length``, ``clearance``, ``min_separation``,
-    then ``eta``, the reward and the 8 reward parts after it; ``flags`` ``(7, B, U)``:
-    ``active``, ``arrived``, ``crashed``, ``collided``, ``out_of_bounds``, terminated,
-    truncated.
+    The blocks, their rows named in :mod:`.layouts`: ``limits`` ``(len(LIMITS), B, 1)``
+    (``L_*``); ``state`` ``(>= len(STATE_ROWS), B, U)`` the float state before the step
+    (``S_*``), ``eta`` the estimated arrival times before it. Out: ``floats``
+    ``(len(FLOAT_ROWS), B, U)``: the state after the step, the step's own rows, ``eta``,
+    the reward and the reward parts after it (``S_*``, ``F_*``); ``flags``
+    ``(len(FLAG_ROWS), B, U)`` the step's events (``E_*``).
 
     :returns: whether every action is finite; ``False`` (with the outputs not written)
         as soon as one is not, so that the caller's action check costs nothing more.
@@ -932,42 +966,53 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
             for k in range(3):
                 if not math.isfinite(actions[b, u, k]):
                     return False
-    dt = limits[0]
-    v_min = limits[1]
-    v_max = limits[2]
-    arrival_radius = limits[9]
+    dt = limits[L_DT]
+    v_min = limits[L_V_MIN]
+    v_max = limits[L_V_MAX]
+    arrival_radius = limits[L_ARRIVAL_RADIUS]
     failed_before = np.empty((n_envs, n_uavs), dtype=np.bool_)
     for b in range(n_envs):
         for u in range(n_uavs):
             code = status[b, u]
             failed_before[b, u] = CRASHED <= code <= OUT_OF_BOUNDS
     step_world(
-        actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, limits[3],
-        limits[4], limits[5], limits[8], arrival_radius, limits[10], limits[11], any_waiver,
-        pos, state[0], state[1], state[2], status, state[3], state[4], state[5], state[7],
-        state[8], time, steps,
-        new_pos, floats[0], floats[1], floats[2], new_status, floats[3], floats[4],
-        floats[5], floats[6], floats[7], floats[8], new_time, new_steps,
-        flags[0], floats[9], floats[10], floats[11], flags[1], flags[2], flags[3], flags[4],
-        truncated,
+        actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max,
+        limits[L_MAX_TURN], limits[L_MAX_CLIMB], limits[L_MIN_TURN_RADIUS],
+        limits[L_COLLISION_DISTANCE], arrival_radius, limits[L_WAIVER_RADIUS],
+        limits[L_MAX_STEPS], any_waiver,
+        pos, state[S_PSI], state[S_GAMMA], state[S_SPEED], status, state[S_ARRIVAL_TIME],
+        state[S_PATH_LENGTH], state[S_CLEARANCE], state[S_MIN_CLEARANCE],
+        state[S_MIN_SEPARATION], time, steps,
+        new_pos, floats[S_PSI], floats[S_GAMMA], floats[S_SPEED], new_status,
+        floats[S_ARRIVAL_TIME], floats[S_PATH_LENGTH], floats[S_CLEARANCE],
+        floats[S_GOAL_DIST], floats[S_MIN_CLEARANCE], floats[S_MIN_SEPARATION], new_time,
+        new_steps,
+        flags[E_ACTIVE], floats[F_STEP_LENGTH], floats[F_STEP_CLEARANCE],
+        floats[F_STEP_SEPARATION], flags[E_ARRIVED], flags[E_CRASHED], flags[E_COLLIDED],
+        flags[E_OUT_OF_BOUNDS], truncated,
     )
-    estimated_arrival(new_time, floats[6], arrival_radius, floats[2], new_status, floats[3],
-                      floats[12])
+    estimated_arrival(new_time, floats[S_GOAL_DIST], arrival_radius, floats[S_SPEED],
+                      new_status, floats[S_ARRIVAL_TIME], floats[F_ETA])
     reward_parts(
-        flags[0], flags[1], flags[2], flags[3], flags[4], floats[9], floats[10], floats[11],
-        state[6], floats[6], eta, floats[12], failed_before, new_time, windows, dt, v_min,
-        v_max, limits[6], limits[7], arrival_radius, limits[12], weights, centre_target,
-        speed_estimate, floats[14:22], floats[13],
+        flags[E_ACTIVE], flags[E_ARRIVED], flags[E_CRASHED], flags[E_COLLIDED],
+        flags[E_OUT_OF_BOUNDS], floats[F_STEP_LENGTH], floats[F_STEP_CLEARANCE],
+        floats[F_STEP_SEPARATION], state[S_GOAL_DIST], floats[S_GOAL_DIST], eta,
+        floats[F_ETA], failed_before, new_time, windows, dt, v_min, v_max,
+        limits[L_MIN_HEIGHT], limits[L_SAFE_DISTANCE], arrival_radius,
+        limits[L_FITNESS_RATE], weights, centre_target, speed_estimate,
+        floats[F_FIRST_PART:F_END_PARTS], floats[F_REWARD],
     )
     for b in range(n_envs):
         for u in range(n_uavs):
-            ended = flags[1, b, u] or flags[2, b, u] or flags[3, b, u] or flags[4, b, u]
-            flags[5, b, u] = ended
-            flags[6, b, u] = flags[0, b, u] and not ended and truncated[b]
-    observe(floats[12], new_pos, floats[0], floats[1], floats[2], new_status, floats[5],
-            floats[6], new_time, goals, windows, lower, upper, base_height, peaks, dt, v_min,
-            v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
-            lookahead, route, flags[0], obs)  # observed: the UAVs that flew
+            ended = (flags[E_ARRIVED, b, u] or flags[E_CRASHED, b, u]
+                     or flags[E_COLLIDED, b, u] or flags[E_OUT_OF_BOUNDS, b, u])
+            flags[E_TERMINATED, b, u] = ended
+            flags[E_TRUNCATED, b, u] = flags[E_ACTIVE, b, u] and not ended and truncated[b]
+    observe(floats[F_ETA], new_pos, floats[S_PSI], floats[S_GAMMA], floats[S_SPEED],
+            new_status, floats[S_CLEARANCE], floats[S_GOAL_DIST], new_time, goals, windows,
+            lower, upper, base_height, peaks, dt, v_min, v_max, limits[L_MAX_CLIMB],
+            arrival_radius, limits[L_MAX_STEPS], neighbours, neighbour_valid, lookahead,
+            route, flags[E_ACTIVE], obs)  # observed: the UAVs that flew
     return True
 
 

@@ -9,18 +9,24 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from .batched import (
-    PARTS_ROW,
-    REWARD_ROW,
-    TERMINATED_ROW,
-    TRUNCATED_ROW,
-    BatchedEnv,
-    check_actions,
-)
-from .core import ARRIVED, FLYING, STATE_ROWS, STATUS_NAMES
+from .batched import BatchedEnv, check_actions
+from .core import ARRIVED, FLYING, STATUS_NAMES
 from .graph import make_adjacency, shared_neighbour_table
+from .layouts import (
+    E_TERMINATED,
+    E_TRUNCATED,
+    F_FIRST_PART,
+    F_REWARD,
+    FLOAT_ROWS,
+    REWARD_PARTS,
+    S_ARRIVAL_TIME,
+    S_MIN_CLEARANCE,
+    S_MIN_SEPARATION,
+    S_PATH_LENGTH,
+    STATE_ROWS,
+)
 from .observations import observation_size
-from .rewards import REWARD_PARTS, RewardWeights
+from .rewards import RewardWeights
 from .scenario import Scenario, ScenarioConfig, make_config, preset_argument
 from .validation import check_seed
 
@@ -29,14 +35,17 @@ __all__ = ["UAVTimeWindowParallelEnv"]
 # the action given to the kernel for a UAV no longer flying (the kernel ignores it)
 _NO_ACTION = np.zeros(3)
 
-# where the info values lie in a UAV's column of the step's float block
-_ARRIVAL, _PATH, _CLEARANCE, _SEPARATION = (
-    STATE_ROWS.index(n) for n in ("arrival_time", "path_length", "min_clearance",
-                                  "min_separation"))
-# the reward parts' names, and their rows from PARTS_ROW on, for a dict display (a third
-# of the time of dict(zip(...)) a UAV and step); eight of them, or the import fails here
-(_P0, _P1, _P2, _P3, _P4, _P5, _P6, _P7) = REWARD_PARTS
-(_R0, _R1, _R2, _R3, _R4, _R5, _R6, _R7) = range(PARTS_ROW, PARTS_ROW + 8)
+
+
+def _parts_display():
+    """``values -> {part: values[row]}`` over :data:`.layouts.REWARD_PARTS` and their rows
+    of the step's float block, written out as one dict display (a third of the time of
+    ``dict(zip(...))`` a UAV and step), made from the table so that it lists every part."""
+    items = ", ".join(f"{name!r}: v[{F_FIRST_PART + k}]" for k, name in enumerate(REWARD_PARTS))
+    return eval(f"lambda v: {{{items}}}")  # the names and rows above only
+
+
+_reward_parts_of = _parts_display()
 
 
 class UAVTimeWindowParallelEnv(ParallelEnv):
@@ -278,13 +287,13 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         infos = self._info_dicts(pairs, values, status)
         if len(pairs) == n:  # all flew: the core's order is the agents' (zip, no lookups)
             obs_out = dict(zip(live, obs, strict=True))
-            rewards = dict(zip(live, floats[REWARD_ROW, 0].tolist(), strict=True))
-            terms = dict(zip(live, flags[TERMINATED_ROW, 0].tolist(), strict=True))
-            truncs = dict(zip(live, flags[TRUNCATED_ROW, 0].tolist(), strict=True))
+            rewards = dict(zip(live, floats[F_REWARD, 0].tolist(), strict=True))
+            terms = dict(zip(live, flags[E_TERMINATED, 0].tolist(), strict=True))
+            truncs = dict(zip(live, flags[E_TRUNCATED, 0].tolist(), strict=True))
         else:
-            term, trunc = flags[TERMINATED_ROW:, 0].tolist()
+            term, trunc = flags[E_TERMINATED, 0].tolist(), flags[E_TRUNCATED, 0].tolist()
             obs_out = {a: obs[i] for a, i in pairs}
-            rewards = {a: values[i][REWARD_ROW] for a, i in pairs}
+            rewards = {a: values[i][F_REWARD] for a, i in pairs}
             terms = {a: term[i] for a, i in pairs}
             truncs = {a: trunc[i] for a, i in pairs}
         if status.count(FLYING) < len(pairs):  # some ended: fewer agents from now on
@@ -300,7 +309,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         """Every UAV's info dict at a reset (see the class docstring): the core's state,
         every reward part 0."""
         core = self._batch.core
-        values = np.zeros((PARTS_ROW + len(REWARD_PARTS), core.n_uavs))
+        values = np.zeros((len(FLOAT_ROWS), core.n_uavs))
         values[: len(STATE_ROWS)] = core._state[: len(STATE_ROWS), 0]
         pairs = list(self._index.items())
         return self._info_dicts(pairs, values.T.tolist(), core.status[0].tolist())
@@ -313,29 +322,29 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         windows, rate = self._episode
         now = self._batch.core.time.item()
         names = STATUS_NAMES
+        parts_of = _reward_parts_of
         infos = {}
         for a, i in pairs:  # as little Python as a dict per UAV allows
             v = values[i]
             lo, hi = windows[i]
             code = status[i]
             if code == ARRIVED:
-                when = v[_ARRIVAL]
+                when = v[S_ARRIVAL_TIME]
                 violation = ((lo - when if when < lo else 0.0)
                              + (when - hi if when > hi else 0.0))
             else:  # not arrived (yet): the lateness so far
                 when = None
                 violation = now - hi if now > hi else 0.0
-            path = v[_PATH]
+            path = v[S_PATH_LENGTH]
             infos[a] = {
                 "arrival_time": when,
                 "path_length": path,
                 "fitness": rate * path,
-                "min_clearance": v[_CLEARANCE],
-                "min_separation": v[_SEPARATION],
+                "min_clearance": v[S_MIN_CLEARANCE],
+                "min_separation": v[S_MIN_SEPARATION],
                 "window_violation": violation,
                 "status": names[code],
-                "reward_parts": {_P0: v[_R0], _P1: v[_R1], _P2: v[_R2], _P3: v[_R3],
-                                 _P4: v[_R4], _P5: v[_R5], _P6: v[_R6], _P7: v[_R7]},
+                "reward_parts": parts_of(v),
             }
         return infos
 

@@ -75,6 +75,7 @@ import numpy as np
 
 from . import kernels
 from .core import BatchedCore, StepEvents
+from .layouts import REWARD_PARTS, WEIGHTS
 from .threads import use_parallel
 from .validation import check_non_negative_fields
 
@@ -89,9 +90,6 @@ __all__ = [
     "window_distance",
 ]
 
-REWARD_PARTS = (
-    "progress", "step_cost", "clearance", "separation", "crash", "arrival", "window", "sync"
-)
 
 
 WINDOW_TARGETS = ("centre", "window")
@@ -198,11 +196,9 @@ def sync_potential(eta: np.ndarray, members: np.ndarray) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _weight_vector(weights: RewardWeights) -> np.ndarray:
-    """The numbers of ``weights`` in the order :func:`.kernels.reward_parts` reads them."""
-    w = weights
-    return np.array([w.progress, w.step_cost, w.clearance, w.separation, w.crash, w.arrival,
-                     w.window, w.window_bonus, w.sync, w.time_scale, w.shaping_gamma],
-                    dtype=np.float64)
+    """The numbers of ``weights`` as :func:`.kernels.reward_parts` reads them: the rows of
+    :data:`.layouts.WEIGHTS`, each the field of that name."""
+    return np.array([getattr(weights, name) for name in WEIGHTS], dtype=np.float64)
 
 
 def reward_arrays(

@@ -217,6 +217,12 @@ class Scenario:
     mile_weight: float = 0.5
     oil_per_mile: float = 1.0
 
+    @property
+    def fitness_rate(self) -> float:
+        """Eq 10's fitness per unit of distance flown, ``k + (1 - k) K`` (``oil = K mile``,
+        Eq 11)."""
+        return self.mile_weight + (1.0 - self.mile_weight) * self.oil_per_mile
+
     def __post_init__(self) -> None:
         # a reset draws and validates a new scenario: one kernel pass answers whether all
         # is well; only when not do the checks run one by one, in their order, to raise

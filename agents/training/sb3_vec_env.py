@@ -54,7 +54,8 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from uav_timewindow_env import BatchedEnv, RewardWeights, ScenarioConfig, make_config
-from uav_timewindow_env.core import ARRIVED, STATE_ROWS, STATUS_NAMES, start_block
+from uav_timewindow_env.core import ARRIVED, STATUS_NAMES, start_block
+from uav_timewindow_env.layouts import STATE_ROWS
 from uav_timewindow_env.observations import estimated_arrival, observe
 from uav_timewindow_env.rewards import window_distance
 from uav_timewindow_env.scenario import preset_argument
