@@ -59,7 +59,7 @@ def evaluate(
     speed = np.full(n, speed) if speed.ndim == 0 else np.broadcast_to(speed, (n,))
     separation = _separation(self, uav, pts, seg, seg_len, speed, mile, others)
 
-    fitness = self._fitness_rate * mile
+    fitness = self.scenario.fitness_rate * mile
     w = self.penalties
     total = (
         fitness + w.terrain * terrain + w.turn * turn + w.climb * climb + w.radius * radius

@@ -160,13 +160,13 @@ def test_a_read_only_install_caches_in_the_user_cache_dir_or_not_at_all(tmp_path
         _restore(package)
 
 
-# a planner cost (baselines.cost_kernels.path_costs, which inlines the env's terrain_height
-# from another file) of one straight path through a fixed peak
+# a planner cost (baselines.planning.cost_kernels.path_costs, which inlines the env's
+# terrain_height from another file) of one straight path through a fixed peak
 CROSS_FILE = """
 import numpy as np
 import pytest
 import uav_timewindow_env as U
-from baselines.problem import PathProblem
+from baselines.planning.problem import PathProblem
 terrain = U.Terrain(0.0, np.array([[50.0, 50.0, 40.0, 15.0, 15.0]]))
 scenario = U.Scenario(lower=np.zeros(3), upper=np.full(3, 100.0), terrain=terrain,
                       starts=np.array([[5.0, 5.0, 10.0]]), goals=np.array([[95.0, 95.0, 10.0]]),

@@ -97,8 +97,6 @@ from .layouts import (
     W_WINDOW_BONUS,
 )
 
-_kernel = kernel  # the name the planners' kernel modules import
-
 __all__ = [
     "ARRIVED",
     "COLLIDED",

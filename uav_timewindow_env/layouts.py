@@ -38,11 +38,13 @@ __all__ = [
     "REWARD_PARTS",
     "STATE_ROWS",
     "WEIGHTS",
+    "Rows",
 ]
 
 
-class _Rows:
-    """The row names of one block, in order, from row ``first`` on."""
+class Rows:
+    """The row names of one block, in order, from row ``first`` on (also the planners'
+    blocks, :mod:`baselines.planning.cost_kernels`)."""
 
     def __init__(self, first: int = 0) -> None:
         self.first = first
@@ -64,7 +66,7 @@ class _Rows:
 
 
 # ---------------------------------------------------------------------- the state
-_state = _Rows()
+_state = Rows()
 S_PSI = _state.row("psi")  # heading
 S_GAMMA = _state.row("gamma")  # climb angle
 S_SPEED = _state.row("speed")
@@ -77,7 +79,7 @@ S_MIN_SEPARATION = _state.row("min_separation")
 STATE_ROWS = tuple(_state.names)
 
 # ---------------------------------------------------------------------- the limits
-_limits = _Rows()
+_limits = Rows()
 L_DT = _limits.row("dt")  # the scenario's
 L_V_MIN = _limits.row("v_min")
 L_V_MAX = _limits.row("v_max")
@@ -94,7 +96,7 @@ L_FITNESS_RATE = _limits.row("fitness_rate")  # the scenario's k + (1 - k) K (Eq
 LIMITS = tuple(_limits.names)
 
 # ---------------------------------------------------------------------- the reward parts
-_parts = _Rows()
+_parts = Rows()
 P_PROGRESS = _parts.row("progress")
 P_STEP_COST = _parts.row("step_cost")
 P_CLEARANCE = _parts.row("clearance")
@@ -107,14 +109,14 @@ REWARD_PARTS = tuple(_parts.names)
 N_PARTS = len(REWARD_PARTS)
 
 # ---------------------------------------------------------------------- the weights
-_weights = _Rows(first=N_PARTS)  # rows 0 ... N_PARTS - 1: each part's weight
+_weights = Rows(first=N_PARTS)  # rows 0 ... N_PARTS - 1: each part's weight
 W_WINDOW_BONUS = _weights.row("window_bonus")
 W_TIME_SCALE = _weights.row("time_scale")
 W_SHAPING_GAMMA = _weights.row("shaping_gamma")
 WEIGHTS = (*REWARD_PARTS, *_weights.names)
 
 # ---------------------------------------------------------------------- a step's output
-_floats = _Rows(first=len(STATE_ROWS))  # rows 0 ... : the state after the step
+_floats = Rows(first=len(STATE_ROWS))  # rows 0 ... : the state after the step
 F_STEP_LENGTH = _floats.row("step_length")  # distance flown in the step
 F_STEP_CLEARANCE = _floats.row("step_clearance")  # clearance at the step's end
 F_STEP_SEPARATION = _floats.row("step_separation")  # closest approach in the step
@@ -125,7 +127,7 @@ F_FIRST_PART = _floats.rows(tuple(f"reward_{name}" for name in REWARD_PARTS))
 F_END_PARTS = F_FIRST_PART + N_PARTS
 FLOAT_ROWS = (*STATE_ROWS, *_floats.names)
 
-_flags = _Rows()
+_flags = Rows()
 E_ACTIVE = _flags.row("active")  # flying at the start of the step
 E_ARRIVED = _flags.row("arrived")
 E_CRASHED = _flags.row("crashed")

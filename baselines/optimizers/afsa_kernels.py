@@ -17,14 +17,14 @@ import math
 
 import numpy as np
 
-from uav_timewindow_env.kernels import _kernel
+from uav_timewindow_env.kernel_cache import kernel
 
 from .numpy_kernels import maximum, minimum, row_sum
 
 __all__ = ["behaviours", "centres", "move", "neighbours", "offset", "prey_found", "take_moves"]
 
 
-@_kernel
+@kernel
 def neighbours(X, f, gram, visual2, delta, nb, n_f, ok, best, y_best):
     """The neighbours of every fish: ``nb`` ``(N, N)`` (within ``visual``, not itself),
     their number ``n_f``, ``ok`` (``n_f > 0`` and ``n_f / N < delta``), the best neighbour
@@ -57,7 +57,7 @@ def neighbours(X, f, gram, visual2, delta, nb, n_f, ok, best, y_best):
         y_best[i] = yb
 
 
-@_kernel
+@kernel
 def move(X, rows, T, targets, r, step, lower, upper, out, at):
     """``out[at + q] = move(X[rows[q]], T[targets[q]])``: ``x + r_q step (t - x) / |t - x|``
     (no move where ``t = x``), clipped to the box."""
@@ -76,7 +76,7 @@ def move(X, rows, T, targets, r, step, lower, upper, out, at):
             out[at + q, c] = minimum(maximum(X[i, c] + rs * unit, lower[c]), upper[c])
 
 
-@_kernel
+@kernel
 def offset(X, rows, visual, u, lower, upper, out):
     """``out[q] = X[rows[q]] + visual u[q]``, clipped to the box (prey trials, random
     moves)."""
@@ -86,7 +86,7 @@ def offset(X, rows, visual, u, lower, upper, out):
             out[q, c] = minimum(maximum(X[i, c] + visual * u[q, c], lower[c]), upper[c])
 
 
-@_kernel
+@kernel
 def take_moves(X, f, swarm, follow, x_move, c_move):
     """Each fish with ``swarm`` or ``follow`` set takes its candidate of ``x_move`` (the
     swarmers' moves, then the followers', in fish order) with its cost ``c_move``: the
@@ -113,7 +113,7 @@ def take_moves(X, f, swarm, follow, x_move, c_move):
         f[i] = c_move[p]
 
 
-@_kernel
+@kernel
 def prey_found(c, f_prey, act, trial, found, target):
     """Prey attempt bookkeeping: fish ``act[q]`` (of the prey) whose trial beats its cost
     is found, its trial the target; returns how many of the prey are still searching."""
@@ -129,7 +129,7 @@ def prey_found(c, f_prey, act, trial, found, target):
     return left
 
 
-@_kernel
+@kernel
 def centres(sums, n_f, has, lower, upper, centre, out):
     """The centres of the fish ``has`` (``sums`` their neighbours' coordinate sums, in
     that order): ``sums / n_f`` clipped, into ``centre[has]`` and ``out``."""
@@ -141,7 +141,7 @@ def centres(sums, n_f, has, lower, upper, centre, out):
             out[q, c] = v
 
 
-@_kernel
+@kernel
 def behaviours(ok, f, y_c, y_j, swarm, follow):
     """``swarm = ok & (y_c < f)``, ``follow = ok & (y_j < f)``; returns the swarmers, the
     followers and the other fish (the prey), each in fish order."""

@@ -10,14 +10,14 @@ per-call cost dominates on batches of a few hundred numbers. Conventions as in
 
 from __future__ import annotations
 
-from uav_timewindow_env.kernels import _kernel
+from uav_timewindow_env.kernel_cache import kernel
 
 from .numpy_kernels import maximum, minimum
 
 __all__ = ["clip_rows", "first_nan"]
 
 
-@_kernel
+@kernel
 def clip_rows(x, lower, upper):
     """Clip the ``(N, D)`` batch ``x`` to ``[lower, upper]`` in place."""
     for i in range(x.shape[0]):
@@ -25,7 +25,7 @@ def clip_rows(x, lower, upper):
             x[i, c] = minimum(maximum(x[i, c], lower[c]), upper[c])
 
 
-@_kernel
+@kernel
 def first_nan(y):
     """The first index where ``y`` ``(k,)`` is NaN, -1 if none."""
     for i in range(y.shape[0]):

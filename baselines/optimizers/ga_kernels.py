@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from uav_timewindow_env.kernels import _kernel
+from uav_timewindow_env.kernel_cache import kernel
 
 from .numpy_kernels import maximum, minimum
 
 __all__ = ["mutate_distinct", "polynomial_mutation", "sbx", "select_cross", "survive_plus"]
 
 
-@_kernel
+@kernel
 def _child(room, diff, u, eta1, mid, side, lo, hi):
     """One SBX child: ``room`` the distance to the bound on its ``side`` (-1 lower,
     +1 upper), clipped to ``[lo, hi]``."""
@@ -36,7 +36,7 @@ def _child(room, diff, u, eta1, mid, side, lo, hi):
     return minimum(maximum(child, lo), hi)
 
 
-@_kernel
+@kernel
 def sbx(p1, p2, lower, upper, eta_c, cross_pair, cross_var, u, swap, c1, c2, crossed):
     """Bounded SBX of the pairs ``(p1[r], p2[r])`` (``(k, D)``): ``c1``, ``c2`` ``(k, D)``
     the children, ``crossed`` ``(k,)`` whether the pair was crossed in any variable.
@@ -68,7 +68,7 @@ def sbx(p1, p2, lower, upper, eta_c, cross_pair, cross_var, u, swap, c1, c2, cro
         crossed[r] = any_crossed
 
 
-@_kernel
+@kernel
 def polynomial_mutation(y, mutate, u, lower, upper, eta_m, out):
     """Polynomial mutation of ``y`` ``(k, D)`` where ``mutate`` is True, into ``out``;
     ``u`` holds one uniform per mutated entry, in row-major order."""
@@ -95,7 +95,7 @@ def polynomial_mutation(y, mutate, u, lower, upper, eta_m, out):
             out[r, c] = v + dq * span
 
 
-@_kernel
+@kernel
 def select_cross(X, f, entrants, draws, p_c, p_m, lower, upper, eta_c, plus, winners,
                  children, mask, copy):
     """Tournaments, SBX and the mutation mask of one GA generation, from its uniforms.
@@ -151,7 +151,7 @@ def select_cross(X, f, entrants, draws, p_c, p_m, lower, upper, eta_c, plus, win
     return n_mask, n_copy
 
 
-@_kernel
+@kernel
 def mutate_distinct(y, mask, u, lower, upper, eta_m, X, winners, check, out):
     """Polynomial mutation of ``y`` where ``mask`` is set (``u`` its uniforms), clipped to
     the box, into ``out``; with ``check``, returns the children (rows of ``out``) equal to
@@ -180,7 +180,7 @@ def mutate_distinct(y, mask, u, lower, upper, eta_m, X, winners, check, out):
     return dup[:n_dup]
 
 
-@_kernel
+@kernel
 def survive_plus(X, f, children, f_children, X_out, f_out):
     """``(mu + lambda)`` survival: of parents and children together, the ``len(X_out)``
     lowest costs, in order, ties to the earlier (parents first)."""

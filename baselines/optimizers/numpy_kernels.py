@@ -10,24 +10,24 @@ numpy's pairwise summation. Conventions as in :mod:`uav_timewindow_env.kernels`.
 
 from __future__ import annotations
 
-from uav_timewindow_env.kernels import _kernel
+from uav_timewindow_env.kernel_cache import kernel
 
 __all__ = ["maximum", "minimum", "row_sum"]
 
 
-@_kernel
+@kernel
 def maximum(a, b):
     """``numpy.maximum`` of two floats (``a`` when it is NaN)."""
     return a if (a >= b or a != a) else b
 
 
-@_kernel
+@kernel
 def minimum(a, b):
     """``numpy.minimum`` of two floats (``a`` when it is NaN)."""
     return a if (a <= b or a != a) else b
 
 
-@_kernel
+@kernel
 def row_sum(a, n):
     """``numpy.sum`` of ``a[:n]`` (contiguous): pairwise, 8 partial sums per block of at
     most 128, as numpy's reduction does."""

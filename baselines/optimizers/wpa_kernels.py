@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uav_timewindow_env.kernels import _kernel
+from uav_timewindow_env.kernel_cache import kernel
 
 from .numpy_kernels import maximum, minimum, row_sum
 
@@ -22,12 +22,12 @@ __all__ = ["accept_better", "far_from", "scout_candidates", "scout_moves", "sieg
            "summon", "summon_moves"]
 
 
-@_kernel
+@kernel
 def _clipped(v, lo, hi):
     return minimum(maximum(v, lo), hi)
 
 
-@_kernel
+@kernel
 def scout_candidates(X, ids, offsets, step_a, lower, upper, out):
     """``out[q h + p] = X[ids[q]] + offsets[p] step_a``, clipped (``h`` offsets)."""
     h = offsets.shape[0]
@@ -39,7 +39,7 @@ def scout_candidates(X, ids, offsets, step_a, lower, upper, out):
                                              upper[c])
 
 
-@_kernel
+@kernel
 def scout_moves(X, f, scouts, pos, cand, c, searching, lead):
     """One scouting round's outcome. Scout ``scouts[pos[q]]`` moves to the first best of
     its candidates ``cand[q h:(q + 1) h]`` (costs ``c``) if it improves on its cost, else
@@ -65,7 +65,7 @@ def scout_moves(X, f, scouts, pos, cand, c, searching, lead):
     return best if f[best] < f[lead] else -1
 
 
-@_kernel
+@kernel
 def far_from(X, lead, fierce, d_near, running, reset):
     """``running`` for the fierce wolves farther than ``d_near`` (Manhattan) from the lead,
     never the lead; with ``reset`` set from scratch, else only cleared where not far."""
@@ -81,7 +81,7 @@ def far_from(X, lead, fierce, d_near, running, reset):
             running[i] = running[i] and far
 
 
-@_kernel
+@kernel
 def summon(X, ids, lead, step_b, lower, upper, out):
     """``out[q] = X[ids[q]] + step_b sign(X[lead] - X[ids[q]])``, clipped."""
     for q in range(ids.shape[0]):
@@ -92,7 +92,7 @@ def summon(X, ids, lead, step_b, lower, upper, out):
             out[q, c] = _clipped(X[i, c] + step_b[c] * s, lower[c], upper[c])
 
 
-@_kernel
+@kernel
 def summon_moves(X, f, ids, new, c, lead, fierce, d_near, running):
     """The runners move whatever their cost; one that beats the lead (the first lowest
     cost) becomes the lead and the running restarts from it. Returns the lead."""
@@ -112,7 +112,7 @@ def summon_moves(X, f, ids, new, c, lead, fierce, d_near, running):
     return lead
 
 
-@_kernel
+@kernel
 def siege(X, others, lead, lam, step_c, lower, upper, out):
     """``out[q] = X[others[q]] + lam[q] step_c |X[lead] - X[others[q]]|``, clipped."""
     for q in range(others.shape[0]):
@@ -122,7 +122,7 @@ def siege(X, others, lead, lam, step_c, lower, upper, out):
                                  lower[c], upper[c])
 
 
-@_kernel
+@kernel
 def accept_better(X, f, ids, new, c):
     """Greedy: wolf ``ids[q]`` takes ``new[q]`` where its cost ``c[q]`` is lower."""
     for q in range(ids.shape[0]):

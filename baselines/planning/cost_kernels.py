@@ -8,11 +8,13 @@ This module is the only copy of that arithmetic in the package;
 ``tests/test_cost_kernels.py`` holds the two to 1e-12 on recorded calls of every
 optimiser (on x86-64 with FMA they agree to the bit, see below).
 
-Conventions as in :mod:`uav_timewindow_env.kernels` (whose decorator and Eq 1 kernel,
-``terrain_height``, these reuse): arrays in, a preallocated array out; ``fastmath`` off;
-numpy's division semantics; compiled code cached on disk. The caller passes C-contiguous
-float64 (and intp) arrays, the traffic's read-only and the rest writable, so there is one
-compiled specialisation (``PathProblem.evaluate`` sees to it).
+Conventions as in :mod:`uav_timewindow_env.kernels` (whose Eq 1 kernel,
+``terrain_height``, these reuse), each kernel made by
+:func:`uav_timewindow_env.kernel_cache.kernel`: arrays in, a preallocated array out;
+``fastmath`` off; numpy's division semantics; compiled code cached on disk. The rows of
+the limit and output blocks are named once, below (``LIM_*``, ``T_*``). The caller
+passes C-contiguous float64 (and intp) arrays, the traffic's read-only and the rest
+writable, so there is one compiled specialisation (``PathProblem.evaluate`` sees to it).
 
 The floating-point operations are those of the numpy computation, in its order, so
 that the terms agree to the bit: sums over a row follow numpy's pairwise summation
@@ -33,20 +35,49 @@ from fractions import Fraction
 import numpy as np
 from numba import config
 
-from uav_timewindow_env.kernels import _kernel, terrain_height
+from uav_timewindow_env.kernel_cache import kernel
+from uav_timewindow_env.kernels import terrain_height
+from uav_timewindow_env.layouts import Rows
 
 from ..optimizers.numpy_kernels import maximum as _max
 from ..optimizers.numpy_kernels import minimum as _min
 from ..optimizers.numpy_kernels import row_sum as _row_sum
 
-__all__ = ["LIMITS", "TERMS", "path_costs"]
+__all__ = ["CONSTRAINT_TERMS", "LIMITS", "TERMS", "path_costs"]
 
+# the rows of path_costs's output, one line a row (see uav_timewindow_env.layouts)
+_terms = Rows()
+T_MILE = _terms.row("mile")  # Eq 12
+T_FITNESS = _terms.row("fitness")  # Eq 10
+T_TERRAIN = _terms.row("terrain")  # Eq 6
+T_TURN = _terms.row("turn")  # Eq 2
+T_CLIMB = _terms.row("climb")  # Eq 3
+T_RADIUS = _terms.row("radius")  # Eq 4
+T_BOUNDS = _terms.row("bounds")
+T_WINDOW = _terms.row("window")
+T_SEPARATION = _terms.row("separation")  # Eqs 7-9
+T_TOTAL = _terms.row("total")  # fitness + the weighted violations
 #: The rows of ``path_costs``'s output, in order.
-TERMS = ("mile", "fitness", "terrain", "turn", "climb", "radius", "bounds", "window",
-         "separation", "total")
+TERMS = tuple(_terms.names)
+#: The terms a penalty weight multiplies, in the order of the ``weights`` argument.
+CONSTRAINT_TERMS = TERMS[T_TERRAIN:T_TOTAL]
+
+# the scalars of path_costs's limits argument, one line a row: a row marked "derived" is
+# computed by PathProblem, every other one is the scenario's UAVLimits attribute of its name
+_limits = Rows()
+LIM_V_MIN = _limits.row("v_min")
+LIM_V_MAX = _limits.row("v_max")
+LIM_MAX_TURN = _limits.row("max_turn")
+LIM_TAN_CLIMB = _limits.row("tan_climb")  # derived: tan(max_climb)
+LIM_MIN_TURN_RADIUS = _limits.row("min_turn_radius")
+LIM_MIN_HEIGHT = _limits.row("min_height")
+LIM_SAFE_DISTANCE = _limits.row("safe_distance")
+LIM_ARRIVAL_RADIUS = _limits.row("arrival_radius")  # derived: the scenario's
+LIM_WAIVER_RADIUS = _limits.row("waiver_radius")  # derived: the scenario's
+LIM_FITNESS_RATE = _limits.row("fitness_rate")  # derived: the scenario's (Eqs 10-11)
+LIM_TIME_STEP = _limits.row("time_step")  # derived: the separation samples' spacing
 #: The entries of its ``limits`` argument, in order.
-LIMITS = ("v_min", "v_max", "max_turn", "tan_climb", "min_turn_radius", "min_height",
-          "safe_distance", "arrival_radius", "waiver_radius", "fitness_rate", "time_step")
+LIMITS = tuple(_limits.names)
 
 #: Samples per block of the separation term's coarse test (odd); see problem.py.
 BLOCK = 5
@@ -84,13 +115,13 @@ else:
 
         return sig, codegen
 
-    @_kernel
+    @kernel
     def _fma(a, b, c):
         """``a * b + c`` rounded once."""
         return _fma_intrinsic(a, b, c)
 
 
-@_kernel
+@kernel
 def _dist2(p, q):
     """Squared distance of two points ``(3,)``, summed x, y, z."""
     dx = p[0] - q[0]
@@ -102,7 +133,7 @@ def _dist2(p, q):
     return d2
 
 
-@_kernel
+@kernel
 def _position(pts, seg, cum, div, s, out):
     """Where a polyline is at arc length ``s`` (``path_positions``): ``out`` ``(3,)``."""
     a0 = 0.0
@@ -122,7 +153,7 @@ def _position(pts, seg, cum, div, s, out):
     out[2] = pts[0, 2] + a2
 
 
-@_kernel
+@kernel
 def _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks, min_height, buf):
     """Eq 6 term of one path; a sample that clears the ground bound by ``min_height``
     contributes exactly 0 without the terrain model."""
@@ -149,7 +180,7 @@ def _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks, min_h
     return _row_sum(buf, seg.shape[0] * m) / m
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def _approx_dist2(pts, seg, cum, inv, i, s, q):
     """Squared distance from ``q`` ``(3,)`` to an approximation of the point at arc length
     ``s`` of a polyline, ``i`` the segment it lies on: within a few roundings of the
@@ -165,7 +196,7 @@ def _approx_dist2(pts, seg, cum, inv, i, s, q):
     return d2
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times, positions,
                 ends, their_goals, step_move, owners, passing, n_pass, slack, own):
     """Eqs 7-9 term of one path flown at ``speed`` against the traffic (module
@@ -192,9 +223,9 @@ def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times
     ``h``): its blocks are skipped, and contribute nothing in any case. The group's and
     the blocks' approximate positions walk the segments separately (each sequence of
     times only grows)."""
-    safe = lim[6]
-    waive = lim[8]
-    step = lim[10]
+    safe = lim[LIM_SAFE_DISTANCE]
+    waive = lim[LIM_WAIVER_RADIUS]
+    step = lim[LIM_TIME_STEP]
     h = BLOCK // 2
     hg = GROUP * BLOCK // 2
     n_k = times.shape[0]
@@ -265,7 +296,7 @@ def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times
     return total
 
 
-@_kernel
+@kernel
 def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
     """Filter 1 of the separation term: ``(passing, n_pass)``, ``passing[u, j,
     :n_pass[u, j]]`` the blocks of ``BLOCK`` samples (in order) where the gap to flight
@@ -281,7 +312,7 @@ def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
     nb = -(-n_k // BLOCK)
     v_top = np.full(n_u, -np.inf)
     for r in range(x.shape[0]):
-        v = lim[1] if on_time else speed[r]
+        v = lim[LIM_V_MAX] if on_time else speed[r]
         v_top[uav[r]] = v if (v != v or not (v <= v_top[uav[r]])) else v_top[uav[r]]
     gaps = np.full((n_u, n_j, nb), np.inf)
     passing = np.empty((n_u, n_j, nb), dtype=np.intp)
@@ -302,7 +333,7 @@ def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
                 g = math.sqrt(d2) - v_top[u] * times[k]
                 if not (g >= gaps[u, j, k // BLOCK]):  # the min (NaN propagates)
                     gaps[u, j, k // BLOCK] = g
-    keep = lim[6] + MARGIN
+    keep = lim[LIM_SAFE_DISTANCE] + MARGIN
     for u in range(n_u):
         for j in range(n_j):
             m = 0
@@ -314,7 +345,7 @@ def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
     return passing, n_pass
 
 
-@_kernel
+@kernel
 def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fractions,
                bound, slope, shift, cells, base, peaks, lim, weights, times, positions,
                ends, their_goals, step_move, owners, out):
@@ -328,17 +359,20 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
     :param fractions: ``(m,)`` terrain sample fractions; ``bound`` the flattened ground
         bound of ``cells + 2`` squared cells, ``slope``, ``shift`` ``(2,)`` its cell map;
         ``base``, ``peaks`` ``(P, 5)`` the terrain (Eq 1).
-    :param lim: the scalars of :data:`LIMITS`; ``weights`` ``(7,)`` the penalty weights
-        in :data:`baselines.planning.problem.CONSTRAINT_TERMS` order.
+    :param lim: ``(len(LIMITS),)`` the scalars of :data:`LIMITS` (rows ``LIM_*``);
+        ``weights`` ``(len(CONSTRAINT_TERMS),)`` the penalty weights in
+        :data:`CONSTRAINT_TERMS` order.
     :param times: ``(K,)``, ``positions`` ``(J, K, 3)``, ``ends``, ``step_move``,
         ``owners`` ``(J,)``, ``their_goals`` ``(J, 3)``: the traffic.
-    :param out: ``(10, N)``, rows :data:`TERMS`.
+    :param out: ``(len(TERMS), N)``, rows :data:`TERMS` (``T_*``).
     """
     n = x.shape[0]
     w = x.shape[1] // 3
     s = w + 1
-    v_min, v_max, max_turn, tan_climb = lim[0], lim[1], lim[2], lim[3]
-    r_min, min_height, radius_r = lim[4], lim[5], lim[7]
+    v_min, v_max = lim[LIM_V_MIN], lim[LIM_V_MAX]
+    max_turn, tan_climb = lim[LIM_MAX_TURN], lim[LIM_TAN_CLIMB]
+    r_min, min_height = lim[LIM_MIN_TURN_RADIUS], lim[LIM_MIN_HEIGHT]
+    radius_r = lim[LIM_ARRIVAL_RADIUS]
     pts = np.empty((s + 1, 3))
     seg = np.empty((s, 3))
     seg_len = np.empty(s)
@@ -429,16 +463,18 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
             separation = _separation(u, pts, seg, cum, div, inv, v, mile / v, goals[u], lim,
                                      times, positions, ends, their_goals, step_move,
                                      owners, passing[u], n_pass[u], slack, own)
-        fitness = lim[9] * mile
-        out[0, r] = mile
-        out[1, r] = fitness
-        out[2, r] = terrain
-        out[3, r] = turn
-        out[4, r] = climb
-        out[5, r] = radius
-        out[6, r] = bounds
-        out[7, r] = window
-        out[8, r] = separation
-        out[9, r] = (fitness + weights[0] * terrain + weights[1] * turn + weights[2] * climb
-                     + weights[3] * radius + weights[4] * bounds + weights[5] * window
-                     + weights[6] * separation)
+        fitness = lim[LIM_FITNESS_RATE] * mile
+        out[T_MILE, r] = mile
+        out[T_FITNESS, r] = fitness
+        out[T_TERRAIN, r] = terrain
+        out[T_TURN, r] = turn
+        out[T_CLIMB, r] = climb
+        out[T_RADIUS, r] = radius
+        out[T_BOUNDS, r] = bounds
+        out[T_WINDOW, r] = window
+        out[T_SEPARATION, r] = separation
+        # fitness + each violation times its weight (weights: CONSTRAINT_TERMS order)
+        total = fitness
+        for k in range(T_TERRAIN, T_TOTAL):
+            total += weights[k - T_TERRAIN] * out[k, r]
+        out[T_TOTAL, r] = total

@@ -99,7 +99,8 @@ _TRAFFIC_CACHE = 8
 #: Widening of the conservative tests against rounding (see :mod:`.cost_kernels`).
 _MARGIN = cost_kernels.MARGIN
 
-CONSTRAINT_TERMS = ("terrain", "turn", "climb", "radius", "bounds", "window", "separation")
+#: The terms a penalty weight multiplies (:data:`.cost_kernels.CONSTRAINT_TERMS`).
+CONSTRAINT_TERMS = cost_kernels.CONSTRAINT_TERMS
 
 
 @dataclass(frozen=True)
@@ -226,19 +227,15 @@ class PathProblem:
         self.upper = np.tile(scenario.upper, self.n_waypoints)
         lim = scenario.limits
         self._tan_climb = np.tan(lim.max_climb)
-        self._fitness_rate = scenario.mile_weight + (1 - scenario.mile_weight) * (
-            scenario.oil_per_mile
-        )
         self._fractions = np.arange(1, self.samples + 1) / self.samples
         self.time_step = scenario.dt / 2.0
         self._ground_bound = _GroundBound(scenario.terrain, scenario.lower, scenario.upper)
-        values = {"v_min": lim.v_min, "v_max": lim.v_max, "max_turn": lim.max_turn,
-                  "tan_climb": self._tan_climb, "min_turn_radius": lim.min_turn_radius,
-                  "min_height": lim.min_height, "safe_distance": lim.safe_distance,
-                  "arrival_radius": scenario.arrival_radius,
-                  "waiver_radius": scenario.separation_waiver_radius,
-                  "fitness_rate": self._fitness_rate, "time_step": self.time_step}
-        self._limits = np.array([values[k] for k in cost_kernels.LIMITS], dtype=np.float64)
+        # the kernel's limit rows: the derived ones here, every other one a UAV limit
+        derived = {"tan_climb": self._tan_climb, "arrival_radius": scenario.arrival_radius,
+                   "waiver_radius": scenario.separation_waiver_radius,
+                   "fitness_rate": scenario.fitness_rate, "time_step": self.time_step}
+        self._limits = np.array([derived[k] if k in derived else getattr(lim, k)
+                                 for k in cost_kernels.LIMITS], dtype=np.float64)
         self._weights = np.array([getattr(self.penalties, t) for t in CONSTRAINT_TERMS],
                                  dtype=np.float64)
         self._flights: dict[tuple[bytes, float], tuple[np.ndarray, float]] = {}
