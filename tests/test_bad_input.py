@@ -178,11 +178,6 @@ def test_batched_env_clips_out_of_box_actions():
     assert np.all(out_big.events.step_length <= 3.0 + 1e-12)
 
 
-def test_core_step_checks_the_action_shape(batch):
-    with pytest.raises(ValueError, match=r"actions must have shape \(3, 4, 3\), got \(3, 4\)"):
-        batch.core.step(np.zeros((3, 4)))
-
-
 def test_gym_view_step_before_reset():
     g = gymnasium.make(U.GYM_ID).unwrapped
     with pytest.raises(RuntimeError, match="reset"):

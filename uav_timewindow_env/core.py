@@ -1,7 +1,8 @@
 """The batched world: ``B`` scenarios of ``U`` UAVs stepped together.
 
 This is the single source of truth for the physics: its state lives here as numpy arrays
-and one compiled kernel (:func:`.kernels.step_world`) advances it, in the order below.
+and one compiled kernel (:func:`.kernels.step_world`, inside the step of
+:class:`~uav_timewindow_env.BatchedEnv`) advances it, in the order below.
 Every array has a leading batch dimension: positions are ``(B, U, 3)``, per-UAV scalars
 ``(B, U)``. The PettingZoo env is this core at ``B = 1``; the fast RL adapter steps it at
 ``B > 1``. The core knows nothing of rewards or observations (see :mod:`.observations`,
@@ -33,7 +34,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
 from .graph import shared_neighbour_table
 from .kernels import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, TIMEOUT
 from .layouts import (
@@ -61,7 +61,7 @@ from .layouts import (
 )
 from .scenario import Scenario
 from .terrain import terrain_height
-from .threads import check_threads, use_parallel
+from .threads import check_threads
 
 __all__ = [
     "ARRIVED",
@@ -368,44 +368,18 @@ class BatchedCore:
         """``(B, U)`` straight distance still to fly before the arrival sphere."""
         return np.maximum(self.goal_dist - self.arrival_radius, 0.0)
 
+    @property
+    def state_block(self) -> np.ndarray:
+        """The ``(B, U)`` float state as one block, rows :data:`.layouts.STATE_ROWS` first
+        (after a step, the step's output block, :func:`.kernels.step_env`)."""
+        return self._state
+
+    @property
+    def limit_block(self) -> np.ndarray:
+        """``(len(LIMITS), B, 1)`` the limits as one block, rows :data:`.layouts.LIMITS`."""
+        return self._limits
+
     # ------------------------------------------------------------------ step
-    def step(self, actions: np.ndarray) -> StepEvents:
-        """Advance every slot by one ``dt``. Actions of UAVs not flying are ignored.
-
-        The state arrays are replaced by new ones (those held from before the step keep
-        the old state: ``events.prev_pos`` is the old ``pos``).
-
-        :param actions: ``(B, U, 3)`` finite actions (the caller validates the values;
-            :meth:`BatchedEnv.step` does); the kernel clips them into ``[-1, 1]``. The
-            shape is checked here.
-        """
-        b, u = self.n_envs, self.n_uavs
-        actions = np.ascontiguousarray(actions, dtype=np.float64)
-        if actions.shape != (b, u, 3):
-            raise ValueError(f"actions must have shape {(b, u, 3)}, got {actions.shape}")
-        prev = self.pos
-        new = self._next_arrays()
-        new_pos, floats, flags, status, time, steps, truncated = new
-        (psi, gamma, speed, arrival_time, path_length, clearance, goal_dist, min_clearance,
-         min_separation, step_length, step_clearance, step_separation) = floats
-        active, arrived, crashed, collided, out_of_bounds = flags
-        step_world = (kernels.step_world_parallel if use_parallel(b, self.threads)
-                      else kernels.step_world)
-        step_world(
-            actions, self.goals, self.lower, self.upper, self.base_height, self.peaks,
-            self.dt, self.v_min, self.v_max, self.max_turn, self.max_climb,
-            self.min_turn_radius, self.collision_distance, self.arrival_radius,
-            self.waiver_radius, self.max_steps, self._any_waiver,
-            prev, self.psi, self.gamma, self.speed, self.status, self.arrival_time,
-            self.path_length, self.clearance, self.min_clearance, self.min_separation,
-            self.time, self.steps,
-            new_pos, psi, gamma, speed, status, arrival_time, path_length, clearance,
-            goal_dist, min_clearance, min_separation, time, steps,
-            active, step_length, step_clearance, step_separation, arrived, crashed, collided,
-            out_of_bounds, truncated,
-        )
-        return self._commit(prev, *new)
-
     def _next_arrays(self, n_floats: int = CORE_FLOATS, n_flags: int = CORE_FLAGS,
                      fresh_events: bool = True) -> tuple[np.ndarray, ...]:
         """Arrays for the state after a step and for its events (see
@@ -495,3 +469,13 @@ class CoreRows:
     def distance_to_go(self) -> np.ndarray:
         core = self._core
         return np.maximum(core.goal_dist[self._rows] - core.arrival_radius[self._rows], 0.0)
+
+    @property
+    def state_block(self) -> np.ndarray:
+        """The state block's columns of these rows (a copy)."""
+        return self._core._state[:, self._rows]
+
+    @property
+    def limit_block(self) -> np.ndarray:
+        """The limit block's columns of these rows (a copy)."""
+        return self._core._limits[:, self._rows]

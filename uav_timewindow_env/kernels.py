@@ -74,7 +74,6 @@ from .layouts import (
     L_V_MIN,
     L_WAIVER_RADIUS,
     LIMITS,
-    N_PARTS,
     P_ARRIVAL,
     P_CLEARANCE,
     P_CRASH,
@@ -500,131 +499,188 @@ def near_slot(pos, goals, b, u, radius):
 
 
 @kernel(inline="always")
-def separation(prev, new, active, goals, b, waiver_radius, any_waiver, out):
-    """Scenario ``b``'s closest approach of every UAV to any other during the step, over
-    the unique pairs of UAVs both flying and not both near their slots (``inf`` when no
-    pair counts), into ``out[b]``; ``prev``, ``new``, ``goals`` ``(B, U, 3)``, ``active``,
-    ``out`` ``(B, U)``. Every array is indexed in place: no views (each costs an atomic
-    reference count in and out, more than the arithmetic here)."""
-    n_uavs = active.shape[1]
+def separation(prev, new, flags, goals, b, waiver_radius, any_waiver, floats):
+    """Step 5 of scenario ``b``: every UAV's closest approach to any other during the step,
+    over the unique pairs of UAVs both flying and not both near their slots (``inf`` when
+    no pair counts), into ``floats[F_STEP_SEPARATION, b]``.
+
+    :param prev: ``(B, U, 3)`` positions before the step; ``new`` after it.
+    :param flags: ``(len(FLAG_ROWS), B, U)`` the step's flags, ``E_ACTIVE`` read.
+    :param goals: ``(B, U, 3)`` the slots; ``waiver_radius`` and ``any_waiver`` (some
+        scenario of the batch has a radius ``> 0``) the slot waiver.
+
+    Every array is indexed in place: no views (each costs an atomic reference count in
+    and out, more than the arithmetic here)."""
+    n_uavs = goals.shape[1]
     for u in range(n_uavs):
-        out[b, u] = math.inf
+        floats[F_STEP_SEPARATION, b, u] = math.inf
     for i in range(n_uavs):
-        if not active[b, i]:
+        if not flags[E_ACTIVE, b, i]:
             continue
         near_i = any_waiver and near_slot(new, goals, b, i, waiver_radius)
         for j in range(i + 1, n_uavs):
-            if not active[b, j]:
+            if not flags[E_ACTIVE, b, j]:
                 continue
             if near_i and near_slot(new, goals, b, j, waiver_radius):
                 continue
             d = closest_approach(prev, new, b, i, j)
-            if d < out[b, i]:
-                out[b, i] = d
-            if d < out[b, j]:
-                out[b, j] = d
+            if d < floats[F_STEP_SEPARATION, b, i]:
+                floats[F_STEP_SEPARATION, b, i] = d
+            if d < floats[F_STEP_SEPARATION, b, j]:
+                floats[F_STEP_SEPARATION, b, j] = d
+
+
+@kernel(inline="always")
+def _advance_clock(b, limits, time, steps, new_time, new_steps, truncated):
+    """Step 6's clock of scenario ``b``: ``t + dt``, one step more, and whether that is
+    ``max_steps`` (truncation). ``time``, ``steps``, ``truncated`` ``(B,)``."""
+    new_time[b] = time[b] + limits[L_DT, b, 0]
+    new_steps[b] = steps[b] + 1
+    truncated[b] = new_steps[b] >= limits[L_MAX_STEPS, b, 0]
+
+
+@kernel(inline="always")
+def _fly(b, actions, goals, limits, pos, state, status, time, new_pos, floats, flags):
+    """Steps 1-2 of scenario ``b``: each UAV flying at the start of the step integrates
+    its action (clipped into ``[-1, 1]``; :func:`integrate`) and stops where the segment
+    first meets its slot sphere, its arrival time interpolated inside the step; the others
+    stay frozen where their flight ended.
+
+    :param actions: ``(B, U, 3)``; ``goals`` ``(B, U, 3)``; ``limits`` the limit block.
+    :param pos: ``(B, U, 3)``, ``state`` the state block, ``status`` ``(B, U)``, ``time``
+        ``(B,)``: before the step.
+    :param new_pos: ``(B, U, 3)`` out; ``floats`` out rows ``S_PSI``, ``S_GAMMA``,
+        ``S_SPEED``, ``S_ARRIVAL_TIME``, ``F_STEP_LENGTH``; ``flags`` out rows
+        ``E_ACTIVE``, ``E_ARRIVED``.
+    """
+    t_dt = limits[L_DT, b, 0]
+    for u in range(status.shape[1]):
+        fly = status[b, u] == FLYING
+        flags[E_ACTIVE, b, u] = fly
+        if not fly:  # frozen where its flight ended
+            new_pos[b, u, 0] = pos[b, u, 0]
+            new_pos[b, u, 1] = pos[b, u, 1]
+            new_pos[b, u, 2] = pos[b, u, 2]
+            floats[S_PSI, b, u] = state[S_PSI, b, u]
+            floats[S_GAMMA, b, u] = state[S_GAMMA, b, u]
+            floats[S_SPEED, b, u] = state[S_SPEED, b, u]
+            floats[S_ARRIVAL_TIME, b, u] = state[S_ARRIVAL_TIME, b, u]
+            floats[F_STEP_LENGTH, b, u] = 0.0
+            flags[E_ARRIVED, b, u] = False
+            continue
+        p_psi, p_gamma, p_speed, dx, dy, dz = integrate(
+            # float(): float32 actions read as the doubles they are, compiled or not
+            saturate(float(actions[b, u, 0])), saturate(float(actions[b, u, 1])),
+            saturate(float(actions[b, u, 2])), state[S_PSI, b, u], t_dt,
+            limits[L_V_MIN, b, 0], limits[L_V_MAX, b, 0], limits[L_MAX_TURN, b, 0],
+            limits[L_MAX_CLIMB, b, 0], limits[L_MIN_TURN_RADIUS, b, 0],
+        )
+        hit, s_hit = arrival_fraction(pos, goals, b, u, dx, dy, dz,
+                                      limits[L_ARRIVAL_RADIUS, b, 0])
+        frac = s_hit if hit else 1.0
+        new_pos[b, u, 0] = pos[b, u, 0] + frac * dx
+        new_pos[b, u, 1] = pos[b, u, 1] + frac * dy
+        new_pos[b, u, 2] = pos[b, u, 2] + frac * dz
+        floats[S_PSI, b, u] = p_psi
+        floats[S_GAMMA, b, u] = p_gamma
+        floats[S_SPEED, b, u] = p_speed
+        floats[F_STEP_LENGTH, b, u] = frac * p_speed * t_dt
+        flags[E_ARRIVED, b, u] = hit
+        # interpolated inside the step
+        floats[S_ARRIVAL_TIME, b, u] = (time[b] + frac * t_dt if hit
+                                        else state[S_ARRIVAL_TIME, b, u])
+
+
+@kernel(inline="always")
+def _end_flights(b, goals, lower, upper, base_height, peaks, limits, state, status, new_pos,
+                 floats, flags, new_status, truncated):
+    """Steps 3-5's terminations of scenario ``b`` and the rest of its state: a UAV that
+    flew and did not arrive leaves the box, else crashes into the terrain, else collides
+    (the step's separation below ``collision_distance``), else times out at
+    ``max_steps``; the clearance, distance to the slot, path length and the minima so far.
+
+    :param goals: ``(B, U, 3)``; ``lower``, ``upper`` ``(B, 1, 3)`` the box;
+        ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)`` the terrain.
+    :param state: the state block and ``status`` ``(B, U)`` before the step.
+    :param new_pos: ``(B, U, 3)`` after it; ``floats`` and ``flags`` as :func:`_fly` and
+        :func:`separation` wrote them, out the rest of their rows; ``new_status`` ``(B, U)``
+        out; ``truncated`` ``(B,)`` the clock's.
+    """
+    collision = limits[L_COLLISION_DISTANCE, b, 0]
+    for u in range(status.shape[1]):
+        active = flags[E_ACTIVE, b, u]
+        if active:
+            height = terrain_clearance(new_pos, b, u, base_height, peaks)
+        else:  # frozen: the clearance computed where its flight ended
+            height = state[S_CLEARANCE, b, u]
+        floats[F_STEP_CLEARANCE, b, u] = height
+        going = active and not flags[E_ARRIVED, b, u]
+        oob = going and outside_box(new_pos, b, u, lower, upper)
+        going = going and not oob
+        crash = going and height <= 0.0
+        going = going and not crash
+        hit = going and floats[F_STEP_SEPARATION, b, u] < collision
+        flags[E_OUT_OF_BOUNDS, b, u] = oob
+        flags[E_CRASHED, b, u] = crash
+        flags[E_COLLIDED, b, u] = hit
+        gx = goals[b, u, 0] - new_pos[b, u, 0]
+        gy = goals[b, u, 1] - new_pos[b, u, 1]
+        gz = goals[b, u, 2] - new_pos[b, u, 2]
+        floats[S_GOAL_DIST, b, u] = math.sqrt(gx * gx + gy * gy + gz * gz)
+        floats[S_PATH_LENGTH, b, u] = (state[S_PATH_LENGTH, b, u]
+                                       + floats[F_STEP_LENGTH, b, u])
+        floats[S_CLEARANCE, b, u] = height
+        floats[S_MIN_CLEARANCE, b, u] = min(state[S_MIN_CLEARANCE, b, u], height)
+        floats[S_MIN_SEPARATION, b, u] = min(state[S_MIN_SEPARATION, b, u],
+                                             floats[F_STEP_SEPARATION, b, u])
+        if not active:
+            new_status[b, u] = status[b, u]
+        elif flags[E_ARRIVED, b, u]:
+            new_status[b, u] = ARRIVED
+        elif oob:
+            new_status[b, u] = OUT_OF_BOUNDS
+        elif crash:
+            new_status[b, u] = CRASHED
+        elif hit:
+            new_status[b, u] = COLLIDED
+        elif truncated[b]:
+            new_status[b, u] = TIMEOUT
+        else:
+            new_status[b, u] = FLYING
 
 
 @kernel
-def step_world(
-    actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, max_turn, max_climb,
-    min_turn_radius, collision_distance, arrival_radius, waiver_radius, max_steps,
-    any_waiver,
-    pos, psi, gamma, speed, status, arrival_time, path_length, clearance, min_clearance,
-    min_separation, time, steps,
-    new_pos, new_psi, new_gamma, new_speed, new_status, new_arrival_time, new_path_length,
-    new_clearance, new_goal_dist, new_min_clearance, new_min_separation, new_time,
-    new_steps,
-    active, step_length, step_clearance, step_separation, arrived, crashed, collided,
-    out_of_bounds, truncated,
-):
-    """One step of every scenario (:mod:`.core`'s steps 1-6): reads the state
-    (``pos`` ...), writes the next state (``new_*``) and the step's events.
+def step_world(actions, goals, lower, upper, base_height, peaks, limits, any_waiver,
+               pos, state, status, time, steps,
+               new_pos, floats, flags, new_status, new_time, new_steps, truncated):
+    """One step of every scenario (:mod:`.core`'s steps 1-6), in named stages per
+    scenario: the clock (:func:`_advance_clock`), the flights (:func:`_fly`), the pairs'
+    closest approaches (:func:`separation`), the terminations and the rest of the state
+    (:func:`_end_flights`).
 
-    Shapes as :class:`~uav_timewindow_env.core.BatchedCore` holds them: ``(B, U, 3)``,
-    ``(B, U)``, limits ``(B, 1)``, box ``(B, 1, 3)``, clock ``(B,)``.
+    :param actions: ``(B, U, 3)`` finite actions (clipped here).
+    :param goals: ``(B, U, 3)`` the slots; ``lower``, ``upper`` ``(B, 1, 3)`` the box;
+        ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)`` the terrain (Eq 1).
+    :param limits: ``(len(LIMITS), B, 1)`` the limit block (rows ``L_*``).
+    :param any_waiver: some scenario has a separation waiver radius ``> 0``.
+    :param pos: ``(B, U, 3)``, ``state`` ``(>= len(STATE_ROWS), B, U)`` (rows ``S_*``),
+        ``status`` ``(B, U)`` int8, ``time`` ``(B,)``, ``steps`` ``(B,)`` int64: before the
+        step.
+    :param new_pos: out, as ``pos``; ``floats`` ``(>= CORE_FLOATS, B, U)`` out, the state
+        after the step (rows ``S_*``) and the step's ``F_STEP_*`` rows; ``flags``
+        ``(>= CORE_FLAGS, B, U)`` out, rows ``E_ACTIVE`` ... ``E_OUT_OF_BOUNDS``;
+        ``new_status``, ``new_time``, ``new_steps`` out, as before the step;
+        ``truncated`` ``(B,)`` out.
     """
-    n_envs, n_uavs = psi.shape
+    n_envs = status.shape[0]
     for b in prange(n_envs):
-        t_dt = dt[b, 0]
-        new_time[b] = time[b] + t_dt
-        new_steps[b] = steps[b] + 1
-        truncated[b] = new_steps[b] >= max_steps[b, 0]
-        # 1-2: kinematics and arrival inside the step
-        for u in range(n_uavs):
-            fly = status[b, u] == FLYING
-            active[b, u] = fly
-            if not fly:  # frozen where its flight ended
-                new_pos[b, u, 0] = pos[b, u, 0]
-                new_pos[b, u, 1] = pos[b, u, 1]
-                new_pos[b, u, 2] = pos[b, u, 2]
-                new_psi[b, u] = psi[b, u]
-                new_gamma[b, u] = gamma[b, u]
-                new_speed[b, u] = speed[b, u]
-                new_arrival_time[b, u] = arrival_time[b, u]
-                step_length[b, u] = 0.0
-                arrived[b, u] = False
-                continue
-            p_psi, p_gamma, p_speed, dx, dy, dz = integrate(
-                # float(): float32 actions read as the doubles they are, compiled or not
-                saturate(float(actions[b, u, 0])), saturate(float(actions[b, u, 1])),
-                saturate(float(actions[b, u, 2])), psi[b, u], t_dt,
-                v_min[b, 0], v_max[b, 0], max_turn[b, 0], max_climb[b, 0],
-                min_turn_radius[b, 0],
-            )
-            hit, s_hit = arrival_fraction(pos, goals, b, u, dx, dy, dz, arrival_radius[b, 0])
-            frac = s_hit if hit else 1.0
-            new_pos[b, u, 0] = pos[b, u, 0] + frac * dx
-            new_pos[b, u, 1] = pos[b, u, 1] + frac * dy
-            new_pos[b, u, 2] = pos[b, u, 2] + frac * dz
-            new_psi[b, u] = p_psi
-            new_gamma[b, u] = p_gamma
-            new_speed[b, u] = p_speed
-            step_length[b, u] = frac * p_speed * t_dt
-            arrived[b, u] = hit
-            # interpolated inside the step
-            new_arrival_time[b, u] = time[b] + frac * t_dt if hit else arrival_time[b, u]
-        # 5: separation over the unique pairs
-        separation(pos, new_pos, active, goals, b, waiver_radius[b, 0], any_waiver,
-                   step_separation)
-        # 3-4: box and terrain; terminations; the rest of the state
-        for u in range(n_uavs):
-            if active[b, u]:
-                height = terrain_clearance(new_pos, b, u, base_height, peaks)
-            else:  # frozen: the clearance computed where its flight ended
-                height = clearance[b, u]
-            step_clearance[b, u] = height
-            going = active[b, u] and not arrived[b, u]
-            oob = going and outside_box(new_pos, b, u, lower, upper)
-            going = going and not oob
-            crash = going and height <= 0.0
-            going = going and not crash
-            hit = going and step_separation[b, u] < collision_distance[b, 0]
-            out_of_bounds[b, u] = oob
-            crashed[b, u] = crash
-            collided[b, u] = hit
-            gx = goals[b, u, 0] - new_pos[b, u, 0]
-            gy = goals[b, u, 1] - new_pos[b, u, 1]
-            gz = goals[b, u, 2] - new_pos[b, u, 2]
-            new_goal_dist[b, u] = math.sqrt(gx * gx + gy * gy + gz * gz)
-            new_path_length[b, u] = path_length[b, u] + step_length[b, u]
-            new_clearance[b, u] = height
-            new_min_clearance[b, u] = min(min_clearance[b, u], height)
-            new_min_separation[b, u] = min(min_separation[b, u], step_separation[b, u])
-            if not active[b, u]:
-                new_status[b, u] = status[b, u]
-            elif arrived[b, u]:
-                new_status[b, u] = ARRIVED
-            elif oob:
-                new_status[b, u] = OUT_OF_BOUNDS
-            elif crash:
-                new_status[b, u] = CRASHED
-            elif hit:
-                new_status[b, u] = COLLIDED
-            elif truncated[b]:
-                new_status[b, u] = TIMEOUT
-            else:
-                new_status[b, u] = FLYING
+        _advance_clock(b, limits, time, steps, new_time, new_steps, truncated)  # 6
+        _fly(b, actions, goals, limits, pos, state, status, time, new_pos, floats,
+             flags)  # 1-2
+        separation(pos, new_pos, flags, goals, b, limits[L_WAIVER_RADIUS, b, 0],
+                   any_waiver, floats)  # 5
+        _end_flights(b, goals, lower, upper, base_height, peaks, limits, state, status,
+                     new_pos, floats, flags, new_status, truncated)  # 3-5, 6
 
 
 step_world_parallel = _parallel_twin(step_world, "step_world_parallel")
@@ -661,132 +717,184 @@ def neighbour_flag(code):
     return 0.0
 
 
+@kernel(inline="always")
+def _own_features(b, u, pos, state, goals, windows, lower, limits, t, span_x, span_y,
+                  span_z, diagonal, horizon, z_scale, cos_p, sin_p, eta_err, eta_off, out):
+    """Features 0-16 of UAV ``u`` of scenario ``b`` (the table of :mod:`.observations`):
+    its position in the box, heading, climb, speed, the offset and distance to its slot,
+    the window's edges and the speed that arrives at its centre, the timing error at two
+    scales, the clearance. ``span_*`` the box's extents, ``diagonal`` its diagonal,
+    ``horizon`` the episode's length in seconds, ``z_scale`` 5 over the box's height,
+    ``t`` the clock; ``cos_p``, ``sin_p`` of
+    the heading; ``eta_err``, ``eta_off`` the eta's offset from the window centre, over
+    ``horizon`` and in seconds."""
+    x0 = pos[b, u, 0]
+    y0 = pos[b, u, 1]
+    z0 = pos[b, u, 2]
+    lo_v = limits[L_V_MIN, b, 0]
+    v_span = max(limits[L_V_MAX, b, 0] - lo_v, 1e-12)
+    lo = windows[b, u, 0]
+    hi = windows[b, u, 1]
+    left = 0.5 * (lo + hi) - t
+    to_go = max(state[S_GOAL_DIST, b, u] - limits[L_ARRIVAL_RADIUS, b, 0], 0.0)
+    on_time = to_go / left if left > 0.0 else math.inf
+    out[b, u, 0] = saturate(2.0 * (x0 - lower[b, 0, 0]) / span_x - 1.0)
+    out[b, u, 1] = saturate(2.0 * (y0 - lower[b, 0, 1]) / span_y - 1.0)
+    out[b, u, 2] = saturate(2.0 * (z0 - lower[b, 0, 2]) / span_z - 1.0)
+    out[b, u, 3] = saturate(cos_p)
+    out[b, u, 4] = saturate(sin_p)
+    out[b, u, 5] = saturate(state[S_GAMMA, b, u] / limits[L_MAX_CLIMB, b, 0])
+    out[b, u, 6] = saturate(2.0 * (state[S_SPEED, b, u] - lo_v) / v_span - 1.0)
+    out[b, u, 7] = saturate((goals[b, u, 0] - x0) / span_x)
+    out[b, u, 8] = saturate((goals[b, u, 1] - y0) / span_y)
+    out[b, u, 9] = saturate((goals[b, u, 2] - z0) / span_z)
+    out[b, u, 10] = saturate(state[S_GOAL_DIST, b, u] / diagonal)
+    out[b, u, 11] = saturate((lo - t) / horizon)
+    out[b, u, 12] = saturate((hi - t) / horizon)
+    out[b, u, 13] = saturate(2.0 * (on_time - lo_v) / v_span - 1.0)
+    out[b, u, 14] = saturate(eta_err)
+    out[b, u, 15] = saturate(eta_off / (hi - lo + 2.0 * limits[L_DT, b, 0]))
+    out[b, u, 16] = saturate(state[S_CLEARANCE, b, u] * z_scale)
+
+
+@kernel(inline="always")
+def _terrain_features(b, u, pos, goals, base_height, peaks, lookahead, look_at, look_unit,
+                      route, tan_climb, z_scale, d0, d1, sin_g, look_ground, route_ground,
+                      out):
+    """Features 17-21 of UAV ``u`` of scenario ``b``: the clearance under the look-ahead
+    probes along its flight direction (``d0``, ``d1``, ``sin_g`` its components), the
+    most the terrain rises above the straight line to the slot and the climb that line
+    would need against the climb limit (``tan_climb``). Both lines' terrain comes from
+    one :func:`two_line_heights` into the scratch rows ``look_ground``, ``route_ground``;
+    ``look_at[k]`` is probe ``k``'s point on the first line (multiples of ``look_unit``)."""
+    x0 = pos[b, u, 0]
+    y0 = pos[b, u, 1]
+    z0 = pos[b, u, 2]
+    gx = goals[b, u, 0] - x0
+    gy = goals[b, u, 1] - y0
+    gz = goals[b, u, 2] - z0
+    route_unit = route[0]
+    two_line_heights(x0, y0, look_unit * d0, look_unit * d1, route_unit * gx,
+                     route_unit * gy, base_height[b], peaks[b], look_ground, route_ground)
+    for k in range(lookahead.shape[0]):
+        pz = z0 + lookahead[k] * sin_g
+        out[b, u, 17 + k] = saturate((pz - look_ground[look_at[k]]) * z_scale)
+    climb_room = math.sqrt(gx * gx + gy * gy) * tan_climb
+    above_line = -math.inf
+    climb_need = -math.inf
+    for k in range(route.shape[0]):
+        s = route[k]
+        ground = route_ground[k]
+        above_line = max(above_line, ground - (z0 + s * gz))
+        climb_need = max(climb_need, (ground - z0) / max(s * climb_room, 1e-9))
+    out[b, u, 20] = saturate(above_line * z_scale)
+    out[b, u, 21] = saturate(climb_need)
+
+
+@kernel(inline="always")
+def _neighbour_features(b, u, pos, status, neighbours, neighbour_valid, vel_rows,
+                        eta_err_rows, span_x, span_y, span_z, two_v, out):
+    """Features ``22 + 8 k ...`` of UAV ``u`` of scenario ``b``, for each neighbour slot
+    ``k``: the neighbour's offset and relative velocity (``vel_rows`` ``(B, U, 3)``, over
+    ``two_v = 2 v_max``), its timing error (``eta_err_rows`` ``(B, U)``) and its status
+    flag; zeros for a padding slot or a failed neighbour."""
+    x0 = pos[b, u, 0]
+    y0 = pos[b, u, 1]
+    z0 = pos[b, u, 2]
+    for k in range(neighbours.shape[2]):
+        j = neighbours[b, u, k]
+        flag = neighbour_flag(status[b, j]) * (1.0 if neighbour_valid[b, u, k] else 0.0)
+        keep = 1.0 if flag > 0.0 else 0.0
+        at = _OWN + _NEIGHBOUR * k
+        out[b, u, at + 0] = saturate((pos[b, j, 0] - x0) / span_x * keep)
+        out[b, u, at + 1] = saturate((pos[b, j, 1] - y0) / span_y * keep)
+        out[b, u, at + 2] = saturate((pos[b, j, 2] - z0) / span_z * keep)
+        out[b, u, at + 3] = saturate((vel_rows[b, j, 0] - vel_rows[b, u, 0]) / two_v * keep)
+        out[b, u, at + 4] = saturate((vel_rows[b, j, 1] - vel_rows[b, u, 1]) / two_v * keep)
+        out[b, u, at + 5] = saturate((vel_rows[b, j, 2] - vel_rows[b, u, 2]) / two_v * keep)
+        out[b, u, at + 6] = saturate(eta_err_rows[b, j] * keep)
+        out[b, u, at + 7] = saturate(flag * keep)
+
+
 @kernel
-def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goals, windows,
-            lower, upper, base_height, peaks, dt, v_min, v_max, max_climb, arrival_radius,
-            max_steps, neighbours, neighbour_valid, lookahead, route, observed, out):
+def observe(eta, pos, state, status, time, goals, windows, lower, upper, base_height, peaks,
+            limits, neighbours, neighbour_valid, lookahead, route, observed, out):
     """Every UAV's observation (the table of :mod:`.observations`) into the float32
-    ``out`` ``(B, U, 22 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times,
-    ``route`` the fractions of the straight line to the slot where the terrain is probed.
-    A UAV without ``observed[b, u]`` (in a step: one that was no longer flying when it
-    began) gets zeros, the idle observation, and costs no terrain probes; its state still
-    enters its neighbours' observations.
-    The terrain along both lines comes from :func:`two_line_heights` (equal to Eq 1 point
-    by point up to rounding), so the ``lookahead`` distances must be whole multiples of
-    the first and ``route`` the multiples 1, 2, ... of its first entry (as
-    :mod:`.observations` asserts for ``LOOKAHEAD`` and ``ROUTE``)."""
-    n_envs, n_uavs = psi.shape
-    n_nb = neighbours.shape[2]
+    ``out`` ``(B, U, 22 + 8 K)``, in three stages per UAV: its own state
+    (:func:`_own_features`), the terrain ahead and toward its slot
+    (:func:`_terrain_features`), its neighbours (:func:`_neighbour_features`, once every
+    UAV's velocity and timing error of the scenario are known).
+
+    :param eta: ``(B, U)`` the estimated arrival times.
+    :param pos: ``(B, U, 3)``; ``state`` the state block (rows ``S_*``); ``status``
+        ``(B, U)``; ``time`` ``(B,)``.
+    :param goals: ``(B, U, 3)``; ``windows`` ``(B, U, 2)``; ``lower``, ``upper``
+        ``(B, 1, 3)``; ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)``; ``limits`` the
+        limit block (rows ``L_*``).
+    :param neighbours: ``(B, U, K)`` intp, ``neighbour_valid`` ``(B, U, K)`` bool: the
+        neighbour table.
+    :param lookahead: ``(3,)`` the look-ahead distances, whole multiples of the first;
+        ``route`` the fractions of the straight line to the slot where the terrain is
+        probed, the multiples 1, 2, ... of its first entry (as :mod:`.observations`
+        asserts for ``LOOKAHEAD`` and ``ROUTE``: the terrain along both lines comes from
+        :func:`two_line_heights`, equal to Eq 1 point by point up to rounding).
+    :param observed: ``(B, U)`` bool: a UAV without it (in a step: one that was no longer
+        flying when it began) gets zeros, the idle observation, and costs no terrain
+        probes; its state still enters its neighbours' observations.
+    """
+    n_envs, n_uavs = status.shape
     n_probe = lookahead.shape[0]
-    n_route = route.shape[0]
     # the probes as multiples of the first one (.observations checks that they are)
     look_unit = lookahead[0]
     n_look = round(lookahead[n_probe - 1] / look_unit)
     look_at = np.empty(n_probe, dtype=np.intp)
     for k in range(n_probe):
         look_at[k] = round(lookahead[k] / look_unit) - 1
-    route_unit = route[0]
     vel_rows = np.empty((n_envs, n_uavs, 3))  # scratch, a row per scenario
     eta_err_rows = np.empty((n_envs, n_uavs))
     look_rows = np.empty((n_envs, n_look))
-    route_rows = np.empty((n_envs, n_route))
+    route_rows = np.empty((n_envs, route.shape[0]))
     for b in prange(n_envs):
         look_ground = look_rows[b]
         route_ground = route_rows[b]
-        ex = upper[b, 0, 0] - lower[b, 0, 0]
-        ey = upper[b, 0, 1] - lower[b, 0, 1]
-        ez = upper[b, 0, 2] - lower[b, 0, 2]
-        diagonal = math.sqrt(ex * ex + ey * ey + ez * ez)
-        horizon = max_steps[b, 0] * dt[b, 0]
+        span_x = upper[b, 0, 0] - lower[b, 0, 0]
+        span_y = upper[b, 0, 1] - lower[b, 0, 1]
+        span_z = upper[b, 0, 2] - lower[b, 0, 2]
+        diagonal = math.sqrt(span_x * span_x + span_y * span_y + span_z * span_z)
+        horizon = limits[L_MAX_STEPS, b, 0] * limits[L_DT, b, 0]
+        z_scale = 5.0 / span_z
+        tan_climb = math.tan(limits[L_MAX_CLIMB, b, 0])
         t = time[b]
-        lo_v = v_min[b, 0]
-        v_span = max(v_max[b, 0] - lo_v, 1e-12)
-        z_scale = 5.0 / ez
-        tan_climb = math.tan(max_climb[b, 0])
         for u in range(n_uavs):
-            cos_g = math.cos(gamma[b, u])
-            sin_g = math.sin(gamma[b, u])
-            cos_p = math.cos(psi[b, u])
-            sin_p = math.sin(psi[b, u])
+            cos_g = math.cos(state[S_GAMMA, b, u])
+            sin_g = math.sin(state[S_GAMMA, b, u])
+            cos_p = math.cos(state[S_PSI, b, u])
+            sin_p = math.sin(state[S_PSI, b, u])
             d0 = cos_g * cos_p
             d1 = cos_g * sin_p
-            vel_rows[b, u, 0] = speed[b, u] * d0
-            vel_rows[b, u, 1] = speed[b, u] * d1
-            vel_rows[b, u, 2] = speed[b, u] * sin_g
-            lo = windows[b, u, 0]
-            hi = windows[b, u, 1]
-            t_c = 0.5 * (lo + hi)
+            speed = state[S_SPEED, b, u]
+            vel_rows[b, u, 0] = speed * d0
+            vel_rows[b, u, 1] = speed * d1
+            vel_rows[b, u, 2] = speed * sin_g
+            t_c = 0.5 * (windows[b, u, 0] + windows[b, u, 1])
             eta_off = 0.0 if math.isnan(eta[b, u]) else eta[b, u] - t_c
             eta_err_rows[b, u] = eta_off / horizon
             if not observed[b, u]:
                 for k in range(out.shape[2]):
                     out[b, u, k] = 0.0
                 continue
-            x0 = pos[b, u, 0]
-            y0 = pos[b, u, 1]
-            z0 = pos[b, u, 2]
-            left = t_c - t
-            to_go = max(goal_dist[b, u] - arrival_radius[b, 0], 0.0)
-            on_time = to_go / left if left > 0.0 else math.inf
-            out[b, u, 0] = saturate(2.0 * (x0 - lower[b, 0, 0]) / ex - 1.0)
-            out[b, u, 1] = saturate(2.0 * (y0 - lower[b, 0, 1]) / ey - 1.0)
-            out[b, u, 2] = saturate(2.0 * (z0 - lower[b, 0, 2]) / ez - 1.0)
-            out[b, u, 3] = saturate(cos_p)
-            out[b, u, 4] = saturate(sin_p)
-            out[b, u, 5] = saturate(gamma[b, u] / max_climb[b, 0])
-            out[b, u, 6] = saturate(2.0 * (speed[b, u] - lo_v) / v_span - 1.0)
-            out[b, u, 7] = saturate((goals[b, u, 0] - x0) / ex)
-            out[b, u, 8] = saturate((goals[b, u, 1] - y0) / ey)
-            out[b, u, 9] = saturate((goals[b, u, 2] - z0) / ez)
-            out[b, u, 10] = saturate(goal_dist[b, u] / diagonal)
-            out[b, u, 11] = saturate((lo - t) / horizon)
-            out[b, u, 12] = saturate((hi - t) / horizon)
-            out[b, u, 13] = saturate(2.0 * (on_time - lo_v) / v_span - 1.0)
-            out[b, u, 14] = saturate(eta_err_rows[b, u])
-            out[b, u, 15] = saturate(eta_off / (hi - lo + 2.0 * dt[b, 0]))
-            out[b, u, 16] = saturate(clearance[b, u] * z_scale)
-            gx = goals[b, u, 0] - x0
-            gy = goals[b, u, 1] - y0
-            gz = goals[b, u, 2] - z0
-            # the terrain under the look-ahead probes and along the line to the slot
-            two_line_heights(x0, y0, look_unit * d0, look_unit * d1, route_unit * gx,
-                             route_unit * gy, base_height[b], peaks[b], look_ground,
-                             route_ground)
-            for k in range(n_probe):
-                step = lookahead[k]
-                pz = z0 + step * sin_g
-                ground = look_ground[look_at[k]]
-                out[b, u, 17 + k] = saturate((pz - ground) * z_scale)
-            climb_room = math.sqrt(gx * gx + gy * gy) * tan_climb
-            above_line = -math.inf
-            climb_need = -math.inf
-            for k in range(n_route):
-                s = route[k]
-                ground = route_ground[k]
-                above_line = max(above_line, ground - (z0 + s * gz))
-                climb_need = max(climb_need, (ground - z0) / max(s * climb_room, 1e-9))
-            out[b, u, 20] = saturate(above_line * z_scale)
-            out[b, u, 21] = saturate(climb_need)
-        two_v = 2.0 * v_max[b, 0]
+            _own_features(b, u, pos, state, goals, windows, lower, limits, t, span_x, span_y,
+                          span_z, diagonal, horizon, z_scale, cos_p, sin_p,
+                          eta_err_rows[b, u], eta_off, out)
+            _terrain_features(b, u, pos, goals, base_height, peaks, lookahead, look_at,
+                              look_unit, route, tan_climb, z_scale, d0, d1, sin_g,
+                              look_ground, route_ground, out)
+        two_v = 2.0 * limits[L_V_MAX, b, 0]
         for u in range(n_uavs):
-            if not observed[b, u]:
-                continue
-            x0 = pos[b, u, 0]
-            y0 = pos[b, u, 1]
-            z0 = pos[b, u, 2]
-            for k in range(n_nb):
-                j = neighbours[b, u, k]
-                flag = neighbour_flag(status[b, j]) * (1.0 if neighbour_valid[b, u, k] else 0.0)
-                keep = 1.0 if flag > 0.0 else 0.0
-                at = _OWN + _NEIGHBOUR * k
-                out[b, u, at + 0] = saturate((pos[b, j, 0] - x0) / ex * keep)
-                out[b, u, at + 1] = saturate((pos[b, j, 1] - y0) / ey * keep)
-                out[b, u, at + 2] = saturate((pos[b, j, 2] - z0) / ez * keep)
-                out[b, u, at + 3] = saturate((vel_rows[b, j, 0] - vel_rows[b, u, 0]) / two_v * keep)
-                out[b, u, at + 4] = saturate((vel_rows[b, j, 1] - vel_rows[b, u, 1]) / two_v * keep)
-                out[b, u, at + 5] = saturate((vel_rows[b, j, 2] - vel_rows[b, u, 2]) / two_v * keep)
-                out[b, u, at + 6] = saturate(eta_err_rows[b, j] * keep)
-                out[b, u, at + 7] = saturate(flag * keep)
+            if observed[b, u]:
+                _neighbour_features(b, u, pos, status, neighbours, neighbour_valid,
+                                    vel_rows, eta_err_rows, span_x, span_y, span_z, two_v,
+                                    out)
 
 
 observe_parallel = _parallel_twin(observe, "observe_parallel")
@@ -835,100 +943,128 @@ def sync_potentials(offset, member, out):
         out[b] = sync_potential(offset[b], member[b])
 
 
-@kernel
-def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length, clearance,
-                 min_separation, dist_prev, dist_new, eta_prev, eta_new, failed_before, time,
-                 windows, dt, v_min, v_max, min_height, safe_distance, arrival_radius,
-                 fitness_rate, weights, centre_target, speed_estimate, parts, total):
-    """The reward parts of :mod:`.rewards` into ``parts`` ``(N_PARTS, B, U)`` (rows
-    ``P_*`` of :mod:`.layouts`) and their sum, in that order, into ``total`` ``(B, U)``.
+@kernel(inline="always")
+def _team_offsets(b, flags, floats, eta_prev, failed_before, windows, off_prev, off_new,
+                  member):
+    """The team potential's inputs of scenario ``b``: each UAV's offset of its estimated
+    arrival from its own window's centre before (``off_prev``) and after the step
+    (``off_new``; a UAV failing now keeps its last eta), and which UAVs count (``member``:
+    not failed before the step), each ``(U,)`` out."""
+    for u in range(member.shape[0]):
+        member[u] = not failed_before[b, u]
+        failed = flags[E_CRASHED, b, u] or flags[E_COLLIDED, b, u] or flags[
+            E_OUT_OF_BOUNDS, b, u]
+        centre = 0.5 * (windows[b, u, 0] + windows[b, u, 1])
+        kept = eta_prev[b, u] if failed else floats[F_ETA, b, u]
+        off_prev[u] = eta_prev[b, u] - centre
+        off_new[u] = kept - centre
 
-    ``weights`` ``(len(WEIGHTS),)``: rows of :data:`.layouts.WEIGHTS`. ``time`` is the
-    clock after the step.
+
+@kernel(inline="always")
+def _window_part(b, u, flags, floats, state, eta_prev, windows, limits, t_new, g, inv_tau,
+                 w_window, w_bonus, centre_target, speed_estimate):
+    """The ``window`` part of UAV ``u`` of scenario ``b``, which flew and did not fail in
+    the step: the window potential paid as ``g Phi' - Phi`` (its error from
+    :func:`timing_error` of the arrival times it can still reach, or of its eta with
+    ``speed_estimate``), plus the bonus on an arrival inside the window. ``t_new`` the
+    clock after the step."""
+    t_dt = limits[L_DT, b, 0]
+    v_min = limits[L_V_MIN, b, 0]
+    v_max = limits[L_V_MAX, b, 0]
+    radius = limits[L_ARRIVAL_RADIUS, b, 0]
+    lo = windows[b, u, 0]
+    hi = windows[b, u, 1]
+    arrived = flags[E_ARRIVED, b, u]
+    eta_kept = floats[F_ETA, b, u]  # not failed now
+    if speed_estimate:
+        early_prev = late_prev = eta_prev[b, u]
+        early_new = late_new = eta_kept
+    else:  # the interval of arrival times reachable at admissible speeds
+        left_prev = max(state[S_GOAL_DIST, b, u] - radius, 0.0)
+        left_new = max(floats[S_GOAL_DIST, b, u] - radius, 0.0)
+        early_prev = t_new - t_dt + left_prev / v_max
+        late_prev = t_new - t_dt + left_prev / v_min
+        if arrived:
+            early_new = late_new = eta_kept
+        else:
+            early_new = t_new + left_new / v_max
+            late_new = t_new + left_new / v_min
+    err_prev = timing_error(early_prev, late_prev, lo, hi, centre_target)
+    err_new = timing_error(early_new, late_new, lo, hi, centre_target)
+    in_window = arrived and timing_error(eta_kept, eta_kept, lo, hi, False) == 0.0
+    return w_window * (err_prev - g * err_new) * inv_tau + (
+        w_bonus * (1.0 if in_window else 0.0))
+
+
+@kernel
+def reward_parts(flags, floats, state, eta_prev, failed_before, time, windows, limits,
+                 weights, centre_target, speed_estimate):
+    """The reward parts of :mod:`.rewards`, one line a part, into rows ``F_FIRST_PART +
+    P_*`` of ``floats`` and their sum, in the parts' order, into its row ``F_REWARD``.
+
+    :param flags: ``(len(FLAG_ROWS), B, U)`` the step's events (``E_ACTIVE`` ...
+        ``E_OUT_OF_BOUNDS``); ``floats`` ``(len(FLOAT_ROWS), B, U)`` the step's output up
+        to ``F_ETA``; ``state`` the state block before the step; ``eta_prev`` ``(B, U)``
+        the estimated arrival times before it; ``failed_before`` ``(B, U)`` UAVs failed
+        before it.
+    :param time: ``(B,)`` the clock after the step; ``windows`` ``(B, U, 2)``; ``limits``
+        the limit block.
+    :param weights: ``(len(WEIGHTS),)`` rows :data:`.layouts.WEIGHTS`.
+    :param centre_target, speed_estimate: ``RewardWeights.window_target == "centre"``,
+        ``window_estimate == "speed"``.
     """
-    w_progress = weights[P_PROGRESS]
-    w_step = weights[P_STEP_COST]
-    w_clear = weights[P_CLEARANCE]
-    w_sep = weights[P_SEPARATION]
-    w_crash = weights[P_CRASH]
-    w_arrival = weights[P_ARRIVAL]
-    w_window = weights[P_WINDOW]
-    w_sync = weights[P_SYNC]
-    w_bonus = weights[W_WINDOW_BONUS]
-    time_scale = weights[W_TIME_SCALE]
     g = weights[W_SHAPING_GAMMA]
-    n_envs, n_uavs = active.shape
+    n_envs, n_uavs = failed_before.shape
     off_prev_rows = np.empty((n_envs, n_uavs))  # scratch, a row per scenario
     off_new_rows = np.empty((n_envs, n_uavs))
     member_rows = np.empty((n_envs, n_uavs), dtype=np.bool_)
     for b in prange(n_envs):
+        t_dt = limits[L_DT, b, 0]
+        inv_step = 1.0 / (limits[L_V_MAX, b, 0] * t_dt)
+        inv_tau = 1.0 / (weights[W_TIME_SCALE] * t_dt)
+        lim_h = limits[L_MIN_HEIGHT, b, 0]
+        lim_s = limits[L_SAFE_DISTANCE, b, 0]
+        # the team potential on the offsets from each UAV's own window centre
         off_prev = off_prev_rows[b]
         off_new = off_new_rows[b]
         member = member_rows[b]
-        t_dt = dt[b, 0]
-        inv_step = 1.0 / (v_max[b, 0] * t_dt)
-        inv_tau = 1.0 / (time_scale * t_dt)
-        lim_h = min_height[b, 0]
-        lim_s = safe_distance[b, 0]
-        radius = arrival_radius[b, 0]
-        t_new = time[b]
-        # the team potential on the offsets from each UAV's own window centre; a UAV
-        # failing now keeps its last eta
-        for u in range(n_uavs):
-            member[u] = not failed_before[b, u]
-            failed = crashed[b, u] or collided[b, u] or out_of_bounds[b, u]
-            centre = 0.5 * (windows[b, u, 0] + windows[b, u, 1])
-            kept = eta_prev[b, u] if failed else eta_new[b, u]
-            off_prev[u] = eta_prev[b, u] - centre
-            off_new[u] = kept - centre
+        _team_offsets(b, flags, floats, eta_prev, failed_before, windows, off_prev, off_new,
+                      member)
         psi_delta = g * sync_potential(off_new, member) - sync_potential(off_prev, member)
-        sync = -(w_sync * psi_delta) * inv_tau
+        sync = -(weights[P_SYNC] * psi_delta) * inv_tau
         for u in range(n_uavs):
-            act = 1.0 if active[b, u] else 0.0
-            failed = crashed[b, u] or collided[b, u] or out_of_bounds[b, u]
-            timed = active[b, u] and not failed
-            clear_v = min(max(lim_h - clearance[b, u], 0.0) / max(lim_h, 1e-12), 1.0)
-            sep_v = min(max(lim_s - min_separation[b, u], 0.0) / max(lim_s, 1e-12), 1.0)
-            lo = windows[b, u, 0]
-            hi = windows[b, u, 1]
+            act = 1.0 if flags[E_ACTIVE, b, u] else 0.0
+            failed = flags[E_CRASHED, b, u] or flags[E_COLLIDED, b, u] or flags[
+                E_OUT_OF_BOUNDS, b, u]
+            timed = flags[E_ACTIVE, b, u] and not failed
+            clear_v = min(max(lim_h - floats[F_STEP_CLEARANCE, b, u], 0.0) / max(lim_h, 1e-12),
+                          1.0)
+            sep_v = min(max(lim_s - floats[F_STEP_SEPARATION, b, u], 0.0) / max(lim_s, 1e-12),
+                        1.0)
             window = 0.0
             if timed:
-                eta_kept = eta_new[b, u]  # timed: not failed now
-                if speed_estimate:
-                    early_prev = late_prev = eta_prev[b, u]
-                    early_new = late_new = eta_kept
-                else:  # the interval of arrival times reachable at admissible speeds
-                    left_prev = max(dist_prev[b, u] - radius, 0.0)
-                    left_new = max(dist_new[b, u] - radius, 0.0)
-                    early_prev = t_new - t_dt + left_prev / v_max[b, 0]
-                    late_prev = t_new - t_dt + left_prev / v_min[b, 0]
-                    if arrived[b, u]:
-                        early_new = late_new = eta_kept
-                    else:
-                        early_new = t_new + left_new / v_max[b, 0]
-                        late_new = t_new + left_new / v_min[b, 0]
-                err_prev = timing_error(early_prev, late_prev, lo, hi, centre_target)
-                err_new = timing_error(early_new, late_new, lo, hi, centre_target)
-                in_window = arrived[b, u] and max(lo - eta_kept, 0.0) + max(
-                    eta_kept - hi, 0.0) == 0.0
-                window = w_window * (err_prev - g * err_new) * inv_tau + (
-                    w_bonus * (1.0 if in_window else 0.0)
-                )
-            parts[P_PROGRESS, b, u] = (w_progress * (dist_prev[b, u] - g * dist_new[b, u])
-                                       * inv_step * act)
-            parts[P_STEP_COST, b, u] = (-w_step * fitness_rate[b, 0] * step_length[b, u]
-                                        * inv_step)
-            parts[P_CLEARANCE, b, u] = -w_clear * clear_v * act
-            parts[P_SEPARATION, b, u] = -w_sep * sep_v
-            parts[P_CRASH, b, u] = -w_crash * (1.0 if failed else 0.0)
-            parts[P_ARRIVAL, b, u] = w_arrival * (1.0 if arrived[b, u] else 0.0)
-            parts[P_WINDOW, b, u] = window
-            parts[P_SYNC, b, u] = sync * (1.0 if timed else 0.0)
+                window = _window_part(b, u, flags, floats, state, eta_prev, windows, limits,
+                                      time[b], g, inv_tau, weights[P_WINDOW],
+                                      weights[W_WINDOW_BONUS], centre_target,
+                                      speed_estimate)
+            floats[F_FIRST_PART + P_PROGRESS, b, u] = weights[P_PROGRESS] * (
+                state[S_GOAL_DIST, b, u] - g * floats[S_GOAL_DIST, b, u]) * inv_step * act
+            floats[F_FIRST_PART + P_STEP_COST, b, u] = (
+                -weights[P_STEP_COST] * limits[L_FITNESS_RATE, b, 0]
+                * floats[F_STEP_LENGTH, b, u] * inv_step)
+            floats[F_FIRST_PART + P_CLEARANCE, b, u] = -weights[P_CLEARANCE] * clear_v * act
+            floats[F_FIRST_PART + P_SEPARATION, b, u] = -weights[P_SEPARATION] * sep_v
+            floats[F_FIRST_PART + P_CRASH, b, u] = -weights[P_CRASH] * (
+                1.0 if failed else 0.0)
+            floats[F_FIRST_PART + P_ARRIVAL, b, u] = weights[P_ARRIVAL] * (
+                1.0 if flags[E_ARRIVED, b, u] else 0.0)
+            floats[F_FIRST_PART + P_WINDOW, b, u] = window
+            floats[F_FIRST_PART + P_SYNC, b, u] = sync * (1.0 if timed else 0.0)
             # the sum in the parts' order
-            acc = parts[0, b, u]
-            for k in range(1, N_PARTS):
-                acc += parts[k, b, u]
-            total[b, u] = acc
+            acc = floats[F_FIRST_PART, b, u]
+            for k in range(F_FIRST_PART + 1, F_END_PARTS):
+                acc += floats[k, b, u]
+            floats[F_REWARD, b, u] = acc
 
 
 reward_parts_parallel = _parallel_twin(reward_parts, "reward_parts_parallel")
@@ -964,53 +1100,27 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
             for k in range(3):
                 if not math.isfinite(actions[b, u, k]):
                     return False
-    dt = limits[L_DT]
-    v_min = limits[L_V_MIN]
-    v_max = limits[L_V_MAX]
-    arrival_radius = limits[L_ARRIVAL_RADIUS]
     failed_before = np.empty((n_envs, n_uavs), dtype=np.bool_)
     for b in range(n_envs):
         for u in range(n_uavs):
             code = status[b, u]
             failed_before[b, u] = CRASHED <= code <= OUT_OF_BOUNDS
-    step_world(
-        actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max,
-        limits[L_MAX_TURN], limits[L_MAX_CLIMB], limits[L_MIN_TURN_RADIUS],
-        limits[L_COLLISION_DISTANCE], arrival_radius, limits[L_WAIVER_RADIUS],
-        limits[L_MAX_STEPS], any_waiver,
-        pos, state[S_PSI], state[S_GAMMA], state[S_SPEED], status, state[S_ARRIVAL_TIME],
-        state[S_PATH_LENGTH], state[S_CLEARANCE], state[S_MIN_CLEARANCE],
-        state[S_MIN_SEPARATION], time, steps,
-        new_pos, floats[S_PSI], floats[S_GAMMA], floats[S_SPEED], new_status,
-        floats[S_ARRIVAL_TIME], floats[S_PATH_LENGTH], floats[S_CLEARANCE],
-        floats[S_GOAL_DIST], floats[S_MIN_CLEARANCE], floats[S_MIN_SEPARATION], new_time,
-        new_steps,
-        flags[E_ACTIVE], floats[F_STEP_LENGTH], floats[F_STEP_CLEARANCE],
-        floats[F_STEP_SEPARATION], flags[E_ARRIVED], flags[E_CRASHED], flags[E_COLLIDED],
-        flags[E_OUT_OF_BOUNDS], truncated,
-    )
-    estimated_arrival(new_time, floats[S_GOAL_DIST], arrival_radius, floats[S_SPEED],
-                      new_status, floats[S_ARRIVAL_TIME], floats[F_ETA])
-    reward_parts(
-        flags[E_ACTIVE], flags[E_ARRIVED], flags[E_CRASHED], flags[E_COLLIDED],
-        flags[E_OUT_OF_BOUNDS], floats[F_STEP_LENGTH], floats[F_STEP_CLEARANCE],
-        floats[F_STEP_SEPARATION], state[S_GOAL_DIST], floats[S_GOAL_DIST], eta,
-        floats[F_ETA], failed_before, new_time, windows, dt, v_min, v_max,
-        limits[L_MIN_HEIGHT], limits[L_SAFE_DISTANCE], arrival_radius,
-        limits[L_FITNESS_RATE], weights, centre_target, speed_estimate,
-        floats[F_FIRST_PART:F_END_PARTS], floats[F_REWARD],
-    )
+    step_world(actions, goals, lower, upper, base_height, peaks, limits, any_waiver,
+               pos, state, status, time, steps,
+               new_pos, floats, flags, new_status, new_time, new_steps, truncated)
+    estimated_arrival(new_time, floats[S_GOAL_DIST], limits[L_ARRIVAL_RADIUS],
+                      floats[S_SPEED], new_status, floats[S_ARRIVAL_TIME], floats[F_ETA])
+    reward_parts(flags, floats, state, eta, failed_before, new_time, windows, limits,
+                 weights, centre_target, speed_estimate)
     for b in range(n_envs):
         for u in range(n_uavs):
             ended = (flags[E_ARRIVED, b, u] or flags[E_CRASHED, b, u]
                      or flags[E_COLLIDED, b, u] or flags[E_OUT_OF_BOUNDS, b, u])
             flags[E_TERMINATED, b, u] = ended
             flags[E_TRUNCATED, b, u] = flags[E_ACTIVE, b, u] and not ended and truncated[b]
-    observe(floats[F_ETA], new_pos, floats[S_PSI], floats[S_GAMMA], floats[S_SPEED],
-            new_status, floats[S_CLEARANCE], floats[S_GOAL_DIST], new_time, goals, windows,
-            lower, upper, base_height, peaks, dt, v_min, v_max, limits[L_MAX_CLIMB],
-            arrival_radius, limits[L_MAX_STEPS], neighbours, neighbour_valid, lookahead,
-            route, flags[E_ACTIVE], obs)  # observed: the UAVs that flew
+    observe(floats[F_ETA], new_pos, floats, new_status, new_time, goals, windows, lower,
+            upper, base_height, peaks, limits, neighbours, neighbour_valid, lookahead, route,
+            flags[E_ACTIVE], obs)  # observed: the UAVs that flew
     return True
 
 

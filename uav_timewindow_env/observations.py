@@ -151,10 +151,8 @@ def observe(core: BatchedCore | CoreRows, eta: np.ndarray,
     out = np.empty((b, u, observation_size(k)), dtype=np.float32)
     kernel = kernels.observe_parallel if use_parallel(b, core.threads) else kernels.observe
     kernel(
-        eta, core.pos, core.psi, core.gamma, core.speed, core.status, core.clearance,
-        core.goal_dist, core.time, core.goals, core.windows, core.lower, core.upper,
-        core.base_height, core.peaks, core.dt, core.v_min, core.v_max, core.max_climb,
-        core.arrival_radius, core.max_steps, core.neighbours, core.neighbour_valid,
-        LOOKAHEAD, ROUTE, observed, out,
+        eta, core.pos, core.state_block, core.status, core.time, core.goals, core.windows,
+        core.lower, core.upper, core.base_height, core.peaks, core.limit_block,
+        core.neighbours, core.neighbour_valid, LOOKAHEAD, ROUTE, observed, out,
     )
     return out

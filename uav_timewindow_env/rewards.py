@@ -74,9 +74,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .core import BatchedCore, StepEvents
 from .layouts import REWARD_PARTS, WEIGHTS
-from .threads import use_parallel
 from .validation import check_non_negative_fields
 
 __all__ = [
@@ -84,7 +82,6 @@ __all__ = [
     "WINDOW_ESTIMATES",
     "WINDOW_TARGETS",
     "RewardWeights",
-    "compute_rewards",
     "sync_potential",
     "timing_error",
     "window_distance",
@@ -199,60 +196,3 @@ def _weight_vector(weights: RewardWeights) -> np.ndarray:
     """The numbers of ``weights`` as :func:`.kernels.reward_parts` reads them: the rows of
     :data:`.layouts.WEIGHTS`, each the field of that name."""
     return np.array([getattr(weights, name) for name in WEIGHTS], dtype=np.float64)
-
-
-def reward_arrays(
-    core: BatchedCore,
-    events: StepEvents,
-    weights: RewardWeights,
-    dist_prev: np.ndarray,
-    dist_new: np.ndarray,
-    eta_prev: np.ndarray,
-    eta_new: np.ndarray,
-    failed_before: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`compute_rewards` as arrays, for callers that hold the arguments as the core
-    makes them (C-contiguous ``(B, U)``; :class:`.BatchedEnv` does): the parts
-    ``(8, B, U)`` in ``REWARD_PARTS`` order and their sum ``(B, U)``. Nothing is checked."""
-    b, u = core.n_envs, core.n_uavs
-    parts = np.empty((len(REWARD_PARTS), b, u))
-    total = np.empty((b, u))
-    kernel = (kernels.reward_parts_parallel if use_parallel(b, core.threads)
-              else kernels.reward_parts)
-    kernel(
-        events.active, events.arrived, events.crashed, events.collided, events.out_of_bounds,
-        events.step_length, events.clearance, events.min_separation, dist_prev, dist_new,
-        eta_prev, eta_new, failed_before, core.time, core.windows, core.dt, core.v_min,
-        core.v_max, core.min_height, core.safe_distance, core.arrival_radius,
-        core.fitness_rate, _weight_vector(weights), weights.window_target == "centre",
-        weights.window_estimate == "speed", parts, total,
-    )
-    return parts, total
-
-
-def compute_rewards(
-    core: BatchedCore,
-    events: StepEvents,
-    weights: RewardWeights,
-    dist_prev: np.ndarray,
-    dist_new: np.ndarray,
-    eta_prev: np.ndarray,
-    eta_new: np.ndarray,
-    failed_before: np.ndarray,
-) -> dict[str, np.ndarray]:
-    """The named reward parts, each ``(B, U)``, zero for UAVs that did not fly this step.
-
-    :param dist_prev, dist_new: distance to the slot before and after the step.
-    :param eta_prev, eta_new: estimated arrival times before and after.
-    :param failed_before: ``(B, U)`` UAVs that had failed before this step.
-    """
-    shape = (core.n_envs, core.n_uavs)
-    arrays = [np.ascontiguousarray(a, dtype=np.float64)
-              for a in (dist_prev, dist_new, eta_prev, eta_new)]
-    arrays.append(np.ascontiguousarray(failed_before, dtype=bool))
-    names = ("dist_prev", "dist_new", "eta_prev", "eta_new", "failed_before")
-    for name, a in zip(names, arrays, strict=True):
-        if a.shape != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-    parts, _ = reward_arrays(core, events, weights, *arrays)
-    return dict(zip(REWARD_PARTS, parts, strict=True))
