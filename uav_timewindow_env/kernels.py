@@ -114,6 +114,7 @@ __all__ = [
     "place_peaks",
     "reward_parts",
     "reward_parts_parallel",
+    "sphere_entry_arcs",
     "step_env",
     "step_env_parallel",
     "step_world",
@@ -121,7 +122,9 @@ __all__ = [
     "sync_potentials",
     "terrain_heights",
     "timing_errors",
+    "turn_limits",
     "two_line_heights",
+    "wrap_angles",
 ]
 
 # status codes (re-exported by .core, which documents them)
@@ -165,6 +168,32 @@ def wrap_angle(a):
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
+@kernel
+def wrap_angles(a, out):
+    """:func:`wrap_angle` of every entry of ``a`` into ``out`` (both ``(N,)``)."""
+    for n in range(a.shape[0]):
+        out[n] = wrap_angle(a[n])
+
+
+@kernel(inline="always")
+def turn_limit(speed, gamma, dt, max_turn, min_turn_radius):
+    """The largest heading change (radians) in one step at ``speed`` and climb angle
+    ``gamma``: ``max_turn``, or less where the radius limit (Eq 4) allows less, ``speed
+    cos(gamma) dt / min_turn_radius`` (none with ``min_turn_radius = 0``)."""
+    if min_turn_radius > 0.0:
+        by_radius = speed * math.cos(gamma) * dt / min_turn_radius
+    else:  # no radius limit (x / 0 = inf, also where the kernels run as Python)
+        by_radius = math.inf
+    return min(max_turn, by_radius)
+
+
+@kernel
+def turn_limits(speed, gamma, dt, max_turn, min_turn_radius, out):
+    """:func:`turn_limit` of ``N`` UAVs (all arrays ``(N,)``)."""
+    for n in range(speed.shape[0]):
+        out[n] = turn_limit(speed[n], gamma[n], dt[n], max_turn[n], min_turn_radius[n])
+
+
 @kernel(inline="always")
 def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
               min_turn_radius):
@@ -172,13 +201,8 @@ def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
     speed = v_min + 0.5 * (throttle + 1.0) * (v_max - v_min)
     gamma = climb * max_climb
     step = speed * dt
-    cos_g = math.cos(gamma)
-    horiz = step * cos_g
-    if min_turn_radius > 0.0:
-        by_radius = speed * cos_g * dt / min_turn_radius
-    else:  # no radius limit (x / 0 = inf, also where the kernels run as Python)
-        by_radius = math.inf
-    new_psi = wrap_angle(psi + turn * min(max_turn, by_radius))
+    horiz = step * math.cos(gamma)
+    new_psi = wrap_angle(psi + turn * turn_limit(speed, gamma, dt, max_turn, min_turn_radius))
     return (new_psi, gamma, speed, horiz * math.cos(new_psi), horiz * math.sin(new_psi),
             step * math.sin(gamma))
 
@@ -435,14 +459,11 @@ def place_peaks(uniform, box, ranges, max_tries, x, y, current, ceiling, peaks, 
 
 
 @kernel(inline="always")
-def arrival_fraction(pos, goals, b, u, dx, dy, dz, radius):
-    """Where UAV ``u``'s segment ``p -> p + d`` (``p = pos[b, u]``) first meets its slot
-    sphere: ``(arrives, s)``, ``s`` in ``[0, 1]`` the fraction of the step flown when it
-    arrives."""
-    rx = pos[b, u, 0] - goals[b, u, 0]
-    ry = pos[b, u, 1] - goals[b, u, 1]
-    rz = pos[b, u, 2] - goals[b, u, 2]
-    a = dx * dx + dy * dy + dz * dz  # >= (v_min dt)^2 > 0
+def sphere_hit(rx, ry, rz, dx, dy, dz, radius):
+    """Where the segment ``p -> p + d`` first meets the sphere of ``radius`` around ``c``,
+    ``r = p - c``: ``(meets, s)``, ``s`` in ``[0, 1]`` the fraction of the segment before
+    it (0 when ``p`` lies inside). A segment of length 0 meets it only from inside."""
+    a = max(dx * dx + dy * dy + dz * dz, 1e-300)
     half_b = rx * dx + ry * dy + rz * dz
     c = rx * rx + ry * ry + rz * rz - radius * radius
     disc = half_b * half_b - a * c
@@ -450,6 +471,36 @@ def arrival_fraction(pos, goals, b, u, dx, dy, dz, radius):
     if c <= 0.0:
         s = 0.0
     return disc >= 0.0 and 0.0 <= s <= 1.0, s
+
+
+@kernel(inline="always")
+def arrival_fraction(pos, goals, b, u, dx, dy, dz, radius):
+    """Where UAV ``u``'s segment ``p -> p + d`` (``p = pos[b, u]``) first meets its slot
+    sphere (:func:`sphere_hit`): ``(arrives, s)``, ``s`` in ``[0, 1]`` the fraction of
+    the step flown when it arrives."""
+    return sphere_hit(pos[b, u, 0] - goals[b, u, 0], pos[b, u, 1] - goals[b, u, 1],
+                      pos[b, u, 2] - goals[b, u, 2], dx, dy, dz, radius)
+
+
+@kernel
+def sphere_entry_arcs(paths, centres, radius, out):
+    """The arc length along each polyline ``paths[n]`` ``(P, 3)`` at which it first
+    comes within ``radius`` of ``centres[n]`` (:func:`sphere_hit` per segment, in
+    order), ``inf`` where it never does, into ``out`` ``(N,)``."""
+    for n in range(paths.shape[0]):
+        best = math.inf
+        acc = 0.0
+        for i in range(paths.shape[1] - 1):
+            dx = paths[n, i + 1, 0] - paths[n, i, 0]
+            dy = paths[n, i + 1, 1] - paths[n, i, 1]
+            dz = paths[n, i + 1, 2] - paths[n, i, 2]
+            length = math.sqrt(dx * dx + dy * dy + dz * dz)
+            acc += length
+            hit, s = sphere_hit(paths[n, i, 0] - centres[n, 0], paths[n, i, 1] - centres[n, 1],
+                                paths[n, i, 2] - centres[n, 2], dx, dy, dz, radius)
+            if hit:
+                best = min(best, (acc - length) + s * length)
+        out[n] = best
 
 
 @kernel(inline="always")

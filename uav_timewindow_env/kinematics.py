@@ -34,9 +34,25 @@ from . import kernels
 __all__ = ["integrate", "speed_to_action", "turn_limit", "wrap_angle"]
 
 
+def _flat(arrays: list[np.ndarray], tails: list[tuple[int, ...]]
+          ) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    """The common batch shape of ``arrays`` (each with its trailing ``tails`` shape) and
+    each broadcast to it and flattened, C-contiguous and writable, for a kernel."""
+    shape = np.broadcast_shapes(*(a.shape[: a.ndim - len(t)] for a, t in
+                                  zip(arrays, tails, strict=True)))
+    n = math.prod(shape)
+    return shape, [np.require(np.broadcast_to(a, (*shape, *t)).reshape(n, *t),
+                              requirements=("C", "W"))
+                   for a, t in zip(arrays, tails, strict=True)]
+
+
 def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to ``[-pi, pi)``."""
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
+    """Wrap angles to ``[-pi, pi)`` (:func:`.kernels.wrap_angle`, any shape)."""
+    a = np.asarray(a, dtype=np.float64)
+    shape, (flat,) = _flat([a], [()])
+    out = np.empty(flat.shape)
+    kernels.wrap_angles(flat, out)
+    return out.reshape(shape)
 
 
 def turn_limit(
@@ -46,10 +62,14 @@ def turn_limit(
     max_turn: np.ndarray | float,
     min_turn_radius: np.ndarray | float,
 ) -> np.ndarray:
-    """Largest heading change (radians) allowed in one step at this speed and climb angle."""
-    with np.errstate(divide="ignore", over="ignore"):
-        by_radius = speed * np.cos(gamma) * dt / min_turn_radius
-    return np.minimum(max_turn, by_radius)
+    """Largest heading change (radians) allowed in one step at this speed and climb angle
+    (:func:`.kernels.turn_limit`; arguments broadcast together)."""
+    args = [np.asarray(v, dtype=np.float64)
+            for v in (speed, gamma, dt, max_turn, min_turn_radius)]
+    shape, flat = _flat(args, [()] * len(args))
+    out = np.empty(flat[0].shape)
+    kernels.turn_limits(*flat, out)
+    return out.reshape(shape)
 
 
 def speed_to_action(speed: np.ndarray, v_min, v_max) -> np.ndarray:
@@ -83,16 +103,10 @@ def integrate(
               for v in (dt, v_min, v_max, max_turn, max_climb, min_turn_radius)]
     if action.ndim < 1 or action.shape[-1] != 3:
         raise ValueError(f"action must have shape (..., 3), got {action.shape}")
-    shape = np.broadcast_shapes(action.shape[:-1], psi.shape, *(v.shape for v in limits))
-    n = math.prod(shape)
-
-    def flat(a: np.ndarray, tail: tuple[int, ...] = ()) -> np.ndarray:
-        a = np.broadcast_to(a, (*shape, *tail)).reshape(n, *tail)
-        return np.require(a, requirements=("C", "W"))
-
+    shape, (action, psi, *limits) = _flat([action, psi, *limits], [(3,), (), *[()] * 6])
+    n = psi.shape[0]
     new_psi, new_gamma, new_speed = np.empty(n), np.empty(n), np.empty(n)
     disp = np.empty((n, 3))
-    kernels.integrate_many(flat(action, (3,)), flat(psi), *(flat(v) for v in limits),
-                           new_psi, new_gamma, new_speed, disp)
+    kernels.integrate_many(action, psi, *limits, new_psi, new_gamma, new_speed, disp)
     return (new_psi.reshape(shape), new_gamma.reshape(shape), new_speed.reshape(shape),
             disp.reshape(*shape, 3))

@@ -12,6 +12,7 @@ from pettingzoo import ParallelEnv
 from .batched import BatchedEnv, check_actions
 from .core import ARRIVED, FLYING, STATUS_NAMES
 from .graph import make_adjacency, shared_neighbour_table
+from .kernels import timing_error
 from .layouts import (
     E_TERMINATED,
     E_TRUNCATED,
@@ -330,8 +331,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
             code = status[i]
             if code == ARRIVED:
                 when = v[S_ARRIVAL_TIME]
-                violation = ((lo - when if when < lo else 0.0)
-                             + (when - hi if when > hi else 0.0))
+                violation = timing_error(when, when, lo, hi, False)  # from the window
             else:  # not arrived (yet): the lateness so far
                 when = None
                 violation = now - hi if now > hi else 0.0

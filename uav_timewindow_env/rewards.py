@@ -156,8 +156,9 @@ class RewardWeights:
 
 
 def window_distance(t: np.ndarray, windows: np.ndarray) -> np.ndarray:
-    """Distance of times ``t`` from windows ``[lo, hi]`` (0 inside): ``(..., 2)`` windows."""
-    return np.maximum(windows[..., 0] - t, 0.0) + np.maximum(t - windows[..., 1], 0.0)
+    """Distance of times ``t`` from windows ``[lo, hi]`` (0 inside): ``(..., 2)`` windows
+    (:func:`timing_error` of the single time ``t`` from the window)."""
+    return timing_error(t, t, windows, "window")
 
 
 def timing_error(early: np.ndarray, late: np.ndarray, windows: np.ndarray, target: str

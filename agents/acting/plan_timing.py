@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from uav_timewindow_env import kernels
+
 __all__ = ["sphere_entry_times", "window_speeds"]
 
 
@@ -19,21 +21,16 @@ def sphere_entry_times(
     paths: np.ndarray, speeds: np.ndarray, centres: np.ndarray, radius: float
 ) -> np.ndarray:
     """``(U,)`` first time each polyline, flown at its constant speed, comes within ``radius``
-    of its centre (``inf`` if never): the env's arrival time of a UAV that flies its plan.
+    of its centre (``inf`` if never): the env's arrival time of a UAV that flies its plan
+    (the arc lengths from :func:`uav_timewindow_env.kernels.sphere_entry_arcs`, which
+    meets each segment with the env's arrival test).
 
     :param paths: ``(U, P, 3)`` polylines; :param speeds: ``(U,)``; :param centres: ``(U, 3)``.
     """
-    seg = np.diff(paths, axis=1)  # (U, S, 3)
-    seg_len = np.sqrt((seg * seg).sum(-1))
-    cum = np.cumsum(seg_len, axis=1) - seg_len
-    rel = paths[:, :-1] - centres[:, None, :]
-    a = np.maximum((seg * seg).sum(-1), 1e-300)
-    half_b = (rel * seg).sum(-1)
-    c = (rel * rel).sum(-1) - radius**2
-    disc = half_b * half_b - a * c
-    u = np.where(c <= 0, 0.0, (-half_b - np.sqrt(np.maximum(disc, 0.0))) / a)
-    hit = (c <= 0) | ((disc >= 0) & (u >= 0) & (u <= 1))
-    entry = np.where(hit, cum + u * seg_len, np.inf).min(axis=1)
+    paths = np.ascontiguousarray(paths, dtype=np.float64)
+    centres = np.ascontiguousarray(centres, dtype=np.float64)
+    entry = np.empty(len(paths))
+    kernels.sphere_entry_arcs(paths, centres, float(radius), entry)
     return entry / speeds
 
 

@@ -43,7 +43,7 @@ from ..optimizers.numpy_kernels import maximum as _max
 from ..optimizers.numpy_kernels import minimum as _min
 from ..optimizers.numpy_kernels import row_sum as _row_sum
 
-__all__ = ["CONSTRAINT_TERMS", "LIMITS", "TERMS", "path_costs"]
+__all__ = ["CONSTRAINT_TERMS", "LIMITS", "TERMS", "on_time_speeds", "path_costs"]
 
 # the rows of path_costs's output, one line a row (see uav_timewindow_env.layouts)
 _terms = Rows()
@@ -345,6 +345,21 @@ def _start_gaps(x, uav, speed, on_time, starts, lim, times, positions, ends):
     return passing, n_pass
 
 
+@kernel(inline="always")
+def on_time_speed(to_sphere, lo, hi, v_min, v_max):
+    """The speed that flies ``to_sphere`` (the length before the arrival sphere) in the
+    window's centre time ``(lo + hi) / 2``, clipped into ``[v_min, v_max]``."""
+    return _min(_max(to_sphere / (0.5 * (lo + hi)), v_min), v_max)
+
+
+@kernel
+def on_time_speeds(mile, lo, hi, radius, v_min, v_max, out):
+    """:func:`on_time_speed` of ``N`` paths of length ``mile`` with their windows ``lo``,
+    ``hi`` (all ``(N,)``), the sphere ``radius`` before the slot."""
+    for n in range(mile.shape[0]):
+        out[n] = on_time_speed(_max(mile[n] - radius, 0.0), lo[n], hi[n], v_min, v_max)
+
+
 @kernel
 def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fractions,
                bound, slope, shift, cells, base, peaks, lim, weights, times, positions,
@@ -441,7 +456,7 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
         to_sphere = _max(mile - radius_r, 0.0)
         window = _max(to_sphere / v_max - hi, 0.0) + _max(lo - to_sphere / v_min, 0.0)
         if on_time:
-            v = _min(_max(to_sphere / (0.5 * (lo + hi)), v_min), v_max)
+            v = on_time_speed(to_sphere, lo, hi, v_min, v_max)
         else:
             v = speed[r]
         separation = 0.0

@@ -78,6 +78,7 @@ import numpy as np
 
 from uav_timewindow_env.scenario import Scenario
 from uav_timewindow_env.validation import check_non_negative_fields
+from uav_timewindow_env.value_cache import ValueCache
 
 from . import cost_kernels
 
@@ -238,8 +239,8 @@ class PathProblem:
                                  for k in cost_kernels.LIMITS], dtype=np.float64)
         self._weights = np.array([getattr(self.penalties, t) for t in CONSTRAINT_TERMS],
                                  dtype=np.float64)
-        self._flights: dict[tuple[bytes, float], tuple[np.ndarray, float]] = {}
-        self._traffics: dict[tuple, Traffic] = {}
+        self._flights = ValueCache(_FLIGHT_CACHE)  # (path bytes, speed) -> flight
+        self._traffics = ValueCache(_TRAFFIC_CACHE)
 
     # ------------------------------------------------------------------ encoding
     def decode(self, uav: int | np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -393,12 +394,16 @@ class PathProblem:
     def on_time_speed(self, uav: int, mile: np.ndarray) -> np.ndarray:
         """Speed that reaches the arrival sphere of a path of length ``mile`` at the
         window's centre (the env records arrival ``arrival_radius`` before the slot),
-        clipped to the limits."""
+        clipped to the limits (:func:`.cost_kernels.on_time_speed`, the kernel's on-time
+        speed); ``uav`` an index or indices broadcast against ``mile``."""
         s = self.scenario
         lo, hi = s.windows[uav].T
-        lim = s.limits
-        to_sphere = np.maximum(np.asarray(mile) - s.arrival_radius, 0.0)
-        return np.clip(to_sphere / (0.5 * (lo + hi)), lim.v_min, lim.v_max)
+        mile, lo, hi = np.broadcast_arrays(np.asarray(mile, dtype=np.float64), lo, hi)
+        flat = [np.ascontiguousarray(a).reshape(-1) for a in (mile, lo, hi)]
+        out = np.empty(flat[0].shape)
+        cost_kernels.on_time_speeds(*flat, float(s.arrival_radius), float(s.limits.v_min),
+                                    float(s.limits.v_max), out)
+        return out.reshape(mile.shape)
 
     def traffic(self, others: Sequence[tuple[np.ndarray, float]],
                 owners: Sequence[int] | None = None) -> Traffic:
@@ -415,13 +420,7 @@ class PathProblem:
         speeds = np.array([float(v) for _, v in others], dtype=np.float64)
         key = (tuple(p.tobytes() for p in pts), speeds.tobytes(),
                None if owners is None else tuple(int(o) for o in owners))
-        hit = self._traffics.get(key)
-        if hit is None:
-            hit = self._build_traffic(pts, speeds, owners)
-            if len(self._traffics) >= _TRAFFIC_CACHE:
-                del self._traffics[next(iter(self._traffics))]  # the oldest
-            self._traffics[key] = hit
-        return hit
+        return self._traffics.get(key, lambda: self._build_traffic(pts, speeds, owners))
 
     def _build_traffic(self, pts, speeds, owners) -> Traffic:
         ends = np.array([_length(p) for p in pts]) / speeds if pts else np.zeros(0)
@@ -451,19 +450,17 @@ class PathProblem:
         """``path_positions`` of one path at ``k * time_step`` until one sample after its
         arrival's sample (from there on every sample is the same point), and the largest
         move between consecutive samples; cached."""
-        key = (points.tobytes(), float(speed))
-        hit = self._flights.get(key)
-        if hit is not None:
-            return hit
+        return self._flights.get((points.tobytes(), float(speed)),
+                                 lambda: self._sample_flight(points, speed, end))
+
+    def _sample_flight(self, points: np.ndarray, speed: float, end: float
+                       ) -> tuple[np.ndarray, float]:
+        """:meth:`_flight`, computed."""
         n = np.arange(0.0, end + self.time_step, self.time_step).size + 1
         times = np.arange(n) * self.time_step  # the same values as any longer grid's
         flight = path_positions(points[None], np.array([speed]), times)[0]
         step = np.diff(flight, axis=0)
-        hit = (flight, float(np.sqrt((step * step).sum(-1)).max()))
-        if len(self._flights) >= _FLIGHT_CACHE:
-            del self._flights[next(iter(self._flights))]  # the oldest
-        self._flights[key] = hit
-        return hit
+        return flight, float(np.sqrt((step * step).sum(-1)).max())
 
 
 class _GroundBound:
