@@ -21,8 +21,9 @@ that the terms agree to the bit: sums over a row follow numpy's pairwise summati
 (:func:`~baselines.optimizers.numpy_kernels.row_sum`), ``max``/``min`` numpy's
 ``maximum``/``minimum`` (a NaN propagates), and a position on a polyline is
 ``P_0 + sum_k frac_k seg_k`` accumulated with fused multiply-adds in segment order
-(:func:`_fma`), which is what the BLAS ``matmul`` behind
-:func:`baselines.planning.problem.path_positions` computes on x86-64 with FMA. Under
+(:func:`_fma`), which is what the BLAS ``matmul`` of the numpy oracle computes on x86-64
+with FMA (:func:`path_positions` is this computation for whole flights, and
+:func:`baselines.planning.problem.path_positions` calls it). Under
 ``NUMBA_DISABLE_JIT=1`` the fused multiply-add is computed exactly with fractions (same
 value, slowly).
 """
@@ -43,7 +44,8 @@ from ..optimizers.numpy_kernels import maximum as _max
 from ..optimizers.numpy_kernels import minimum as _min
 from ..optimizers.numpy_kernels import row_sum as _row_sum
 
-__all__ = ["CONSTRAINT_TERMS", "LIMITS", "TERMS", "on_time_speeds", "path_costs"]
+__all__ = ["CONSTRAINT_TERMS", "LIMITS", "TERMS", "on_time_speeds", "path_costs",
+           "path_positions"]
 
 # the rows of path_costs's output, one line a row (see uav_timewindow_env.layouts)
 _terms = Rows()
@@ -151,6 +153,31 @@ def _position(pts, seg, cum, div, s, out):
     out[0] = pts[0, 0] + a0
     out[1] = pts[0, 1] + a1
     out[2] = pts[0, 2] + a2
+
+
+@kernel
+def path_positions(points, speed, times, out):
+    """Where ``N`` polylines ``points`` ``(N, S + 1, 3)``, flown at the constant speeds
+    ``speed`` ``(N,)``, are at the ``times`` ``(K,)``: :func:`_position` at arc length
+    ``speed[n] * times[k]`` into ``out`` ``(N, K, 3)`` (a polyline stays at its last point
+    once flown)."""
+    n_s = points.shape[1] - 1
+    seg = np.empty((n_s, 3))
+    cum = np.empty(n_s)
+    div = np.empty(n_s)
+    for n in range(points.shape[0]):
+        pts = points[n]
+        acc = 0.0
+        for i in range(n_s):
+            for c in range(3):
+                seg[i, c] = pts[i + 1, c] - pts[i, c]
+            length = math.sqrt(seg[i, 0] * seg[i, 0] + seg[i, 1] * seg[i, 1]
+                               + seg[i, 2] * seg[i, 2])
+            acc += length
+            cum[i] = acc - length
+            div[i] = _max(length, 1e-300)
+        for k in range(times.shape[0]):
+            _position(pts, seg, cum, div, speed[n] * times[k], out[n, k])
 
 
 @kernel

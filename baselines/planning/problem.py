@@ -155,16 +155,14 @@ def path_positions(points: np.ndarray, speed: np.ndarray, times: np.ndarray) -> 
     :param points: ``(N, S + 1, 3)`` polylines.
     :param speed: ``(N,)`` speeds.
     :param times: ``(K,)`` sample times.
-    :returns: ``(N, K, 3)``; a UAV stays at its last point after arriving.
+    :returns: ``(N, K, 3)``; a UAV stays at its last point after arriving
+        (:func:`.cost_kernels.path_positions`, the positions the separation term uses).
     """
-    seg = np.diff(points, axis=1)  # (N, S, 3)
-    seg_len = np.sqrt((seg * seg).sum(-1))  # (N, S)
-    cum = np.cumsum(seg_len, axis=1) - seg_len  # arc length at each segment's start
-    s = speed[:, None] * times[None, :]  # (N, K)
-    # fraction of each segment flown by arc length s: 0 before it, 1 after it
-    frac = (s[:, :, None] - cum[:, None, :]) / np.maximum(seg_len, 1e-300)[:, None, :]
-    np.clip(frac, 0.0, 1.0, out=frac)
-    return points[:, :1, :] + frac @ seg
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    out = np.empty((points.shape[0], np.shape(times)[0], 3))
+    cost_kernels.path_positions(points, np.ascontiguousarray(speed, dtype=np.float64),
+                                np.ascontiguousarray(times, dtype=np.float64), out)
+    return out
 
 
 @dataclass(frozen=True)
