@@ -224,6 +224,48 @@ def _approx_dist2(pts, seg, cum, inv, i, s, q):
 
 
 @kernel(inline="always")
+def _segment_at(cum, i, s):
+    """The segment, from ``i`` on, that arc length ``s`` lies on (``cum`` ``(S,)`` the
+    arc lengths of the segments' starts): a walk forward, as the samples' times grow."""
+    while i + 1 < cum.shape[0] and cum[i + 1] < s:
+        i += 1
+    return i
+
+
+@kernel(inline="always")
+def _block_last(times, first, t_own, end_j):
+    """The last sample of the block from sample ``first`` at which both UAVs still fly
+    (this one until ``t_own``, the other until ``end_j``)."""
+    n_k = times.shape[0]
+    last = min(first + BLOCK, n_k) - 1
+    if not (times[last] <= t_own and times[last] <= end_j):
+        last = first
+        while (last + 1 < min(first + BLOCK, n_k) and times[last + 1] <= t_own
+               and times[last + 1] <= end_j):
+            last += 1
+    return last
+
+
+@kernel(inline="always")
+def _block_deficits(total, pts, seg, cum, div, speed, times, positions, their_goals, j,
+                    first, last, goal, safe, waive, own):
+    """``total`` plus the deficits ``d_safe - d`` of the samples ``first ... last`` closer
+    than ``d_safe`` to flight ``j`` (exact positions, :func:`_position` into ``own``),
+    but those where both are within the waiver radius of their own slots, added in
+    sample order."""
+    for kk in range(first, last + 1):
+        _position(pts, seg, cum, div, speed * times[kk], own)
+        d2 = _dist2(own, positions[j, kk])
+        if not (d2 < safe * safe):
+            continue
+        if (waive > 0.0 and _dist2(own, goal) <= waive * waive
+                and _dist2(positions[j, kk], their_goals[j]) <= waive * waive):
+            continue  # both near their own slots
+        total += safe - math.sqrt(d2)
+    return total
+
+
+@kernel(inline="always")
 def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times, positions,
                 ends, their_goals, step_move, owners, passing, n_pass, slack, own):
     """Eqs 7-9 term of one path flown at ``speed`` against the traffic (module
@@ -249,14 +291,25 @@ def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times
     closer than ``d_safe`` (the argument of the exact test, over ``hg`` samples instead of
     ``h``): its blocks are skipped, and contribute nothing in any case. The group's and
     the blocks' approximate positions walk the segments separately (each sequence of
-    times only grows)."""
+    times only grows; :func:`_segment_at`). The samples a block's flights share end at
+    :func:`_block_last`; the exact deficits are :func:`_block_deficits`.
+
+    :param row_uav: the UAV of the row; flights it owns are skipped.
+    :param pts: ``(S + 1, 3)`` the path; ``seg`` ``(S, 3)``; ``cum``, ``div``, ``inv``
+        ``(S,)`` its segments' start arc lengths, lengths (at least 1e-300) and their
+        reciprocals; ``speed`` and ``t_own`` its speed and arrival time; ``goal`` ``(3,)``
+        its slot; ``lim`` the limit scalars (rows ``LIM_*``).
+    :param times: ``(K,)``, ``positions`` ``(J, K, 3)``, ``ends``, ``step_move``,
+        ``owners`` ``(J,)``, ``their_goals`` ``(J, 3)``: the traffic; ``passing``
+        ``(J, nb)``, ``n_pass`` ``(J,)`` filter 1's blocks of this row's UAV.
+    :param own: ``(3,)`` scratch for an exact position.
+    """
     safe = lim[LIM_SAFE_DISTANCE]
     waive = lim[LIM_WAIVER_RADIUS]
     step = lim[LIM_TIME_STEP]
     h = BLOCK // 2
     hg = GROUP * BLOCK // 2
     n_k = times.shape[0]
-    n_s = seg.shape[0]
     total = 0.0
     for j in range(ends.shape[0]):
         if owners[j] == row_uav:
@@ -282,10 +335,9 @@ def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times
             if coarse and b // GROUP != group:
                 group = b // GROUP
                 mid = group * GROUP * BLOCK + hg
-                if mid < n_k:
+                if mid < n_k:  # the coarse test at the group's middle sample
                     s = speed * times[mid]
-                    while ig + 1 < n_s and cum[ig + 1] < s:
-                        ig += 1
+                    ig = _segment_at(cum, ig, s)
                     d2a = _approx_dist2(pts, seg, cum, inv, ig, s, positions[j, mid])
                     if d2a >= far2 and d2a < math.inf:
                         q += 1  # no sample of the group comes close: skip its blocks
@@ -293,17 +345,11 @@ def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times
                             q += 1
                         continue
             q += 1
-            last = min(first + BLOCK, n_k) - 1
-            if not (times[last] <= t_own and times[last] <= end_j):
-                last = first
-                while (last + 1 < min(first + BLOCK, n_k) and times[last + 1] <= t_own
-                       and times[last + 1] <= end_j):
-                    last += 1
+            last = _block_last(times, first, t_own, end_j)
             rep = min(first + h, last)
             # filter 2, approximately: the block's middle sample
             s = speed * times[rep]
-            while i + 1 < n_s and cum[i + 1] < s:
-                i += 1
+            i = _segment_at(cum, i, s)
             d2a = _approx_dist2(pts, seg, cum, inv, i, s, positions[j, rep])
             if d2a >= near2 and d2a < math.inf:
                 continue
@@ -311,15 +357,8 @@ def _separation(row_uav, pts, seg, cum, div, inv, speed, t_own, goal, lim, times
             _position(pts, seg, cum, div, speed * times[rep], own)
             if not (_dist2(own, positions[j, rep]) < reach * reach):
                 continue
-            for kk in range(first, last + 1):  # exact
-                _position(pts, seg, cum, div, speed * times[kk], own)
-                d2 = _dist2(own, positions[j, kk])
-                if not (d2 < safe * safe):
-                    continue
-                if (waive > 0.0 and _dist2(own, goal) <= waive * waive
-                        and _dist2(positions[j, kk], their_goals[j]) <= waive * waive):
-                    continue  # both near their own slots
-                total += safe - math.sqrt(d2)
+            total = _block_deficits(total, pts, seg, cum, div, speed, times, positions,
+                                    their_goals, j, first, last, goal, safe, waive, own)
     return total
 
 
@@ -387,11 +426,117 @@ def on_time_speeds(mile, lo, hi, radius, v_min, v_max, out):
         out[n] = on_time_speed(_max(mile[n] - radius, 0.0), lo[n], hi[n], v_min, v_max)
 
 
+@kernel(inline="always")
+def _polyline(x, r, u, starts, goals, pts, seg, seg_len, horiz):
+    """Row ``r``'s path of UAV ``u``: its points ``pts`` ``(S + 1, 3)`` (start, the
+    row's waypoints, slot), segments ``seg`` ``(S, 3)``, their lengths ``seg_len`` and
+    horizontal lengths ``horiz`` ``(S,)``, all out."""
+    s = seg.shape[0]
+    w = s - 1
+    for c in range(3):
+        pts[0, c] = starts[u, c]
+        pts[s, c] = goals[u, c]
+    for k in range(w):
+        for c in range(3):
+            pts[k + 1, c] = x[r, 3 * k + c]
+    for i in range(s):
+        for c in range(3):
+            seg[i, c] = pts[i + 1, c] - pts[i, c]
+        seg_len[i] = math.sqrt(seg[i, 0] * seg[i, 0] + seg[i, 1] * seg[i, 1]
+                               + seg[i, 2] * seg[i, 2])
+        horiz[i] = math.sqrt(seg[i, 0] * seg[i, 0] + seg[i, 1] * seg[i, 1])
+
+
+@kernel(inline="always")
+def _turn_and_fillet(seg, horiz, max_turn, r_min, terms, fillet):
+    """Eq 2 (turn) and Eq 4 (fillet) terms of one path, ``(turn, radius)``: at each
+    waypoint the turn angle beyond ``max_turn`` into ``terms``, and the length the fillet
+    of radius ``r_min`` needs beyond half the shorter leg into ``fillet`` (scratch,
+    ``(>= S - 1,)``), each summed as numpy does."""
+    s = seg.shape[0]
+    for i in range(s - 1):
+        la, lb = horiz[i], horiz[i + 1]
+        cos_phi = (seg[i, 0] * seg[i + 1, 0] + seg[i, 1] * seg[i + 1, 1]) / _max(
+            la * lb, 1e-12)
+        c = _min(_max(cos_phi, -1.0), 1.0)
+        half = 0.5 * _min(la, lb)
+        if la > 1e-12 and lb > 1e-12 and r_min >= 0.0:
+            # both terms are exactly 0 where a bound says so: phi = acos(c) is at most
+            # pi sqrt((1 - c) / 2) (asin y <= pi y / 2 on [0, 1]), and tan(x) at most
+            # 4 x / pi on [0, pi / 4] (convex), so r_min tan(phi / 2) is at most
+            # r_min (2 / pi) phi_top; widened by 1e-9 against rounding and the 1-ulp
+            # error of acos and tan
+            phi_top = np.pi * math.sqrt(0.5 * (1.0 - c)) * (1.0 + 1e-9)
+            if (phi_top < max_turn and phi_top <= 0.5 * np.pi
+                    and r_min * (2.0 / np.pi) * phi_top * (1.0 + 1e-9) < half):
+                terms[i] = 0.0
+                fillet[i] = 0.0
+                continue
+        p = math.acos(c)
+        p = p if (la > 1e-12 and lb > 1e-12) else 0.0
+        terms[i] = _max(p - max_turn, 0.0)
+        need = r_min * math.tan(_min(p, np.pi - 1e-6) / 2.0)
+        fillet[i] = _max(need - half, 0.0)
+    return _row_sum(terms, s - 1), _row_sum(fillet, s - 1)
+
+
+@kernel(inline="always")
+def _climb(seg, horiz, tan_climb, terms):
+    """Eq 3 term of one path: per segment the climb or dive beyond ``tan_climb`` times
+    its horizontal length, summed (``terms`` scratch)."""
+    s = seg.shape[0]
+    for i in range(s):
+        terms[i] = _max(abs(seg[i, 2]) - tan_climb * horiz[i], 0.0)
+    return _row_sum(terms, s)
+
+
+@kernel(inline="always")
+def _bounds(pts, lower, upper, terms):
+    """The bounds term of one path: how far each waypoint coordinate lies outside the box
+    ``[lower, upper]``, summed (``terms`` scratch, ``(>= 3 W,)``)."""
+    w = pts.shape[0] - 2
+    for k in range(w):
+        for c in range(3):
+            v = pts[k + 1, c]
+            terms[3 * k + c] = _max(lower[c] - v, 0.0) + _max(v - upper[c], 0.0)
+    return _row_sum(terms, 3 * w)
+
+
+@kernel(inline="always")
+def _row_separation(u, pts, seg, seg_len, mile, v, goals, lim, times, positions, ends,
+                    their_goals, step_move, owners, passing, n_pass, cum, div, inv, own):
+    """Eqs 7-9 term of one path of UAV ``u`` of length ``mile`` flown at ``v``: its arc
+    lengths (``cum``, ``div``, ``inv`` ``(S,)`` out), the error bound ``slack`` of the
+    approximate positions, then :func:`_separation` against the traffic."""
+    s = seg.shape[0]
+    acc = 0.0
+    for i in range(s):
+        acc += seg_len[i]
+        cum[i] = acc - seg_len[i]
+        div[i] = _max(seg_len[i], 1e-300)
+        inv[i] = 1.0 / div[i]
+    # the approximate positions' error bound (filter 2): rounding is below 1e-15 of the
+    # coordinates' and the length's scale per operation, at most a few operations per
+    # segment
+    scale = 1.0
+    for k in range(s + 1):
+        for c in range(3):
+            scale = _max(scale, abs(pts[k, c]))
+    slack = 1e-9 * (s + 1) * (scale + mile)
+    return _separation(u, pts, seg, cum, div, inv, v, mile / v, goals[u], lim, times,
+                       positions, ends, their_goals, step_move, owners, passing[u],
+                       n_pass[u], slack, own)
+
+
 @kernel
 def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fractions,
                bound, slope, shift, cells, base, peaks, lim, weights, times, positions,
                ends, their_goals, step_move, owners, out):
-    """Every cost term of ``N`` candidate paths (:mod:`baselines.planning.problem`'s docstring).
+    """Every cost term of ``N`` candidate paths (:mod:`baselines.planning.problem`'s
+    docstring), row by row in named stages: the polyline (:func:`_polyline`), its length,
+    terrain (:func:`_terrain`), turn and fillet (:func:`_turn_and_fillet`), climb
+    (:func:`_climb`), bounds (:func:`_bounds`), window, on-time speed and separation
+    (:func:`_row_separation`), then the penalised total.
 
     :param x: ``(N, 3 W)`` decision vectors; ``uav`` ``(N,)`` their UAVs.
     :param speed: ``(N,)`` speeds; ignored where ``on_time`` (each row then flies at its
@@ -412,10 +557,8 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
     w = x.shape[1] // 3
     s = w + 1
     v_min, v_max = lim[LIM_V_MIN], lim[LIM_V_MAX]
-    max_turn, tan_climb = lim[LIM_MAX_TURN], lim[LIM_TAN_CLIMB]
-    r_min, min_height = lim[LIM_MIN_TURN_RADIUS], lim[LIM_MIN_HEIGHT]
     radius_r = lim[LIM_ARRIVAL_RADIUS]
-    pts = np.empty((s + 1, 3))
+    pts = np.empty((s + 1, 3))  # scratch, reused row after row
     seg = np.empty((s, 3))
     seg_len = np.empty(s)
     horiz = np.empty(s)
@@ -430,81 +573,23 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
                                   ends)
     for r in range(n):
         u = uav[r]
-        for c in range(3):
-            pts[0, c] = starts[u, c]
-            pts[s, c] = goals[u, c]
-        for k in range(w):
-            for c in range(3):
-                pts[k + 1, c] = x[r, 3 * k + c]
-        for i in range(s):
-            for c in range(3):
-                seg[i, c] = pts[i + 1, c] - pts[i, c]
-            seg_len[i] = math.sqrt(seg[i, 0] * seg[i, 0] + seg[i, 1] * seg[i, 1]
-                                   + seg[i, 2] * seg[i, 2])
-            horiz[i] = math.sqrt(seg[i, 0] * seg[i, 0] + seg[i, 1] * seg[i, 1])
+        _polyline(x, r, u, starts, goals, pts, seg, seg_len, horiz)
         mile = _row_sum(seg_len, s)
         terrain = _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks,
-                           min_height, buf)
-        # turn (Eq 2) and the fillet (Eq 4) at each waypoint, in terms and fillet
-        for i in range(s - 1):
-            la, lb = horiz[i], horiz[i + 1]
-            cos_phi = (seg[i, 0] * seg[i + 1, 0] + seg[i, 1] * seg[i + 1, 1]) / _max(
-                la * lb, 1e-12)
-            c = _min(_max(cos_phi, -1.0), 1.0)
-            half = 0.5 * _min(la, lb)
-            if la > 1e-12 and lb > 1e-12 and r_min >= 0.0:
-                # both terms are exactly 0 where a bound says so: phi = acos(c) is at most
-                # pi sqrt((1 - c) / 2) (asin y <= pi y / 2 on [0, 1]), and tan(x) at most
-                # 4 x / pi on [0, pi / 4] (convex), so r_min tan(phi / 2) is at most
-                # r_min (2 / pi) phi_top; widened by 1e-9 against rounding and the 1-ulp
-                # error of acos and tan
-                phi_top = np.pi * math.sqrt(0.5 * (1.0 - c)) * (1.0 + 1e-9)
-                if (phi_top < max_turn and phi_top <= 0.5 * np.pi
-                        and r_min * (2.0 / np.pi) * phi_top * (1.0 + 1e-9) < half):
-                    terms[i] = 0.0
-                    fillet[i] = 0.0
-                    continue
-            p = math.acos(c)
-            p = p if (la > 1e-12 and lb > 1e-12) else 0.0
-            terms[i] = _max(p - max_turn, 0.0)
-            need = r_min * math.tan(_min(p, np.pi - 1e-6) / 2.0)
-            fillet[i] = _max(need - half, 0.0)
-        turn = _row_sum(terms, s - 1)
-        radius = _row_sum(fillet, s - 1)
-        for i in range(s):
-            terms[i] = _max(abs(seg[i, 2]) - tan_climb * horiz[i], 0.0)
-        climb = _row_sum(terms, s)
-        for k in range(w):
-            for c in range(3):
-                v = pts[k + 1, c]
-                terms[3 * k + c] = _max(lower[c] - v, 0.0) + _max(v - upper[c], 0.0)
-        bounds = _row_sum(terms, 3 * w)
+                           lim[LIM_MIN_HEIGHT], buf)
+        turn, radius = _turn_and_fillet(seg, horiz, lim[LIM_MAX_TURN],
+                                        lim[LIM_MIN_TURN_RADIUS], terms, fillet)
+        climb = _climb(seg, horiz, lim[LIM_TAN_CLIMB], terms)
+        bounds = _bounds(pts, lower, upper, terms)
         lo, hi = windows[u, 0], windows[u, 1]
         to_sphere = _max(mile - radius_r, 0.0)
         window = _max(to_sphere / v_max - hi, 0.0) + _max(lo - to_sphere / v_min, 0.0)
-        if on_time:
-            v = on_time_speed(to_sphere, lo, hi, v_min, v_max)
-        else:
-            v = speed[r]
+        v = on_time_speed(to_sphere, lo, hi, v_min, v_max) if on_time else speed[r]
         separation = 0.0
         if ends.shape[0] > 0:
-            acc = 0.0
-            for i in range(s):
-                acc += seg_len[i]
-                cum[i] = acc - seg_len[i]
-                div[i] = _max(seg_len[i], 1e-300)
-                inv[i] = 1.0 / div[i]
-            # the approximate positions' error bound (filter 2): rounding is below
-            # 1e-15 of the coordinates' and the length's scale per operation, at most a
-            # few operations per segment
-            scale = 1.0
-            for k in range(s + 1):
-                for c in range(3):
-                    scale = _max(scale, abs(pts[k, c]))
-            slack = 1e-9 * (s + 1) * (scale + mile)
-            separation = _separation(u, pts, seg, cum, div, inv, v, mile / v, goals[u], lim,
-                                     times, positions, ends, their_goals, step_move,
-                                     owners, passing[u], n_pass[u], slack, own)
+            separation = _row_separation(u, pts, seg, seg_len, mile, v, goals, lim, times,
+                                         positions, ends, their_goals, step_move, owners,
+                                         passing, n_pass, cum, div, inv, own)
         fitness = lim[LIM_FITNESS_RATE] * mile
         out[T_MILE, r] = mile
         out[T_FITNESS, r] = fitness
