@@ -11,11 +11,10 @@ over the batch ``b``, the inner ones over UAVs ``u`` and pairs ``(i, j)``. The c
 validate shapes, dtypes and values; the kernels do not (a wrong shape reads out of
 bounds). ``fastmath`` is off (it would reorder the floating point the differential test
 checks) and division follows numpy (``error_model="numpy"``: no ``ZeroDivisionError``).
-Compiled code is cached on disk (``cache=True``), so only the first start compiles: in
-``NUMBA_CACHE_DIR`` when set, else in the package's ``__pycache__``, else in the user's
-cache directory (numba's order). Where none of them can be written (a read-only install
-and no writable home) the kernels compile at every start instead, with a warning, rather
-than failing at import.
+Every kernel is made by :func:`.kernel_cache.kernel`: compiled code is cached on disk,
+so only the first start compiles, and the cache is keyed on the source of every kernel
+module (an edit to a callee's file recompiles its callers; see :mod:`.kernel_cache` for
+where the cache lives and what happens where nothing can be written).
 
 ``step_world``, ``observe`` and ``reward_parts`` loop over the batch with ``prange``,
 which the serial kernels compile as ``range``; their ``*_parallel`` twins are the same
@@ -41,10 +40,61 @@ from __future__ import annotations
 
 import math
 import types
-import warnings
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from .kernel_cache import kernel
+from .layouts import (
+    E_ACTIVE,
+    E_ARRIVED,
+    E_COLLIDED,
+    E_CRASHED,
+    E_OUT_OF_BOUNDS,
+    E_TERMINATED,
+    E_TRUNCATED,
+    F_END_PARTS,
+    F_ETA,
+    F_FIRST_PART,
+    F_REWARD,
+    F_STEP_CLEARANCE,
+    F_STEP_LENGTH,
+    F_STEP_SEPARATION,
+    L_ARRIVAL_RADIUS,
+    L_COLLISION_DISTANCE,
+    L_DT,
+    L_FITNESS_RATE,
+    L_MAX_CLIMB,
+    L_MAX_STEPS,
+    L_MAX_TURN,
+    L_MIN_HEIGHT,
+    L_MIN_TURN_RADIUS,
+    L_SAFE_DISTANCE,
+    L_V_MAX,
+    L_V_MIN,
+    L_WAIVER_RADIUS,
+    LIMITS,
+    P_ARRIVAL,
+    P_CLEARANCE,
+    P_CRASH,
+    P_PROGRESS,
+    P_SEPARATION,
+    P_STEP_COST,
+    P_SYNC,
+    P_WINDOW,
+    S_ARRIVAL_TIME,
+    S_CLEARANCE,
+    S_GAMMA,
+    S_GOAL_DIST,
+    S_MIN_CLEARANCE,
+    S_MIN_SEPARATION,
+    S_PATH_LENGTH,
+    S_PSI,
+    S_SPEED,
+    W_SHAPING_GAMMA,
+    W_TIME_SCALE,
+    W_WINDOW_BONUS,
+)
 
 __all__ = [
     "ARRIVED",
@@ -64,6 +114,7 @@ __all__ = [
     "place_peaks",
     "reward_parts",
     "reward_parts_parallel",
+    "sphere_entry_arcs",
     "step_env",
     "step_env_parallel",
     "step_world",
@@ -71,7 +122,9 @@ __all__ = [
     "sync_potentials",
     "terrain_heights",
     "timing_errors",
+    "turn_limits",
     "two_line_heights",
+    "wrap_angles",
 ]
 
 # status codes (re-exported by .core, which documents them)
@@ -82,51 +135,24 @@ _OWN = 22
 _NEIGHBOUR = 8
 
 
-_CACHE = True  # False once numba found no writable cache directory (see the docstring)
-
-
-def _kernel(fn=None, **options):
-    """``njit(cache=True, error_model="numpy", **options)``, or the same without the cache
-    where numba has no writable cache directory for this file (it raises ``RuntimeError``
-    when the decorator runs)."""
-    global _CACHE
-    if fn is None:
-        return lambda f: _kernel(f, **options)
-    options = {"error_model": "numpy", **options}
-    if _CACHE:
-        try:
-            return njit(cache=True, **options)(fn)
-        except RuntimeError as exc:
-            if "no locator available" not in str(exc):
-                raise
-            _CACHE = False
-            warnings.warn(
-                "uav_timewindow_env: numba cannot cache the compiled kernels (the package"
-                " directory, NUMBA_CACHE_DIR and the user cache directory are not writable);"
-                " they compile at every start. Set NUMBA_CACHE_DIR to a writable directory.",
-                RuntimeWarning, stacklevel=2,
-            )
-    return njit(**options)(fn)
-
-
-def _parallel_twin(kernel, name, calls=None):
-    """The Python function behind ``kernel`` compiled again under its own name (so that
+def _parallel_twin(serial, name, calls=None):
+    """The Python function behind the kernel ``serial`` compiled again under its own name (so that
     numba caches the two apart): with ``parallel=True``, or, given ``calls``
     ``{name: kernel}``, as a serial kernel that calls those kernels (the parallel twins)
     by those names instead of the module's."""
-    fn = getattr(kernel, "py_func", kernel)  # plain Python with NUMBA_DISABLE_JIT=1
+    fn = getattr(serial, "py_func", serial)  # plain Python with NUMBA_DISABLE_JIT=1
     scope = fn.__globals__ if calls is None else {**fn.__globals__, **calls}
     twin = types.FunctionType(fn.__code__, scope, name, fn.__defaults__, fn.__closure__)
     twin.__qualname__ = name
     twin.__doc__ = (f":func:`{fn.__name__}` calling the parallel twins of {', '.join(calls)}."
                     if calls else f":func:`{fn.__name__}` with its ``prange`` run on threads.")
-    return _kernel(twin) if calls else _kernel(twin, parallel=True)
+    return kernel(twin) if calls else kernel(twin, parallel=True)
 
 
 # ---------------------------------------------------------------------- kinematics
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def saturate(x):
     """``x`` clipped to ``[-1, 1]`` (NaN stays NaN, as with ``np.clip``)."""
     if x < -1.0:
@@ -136,31 +162,52 @@ def saturate(x):
     return x
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def wrap_angle(a):
     """An angle wrapped to ``[-pi, pi)``."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-@_kernel(inline="always")
+@kernel
+def wrap_angles(a, out):
+    """:func:`wrap_angle` of every entry of ``a`` into ``out`` (both ``(N,)``)."""
+    for n in range(a.shape[0]):
+        out[n] = wrap_angle(a[n])
+
+
+@kernel(inline="always")
+def turn_limit(speed, gamma, dt, max_turn, min_turn_radius):
+    """The largest heading change (radians) in one step at ``speed`` and climb angle
+    ``gamma``: ``max_turn``, or less where the radius limit (Eq 4) allows less, ``speed
+    cos(gamma) dt / min_turn_radius`` (none with ``min_turn_radius = 0``)."""
+    if min_turn_radius > 0.0:
+        by_radius = speed * math.cos(gamma) * dt / min_turn_radius
+    else:  # no radius limit (x / 0 = inf, also where the kernels run as Python)
+        by_radius = math.inf
+    return min(max_turn, by_radius)
+
+
+@kernel
+def turn_limits(speed, gamma, dt, max_turn, min_turn_radius, out):
+    """:func:`turn_limit` of ``N`` UAVs (all arrays ``(N,)``)."""
+    for n in range(speed.shape[0]):
+        out[n] = turn_limit(speed[n], gamma[n], dt[n], max_turn[n], min_turn_radius[n])
+
+
+@kernel(inline="always")
 def integrate(turn, climb, throttle, psi, dt, v_min, v_max, max_turn, max_climb,
               min_turn_radius):
     """One UAV's kinematic step: ``(psi', gamma', v', dx, dy, dz)``."""
     speed = v_min + 0.5 * (throttle + 1.0) * (v_max - v_min)
     gamma = climb * max_climb
     step = speed * dt
-    cos_g = math.cos(gamma)
-    horiz = step * cos_g
-    if min_turn_radius > 0.0:
-        by_radius = speed * cos_g * dt / min_turn_radius
-    else:  # no radius limit (x / 0 = inf, also where the kernels run as Python)
-        by_radius = math.inf
-    new_psi = wrap_angle(psi + turn * min(max_turn, by_radius))
+    horiz = step * math.cos(gamma)
+    new_psi = wrap_angle(psi + turn * turn_limit(speed, gamma, dt, max_turn, min_turn_radius))
     return (new_psi, gamma, speed, horiz * math.cos(new_psi), horiz * math.sin(new_psi),
             step * math.sin(gamma))
 
 
-@_kernel
+@kernel
 def integrate_many(action, psi, dt, v_min, v_max, max_turn, max_climb, min_turn_radius,
                    new_psi, new_gamma, new_speed, disp):
     """:func:`integrate` for ``N`` UAVs: ``action`` and ``disp`` ``(N, 3)``, the rest
@@ -176,26 +223,26 @@ def integrate_many(action, psi, dt, v_min, v_max, max_turn, max_climb, min_turn_
 # ---------------------------------------------------------------------- terrain
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def terrain_height(x, y, base, peaks):
     """Eq 1 (usual form) at one point; ``peaks`` ``(P, 5)``."""
     total = 0.0
     for j in range(peaks.shape[0]):
-        ex = (x - peaks[j, 0]) / peaks[j, 3]
-        ey = (y - peaks[j, 1]) / peaks[j, 4]
-        total += math.exp(-(ex * ex + ey * ey)) * peaks[j, 2]
+        nx = (x - peaks[j, 0]) / peaks[j, 3]
+        ny = (y - peaks[j, 1]) / peaks[j, 4]
+        total += math.exp(-(nx * nx + ny * ny)) * peaks[j, 2]
     return base + total
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def _terrain_height_of(x, y, base, peaks, b):
     """:func:`terrain_height` of scenario ``b``'s terrain, ``peaks`` ``(B, P, 5)`` read
     in place (the same operations in the same order: the same number)."""
     total = 0.0
     for j in range(peaks.shape[1]):
-        ex = (x - peaks[b, j, 0]) / peaks[b, j, 3]
-        ey = (y - peaks[b, j, 1]) / peaks[b, j, 4]
-        total += math.exp(-(ex * ex + ey * ey)) * peaks[b, j, 2]
+        nx = (x - peaks[b, j, 0]) / peaks[b, j, 3]
+        ny = (y - peaks[b, j, 1]) / peaks[b, j, 4]
+        total += math.exp(-(nx * nx + ny * ny)) * peaks[b, j, 2]
     return base + total
 
 
@@ -207,7 +254,7 @@ def _terrain_height_of(x, y, base, peaks, b):
 _FACTOR_LIMIT = 300.0
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def _line_terms(ax, ay, e0, a, x, y, ux, uy, px, py, h, isx, isy, out):
     """Add one peak's term of Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ...
     len(out)``, to ``out``: the peak at ``(px, py)``, of height ``h`` and reciprocal
@@ -233,12 +280,12 @@ def _line_terms(ax, ay, e0, a, x, y, ux, uy, px, py, h, isx, isy, out):
             out[m] += e * h
     else:  # far from the peak, or long steps: each point's exponent directly
         for m in range(n):
-            ex = (x + (m + 1) * ux - px) * isx
-            ey = (y + (m + 1) * uy - py) * isy
-            out[m] += math.exp(-(ex * ex + ey * ey)) * h
+            nx = (x + (m + 1) * ux - px) * isx
+            ny = (y + (m + 1) * uy - py) * isy
+            out[m] += math.exp(-(nx * nx + ny * ny)) * h
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
     """Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ... len(out_u)``, into
     ``out_u`` and at ``(x, y) + m (wx, wy)``, ``m = 1 ... len(out_w)``, into ``out_w``:
@@ -278,7 +325,7 @@ def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
         out_w[m] = base + out_w[m]
 
 
-@_kernel
+@kernel
 def terrain_heights(x, y, base, peaks, out):
     """Heights of ``N`` terrains at ``M`` points each: ``x``, ``y``, ``out`` ``(N, M)``,
     ``base`` ``(N,)``, ``peaks`` ``(N, P, 5)``."""
@@ -287,7 +334,7 @@ def terrain_heights(x, y, base, peaks, out):
             out[n, m] = terrain_height(x[n, m], y[n, m], base[n], peaks[n])
 
 
-@_kernel
+@kernel
 def add_peak_if_clear(x, y, peak, current, ceiling):
     """Add the terrain of ``peak`` ``(1, 5)`` to the heights ``current`` at the points
     ``x``, ``y`` (all ``(M,)``) if every sum stays at most ``ceiling``; whether it did
@@ -303,7 +350,7 @@ def add_peak_if_clear(x, y, peak, current, ceiling):
     return True
 
 
-@_kernel
+@kernel
 def _points_fit(points, lower, upper, base, peaks, floor):
     """Every row of ``points`` ``(N, 3)`` finite, inside the box and more than ``floor``
     above the terrain."""
@@ -317,7 +364,7 @@ def _points_fit(points, lower, upper, base, peaks, floor):
     return True
 
 
-@_kernel
+@kernel
 def scenario_fits(lower, upper, starts, goals, windows, headings, speeds, common, base,
                   peaks, min_height, v_min, v_max, safe_distance):
     """Whether a :class:`~uav_timewindow_env.Scenario`'s arrays pass every check of its
@@ -352,7 +399,7 @@ def scenario_fits(lower, upper, starts, goals, windows, headings, speeds, common
     return True
 
 
-@_kernel
+@kernel
 def peaks_fit(base, peaks):
     """Whether a :class:`~uav_timewindow_env.Terrain`'s values pass its validation: the
     base height and every peak finite, heights ``>= 0``, spreads ``> 0``."""
@@ -371,7 +418,7 @@ PLACED = -1  # place_peaks: every peak placed
 NEED_MORE = -2  # place_peaks: the uniform numbers ran out before it was done
 
 
-@_kernel
+@kernel
 def place_peaks(uniform, box, ranges, max_tries, x, y, current, ceiling, peaks, used):
     """:meth:`~uav_timewindow_env.TerrainConfig.sample`'s tries, in its order: peak after
     peak, each try drawn from the next 5 of ``uniform`` (numbers in ``[0, 1)``: centre x,
@@ -411,15 +458,12 @@ def place_peaks(uniform, box, ranges, max_tries, x, y, current, ceiling, peaks, 
 # ---------------------------------------------------------------------- world step
 
 
-@_kernel(inline="always")
-def arrival_fraction(pos, goals, b, u, dx, dy, dz, radius):
-    """Where UAV ``u``'s segment ``p -> p + d`` (``p = pos[b, u]``) first meets its slot
-    sphere: ``(arrives, s)``, ``s`` in ``[0, 1]`` the fraction of the step flown when it
-    arrives."""
-    rx = pos[b, u, 0] - goals[b, u, 0]
-    ry = pos[b, u, 1] - goals[b, u, 1]
-    rz = pos[b, u, 2] - goals[b, u, 2]
-    a = dx * dx + dy * dy + dz * dz  # >= (v_min dt)^2 > 0
+@kernel(inline="always")
+def sphere_hit(rx, ry, rz, dx, dy, dz, radius):
+    """Where the segment ``p -> p + d`` first meets the sphere of ``radius`` around ``c``,
+    ``r = p - c``: ``(meets, s)``, ``s`` in ``[0, 1]`` the fraction of the segment before
+    it (0 when ``p`` lies inside). A segment of length 0 meets it only from inside."""
+    a = max(dx * dx + dy * dy + dz * dz, 1e-300)
     half_b = rx * dx + ry * dy + rz * dz
     c = rx * rx + ry * ry + rz * rz - radius * radius
     disc = half_b * half_b - a * c
@@ -429,7 +473,37 @@ def arrival_fraction(pos, goals, b, u, dx, dy, dz, radius):
     return disc >= 0.0 and 0.0 <= s <= 1.0, s
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
+def arrival_fraction(pos, goals, b, u, dx, dy, dz, radius):
+    """Where UAV ``u``'s segment ``p -> p + d`` (``p = pos[b, u]``) first meets its slot
+    sphere (:func:`sphere_hit`): ``(arrives, s)``, ``s`` in ``[0, 1]`` the fraction of
+    the step flown when it arrives."""
+    return sphere_hit(pos[b, u, 0] - goals[b, u, 0], pos[b, u, 1] - goals[b, u, 1],
+                      pos[b, u, 2] - goals[b, u, 2], dx, dy, dz, radius)
+
+
+@kernel
+def sphere_entry_arcs(paths, centres, radius, out):
+    """The arc length along each polyline ``paths[n]`` ``(P, 3)`` at which it first
+    comes within ``radius`` of ``centres[n]`` (:func:`sphere_hit` per segment, in
+    order), ``inf`` where it never does, into ``out`` ``(N,)``."""
+    for n in range(paths.shape[0]):
+        best = math.inf
+        acc = 0.0
+        for i in range(paths.shape[1] - 1):
+            dx = paths[n, i + 1, 0] - paths[n, i, 0]
+            dy = paths[n, i + 1, 1] - paths[n, i, 1]
+            dz = paths[n, i + 1, 2] - paths[n, i, 2]
+            length = math.sqrt(dx * dx + dy * dy + dz * dz)
+            acc += length
+            hit, s = sphere_hit(paths[n, i, 0] - centres[n, 0], paths[n, i, 1] - centres[n, 1],
+                                paths[n, i, 2] - centres[n, 2], dx, dy, dz, radius)
+            if hit:
+                best = min(best, (acc - length) + s * length)
+        out[n] = best
+
+
+@kernel(inline="always")
 def outside_box(pos, b, u, lower, upper):
     """The point ``pos[b, u]`` lies outside scenario ``b``'s box ``[lower, upper]``
     (``(B, 1, 3)``)."""
@@ -439,14 +513,14 @@ def outside_box(pos, b, u, lower, upper):
     return False
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def terrain_clearance(pos, b, u, base, peaks):
     """Height of the point ``pos[b, u]`` above scenario ``b``'s terrain (``base`` ``(B,)``,
     ``peaks`` ``(B, P, 5)``)."""
     return pos[b, u, 2] - _terrain_height_of(pos[b, u, 0], pos[b, u, 1], base[b], peaks, b)
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def closest_approach(prev, new, b, i, j):
     """Closest distance of UAVs ``i`` and ``j`` of scenario ``b`` flying ``prev -> new``
     (``(B, U, 3)``) linearly during one step."""
@@ -466,7 +540,7 @@ def closest_approach(prev, new, b, i, j):
     return math.sqrt(cx * cx + cy * cy + cz * cz)
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def near_slot(pos, goals, b, u, radius):
     """The point ``pos[b, u]`` lies within ``radius`` of UAV ``u``'s slot."""
     ox = pos[b, u, 0] - goals[b, u, 0]
@@ -475,132 +549,189 @@ def near_slot(pos, goals, b, u, radius):
     return ox * ox + oy * oy + oz * oz <= radius * radius
 
 
-@_kernel(inline="always")
-def separation(prev, new, active, goals, b, waiver_radius, any_waiver, out):
-    """Scenario ``b``'s closest approach of every UAV to any other during the step, over
-    the unique pairs of UAVs both flying and not both near their slots (``inf`` when no
-    pair counts), into ``out[b]``; ``prev``, ``new``, ``goals`` ``(B, U, 3)``, ``active``,
-    ``out`` ``(B, U)``. Every array is indexed in place: no views (each costs an atomic
-    reference count in and out, more than the arithmetic here)."""
-    n_uavs = active.shape[1]
+@kernel(inline="always")
+def separation(prev, new, flags, goals, b, waiver_radius, any_waiver, floats):
+    """Step 5 of scenario ``b``: every UAV's closest approach to any other during the step,
+    over the unique pairs of UAVs both flying and not both near their slots (``inf`` when
+    no pair counts), into ``floats[F_STEP_SEPARATION, b]``.
+
+    :param prev: ``(B, U, 3)`` positions before the step; ``new`` after it.
+    :param flags: ``(len(FLAG_ROWS), B, U)`` the step's flags, ``E_ACTIVE`` read.
+    :param goals: ``(B, U, 3)`` the slots; ``waiver_radius`` and ``any_waiver`` (some
+        scenario of the batch has a radius ``> 0``) the slot waiver.
+
+    Every array is indexed in place: no views (each costs an atomic reference count in
+    and out, more than the arithmetic here)."""
+    n_uavs = goals.shape[1]
     for u in range(n_uavs):
-        out[b, u] = math.inf
+        floats[F_STEP_SEPARATION, b, u] = math.inf
     for i in range(n_uavs):
-        if not active[b, i]:
+        if not flags[E_ACTIVE, b, i]:
             continue
         near_i = any_waiver and near_slot(new, goals, b, i, waiver_radius)
         for j in range(i + 1, n_uavs):
-            if not active[b, j]:
+            if not flags[E_ACTIVE, b, j]:
                 continue
             if near_i and near_slot(new, goals, b, j, waiver_radius):
                 continue
             d = closest_approach(prev, new, b, i, j)
-            if d < out[b, i]:
-                out[b, i] = d
-            if d < out[b, j]:
-                out[b, j] = d
+            if d < floats[F_STEP_SEPARATION, b, i]:
+                floats[F_STEP_SEPARATION, b, i] = d
+            if d < floats[F_STEP_SEPARATION, b, j]:
+                floats[F_STEP_SEPARATION, b, j] = d
 
 
-@_kernel
-def step_world(
-    actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, max_turn, max_climb,
-    min_turn_radius, collision_distance, arrival_radius, waiver_radius, max_steps,
-    any_waiver,
-    pos, psi, gamma, speed, status, arrival_time, path_length, clearance, min_clearance,
-    min_separation, time, steps,
-    new_pos, new_psi, new_gamma, new_speed, new_status, new_arrival_time, new_path_length,
-    new_clearance, new_goal_dist, new_min_clearance, new_min_separation, new_time,
-    new_steps,
-    active, step_length, step_clearance, step_separation, arrived, crashed, collided,
-    out_of_bounds, truncated,
-):
-    """One step of every scenario (:mod:`.core`'s steps 1-6): reads the state
-    (``pos`` ...), writes the next state (``new_*``) and the step's events.
+@kernel(inline="always")
+def _advance_clock(b, limits, time, steps, new_time, new_steps, truncated):
+    """Step 6's clock of scenario ``b``: ``t + dt``, one step more, and whether that is
+    ``max_steps`` (truncation). ``time``, ``steps``, ``truncated`` ``(B,)``."""
+    new_time[b] = time[b] + limits[L_DT, b, 0]
+    new_steps[b] = steps[b] + 1
+    truncated[b] = new_steps[b] >= limits[L_MAX_STEPS, b, 0]
 
-    Shapes as :class:`~uav_timewindow_env.core.BatchedCore` holds them: ``(B, U, 3)``,
-    ``(B, U)``, limits ``(B, 1)``, box ``(B, 1, 3)``, clock ``(B,)``.
+
+@kernel(inline="always")
+def _fly(b, actions, goals, limits, pos, state, status, time, new_pos, floats, flags):
+    """Steps 1-2 of scenario ``b``: each UAV flying at the start of the step integrates
+    its action (clipped into ``[-1, 1]``; :func:`integrate`) and stops where the segment
+    first meets its slot sphere, its arrival time interpolated inside the step; the others
+    stay frozen where their flight ended.
+
+    :param actions: ``(B, U, 3)``; ``goals`` ``(B, U, 3)``; ``limits`` the limit block.
+    :param pos: ``(B, U, 3)``, ``state`` the state block, ``status`` ``(B, U)``, ``time``
+        ``(B,)``: before the step.
+    :param new_pos: ``(B, U, 3)`` out; ``floats`` out rows ``S_PSI``, ``S_GAMMA``,
+        ``S_SPEED``, ``S_ARRIVAL_TIME``, ``F_STEP_LENGTH``; ``flags`` out rows
+        ``E_ACTIVE``, ``E_ARRIVED``.
     """
-    n_envs, n_uavs = psi.shape
+    t_dt = limits[L_DT, b, 0]
+    for u in range(status.shape[1]):
+        fly = status[b, u] == FLYING
+        flags[E_ACTIVE, b, u] = fly
+        if not fly:  # frozen where its flight ended
+            new_pos[b, u, 0] = pos[b, u, 0]
+            new_pos[b, u, 1] = pos[b, u, 1]
+            new_pos[b, u, 2] = pos[b, u, 2]
+            floats[S_PSI, b, u] = state[S_PSI, b, u]
+            floats[S_GAMMA, b, u] = state[S_GAMMA, b, u]
+            floats[S_SPEED, b, u] = state[S_SPEED, b, u]
+            floats[S_ARRIVAL_TIME, b, u] = state[S_ARRIVAL_TIME, b, u]
+            floats[F_STEP_LENGTH, b, u] = 0.0
+            flags[E_ARRIVED, b, u] = False
+            continue
+        p_psi, p_gamma, p_speed, dx, dy, dz = integrate(
+            # float(): float32 actions read as the doubles they are, compiled or not
+            saturate(float(actions[b, u, 0])), saturate(float(actions[b, u, 1])),
+            saturate(float(actions[b, u, 2])), state[S_PSI, b, u], t_dt,
+            limits[L_V_MIN, b, 0], limits[L_V_MAX, b, 0], limits[L_MAX_TURN, b, 0],
+            limits[L_MAX_CLIMB, b, 0], limits[L_MIN_TURN_RADIUS, b, 0],
+        )
+        hit, s_hit = arrival_fraction(pos, goals, b, u, dx, dy, dz,
+                                      limits[L_ARRIVAL_RADIUS, b, 0])
+        frac = s_hit if hit else 1.0
+        new_pos[b, u, 0] = pos[b, u, 0] + frac * dx
+        new_pos[b, u, 1] = pos[b, u, 1] + frac * dy
+        new_pos[b, u, 2] = pos[b, u, 2] + frac * dz
+        floats[S_PSI, b, u] = p_psi
+        floats[S_GAMMA, b, u] = p_gamma
+        floats[S_SPEED, b, u] = p_speed
+        floats[F_STEP_LENGTH, b, u] = frac * p_speed * t_dt
+        flags[E_ARRIVED, b, u] = hit
+        # interpolated inside the step
+        floats[S_ARRIVAL_TIME, b, u] = (time[b] + frac * t_dt if hit
+                                        else state[S_ARRIVAL_TIME, b, u])
+
+
+@kernel(inline="always")
+def _end_flights(b, goals, lower, upper, base_height, peaks, limits, state, status, new_pos,
+                 floats, flags, new_status, truncated):
+    """Steps 3-5's terminations of scenario ``b`` and the rest of its state: a UAV that
+    flew and did not arrive leaves the box, else crashes into the terrain, else collides
+    (the step's separation below ``collision_distance``), else times out at
+    ``max_steps``; the clearance, distance to the slot, path length and the minima so far.
+
+    :param goals: ``(B, U, 3)``; ``lower``, ``upper`` ``(B, 1, 3)`` the box;
+        ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)`` the terrain.
+    :param state: the state block and ``status`` ``(B, U)`` before the step.
+    :param new_pos: ``(B, U, 3)`` after it; ``floats`` and ``flags`` as :func:`_fly` and
+        :func:`separation` wrote them, out the rest of their rows; ``new_status`` ``(B, U)``
+        out; ``truncated`` ``(B,)`` the clock's.
+    """
+    collision = limits[L_COLLISION_DISTANCE, b, 0]
+    for u in range(status.shape[1]):
+        active = flags[E_ACTIVE, b, u]
+        if active:
+            height = terrain_clearance(new_pos, b, u, base_height, peaks)
+        else:  # frozen: the clearance computed where its flight ended
+            height = state[S_CLEARANCE, b, u]
+        floats[F_STEP_CLEARANCE, b, u] = height
+        going = active and not flags[E_ARRIVED, b, u]
+        oob = going and outside_box(new_pos, b, u, lower, upper)
+        going = going and not oob
+        crash = going and height <= 0.0
+        going = going and not crash
+        hit = going and floats[F_STEP_SEPARATION, b, u] < collision
+        flags[E_OUT_OF_BOUNDS, b, u] = oob
+        flags[E_CRASHED, b, u] = crash
+        flags[E_COLLIDED, b, u] = hit
+        gx = goals[b, u, 0] - new_pos[b, u, 0]
+        gy = goals[b, u, 1] - new_pos[b, u, 1]
+        gz = goals[b, u, 2] - new_pos[b, u, 2]
+        floats[S_GOAL_DIST, b, u] = math.sqrt(gx * gx + gy * gy + gz * gz)
+        floats[S_PATH_LENGTH, b, u] = (state[S_PATH_LENGTH, b, u]
+                                       + floats[F_STEP_LENGTH, b, u])
+        floats[S_CLEARANCE, b, u] = height
+        floats[S_MIN_CLEARANCE, b, u] = min(state[S_MIN_CLEARANCE, b, u], height)
+        floats[S_MIN_SEPARATION, b, u] = min(state[S_MIN_SEPARATION, b, u],
+                                             floats[F_STEP_SEPARATION, b, u])
+        if not active:
+            new_status[b, u] = status[b, u]
+        elif flags[E_ARRIVED, b, u]:
+            new_status[b, u] = ARRIVED
+        elif oob:
+            new_status[b, u] = OUT_OF_BOUNDS
+        elif crash:
+            new_status[b, u] = CRASHED
+        elif hit:
+            new_status[b, u] = COLLIDED
+        elif truncated[b]:
+            new_status[b, u] = TIMEOUT
+        else:
+            new_status[b, u] = FLYING
+
+
+@kernel
+def step_world(actions, goals, lower, upper, base_height, peaks, limits, any_waiver,
+               pos, state, status, time, steps,
+               new_pos, floats, flags, new_status, new_time, new_steps, truncated):
+    """One step of every scenario (:mod:`.core`'s steps 1-6), in named stages per
+    scenario: the clock (:func:`_advance_clock`), the flights (:func:`_fly`), the pairs'
+    closest approaches (:func:`separation`), the terminations and the rest of the state
+    (:func:`_end_flights`).
+
+    :param actions: ``(B, U, 3)`` finite actions (clipped here).
+    :param goals: ``(B, U, 3)`` the slots; ``lower``, ``upper`` ``(B, 1, 3)`` the box;
+        ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)`` the terrain (Eq 1).
+    :param limits: ``(len(LIMITS), B, 1)`` the limit block (rows ``L_*``).
+    :param any_waiver: some scenario has a separation waiver radius ``> 0``.
+    :param pos: ``(B, U, 3)``, ``state`` ``(>= len(STATE_ROWS), B, U)`` (rows ``S_*``),
+        ``status`` ``(B, U)`` int8, ``time`` ``(B,)``, ``steps`` ``(B,)`` int64: before the
+        step.
+    :param new_pos: out, as ``pos``; ``floats`` ``(>= CORE_FLOATS, B, U)`` out, the state
+        after the step (rows ``S_*``) and the step's ``F_STEP_*`` rows; ``flags``
+        ``(>= CORE_FLAGS, B, U)`` out, rows ``E_ACTIVE`` ... ``E_OUT_OF_BOUNDS``;
+        ``new_status``, ``new_time``, ``new_steps`` out, as before the step;
+        ``truncated`` ``(B,)`` out.
+    """
+    n_envs = status.shape[0]
     for b in prange(n_envs):
-        t_dt = dt[b, 0]
-        new_time[b] = time[b] + t_dt
-        new_steps[b] = steps[b] + 1
-        truncated[b] = new_steps[b] >= max_steps[b, 0]
-        # 1-2: kinematics and arrival inside the step
-        for u in range(n_uavs):
-            fly = status[b, u] == FLYING
-            active[b, u] = fly
-            if not fly:  # frozen where its flight ended
-                new_pos[b, u, 0] = pos[b, u, 0]
-                new_pos[b, u, 1] = pos[b, u, 1]
-                new_pos[b, u, 2] = pos[b, u, 2]
-                new_psi[b, u] = psi[b, u]
-                new_gamma[b, u] = gamma[b, u]
-                new_speed[b, u] = speed[b, u]
-                new_arrival_time[b, u] = arrival_time[b, u]
-                step_length[b, u] = 0.0
-                arrived[b, u] = False
-                continue
-            p_psi, p_gamma, p_speed, dx, dy, dz = integrate(
-                # float(): float32 actions read as the doubles they are, compiled or not
-                saturate(float(actions[b, u, 0])), saturate(float(actions[b, u, 1])),
-                saturate(float(actions[b, u, 2])), psi[b, u], t_dt,
-                v_min[b, 0], v_max[b, 0], max_turn[b, 0], max_climb[b, 0],
-                min_turn_radius[b, 0],
-            )
-            hit, s_hit = arrival_fraction(pos, goals, b, u, dx, dy, dz, arrival_radius[b, 0])
-            frac = s_hit if hit else 1.0
-            new_pos[b, u, 0] = pos[b, u, 0] + frac * dx
-            new_pos[b, u, 1] = pos[b, u, 1] + frac * dy
-            new_pos[b, u, 2] = pos[b, u, 2] + frac * dz
-            new_psi[b, u] = p_psi
-            new_gamma[b, u] = p_gamma
-            new_speed[b, u] = p_speed
-            step_length[b, u] = frac * p_speed * t_dt
-            arrived[b, u] = hit
-            # interpolated inside the step
-            new_arrival_time[b, u] = time[b] + frac * t_dt if hit else arrival_time[b, u]
-        # 5: separation over the unique pairs
-        separation(pos, new_pos, active, goals, b, waiver_radius[b, 0], any_waiver,
-                   step_separation)
-        # 3-4: box and terrain; terminations; the rest of the state
-        for u in range(n_uavs):
-            if active[b, u]:
-                height = terrain_clearance(new_pos, b, u, base_height, peaks)
-            else:  # frozen: the clearance computed where its flight ended
-                height = clearance[b, u]
-            step_clearance[b, u] = height
-            going = active[b, u] and not arrived[b, u]
-            oob = going and outside_box(new_pos, b, u, lower, upper)
-            going = going and not oob
-            crash = going and height <= 0.0
-            going = going and not crash
-            hit = going and step_separation[b, u] < collision_distance[b, 0]
-            out_of_bounds[b, u] = oob
-            crashed[b, u] = crash
-            collided[b, u] = hit
-            gx = goals[b, u, 0] - new_pos[b, u, 0]
-            gy = goals[b, u, 1] - new_pos[b, u, 1]
-            gz = goals[b, u, 2] - new_pos[b, u, 2]
-            new_goal_dist[b, u] = math.sqrt(gx * gx + gy * gy + gz * gz)
-            new_path_length[b, u] = path_length[b, u] + step_length[b, u]
-            new_clearance[b, u] = height
-            new_min_clearance[b, u] = min(min_clearance[b, u], height)
-            new_min_separation[b, u] = min(min_separation[b, u], step_separation[b, u])
-            if not active[b, u]:
-                new_status[b, u] = status[b, u]
-            elif arrived[b, u]:
-                new_status[b, u] = ARRIVED
-            elif oob:
-                new_status[b, u] = OUT_OF_BOUNDS
-            elif crash:
-                new_status[b, u] = CRASHED
-            elif hit:
-                new_status[b, u] = COLLIDED
-            elif truncated[b]:
-                new_status[b, u] = TIMEOUT
-            else:
-                new_status[b, u] = FLYING
+        _advance_clock(b, limits, time, steps, new_time, new_steps, truncated)  # 6
+        _fly(b, actions, goals, limits, pos, state, status, time, new_pos, floats,
+             flags)  # 1-2
+        separation(pos, new_pos, flags, goals, b, limits[L_WAIVER_RADIUS, b, 0],
+                   any_waiver, floats)  # 5
+        _end_flights(b, goals, lower, upper, base_height, peaks, limits, state, status,
+                     new_pos, floats, flags, new_status, truncated)  # 3-5, 6
 
 
 step_world_parallel = _parallel_twin(step_world, "step_world_parallel")
@@ -609,7 +740,7 @@ step_world_parallel = _parallel_twin(step_world, "step_world_parallel")
 # ---------------------------------------------------------------------- observations
 
 
-@_kernel
+@kernel
 def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_time, out):
     """``(B, U)`` estimated arrival times ``t + max(|g - p| - R, 0) / v`` while flying or
     timed out, the actual arrival time once arrived, NaN after a failure."""
@@ -626,7 +757,7 @@ def estimated_arrival(time, goal_dist, arrival_radius, speed, status, arrival_ti
                 out[b, u] = math.nan
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def neighbour_flag(code):
     """A neighbour's status flag: 1 flying (or timed out, still in the air), 0.5 arrived,
     0 failed."""
@@ -637,132 +768,184 @@ def neighbour_flag(code):
     return 0.0
 
 
-@_kernel
-def observe(eta, pos, psi, gamma, speed, status, clearance, goal_dist, time, goals, windows,
-            lower, upper, base_height, peaks, dt, v_min, v_max, max_climb, arrival_radius,
-            max_steps, neighbours, neighbour_valid, lookahead, route, observed, out):
+@kernel(inline="always")
+def _own_features(b, u, pos, state, goals, windows, lower, limits, t, span_x, span_y,
+                  span_z, diagonal, horizon, z_scale, cos_p, sin_p, eta_err, eta_off, out):
+    """Features 0-16 of UAV ``u`` of scenario ``b`` (the table of :mod:`.observations`):
+    its position in the box, heading, climb, speed, the offset and distance to its slot,
+    the window's edges and the speed that arrives at its centre, the timing error at two
+    scales, the clearance. ``span_*`` the box's extents, ``diagonal`` its diagonal,
+    ``horizon`` the episode's length in seconds, ``z_scale`` 5 over the box's height,
+    ``t`` the clock; ``cos_p``, ``sin_p`` of
+    the heading; ``eta_err``, ``eta_off`` the eta's offset from the window centre, over
+    ``horizon`` and in seconds."""
+    x0 = pos[b, u, 0]
+    y0 = pos[b, u, 1]
+    z0 = pos[b, u, 2]
+    lo_v = limits[L_V_MIN, b, 0]
+    v_span = max(limits[L_V_MAX, b, 0] - lo_v, 1e-12)
+    lo = windows[b, u, 0]
+    hi = windows[b, u, 1]
+    left = 0.5 * (lo + hi) - t
+    to_go = max(state[S_GOAL_DIST, b, u] - limits[L_ARRIVAL_RADIUS, b, 0], 0.0)
+    on_time = to_go / left if left > 0.0 else math.inf
+    out[b, u, 0] = saturate(2.0 * (x0 - lower[b, 0, 0]) / span_x - 1.0)
+    out[b, u, 1] = saturate(2.0 * (y0 - lower[b, 0, 1]) / span_y - 1.0)
+    out[b, u, 2] = saturate(2.0 * (z0 - lower[b, 0, 2]) / span_z - 1.0)
+    out[b, u, 3] = saturate(cos_p)
+    out[b, u, 4] = saturate(sin_p)
+    out[b, u, 5] = saturate(state[S_GAMMA, b, u] / limits[L_MAX_CLIMB, b, 0])
+    out[b, u, 6] = saturate(2.0 * (state[S_SPEED, b, u] - lo_v) / v_span - 1.0)
+    out[b, u, 7] = saturate((goals[b, u, 0] - x0) / span_x)
+    out[b, u, 8] = saturate((goals[b, u, 1] - y0) / span_y)
+    out[b, u, 9] = saturate((goals[b, u, 2] - z0) / span_z)
+    out[b, u, 10] = saturate(state[S_GOAL_DIST, b, u] / diagonal)
+    out[b, u, 11] = saturate((lo - t) / horizon)
+    out[b, u, 12] = saturate((hi - t) / horizon)
+    out[b, u, 13] = saturate(2.0 * (on_time - lo_v) / v_span - 1.0)
+    out[b, u, 14] = saturate(eta_err)
+    out[b, u, 15] = saturate(eta_off / (hi - lo + 2.0 * limits[L_DT, b, 0]))
+    out[b, u, 16] = saturate(state[S_CLEARANCE, b, u] * z_scale)
+
+
+@kernel(inline="always")
+def _terrain_features(b, u, pos, goals, base_height, peaks, lookahead, look_at, look_unit,
+                      route, tan_climb, z_scale, d0, d1, sin_g, look_ground, route_ground,
+                      out):
+    """Features 17-21 of UAV ``u`` of scenario ``b``: the clearance under the look-ahead
+    probes along its flight direction (``d0``, ``d1``, ``sin_g`` its components), the
+    most the terrain rises above the straight line to the slot and the climb that line
+    would need against the climb limit (``tan_climb``). Both lines' terrain comes from
+    one :func:`two_line_heights` into the scratch rows ``look_ground``, ``route_ground``;
+    ``look_at[k]`` is probe ``k``'s point on the first line (multiples of ``look_unit``)."""
+    x0 = pos[b, u, 0]
+    y0 = pos[b, u, 1]
+    z0 = pos[b, u, 2]
+    gx = goals[b, u, 0] - x0
+    gy = goals[b, u, 1] - y0
+    gz = goals[b, u, 2] - z0
+    route_unit = route[0]
+    two_line_heights(x0, y0, look_unit * d0, look_unit * d1, route_unit * gx,
+                     route_unit * gy, base_height[b], peaks[b], look_ground, route_ground)
+    for k in range(lookahead.shape[0]):
+        pz = z0 + lookahead[k] * sin_g
+        out[b, u, 17 + k] = saturate((pz - look_ground[look_at[k]]) * z_scale)
+    climb_room = math.sqrt(gx * gx + gy * gy) * tan_climb
+    above_line = -math.inf
+    climb_need = -math.inf
+    for k in range(route.shape[0]):
+        s = route[k]
+        ground = route_ground[k]
+        above_line = max(above_line, ground - (z0 + s * gz))
+        climb_need = max(climb_need, (ground - z0) / max(s * climb_room, 1e-9))
+    out[b, u, 20] = saturate(above_line * z_scale)
+    out[b, u, 21] = saturate(climb_need)
+
+
+@kernel(inline="always")
+def _neighbour_features(b, u, pos, status, neighbours, neighbour_valid, vel_rows,
+                        eta_err_rows, span_x, span_y, span_z, two_v, out):
+    """Features ``22 + 8 k ...`` of UAV ``u`` of scenario ``b``, for each neighbour slot
+    ``k``: the neighbour's offset and relative velocity (``vel_rows`` ``(B, U, 3)``, over
+    ``two_v = 2 v_max``), its timing error (``eta_err_rows`` ``(B, U)``) and its status
+    flag; zeros for a padding slot or a failed neighbour."""
+    x0 = pos[b, u, 0]
+    y0 = pos[b, u, 1]
+    z0 = pos[b, u, 2]
+    for k in range(neighbours.shape[2]):
+        j = neighbours[b, u, k]
+        flag = neighbour_flag(status[b, j]) * (1.0 if neighbour_valid[b, u, k] else 0.0)
+        keep = 1.0 if flag > 0.0 else 0.0
+        at = _OWN + _NEIGHBOUR * k
+        out[b, u, at + 0] = saturate((pos[b, j, 0] - x0) / span_x * keep)
+        out[b, u, at + 1] = saturate((pos[b, j, 1] - y0) / span_y * keep)
+        out[b, u, at + 2] = saturate((pos[b, j, 2] - z0) / span_z * keep)
+        out[b, u, at + 3] = saturate((vel_rows[b, j, 0] - vel_rows[b, u, 0]) / two_v * keep)
+        out[b, u, at + 4] = saturate((vel_rows[b, j, 1] - vel_rows[b, u, 1]) / two_v * keep)
+        out[b, u, at + 5] = saturate((vel_rows[b, j, 2] - vel_rows[b, u, 2]) / two_v * keep)
+        out[b, u, at + 6] = saturate(eta_err_rows[b, j] * keep)
+        out[b, u, at + 7] = saturate(flag * keep)
+
+
+@kernel
+def observe(eta, pos, state, status, time, goals, windows, lower, upper, base_height, peaks,
+            limits, neighbours, neighbour_valid, lookahead, route, observed, out):
     """Every UAV's observation (the table of :mod:`.observations`) into the float32
-    ``out`` ``(B, U, 22 + 8 K)``; ``eta`` ``(B, U)`` the estimated arrival times,
-    ``route`` the fractions of the straight line to the slot where the terrain is probed.
-    A UAV without ``observed[b, u]`` (in a step: one that was no longer flying when it
-    began) gets zeros, the idle observation, and costs no terrain probes; its state still
-    enters its neighbours' observations.
-    The terrain along both lines comes from :func:`two_line_heights` (equal to Eq 1 point
-    by point up to rounding), so the ``lookahead`` distances must be whole multiples of
-    the first and ``route`` the multiples 1, 2, ... of its first entry (as
-    :mod:`.observations` asserts for ``LOOKAHEAD`` and ``ROUTE``)."""
-    n_envs, n_uavs = psi.shape
-    n_nb = neighbours.shape[2]
+    ``out`` ``(B, U, 22 + 8 K)``, in three stages per UAV: its own state
+    (:func:`_own_features`), the terrain ahead and toward its slot
+    (:func:`_terrain_features`), its neighbours (:func:`_neighbour_features`, once every
+    UAV's velocity and timing error of the scenario are known).
+
+    :param eta: ``(B, U)`` the estimated arrival times.
+    :param pos: ``(B, U, 3)``; ``state`` the state block (rows ``S_*``); ``status``
+        ``(B, U)``; ``time`` ``(B,)``.
+    :param goals: ``(B, U, 3)``; ``windows`` ``(B, U, 2)``; ``lower``, ``upper``
+        ``(B, 1, 3)``; ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)``; ``limits`` the
+        limit block (rows ``L_*``).
+    :param neighbours: ``(B, U, K)`` intp, ``neighbour_valid`` ``(B, U, K)`` bool: the
+        neighbour table.
+    :param lookahead: ``(3,)`` the look-ahead distances, whole multiples of the first;
+        ``route`` the fractions of the straight line to the slot where the terrain is
+        probed, the multiples 1, 2, ... of its first entry (as :mod:`.observations`
+        asserts for ``LOOKAHEAD`` and ``ROUTE``: the terrain along both lines comes from
+        :func:`two_line_heights`, equal to Eq 1 point by point up to rounding).
+    :param observed: ``(B, U)`` bool: a UAV without it (in a step: one that was no longer
+        flying when it began) gets zeros, the idle observation, and costs no terrain
+        probes; its state still enters its neighbours' observations.
+    """
+    n_envs, n_uavs = status.shape
     n_probe = lookahead.shape[0]
-    n_route = route.shape[0]
     # the probes as multiples of the first one (.observations checks that they are)
     look_unit = lookahead[0]
     n_look = round(lookahead[n_probe - 1] / look_unit)
     look_at = np.empty(n_probe, dtype=np.intp)
     for k in range(n_probe):
         look_at[k] = round(lookahead[k] / look_unit) - 1
-    route_unit = route[0]
     vel_rows = np.empty((n_envs, n_uavs, 3))  # scratch, a row per scenario
     eta_err_rows = np.empty((n_envs, n_uavs))
     look_rows = np.empty((n_envs, n_look))
-    route_rows = np.empty((n_envs, n_route))
+    route_rows = np.empty((n_envs, route.shape[0]))
     for b in prange(n_envs):
         look_ground = look_rows[b]
         route_ground = route_rows[b]
-        ex = upper[b, 0, 0] - lower[b, 0, 0]
-        ey = upper[b, 0, 1] - lower[b, 0, 1]
-        ez = upper[b, 0, 2] - lower[b, 0, 2]
-        diagonal = math.sqrt(ex * ex + ey * ey + ez * ez)
-        horizon = max_steps[b, 0] * dt[b, 0]
+        span_x = upper[b, 0, 0] - lower[b, 0, 0]
+        span_y = upper[b, 0, 1] - lower[b, 0, 1]
+        span_z = upper[b, 0, 2] - lower[b, 0, 2]
+        diagonal = math.sqrt(span_x * span_x + span_y * span_y + span_z * span_z)
+        horizon = limits[L_MAX_STEPS, b, 0] * limits[L_DT, b, 0]
+        z_scale = 5.0 / span_z
+        tan_climb = math.tan(limits[L_MAX_CLIMB, b, 0])
         t = time[b]
-        lo_v = v_min[b, 0]
-        v_span = max(v_max[b, 0] - lo_v, 1e-12)
-        z_scale = 5.0 / ez
-        tan_climb = math.tan(max_climb[b, 0])
         for u in range(n_uavs):
-            cos_g = math.cos(gamma[b, u])
-            sin_g = math.sin(gamma[b, u])
-            cos_p = math.cos(psi[b, u])
-            sin_p = math.sin(psi[b, u])
+            cos_g = math.cos(state[S_GAMMA, b, u])
+            sin_g = math.sin(state[S_GAMMA, b, u])
+            cos_p = math.cos(state[S_PSI, b, u])
+            sin_p = math.sin(state[S_PSI, b, u])
             d0 = cos_g * cos_p
             d1 = cos_g * sin_p
-            vel_rows[b, u, 0] = speed[b, u] * d0
-            vel_rows[b, u, 1] = speed[b, u] * d1
-            vel_rows[b, u, 2] = speed[b, u] * sin_g
-            lo = windows[b, u, 0]
-            hi = windows[b, u, 1]
-            t_c = 0.5 * (lo + hi)
+            speed = state[S_SPEED, b, u]
+            vel_rows[b, u, 0] = speed * d0
+            vel_rows[b, u, 1] = speed * d1
+            vel_rows[b, u, 2] = speed * sin_g
+            t_c = 0.5 * (windows[b, u, 0] + windows[b, u, 1])
             eta_off = 0.0 if math.isnan(eta[b, u]) else eta[b, u] - t_c
             eta_err_rows[b, u] = eta_off / horizon
             if not observed[b, u]:
                 for k in range(out.shape[2]):
                     out[b, u, k] = 0.0
                 continue
-            x0 = pos[b, u, 0]
-            y0 = pos[b, u, 1]
-            z0 = pos[b, u, 2]
-            left = t_c - t
-            to_go = max(goal_dist[b, u] - arrival_radius[b, 0], 0.0)
-            on_time = to_go / left if left > 0.0 else math.inf
-            out[b, u, 0] = saturate(2.0 * (x0 - lower[b, 0, 0]) / ex - 1.0)
-            out[b, u, 1] = saturate(2.0 * (y0 - lower[b, 0, 1]) / ey - 1.0)
-            out[b, u, 2] = saturate(2.0 * (z0 - lower[b, 0, 2]) / ez - 1.0)
-            out[b, u, 3] = saturate(cos_p)
-            out[b, u, 4] = saturate(sin_p)
-            out[b, u, 5] = saturate(gamma[b, u] / max_climb[b, 0])
-            out[b, u, 6] = saturate(2.0 * (speed[b, u] - lo_v) / v_span - 1.0)
-            out[b, u, 7] = saturate((goals[b, u, 0] - x0) / ex)
-            out[b, u, 8] = saturate((goals[b, u, 1] - y0) / ey)
-            out[b, u, 9] = saturate((goals[b, u, 2] - z0) / ez)
-            out[b, u, 10] = saturate(goal_dist[b, u] / diagonal)
-            out[b, u, 11] = saturate((lo - t) / horizon)
-            out[b, u, 12] = saturate((hi - t) / horizon)
-            out[b, u, 13] = saturate(2.0 * (on_time - lo_v) / v_span - 1.0)
-            out[b, u, 14] = saturate(eta_err_rows[b, u])
-            out[b, u, 15] = saturate(eta_off / (hi - lo + 2.0 * dt[b, 0]))
-            out[b, u, 16] = saturate(clearance[b, u] * z_scale)
-            gx = goals[b, u, 0] - x0
-            gy = goals[b, u, 1] - y0
-            gz = goals[b, u, 2] - z0
-            # the terrain under the look-ahead probes and along the line to the slot
-            two_line_heights(x0, y0, look_unit * d0, look_unit * d1, route_unit * gx,
-                             route_unit * gy, base_height[b], peaks[b], look_ground,
-                             route_ground)
-            for k in range(n_probe):
-                step = lookahead[k]
-                pz = z0 + step * sin_g
-                ground = look_ground[look_at[k]]
-                out[b, u, 17 + k] = saturate((pz - ground) * z_scale)
-            climb_room = math.sqrt(gx * gx + gy * gy) * tan_climb
-            above_line = -math.inf
-            climb_need = -math.inf
-            for k in range(n_route):
-                s = route[k]
-                ground = route_ground[k]
-                above_line = max(above_line, ground - (z0 + s * gz))
-                climb_need = max(climb_need, (ground - z0) / max(s * climb_room, 1e-9))
-            out[b, u, 20] = saturate(above_line * z_scale)
-            out[b, u, 21] = saturate(climb_need)
-        two_v = 2.0 * v_max[b, 0]
+            _own_features(b, u, pos, state, goals, windows, lower, limits, t, span_x, span_y,
+                          span_z, diagonal, horizon, z_scale, cos_p, sin_p,
+                          eta_err_rows[b, u], eta_off, out)
+            _terrain_features(b, u, pos, goals, base_height, peaks, lookahead, look_at,
+                              look_unit, route, tan_climb, z_scale, d0, d1, sin_g,
+                              look_ground, route_ground, out)
+        two_v = 2.0 * limits[L_V_MAX, b, 0]
         for u in range(n_uavs):
-            if not observed[b, u]:
-                continue
-            x0 = pos[b, u, 0]
-            y0 = pos[b, u, 1]
-            z0 = pos[b, u, 2]
-            for k in range(n_nb):
-                j = neighbours[b, u, k]
-                flag = neighbour_flag(status[b, j]) * (1.0 if neighbour_valid[b, u, k] else 0.0)
-                keep = 1.0 if flag > 0.0 else 0.0
-                at = _OWN + _NEIGHBOUR * k
-                out[b, u, at + 0] = saturate((pos[b, j, 0] - x0) / ex * keep)
-                out[b, u, at + 1] = saturate((pos[b, j, 1] - y0) / ey * keep)
-                out[b, u, at + 2] = saturate((pos[b, j, 2] - z0) / ez * keep)
-                out[b, u, at + 3] = saturate((vel_rows[b, j, 0] - vel_rows[b, u, 0]) / two_v * keep)
-                out[b, u, at + 4] = saturate((vel_rows[b, j, 1] - vel_rows[b, u, 1]) / two_v * keep)
-                out[b, u, at + 5] = saturate((vel_rows[b, j, 2] - vel_rows[b, u, 2]) / two_v * keep)
-                out[b, u, at + 6] = saturate(eta_err_rows[b, j] * keep)
-                out[b, u, at + 7] = saturate(flag * keep)
+            if observed[b, u]:
+                _neighbour_features(b, u, pos, status, neighbours, neighbour_valid,
+                                    vel_rows, eta_err_rows, span_x, span_y, span_z, two_v,
+                                    out)
 
 
 observe_parallel = _parallel_twin(observe, "observe_parallel")
@@ -771,7 +954,7 @@ observe_parallel = _parallel_twin(observe, "observe_parallel")
 # ---------------------------------------------------------------------- rewards
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def timing_error(early, late, lo, hi, centre):
     """The window potential's error of the arrival interval ``[early, late]``: its
     distance from ``t_c`` (``centre``) or from ``[lo, hi]``."""
@@ -780,14 +963,14 @@ def timing_error(early, late, lo, hi, centre):
     return max(early - hi, 0.0) + max(lo - late, 0.0)
 
 
-@_kernel
+@kernel
 def timing_errors(early, late, lo, hi, centre, out):
     """:func:`timing_error` of ``N`` intervals (all arrays ``(N,)``)."""
     for n in range(out.shape[0]):
         out[n] = timing_error(early[n], late[n], lo[n], hi[n], centre)
 
 
-@_kernel(inline="always")
+@kernel(inline="always")
 def sync_potential(offset, member):
     """Mean of ``|o_i - o_j|`` over the pairs of members (0 with < 2 members); ``offset``
     of non-members may be anything, NaN included."""
@@ -804,116 +987,135 @@ def sync_potential(offset, member):
     return total / max(n * (n - 1), 1)  # each pair counted twice, in both orders
 
 
-@_kernel
+@kernel
 def sync_potentials(offset, member, out):
     """:func:`sync_potential` of each row of ``offset``, ``member`` ``(B, U)``."""
     for b in range(offset.shape[0]):
         out[b] = sync_potential(offset[b], member[b])
 
 
-@_kernel
-def reward_parts(active, arrived, crashed, collided, out_of_bounds, step_length, clearance,
-                 min_separation, dist_prev, dist_new, eta_prev, eta_new, failed_before, time,
-                 windows, dt, v_min, v_max, min_height, safe_distance, arrival_radius,
-                 fitness_rate, weights, centre_target, speed_estimate, parts, total):
-    """The reward parts of :mod:`.rewards` (in ``REWARD_PARTS`` order) into ``parts``
-    ``(8, B, U)`` and their sum into ``total`` ``(B, U)``.
+@kernel(inline="always")
+def _team_offsets(b, flags, floats, eta_prev, failed_before, windows, off_prev, off_new,
+                  member):
+    """The team potential's inputs of scenario ``b``: each UAV's offset of its estimated
+    arrival from its own window's centre before (``off_prev``) and after the step
+    (``off_new``; a UAV failing now keeps its last eta), and which UAVs count (``member``:
+    not failed before the step), each ``(U,)`` out."""
+    for u in range(member.shape[0]):
+        member[u] = not failed_before[b, u]
+        failed = flags[E_CRASHED, b, u] or flags[E_COLLIDED, b, u] or flags[
+            E_OUT_OF_BOUNDS, b, u]
+        centre = 0.5 * (windows[b, u, 0] + windows[b, u, 1])
+        kept = eta_prev[b, u] if failed else floats[F_ETA, b, u]
+        off_prev[u] = eta_prev[b, u] - centre
+        off_new[u] = kept - centre
 
-    ``weights``: progress, step_cost, clearance, separation, crash, arrival, window,
-    window_bonus, sync, time_scale, shaping_gamma. ``time`` is the clock after the step.
+
+@kernel(inline="always")
+def _window_part(b, u, flags, floats, state, eta_prev, windows, limits, t_new, g, inv_tau,
+                 w_window, w_bonus, centre_target, speed_estimate):
+    """The ``window`` part of UAV ``u`` of scenario ``b``, which flew and did not fail in
+    the step: the window potential paid as ``g Phi' - Phi`` (its error from
+    :func:`timing_error` of the arrival times it can still reach, or of its eta with
+    ``speed_estimate``), plus the bonus on an arrival inside the window. ``t_new`` the
+    clock after the step."""
+    t_dt = limits[L_DT, b, 0]
+    v_min = limits[L_V_MIN, b, 0]
+    v_max = limits[L_V_MAX, b, 0]
+    radius = limits[L_ARRIVAL_RADIUS, b, 0]
+    lo = windows[b, u, 0]
+    hi = windows[b, u, 1]
+    arrived = flags[E_ARRIVED, b, u]
+    eta_kept = floats[F_ETA, b, u]  # not failed now
+    if speed_estimate:
+        early_prev = late_prev = eta_prev[b, u]
+        early_new = late_new = eta_kept
+    else:  # the interval of arrival times reachable at admissible speeds
+        left_prev = max(state[S_GOAL_DIST, b, u] - radius, 0.0)
+        left_new = max(floats[S_GOAL_DIST, b, u] - radius, 0.0)
+        early_prev = t_new - t_dt + left_prev / v_max
+        late_prev = t_new - t_dt + left_prev / v_min
+        if arrived:
+            early_new = late_new = eta_kept
+        else:
+            early_new = t_new + left_new / v_max
+            late_new = t_new + left_new / v_min
+    err_prev = timing_error(early_prev, late_prev, lo, hi, centre_target)
+    err_new = timing_error(early_new, late_new, lo, hi, centre_target)
+    in_window = arrived and timing_error(eta_kept, eta_kept, lo, hi, False) == 0.0
+    return w_window * (err_prev - g * err_new) * inv_tau + (
+        w_bonus * (1.0 if in_window else 0.0))
+
+
+@kernel
+def reward_parts(flags, floats, state, eta_prev, failed_before, time, windows, limits,
+                 weights, centre_target, speed_estimate):
+    """The reward parts of :mod:`.rewards`, one line a part, into rows ``F_FIRST_PART +
+    P_*`` of ``floats`` and their sum, in the parts' order, into its row ``F_REWARD``.
+
+    :param flags: ``(len(FLAG_ROWS), B, U)`` the step's events (``E_ACTIVE`` ...
+        ``E_OUT_OF_BOUNDS``); ``floats`` ``(len(FLOAT_ROWS), B, U)`` the step's output up
+        to ``F_ETA``; ``state`` the state block before the step; ``eta_prev`` ``(B, U)``
+        the estimated arrival times before it; ``failed_before`` ``(B, U)`` UAVs failed
+        before it.
+    :param time: ``(B,)`` the clock after the step; ``windows`` ``(B, U, 2)``; ``limits``
+        the limit block.
+    :param weights: ``(len(WEIGHTS),)`` rows :data:`.layouts.WEIGHTS`.
+    :param centre_target, speed_estimate: ``RewardWeights.window_target == "centre"``,
+        ``window_estimate == "speed"``.
     """
-    w_progress = weights[0]
-    w_step = weights[1]
-    w_clear = weights[2]
-    w_sep = weights[3]
-    w_crash = weights[4]
-    w_arrival = weights[5]
-    w_window = weights[6]
-    w_bonus = weights[7]
-    w_sync = weights[8]
-    time_scale = weights[9]
-    g = weights[10]
-    n_envs, n_uavs = active.shape
+    g = weights[W_SHAPING_GAMMA]
+    n_envs, n_uavs = failed_before.shape
     off_prev_rows = np.empty((n_envs, n_uavs))  # scratch, a row per scenario
     off_new_rows = np.empty((n_envs, n_uavs))
     member_rows = np.empty((n_envs, n_uavs), dtype=np.bool_)
     for b in prange(n_envs):
+        t_dt = limits[L_DT, b, 0]
+        inv_step = 1.0 / (limits[L_V_MAX, b, 0] * t_dt)
+        inv_tau = 1.0 / (weights[W_TIME_SCALE] * t_dt)
+        lim_h = limits[L_MIN_HEIGHT, b, 0]
+        lim_s = limits[L_SAFE_DISTANCE, b, 0]
+        # the team potential on the offsets from each UAV's own window centre
         off_prev = off_prev_rows[b]
         off_new = off_new_rows[b]
         member = member_rows[b]
-        t_dt = dt[b, 0]
-        inv_step = 1.0 / (v_max[b, 0] * t_dt)
-        inv_tau = 1.0 / (time_scale * t_dt)
-        lim_h = min_height[b, 0]
-        lim_s = safe_distance[b, 0]
-        radius = arrival_radius[b, 0]
-        t_new = time[b]
-        # the team potential on the offsets from each UAV's own window centre; a UAV
-        # failing now keeps its last eta
-        for u in range(n_uavs):
-            member[u] = not failed_before[b, u]
-            failed = crashed[b, u] or collided[b, u] or out_of_bounds[b, u]
-            centre = 0.5 * (windows[b, u, 0] + windows[b, u, 1])
-            kept = eta_prev[b, u] if failed else eta_new[b, u]
-            off_prev[u] = eta_prev[b, u] - centre
-            off_new[u] = kept - centre
+        _team_offsets(b, flags, floats, eta_prev, failed_before, windows, off_prev, off_new,
+                      member)
         psi_delta = g * sync_potential(off_new, member) - sync_potential(off_prev, member)
-        sync = -(w_sync * psi_delta) * inv_tau
+        sync = -(weights[P_SYNC] * psi_delta) * inv_tau
         for u in range(n_uavs):
-            act = 1.0 if active[b, u] else 0.0
-            failed = crashed[b, u] or collided[b, u] or out_of_bounds[b, u]
-            timed = active[b, u] and not failed
-            clear_v = min(max(lim_h - clearance[b, u], 0.0) / max(lim_h, 1e-12), 1.0)
-            sep_v = min(max(lim_s - min_separation[b, u], 0.0) / max(lim_s, 1e-12), 1.0)
-            lo = windows[b, u, 0]
-            hi = windows[b, u, 1]
+            act = 1.0 if flags[E_ACTIVE, b, u] else 0.0
+            failed = flags[E_CRASHED, b, u] or flags[E_COLLIDED, b, u] or flags[
+                E_OUT_OF_BOUNDS, b, u]
+            timed = flags[E_ACTIVE, b, u] and not failed
+            clear_v = min(max(lim_h - floats[F_STEP_CLEARANCE, b, u], 0.0) / max(lim_h, 1e-12),
+                          1.0)
+            sep_v = min(max(lim_s - floats[F_STEP_SEPARATION, b, u], 0.0) / max(lim_s, 1e-12),
+                        1.0)
             window = 0.0
             if timed:
-                eta_kept = eta_new[b, u]  # timed: not failed now
-                if speed_estimate:
-                    early_prev = late_prev = eta_prev[b, u]
-                    early_new = late_new = eta_kept
-                else:  # the interval of arrival times reachable at admissible speeds
-                    left_prev = max(dist_prev[b, u] - radius, 0.0)
-                    left_new = max(dist_new[b, u] - radius, 0.0)
-                    early_prev = t_new - t_dt + left_prev / v_max[b, 0]
-                    late_prev = t_new - t_dt + left_prev / v_min[b, 0]
-                    if arrived[b, u]:
-                        early_new = late_new = eta_kept
-                    else:
-                        early_new = t_new + left_new / v_max[b, 0]
-                        late_new = t_new + left_new / v_min[b, 0]
-                err_prev = timing_error(early_prev, late_prev, lo, hi, centre_target)
-                err_new = timing_error(early_new, late_new, lo, hi, centre_target)
-                in_window = arrived[b, u] and max(lo - eta_kept, 0.0) + max(
-                    eta_kept - hi, 0.0) == 0.0
-                window = w_window * (err_prev - g * err_new) * inv_tau + (
-                    w_bonus * (1.0 if in_window else 0.0)
-                )
-            value = w_progress * (dist_prev[b, u] - g * dist_new[b, u]) * inv_step * act
-            parts[0, b, u] = value
-            acc = value
-            value = -w_step * fitness_rate[b, 0] * step_length[b, u] * inv_step
-            parts[1, b, u] = value
-            acc += value
-            value = -w_clear * clear_v * act
-            parts[2, b, u] = value
-            acc += value
-            value = -w_sep * sep_v
-            parts[3, b, u] = value
-            acc += value
-            value = -w_crash * (1.0 if failed else 0.0)
-            parts[4, b, u] = value
-            acc += value
-            value = w_arrival * (1.0 if arrived[b, u] else 0.0)
-            parts[5, b, u] = value
-            acc += value
-            parts[6, b, u] = window
-            acc += window
-            value = sync * (1.0 if timed else 0.0)
-            parts[7, b, u] = value
-            acc += value
-            total[b, u] = acc
+                window = _window_part(b, u, flags, floats, state, eta_prev, windows, limits,
+                                      time[b], g, inv_tau, weights[P_WINDOW],
+                                      weights[W_WINDOW_BONUS], centre_target,
+                                      speed_estimate)
+            floats[F_FIRST_PART + P_PROGRESS, b, u] = weights[P_PROGRESS] * (
+                state[S_GOAL_DIST, b, u] - g * floats[S_GOAL_DIST, b, u]) * inv_step * act
+            floats[F_FIRST_PART + P_STEP_COST, b, u] = (
+                -weights[P_STEP_COST] * limits[L_FITNESS_RATE, b, 0]
+                * floats[F_STEP_LENGTH, b, u] * inv_step)
+            floats[F_FIRST_PART + P_CLEARANCE, b, u] = -weights[P_CLEARANCE] * clear_v * act
+            floats[F_FIRST_PART + P_SEPARATION, b, u] = -weights[P_SEPARATION] * sep_v
+            floats[F_FIRST_PART + P_CRASH, b, u] = -weights[P_CRASH] * (
+                1.0 if failed else 0.0)
+            floats[F_FIRST_PART + P_ARRIVAL, b, u] = weights[P_ARRIVAL] * (
+                1.0 if flags[E_ARRIVED, b, u] else 0.0)
+            floats[F_FIRST_PART + P_WINDOW, b, u] = window
+            floats[F_FIRST_PART + P_SYNC, b, u] = sync * (1.0 if timed else 0.0)
+            # the sum in the parts' order
+            acc = floats[F_FIRST_PART, b, u]
+            for k in range(F_FIRST_PART + 1, F_END_PARTS):
+                acc += floats[k, b, u]
+            floats[F_REWARD, b, u] = acc
 
 
 reward_parts_parallel = _parallel_twin(reward_parts, "reward_parts_parallel")
@@ -921,13 +1123,7 @@ reward_parts_parallel = _parallel_twin(reward_parts, "reward_parts_parallel")
 
 # ---------------------------------------------------------------------- the whole step
 
-# the (B, 1) limit columns of BatchedCore, in the order of its ``_limits`` block
-LIMITS = ("dt", "v_min", "v_max", "max_turn", "max_climb", "min_turn_radius", "min_height",
-          "safe_distance", "collision_distance", "arrival_radius", "waiver_radius",
-          "max_steps", "fitness_rate")
-
-
-@_kernel
+@kernel
 def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, neighbours,
              neighbour_valid, lookahead, route, weights, any_waiver, centre_target,
              speed_estimate,
@@ -939,14 +1135,12 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
     dispatch instead of four, and few arguments: at ``B = 1`` each costs; the numbers
     are theirs).
 
-    ``limits`` ``(13, B, 1)``: the columns named by :data:`LIMITS`. ``state``
-    ``(>= 9, B, U)``: ``psi``, ``gamma``, ``speed``, ``arrival_time``, ``path_length``,
-    ``clearance``, ``goal_dist``, ``min_clearance``, ``min_separation`` before the step;
-    ``eta`` the estimated arrival times before it. Out: ``floats`` ``(22, B, U)``, those
-    nine after the step, the step's ``step_length``, ``clearance``, ``min_separation``,
-    then ``eta``, the reward and the 8 reward parts after it; ``flags`` ``(7, B, U)``:
-    ``active``, ``arrived``, ``crashed``, ``collided``, ``out_of_bounds``, terminated,
-    truncated.
+    The blocks, their rows named in :mod:`.layouts`: ``limits`` ``(len(LIMITS), B, 1)``
+    (``L_*``); ``state`` ``(>= len(STATE_ROWS), B, U)`` the float state before the step
+    (``S_*``), ``eta`` the estimated arrival times before it. Out: ``floats``
+    ``(len(FLOAT_ROWS), B, U)``: the state after the step, the step's own rows, ``eta``,
+    the reward and the reward parts after it (``S_*``, ``F_*``); ``flags``
+    ``(len(FLAG_ROWS), B, U)`` the step's events (``E_*``).
 
     :returns: whether every action is finite; ``False`` (with the outputs not written)
         as soon as one is not, so that the caller's action check costs nothing more.
@@ -957,42 +1151,27 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
             for k in range(3):
                 if not math.isfinite(actions[b, u, k]):
                     return False
-    dt = limits[0]
-    v_min = limits[1]
-    v_max = limits[2]
-    arrival_radius = limits[9]
     failed_before = np.empty((n_envs, n_uavs), dtype=np.bool_)
     for b in range(n_envs):
         for u in range(n_uavs):
             code = status[b, u]
             failed_before[b, u] = CRASHED <= code <= OUT_OF_BOUNDS
-    step_world(
-        actions, goals, lower, upper, base_height, peaks, dt, v_min, v_max, limits[3],
-        limits[4], limits[5], limits[8], arrival_radius, limits[10], limits[11], any_waiver,
-        pos, state[0], state[1], state[2], status, state[3], state[4], state[5], state[7],
-        state[8], time, steps,
-        new_pos, floats[0], floats[1], floats[2], new_status, floats[3], floats[4],
-        floats[5], floats[6], floats[7], floats[8], new_time, new_steps,
-        flags[0], floats[9], floats[10], floats[11], flags[1], flags[2], flags[3], flags[4],
-        truncated,
-    )
-    estimated_arrival(new_time, floats[6], arrival_radius, floats[2], new_status, floats[3],
-                      floats[12])
-    reward_parts(
-        flags[0], flags[1], flags[2], flags[3], flags[4], floats[9], floats[10], floats[11],
-        state[6], floats[6], eta, floats[12], failed_before, new_time, windows, dt, v_min,
-        v_max, limits[6], limits[7], arrival_radius, limits[12], weights, centre_target,
-        speed_estimate, floats[14:22], floats[13],
-    )
+    step_world(actions, goals, lower, upper, base_height, peaks, limits, any_waiver,
+               pos, state, status, time, steps,
+               new_pos, floats, flags, new_status, new_time, new_steps, truncated)
+    estimated_arrival(new_time, floats[S_GOAL_DIST], limits[L_ARRIVAL_RADIUS],
+                      floats[S_SPEED], new_status, floats[S_ARRIVAL_TIME], floats[F_ETA])
+    reward_parts(flags, floats, state, eta, failed_before, new_time, windows, limits,
+                 weights, centre_target, speed_estimate)
     for b in range(n_envs):
         for u in range(n_uavs):
-            ended = flags[1, b, u] or flags[2, b, u] or flags[3, b, u] or flags[4, b, u]
-            flags[5, b, u] = ended
-            flags[6, b, u] = flags[0, b, u] and not ended and truncated[b]
-    observe(floats[12], new_pos, floats[0], floats[1], floats[2], new_status, floats[5],
-            floats[6], new_time, goals, windows, lower, upper, base_height, peaks, dt, v_min,
-            v_max, limits[4], arrival_radius, limits[11], neighbours, neighbour_valid,
-            lookahead, route, flags[0], obs)  # observed: the UAVs that flew
+            ended = (flags[E_ARRIVED, b, u] or flags[E_CRASHED, b, u]
+                     or flags[E_COLLIDED, b, u] or flags[E_OUT_OF_BOUNDS, b, u])
+            flags[E_TERMINATED, b, u] = ended
+            flags[E_TRUNCATED, b, u] = flags[E_ACTIVE, b, u] and not ended and truncated[b]
+    observe(floats[F_ETA], new_pos, floats, new_status, new_time, goals, windows, lower,
+            upper, base_height, peaks, limits, neighbours, neighbour_valid, lookahead, route,
+            flags[E_ACTIVE], obs)  # observed: the UAVs that flew
     return True
 
 

@@ -78,6 +78,7 @@ import numpy as np
 
 from uav_timewindow_env.scenario import Scenario
 from uav_timewindow_env.validation import check_non_negative_fields
+from uav_timewindow_env.value_cache import ValueCache
 
 from . import cost_kernels
 
@@ -99,7 +100,8 @@ _TRAFFIC_CACHE = 8
 #: Widening of the conservative tests against rounding (see :mod:`.cost_kernels`).
 _MARGIN = cost_kernels.MARGIN
 
-CONSTRAINT_TERMS = ("terrain", "turn", "climb", "radius", "bounds", "window", "separation")
+#: The terms a penalty weight multiplies (:data:`.cost_kernels.CONSTRAINT_TERMS`).
+CONSTRAINT_TERMS = cost_kernels.CONSTRAINT_TERMS
 
 
 @dataclass(frozen=True)
@@ -153,16 +155,14 @@ def path_positions(points: np.ndarray, speed: np.ndarray, times: np.ndarray) -> 
     :param points: ``(N, S + 1, 3)`` polylines.
     :param speed: ``(N,)`` speeds.
     :param times: ``(K,)`` sample times.
-    :returns: ``(N, K, 3)``; a UAV stays at its last point after arriving.
+    :returns: ``(N, K, 3)``; a UAV stays at its last point after arriving
+        (:func:`.cost_kernels.path_positions`, the positions the separation term uses).
     """
-    seg = np.diff(points, axis=1)  # (N, S, 3)
-    seg_len = np.sqrt((seg * seg).sum(-1))  # (N, S)
-    cum = np.cumsum(seg_len, axis=1) - seg_len  # arc length at each segment's start
-    s = speed[:, None] * times[None, :]  # (N, K)
-    # fraction of each segment flown by arc length s: 0 before it, 1 after it
-    frac = (s[:, :, None] - cum[:, None, :]) / np.maximum(seg_len, 1e-300)[:, None, :]
-    np.clip(frac, 0.0, 1.0, out=frac)
-    return points[:, :1, :] + frac @ seg
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    out = np.empty((points.shape[0], np.shape(times)[0], 3))
+    cost_kernels.path_positions(points, np.ascontiguousarray(speed, dtype=np.float64),
+                                np.ascontiguousarray(times, dtype=np.float64), out)
+    return out
 
 
 @dataclass(frozen=True)
@@ -226,23 +226,19 @@ class PathProblem:
         self.upper = np.tile(scenario.upper, self.n_waypoints)
         lim = scenario.limits
         self._tan_climb = np.tan(lim.max_climb)
-        self._fitness_rate = scenario.mile_weight + (1 - scenario.mile_weight) * (
-            scenario.oil_per_mile
-        )
         self._fractions = np.arange(1, self.samples + 1) / self.samples
         self.time_step = scenario.dt / 2.0
         self._ground_bound = _GroundBound(scenario.terrain, scenario.lower, scenario.upper)
-        values = {"v_min": lim.v_min, "v_max": lim.v_max, "max_turn": lim.max_turn,
-                  "tan_climb": self._tan_climb, "min_turn_radius": lim.min_turn_radius,
-                  "min_height": lim.min_height, "safe_distance": lim.safe_distance,
-                  "arrival_radius": scenario.arrival_radius,
-                  "waiver_radius": scenario.separation_waiver_radius,
-                  "fitness_rate": self._fitness_rate, "time_step": self.time_step}
-        self._limits = np.array([values[k] for k in cost_kernels.LIMITS], dtype=np.float64)
+        # the kernel's limit rows: the derived ones here, every other one a UAV limit
+        derived = {"tan_climb": self._tan_climb, "arrival_radius": scenario.arrival_radius,
+                   "waiver_radius": scenario.separation_waiver_radius,
+                   "fitness_rate": scenario.fitness_rate, "time_step": self.time_step}
+        self._limits = np.array([derived[k] if k in derived else getattr(lim, k)
+                                 for k in cost_kernels.LIMITS], dtype=np.float64)
         self._weights = np.array([getattr(self.penalties, t) for t in CONSTRAINT_TERMS],
                                  dtype=np.float64)
-        self._flights: dict[tuple[bytes, float], tuple[np.ndarray, float]] = {}
-        self._traffics: dict[tuple, Traffic] = {}
+        self._flights = ValueCache(_FLIGHT_CACHE)  # (path bytes, speed) -> flight
+        self._traffics = ValueCache(_TRAFFIC_CACHE)
 
     # ------------------------------------------------------------------ encoding
     def decode(self, uav: int | np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -396,12 +392,16 @@ class PathProblem:
     def on_time_speed(self, uav: int, mile: np.ndarray) -> np.ndarray:
         """Speed that reaches the arrival sphere of a path of length ``mile`` at the
         window's centre (the env records arrival ``arrival_radius`` before the slot),
-        clipped to the limits."""
+        clipped to the limits (:func:`.cost_kernels.on_time_speed`, the kernel's on-time
+        speed); ``uav`` an index or indices broadcast against ``mile``."""
         s = self.scenario
         lo, hi = s.windows[uav].T
-        lim = s.limits
-        to_sphere = np.maximum(np.asarray(mile) - s.arrival_radius, 0.0)
-        return np.clip(to_sphere / (0.5 * (lo + hi)), lim.v_min, lim.v_max)
+        mile, lo, hi = np.broadcast_arrays(np.asarray(mile, dtype=np.float64), lo, hi)
+        flat = [np.ascontiguousarray(a).reshape(-1) for a in (mile, lo, hi)]
+        out = np.empty(flat[0].shape)
+        cost_kernels.on_time_speeds(*flat, float(s.arrival_radius), float(s.limits.v_min),
+                                    float(s.limits.v_max), out)
+        return out.reshape(mile.shape)
 
     def traffic(self, others: Sequence[tuple[np.ndarray, float]],
                 owners: Sequence[int] | None = None) -> Traffic:
@@ -418,13 +418,7 @@ class PathProblem:
         speeds = np.array([float(v) for _, v in others], dtype=np.float64)
         key = (tuple(p.tobytes() for p in pts), speeds.tobytes(),
                None if owners is None else tuple(int(o) for o in owners))
-        hit = self._traffics.get(key)
-        if hit is None:
-            hit = self._build_traffic(pts, speeds, owners)
-            if len(self._traffics) >= _TRAFFIC_CACHE:
-                del self._traffics[next(iter(self._traffics))]  # the oldest
-            self._traffics[key] = hit
-        return hit
+        return self._traffics.get(key, lambda: self._build_traffic(pts, speeds, owners))
 
     def _build_traffic(self, pts, speeds, owners) -> Traffic:
         ends = np.array([_length(p) for p in pts]) / speeds if pts else np.zeros(0)
@@ -454,19 +448,17 @@ class PathProblem:
         """``path_positions`` of one path at ``k * time_step`` until one sample after its
         arrival's sample (from there on every sample is the same point), and the largest
         move between consecutive samples; cached."""
-        key = (points.tobytes(), float(speed))
-        hit = self._flights.get(key)
-        if hit is not None:
-            return hit
+        return self._flights.get((points.tobytes(), float(speed)),
+                                 lambda: self._sample_flight(points, speed, end))
+
+    def _sample_flight(self, points: np.ndarray, speed: float, end: float
+                       ) -> tuple[np.ndarray, float]:
+        """:meth:`_flight`, computed."""
         n = np.arange(0.0, end + self.time_step, self.time_step).size + 1
         times = np.arange(n) * self.time_step  # the same values as any longer grid's
         flight = path_positions(points[None], np.array([speed]), times)[0]
         step = np.diff(flight, axis=0)
-        hit = (flight, float(np.sqrt((step * step).sum(-1)).max()))
-        if len(self._flights) >= _FLIGHT_CACHE:
-            del self._flights[next(iter(self._flights))]  # the oldest
-        self._flights[key] = hit
-        return hit
+        return flight, float(np.sqrt((step * step).sum(-1)).max())
 
 
 class _GroundBound:
