@@ -172,8 +172,9 @@ def test_human_mode_renders_on_reset_and_on_every_step(monkeypatch):
     env.close()
     pz = U.parallel_env(preset="paper", render_mode="human")
     pz.reset(seed=0)
+    assert CountingRenderer.made[-1].trail_lengths == [1]  # the PettingZoo env draws its reset
     pz.step({a: np.zeros(3, dtype=np.float32) for a in pz.agents})
-    assert CountingRenderer.made[-1].trail_lengths[-1] == 2  # the step, drawn
+    assert CountingRenderer.made[-1].trail_lengths == [1, 2]  # and its step, once each
 
 
 def test_the_title_counts_uavs_by_their_real_status():

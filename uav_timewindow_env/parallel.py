@@ -216,6 +216,8 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         self._episode = (core.windows[0].tolist(), float(core.fitness_rate[0, 0]))
         self._obs = obs
         self._trails = [self._batch.core.pos[0].copy()]
+        if self.render_mode == "human":  # Gymnasium's convention: human mode draws on reset
+            self.render()
         return dict(zip(self.agents, obs, strict=True)), self._reset_infos()
 
     def _check_given(self, scenario: Any) -> None:

@@ -71,8 +71,7 @@ class UAVTimeWindowEnv(gym.Env):
         obs, infos = self.multi.reset(seed=seed, options=options)
         for i, a in enumerate(self.multi.possible_agents):
             self._obs[i] = obs[a]
-        if self.render_mode == "human":  # Gymnasium: human mode renders on reset and step
-            self.render()
+        # human mode: the PettingZoo env below draws on reset and on every step
         return self._obs.reshape(-1).copy(), {"agents": infos}
 
     def step(self, action: np.ndarray):
