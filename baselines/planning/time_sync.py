@@ -50,6 +50,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from uav_timewindow_env.kernels import sync_potentials
+
 __all__ = [
     "SPEED_STARTS",
     "SYNC_PRESETS",
@@ -157,12 +159,14 @@ def generation_speeds(
 
 
 def flight_time_error(times: np.ndarray) -> float:
-    """The paper's Table 3 metric: mean over UAV pairs ``i < j`` of ``|t_i - t_j|``."""
-    t = np.asarray(times, dtype=np.float64)
-    if t.size < 2:
-        return 0.0
-    i, j = np.triu_indices(t.size, k=1)
-    return float(np.abs(t[i] - t[j]).mean())
+    """The paper's Table 3 metric: mean over UAV pairs ``i < j`` of ``|t_i - t_j|``
+    (0 with fewer than two). Computed by the env's
+    :func:`~uav_timewindow_env.kernels.sync_potentials`, the kernel of the reward's team
+    term, which is the same mean: one copy of the formula."""
+    t = np.ascontiguousarray(times, dtype=np.float64).reshape(1, -1)
+    out = np.empty(1)
+    sync_potentials(t, np.ones(t.shape, dtype=np.bool_), out)
+    return float(out[0])
 
 
 def flight_time_spread(times: np.ndarray) -> float:
