@@ -413,7 +413,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-figures", action="store_true", help="tables only")
     ev.add_argument("--trust-pickle", action="store_true",
                     help="also load ppo=DIR folders of the older pickled format"
-                         " (vecnormalize.pkl): this runs whatever code they carry, so only"
+                         " (vecnormalize.pkl) and rllib=DIR checkpoints without"
+                         " rllib_policy.json: this runs whatever code they carry, so only"
                          " for folders you trust")
 
     pl = sub.add_parser("plan", help="plan one scenario with one algorithm and plot it")

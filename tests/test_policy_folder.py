@@ -13,6 +13,7 @@ import zipfile
 import numpy as np
 import pytest
 from optional_deps import require
+from pickle_payload import Marker
 
 require("stable_baselines3", "rl")
 
@@ -24,16 +25,6 @@ TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--bat
         "256", "--n-epochs", "1", "--eval-every", "512", "--eval-episodes", "1",
         "--checkpoint-every", "512", "--no-progress"]
 OBS = np.random.default_rng(0).uniform(-1, 1, (5, 30)).astype(np.float32)
-
-
-class _Marker:
-    """Unpickling this calls ``open(path, "w")``: it creates the marker file."""
-
-    def __init__(self, path) -> None:
-        self.path = str(path)
-
-    def __reduce__(self):
-        return (open, (self.path, "w"))
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +50,7 @@ def test_a_pickled_folder_is_refused_and_its_code_never_runs(trained, tmp_path, 
     (folder / "policy.json").unlink()
     (folder / "vecnormalize.npz").unlink()
     marker = tmp_path / "ran"
-    (folder / "vecnormalize.pkl").write_bytes(pickle.dumps(_Marker(marker)))
+    (folder / "vecnormalize.pkl").write_bytes(pickle.dumps(Marker(marker)))
     with pytest.raises(UnsafePolicyError, match=r"pickled format.*--trust-pickle"):
         PPOAgent.load(folder)
     out = tmp_path / "eval"
@@ -78,7 +69,7 @@ def test_model_zip_pickled_entries_are_replaced_never_unpickled(trained, tmp_pat
     folder = tmp_path / "doctored"
     shutil.copytree(trained, folder)
     marker = tmp_path / "ran"
-    payload = base64.b64encode(pickle.dumps(_Marker(marker))).decode()
+    payload = base64.b64encode(pickle.dumps(Marker(marker))).decode()
 
     def poison_known(entries):
         data = json.loads(entries["data"])
@@ -111,7 +102,7 @@ def test_weights_that_are_not_plain_tensors_are_refused(trained, tmp_path):
     evil = tmp_path / "evil.pth"
     import torch
 
-    torch.save({"mlp_extractor.policy_net.0.weight": _Marker(marker)}, evil)
+    torch.save({"mlp_extractor.policy_net.0.weight": Marker(marker)}, evil)
     _rewrite_zip(folder / "model.zip",
                  lambda entries: entries.__setitem__("policy.pth", evil.read_bytes()))
     with pytest.raises(UnsafePolicyError, match="weights are not plain tensors"):

@@ -250,9 +250,14 @@ def test_agent_flies_the_module_behind_the_saved_observation_filter(tmp_path, lo
     unfiltered = RLlibAgent(agent.module).act_array(obs)  # the filter changes the actions
     assert not np.allclose(unfiltered, actions)
 
-    # a checkpoint of an older version (no filter) flies unnormalised and is not resumed
-    shutil.rmtree(filter_dir(out / "checkpoint"))
+    # a policy saved without a filter flies unnormalised; so does a checkpoint of an
+    # older version (no data files, no filter), loaded through RLlib with trust_pickle
+    (out / "checkpoint" / "rllib_obs_filter.npz").unlink()
     assert RLlibAgent.load(out).obs_filter is None
+    for name in ("rllib_policy.json", "rllib_policy.pt"):
+        (out / "checkpoint" / name).unlink()
+    shutil.rmtree(filter_dir(out / "checkpoint"))
+    assert RLlibAgent.load(out, trust_pickle=True).obs_filter is None
 
 
 def test_resume_refuses_a_checkpoint_without_observation_filter(tmp_path):

@@ -133,7 +133,7 @@ def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = 
     if spec.startswith("rllib="):
         from ..training.rllib_ppo import RLlibAgent
 
-        return RLlibAgent.load(spec[6:])
+        return RLlibAgent.load(spec[6:], trust_pickle=trust_pickle)
     from ..acting.ppo_agent import PPOAgent
 
     return PPOAgent.load(spec[4:], trust_pickle=trust_pickle)
@@ -159,7 +159,8 @@ class EvaluationConfig:
     :param planner_timing: their ``timing``: ``"window"`` by default, because the time
         adjustment only slows UAVs down and can leave a synchronised plan late.
     :param trust_pickle: load ``ppo=DIR`` folders of the older pickled format
-        (``vecnormalize.pkl``), which runs whatever code they carry; refused otherwise.
+        (``vecnormalize.pkl``) and ``rllib=DIR`` checkpoints of the older format (no
+        ``rllib_policy.json``), which runs whatever code they carry; refused otherwise.
     :param planner_repairs: their ``repair_rounds``: 2 by default, because the optimisers'
         best paths can break a constraint (too long for the window, a turn too sharp, too
         close to another UAV), and flown so they fail (:mod:`agents.acting.plan_repair`).
@@ -187,6 +188,13 @@ class EvaluationConfig:
             if spec.startswith("ppo="):
                 try:
                     check_policy_folder(spec[4:], self.trust_pickle is True)
+                except ValueError as exc:
+                    raise ValueError(f"agent {spec!r}: {exc}") from None
+            elif spec.startswith("rllib="):
+                from ..acting.rllib_folder import check_rllib_folder
+
+                try:
+                    check_rllib_folder(spec[6:], self.trust_pickle is True)
                 except ValueError as exc:
                     raise ValueError(f"agent {spec!r}: {exc}") from None
         if len(set(self.agents)) != len(self.agents):

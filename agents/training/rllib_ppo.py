@@ -66,6 +66,7 @@ __all__ = [
     "policy_files",
     "require_rllib",
     "train_rllib",
+    "write_policy_files",
 ]
 
 MODULE_ID = "shared"
@@ -160,22 +161,14 @@ def _shared_policy(agent_id, episode=None, **kwargs) -> str:
 
 
 def is_rllib_run(path: str | Path) -> bool:
-    """Whether ``path`` is an RLlib training folder or an RLlib algorithm checkpoint."""
-    return _module_dir(Path(path)) is not None
+    """Whether ``path`` is an RLlib training folder or checkpoint: one with the policy's
+    data files (:mod:`agents.acting.rllib_folder`) or an older algorithm checkpoint with
+    a ``shared`` module. Checks file names only, reads nothing."""
+    from ..acting.rllib_folder import SPEC_FILE, checkpoint_root
 
-
-def _checkpoint_root(path: Path) -> Path | None:
-    """The algorithm checkpoint of a training folder (its ``checkpoint/``) or ``path``
-    itself, if it holds one with a ``shared`` module."""
-    for root in (path / "checkpoint", path):
-        if (root / "rllib_checkpoint.json").is_file() and root.joinpath(*_MODULE_PATH).is_dir():
-            return root
-    return None
-
-
-def _module_dir(path: Path) -> Path | None:
-    root = _checkpoint_root(path)
-    return None if root is None else root.joinpath(*_MODULE_PATH)
+    root = checkpoint_root(path)
+    return root is not None and ((root / SPEC_FILE).is_file()
+                                 or root.joinpath(*_MODULE_PATH).is_dir())
 
 
 def filter_dir(checkpoint: Path) -> Path | None:
@@ -190,10 +183,18 @@ def filter_dir(checkpoint: Path) -> Path | None:
 
 def policy_files(path: str | Path) -> tuple[Path, list[Path]] | None:
     """``(checkpoint, files)``: every file the policy :class:`RLlibAgent` flies is loaded
-    from (the ``shared`` module and the observation filter's state), or ``None`` when
-    ``path`` holds no RLlib checkpoint."""
-    root = _checkpoint_root(Path(path))
+    from (the data files of :mod:`agents.acting.rllib_folder`, or, in an older
+    checkpoint, the ``shared`` module and the observation filter's state), or ``None``
+    when ``path`` holds no RLlib checkpoint."""
+    from ..acting.rllib_folder import FILTER_FILE, SPEC_FILE, WEIGHTS_FILE, checkpoint_root
+
+    root = checkpoint_root(path)
     if root is None:
+        return None
+    if (root / SPEC_FILE).is_file():
+        return root, [root / n for n in (SPEC_FILE, WEIGHTS_FILE, FILTER_FILE)
+                      if (root / n).is_file()]
+    if not root.joinpath(*_MODULE_PATH).is_dir():
         return None
     dirs = [root.joinpath(*_MODULE_PATH), filter_dir(root)]
     return root, [p for d in dirs if d is not None for p in d.rglob("*") if p.is_file()]
@@ -233,21 +234,27 @@ class RLlibAgent(PolicyAgent):
         self.obs_size = int(module.observation_space.shape[0])
 
     @classmethod
-    def load(cls, path: str | Path) -> RLlibAgent:
+    def load(cls, path: str | Path, trust_pickle: bool = False) -> RLlibAgent:
         """Load the shared policy of a training ``--out`` folder (its ``checkpoint/``) or of
-        one algorithm checkpoint folder.
+        one checkpoint folder, from the data files of :mod:`agents.acting.rllib_folder`
+        (nothing unpickled).
 
-        :raises FileNotFoundError: ``path`` holds no RLlib checkpoint with a ``shared``
-            module.
+        :param trust_pickle: also load a checkpoint of the older format (no
+            ``rllib_policy.json``) through RLlib, which unpickles its files and so runs
+            whatever code they carry: only for folders from a source you trust.
+        :raises FileNotFoundError: ``path`` holds no RLlib checkpoint.
+        :raises UnsafePolicyError: (a ``ValueError``) an older checkpoint without
+            ``trust_pickle``.
+        :raises ValueError: a corrupt or doctored file, naming it.
         """
-        root = _checkpoint_root(Path(path))
-        if root is None:
-            raise FileNotFoundError(
-                f"{path}: no RLlib checkpoint with a {MODULE_ID!r} module"
-                " (expected DIR/checkpoint/rllib_checkpoint.json from uav-tw train --engine"
-                " rllib)"
-            )
+        from ..acting.rllib_folder import check_rllib_folder, load_rllib_policy
+
+        kind, root = check_rllib_folder(path, trust_pickle)
         require_rllib()
+        if kind == "safe":
+            return cls(*load_rllib_policy(root))
+        if not root.joinpath(*_MODULE_PATH).is_dir():
+            raise FileNotFoundError(f"{path}: no RLlib checkpoint with a {MODULE_ID!r} module")
         from ray.rllib.core.rl_module.rl_module import RLModule
 
         from .rllib_obs_filter import frozen_filter
@@ -300,12 +307,35 @@ def _last_checkpoint(out: Path) -> Path | None:
     return max(found)[1] if found else None
 
 
+def write_policy_files(algo, checkpoint: Path, module_id: str = MODULE_ID) -> None:
+    """Write the policy of ``algo`` into ``checkpoint`` (an algorithm checkpoint it has
+    just saved) in the data formats of :mod:`agents.acting.rllib_folder`: the learner's
+    module ``module_id`` and the observation filter's statistics, which are read from the
+    filter state RLlib wrote into ``checkpoint`` (this process's own file)."""
+    from ray.rllib.utils.filter import RunningStat
+
+    from ..acting.rllib_folder import write_rllib_policy
+
+    module = algo.get_module(module_id)
+    state = load_filter_state(checkpoint)
+    if state is None:
+        write_rllib_policy(checkpoint, module, module.model_config)
+        return
+    (s,) = state.values()
+    write_rllib_policy(checkpoint, module, module.model_config,
+                       RunningStat.from_state(s["running_stats"][0]),
+                       clip=float(s["clip_by_value"]), demean=bool(s["de_mean_to_zero"]),
+                       destd=bool(s["de_std_to_one"]))
+
+
 def _save(algo, path: Path, progress: dict[str, int]) -> None:
     """Write a checkpoint to ``path`` through a temporary folder, so that a kill leaves
-    either the old checkpoint or the new one, never half of one."""
+    either the old checkpoint or the new one, never half of one; the policy also in data
+    formats (:func:`write_policy_files`)."""
     tmp = path.with_name(path.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     algo.save_to_path(str(tmp.resolve()))
+    write_policy_files(algo, tmp)
     (tmp / "progress.json").write_text(json.dumps(progress) + "\n")
     shutil.rmtree(path, ignore_errors=True)
     tmp.rename(path)
