@@ -193,6 +193,10 @@ def _add_train_flags(parser: argparse.ArgumentParser) -> None:
             from .training.ppo import LR_SCHEDULES
 
             kwargs["choices"] = LR_SCHEDULES
+        elif name in ("route", "reward_scaling"):
+            from .training.rllib_ppo import REWARD_SCALINGS, ROUTES
+
+            kwargs["choices"] = ROUTES if name == "route" else REWARD_SCALINGS
         if isinstance(default, bool):
             parser.add_argument(flag, type=_bool, metavar="BOOL", **kwargs)
         elif isinstance(default, tuple):
@@ -364,7 +368,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train shared-policy PPO (SB3 or RLlib) on the env")
     tr.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
                     help="sb3: Stable-Baselines3 on the batched core; rllib: RLlib PPO on the"
-                         " PettingZoo env (the rllib extra)")
+                         " batched core or, --route pettingzoo, the PettingZoo env (the"
+                         " rllib extra)")
     _add_train_flags(tr)
     tr.add_argument("--ray-address", default=None,
                     help="rllib only: an existing Ray cluster (default: start a local instance)")

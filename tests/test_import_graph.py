@@ -20,7 +20,9 @@ FLOORS = {"uav_timewindow_env": 0, "baselines": 1, "agents.acting": 2, "agents.t
           "agents.measuring": 4, "agents.cli": 5, "agents": 5}
 # modules whose import needs an optional extra that the main venv may lack
 OPTIONAL = {"agents.training.rllib_env": ("ray", "tree"),
-            "agents.training.rllib_obs_filter": ("ray", "tree")}
+            "agents.training.rllib_obs_filter": ("ray", "tree"),
+            "agents.training.rllib_batched": ("ray", "tree"),
+            "agents.training.rllib_reward_norm": ("ray", "tree")}
 
 
 def module_files() -> dict[str, Path]:

@@ -119,8 +119,8 @@ def test_episode_goes_on_while_agents_fly():
 def test_rllib_samples_short_episodes_with_mixed_ends(local_ray):
     """RLlib's own sampler and learner over episodes cut at 5 steps (mixed last steps
     are common there) complete a training iteration."""
-    config = RLlibTrainConfig(train_batch_size=200, batch_size=100, n_epochs=1,
-                              net_arch=(8,)).algorithm_config()
+    config = RLlibTrainConfig(route="pettingzoo", train_batch_size=800, batch_size=100,
+                              n_epochs=1, net_arch=(8,)).algorithm_config()
     config.environment(env_config={"preset": "paper", "max_steps": 5})
     algo = config.build_algo()
     try:
@@ -217,7 +217,8 @@ def test_agent_flies_the_module_behind_the_saved_observation_filter(tmp_path, lo
     from ray.rllib.algorithms.algorithm import Algorithm
 
     out = tmp_path / "rl"
-    assert main(["train", *TINY, "--total-steps", "1", "--out", str(out)]) == 0
+    assert main(["train", *TINY, "--total-steps", "1", "--route", "pettingzoo",
+                 "--train-batch-size", "800", "--out", str(out)]) == 0
     steps = json.loads((out / "checkpoint" / "progress.json").read_text())["agent_steps"]
     assert _pushes(out / "checkpoint") >= steps > 0
     agent = RLlibAgent.load(out)

@@ -33,16 +33,32 @@ def _needs_rllib() -> None:
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
+def runs(tmp_path_factory):
+    """A tiny run of each route: ``{"batched": DIR, "pettingzoo": DIR}`` (the pettingzoo
+    route's checkpoints have the layout of the older format's, a ``shared`` module)."""
     import ray
 
-    out = tmp_path_factory.mktemp("rllib") / "run"
+    found = {}
     ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
     try:
-        assert main(["train", *TINY, "--out", str(out)]) == 0
+        for route in ("batched", "pettingzoo"):
+            out = tmp_path_factory.mktemp("rllib") / route
+            assert main(["train", *TINY, "--route", route, "--train-batch-size", "800",
+                         "--out", str(out)]) == 0
+            found[route] = out
     finally:
         ray.shutdown()
-    return out
+    return found
+
+
+@pytest.fixture(scope="module")
+def trained(runs):
+    return runs["batched"]
+
+
+@pytest.fixture(scope="module")
+def trained_pz(runs):
+    return runs["pettingzoo"]
 
 
 def _copy(trained, tmp_path, name="copy"):
@@ -58,35 +74,39 @@ def _evaluate(folder, tmp_path, capsys, *extra):
     return rc, capsys.readouterr().err
 
 
-def test_a_trained_folder_is_read_from_data_files_and_flies(trained, tmp_path):
+@pytest.mark.parametrize("route", ["batched", "pettingzoo"])
+def test_a_trained_folder_is_read_from_data_files_and_flies(runs, tmp_path, route):
     from agents.acting.rllib_folder import FILTER_FILE, SPEC_FILE, WEIGHTS_FILE
     from agents.training.rllib_ppo import RLlibAgent
 
+    trained = runs[route]
     for checkpoint in [trained / "checkpoint", *(trained / "checkpoints").glob("steps_*")]:
         for name in (SPEC_FILE, WEIGHTS_FILE, FILTER_FILE):
             assert (checkpoint / name).is_file(), (checkpoint, name)
     agent = RLlibAgent.load(trained)
     assert agent.obs_filter is not None and agent.obs_filter.running_stats.n > 0
+    env = parallel_env(preset="paper")
+    obs, _ = env.reset(seed=0)
+    agent.reset(env)
+    while env.agents:
+        obs, *_ = env.step(agent.act(obs))
+    if route == "batched":
+        return
     # the same policy as RLlib's own (pickled) checkpoint gives, filter included
-    legacy = RLlibAgent.load(trained, trust_pickle=True)  # data files win when present
     folder = _copy(trained, tmp_path)
     for name in (SPEC_FILE, WEIGHTS_FILE, FILTER_FILE):
         (folder / "checkpoint" / name).unlink()
     legacy = RLlibAgent.load(folder, trust_pickle=True)
     assert np.array_equal(agent.normalise(OBS), legacy.normalise(OBS))
     assert np.array_equal(agent.act_array(OBS), legacy.act_array(OBS))
-    env = parallel_env(preset="paper")
-    obs, _ = env.reset(seed=0)
-    agent.reset(env)
-    while env.agents:
-        obs, *_ = env.step(agent.act(obs))
 
 
-def test_an_older_checkpoint_is_refused_and_its_pickles_never_run(trained, tmp_path, capsys):
+def test_an_older_checkpoint_is_refused_and_its_pickles_never_run(trained_pz, tmp_path,
+                                                                 capsys):
     from agents.acting.rllib_folder import FILTER_FILE, SPEC_FILE, WEIGHTS_FILE
     from agents.training.rllib_ppo import RLlibAgent
 
-    folder = _copy(trained, tmp_path)
+    folder = _copy(trained_pz, tmp_path)
     checkpoint = folder / "checkpoint"
     for name in (SPEC_FILE, WEIGHTS_FILE, FILTER_FILE):
         (checkpoint / name).unlink()

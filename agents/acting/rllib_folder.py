@@ -68,7 +68,8 @@ def write_rllib_policy(folder: Path, module, model_config: dict[str, Any],
                        destd: bool = True) -> None:
     """Write the three files of the module docstring into ``folder``.
 
-    :param module: the trained ``DefaultPPOTorchRLModule`` (the learner's copy).
+    :param module: the trained ``DefaultPPOTorchRLModule`` (an env runner's copy, with the
+        learner's weights).
     :param model_config: its ``fcnet_hiddens``, ``fcnet_activation`` and
         ``vf_share_layers``.
     :param running_stats: the observation filter's RLlib ``RunningStat`` (``None``: no
@@ -82,6 +83,7 @@ def write_rllib_policy(folder: Path, module, model_config: dict[str, Any],
         "format": FORMAT, "module_class": MODULE_CLASS,
         "observation_space": _box_json(module.observation_space),
         "action_space": _box_json(module.action_space),
+        "inference_only": bool(getattr(module, "inference_only", False)),
         "model_config": {"fcnet_hiddens": [int(h) for h in model_config["fcnet_hiddens"]],
                          "fcnet_activation": str(model_config["fcnet_activation"]),
                          "vf_share_layers": bool(model_config["vf_share_layers"])},
@@ -174,6 +176,8 @@ def _read_spec(root: Path) -> dict[str, Any]:
                          f" {mc['fcnet_activation']!r}")
     if not isinstance(mc["vf_share_layers"], bool):
         raise ValueError(f"{path}: vf_share_layers must be true or false")
+    if not isinstance(spec.get("inference_only"), bool):
+        raise ValueError(f"{path}: inference_only must be true or false")
     spec["observation_space"] = _box(spec.get("observation_space"), "observation_space", path)
     spec["action_space"] = _box(spec.get("action_space"), "action_space", path)
     if len(spec["observation_space"].shape) != 1 or spec["action_space"].shape != (3,):
@@ -253,7 +257,8 @@ def load_rllib_policy(path: str | Path):
     module = RLModuleSpec(module_class=DefaultPPOTorchRLModule, catalog_class=PPOCatalog,
                           observation_space=spec["observation_space"],
                           action_space=spec["action_space"],
-                          model_config=spec["model_config"], inference_only=False).build()
+                          model_config=spec["model_config"],
+                          inference_only=spec["inference_only"]).build()
     try:
         module.load_state_dict(weights, strict=True)
     except RuntimeError as exc:

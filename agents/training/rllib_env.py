@@ -18,6 +18,17 @@ truncated (a time limit ended it, so its state has a value to bootstrap), else a
 terminated. While agents remain, both ``__all__`` are ``False``. Each agent's own flags
 are the env's, unchanged.
 
+**The agents' ends.** RLlib's ``MultiAgentEpisode`` (checked on Ray 2.61) also spreads the
+episode's end onto the agents of its last step: once every agent is done it declares the
+episode terminated if any agent ever terminated, and then gives every agent of that step
+``terminated = own flag or episode terminated`` (and likewise ``truncated``). A UAV truncated
+at ``max_steps`` after another UAV of its scenario had crashed or arrived (most episodes)
+was thus stored as terminated, and PPO did not bootstrap its value. :func:`exact_agent_ends`
+(an ``on_episode_end`` callback, run before the episode is handed to the learner) puts back
+each such agent's own end, read from its last ``info["status"]`` (``"timeout"``: truncated;
+anything else: terminated), so that this route's per-UAV ends, and so its bootstrapping,
+are the env's, as on the batched route (tested: both routes give the same episodes).
+
 Ray is imported here, so import this module only where RLlib is installed
 (``pip install 'uav-timewindow[rllib]'``).
 """
@@ -28,7 +39,7 @@ from typing import Any
 
 from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
-__all__ = ["ENV_NAME", "RLlibUAVEnv", "episode_end", "register"]
+__all__ = ["ENV_NAME", "RLlibUAVEnv", "episode_end", "exact_agent_ends", "register"]
 
 ENV_NAME = "uav_timewindow_v0"
 
@@ -61,6 +72,16 @@ class RLlibUAVEnv(ParallelPettingZooEnv):
         terminateds["__all__"], truncateds["__all__"] = episode_end(
             len(self.par_env.agents), truncateds)
         return obs, rewards, terminateds, truncateds, infos
+
+
+def exact_agent_ends(*, episode, **kwargs) -> None:
+    """``config.callbacks(on_episode_end=...)``: every agent of ``episode`` (a
+    ``MultiAgentEpisode``) that RLlib marked both terminated and truncated gets its own end
+    back, from its last info's ``status`` (module docstring)."""
+    for agent in episode.agent_episodes.values():
+        if agent.is_terminated and agent.is_truncated:
+            timed_out = agent.get_infos(-1).get("status") == "timeout"
+            agent.is_terminated, agent.is_truncated = not timed_out, timed_out
 
 
 def register() -> str:

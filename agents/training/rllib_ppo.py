@@ -1,22 +1,30 @@
-"""Multi-agent PPO with RLlib on the PettingZoo env, and the agent that flies its policy.
+"""PPO with RLlib, and the agent that flies its policy.
 
 ``uav-tw train --engine rllib`` runs RLlib's PPO (new API stack: ``RLModule`` and
-``Learner``) on :class:`agents.training.rllib_env.RLlibUAVEnv`, RLlib's ``ParallelPettingZooEnv``
-around our env: **one shared policy** (module id ``"shared"``) acts for every UAV, as in
-the SB3 trainer. ``num_env_runners`` remote env runners sample in parallel (0: the driver
-samples itself), each stepping ``num_envs_per_env_runner`` scenarios together (RLlib's
-vectorised multi-agent env: one module forward pass for all their UAVs, which is where
-most of the sampling time went with one scenario); the learner runs in the driver. Ray is
-started locally unless an address is given (``--ray-address``: an existing cluster).
+``Learner``) with **one shared policy** acting for every UAV, as in the SB3 trainer, on
+one of two routes (``route``):
+
+- ``batched`` (the default): :class:`agents.training.rllib_batched.BatchedEnvRunner`
+  steps ``num_envs_per_env_runner`` scenarios through one ``BatchedEnv`` kernel call per
+  step, one single-agent episode per UAV flight (module ``default_policy``); why this and
+  not RLlib's vectorised env support is in that module's docstring;
+- ``pettingzoo``: RLlib's multi-agent env runner on
+  :class:`agents.training.rllib_env.RLlibUAVEnv` (RLlib's ``ParallelPettingZooEnv`` around
+  our env, module ``"shared"``), ``num_envs_per_env_runner`` scenarios per runner.
+
+Both give the same per-UAV episodes on the same seeds (tested). ``num_env_runners``
+remote env runners sample in parallel (0: the driver samples itself); the learner runs in
+the driver. Ray is started locally unless an address is given (``--ray-address``: an
+existing cluster).
 
 :func:`train_rllib` writes into ``out``:
 
 - ``config.json``: ``{"engine": "rllib", **config}``;
 - ``checkpoints/steps_<agent-steps>/``: a full RLlib algorithm checkpoint every
   ``checkpoint_every`` agent-steps (``resume=True`` restores the last one);
-- ``checkpoint/``: the final algorithm checkpoint; the policy :class:`RLlibAgent` loads is
-  its ``learner_group/learner/rl_module/shared`` behind the observation filter saved in
-  its ``env_runner/env_to_module_connector/SharedMeanStdFilter``;
+- ``checkpoint/``: the final algorithm checkpoint; every checkpoint also holds the policy
+  in data files (:mod:`agents.acting.rllib_folder`: the module's spec and weights and the
+  observation filter's statistics), which is what :class:`RLlibAgent` loads;
 - ``progress.csv``: one row per training iteration (agent-steps, env-steps, mean episode
   return, agent-steps/s), written as it goes.
 
@@ -25,15 +33,18 @@ mean/std over every UAV, clipped to +-10 (:mod:`agents.training.rllib_obs_filter
 ``MeanStdFilter`` connector with one filter for all agents); its state is part of every
 checkpoint (restored by ``resume``) and :class:`RLlibAgent` applies it frozen.
 
-Decisions, where the SB3 trainer differs: **no reward normalisation** (RLlib's new API
-stack has no reward-normalising connector; the SB3 default scales rewards by a running
-std of the discounted return, which here would be a hand-written learner connector with
-its own state to checkpoint), and no held-out evaluation during training (use ``uav-tw
-evaluate --agents rllib=DIR``). ``train_batch_size`` counts env
-steps (RLlib's ``train_batch_size_per_learner``), each serving every UAV still flying;
-``total_steps`` and ``checkpoint_every`` count agent-steps, as SB3 does. Runs are seeded
-(``config.debugging(seed=...)``), but RLlib does not promise bit-identical results with
-remote env runners.
+**The settings where RLlib's PPO and the SB3 recipe differ** are each a field of
+:class:`RLlibTrainConfig` (and so a ``train --engine rllib`` flag): ``learning_rate``,
+``gae_lambda``, ``use_kl_loss``/``kl_coeff``, ``vf_clip_param``, ``grad_clip``,
+``vf_share_layers``, ``reward_scaling`` (``return_std``: rewards divided by the running std
+of the discounted return, as ``VecNormalize``; :mod:`agents.training.rllib_reward_norm`, a
+connector whose state RLlib checkpoints and ``resume`` restores; batched route only),
+``normalize_observations``, ``normalize_actions`` and ``clip_actions``;
+``agents/measuring/rllib_ablation.py`` measures each alone. No held-out evaluation during
+training (use ``uav-tw evaluate --agents rllib=DIR``). ``train_batch_size``,
+``total_steps`` and ``checkpoint_every`` count agent-steps (UAV-steps), as SB3 does. Runs
+are seeded (``config.debugging(seed=...)``), but RLlib does not promise bit-identical
+results with remote env runners.
 
 Ray, RLlib and torch are imported inside the functions: ``pip install
 'uav-timewindow[rllib]'``.
@@ -58,6 +69,8 @@ from .ppo_settings import PPOSettings
 
 __all__ = [
     "MODULE_ID",
+    "REWARD_SCALINGS",
+    "ROUTES",
     "RLlibAgent",
     "RLlibTrainConfig",
     "filter_dir",
@@ -78,68 +91,184 @@ _FILTER_PATHS = (("env_runner", "env_to_module_connector", "SharedMeanStdFilter"
                  ("env_to_module_connector", "SharedMeanStdFilter"))
 
 
+ROUTES = ("batched", "pettingzoo")
+"""``route``: the batched core through :class:`~agents.training.rllib_batched.BatchedEnvRunner`,
+or the PettingZoo env through RLlib's multi-agent env runner."""
+REWARD_SCALINGS = ("none", "return_std")
+"""``reward_scaling``: raw rewards, or divided by the running std of the discounted return
+(:mod:`agents.training.rllib_reward_norm`)."""
+
+
 @dataclass(frozen=True)
 class RLlibTrainConfig(PPOSettings):
     """Everything that defines an RLlib training run (``uav-tw train --engine rllib``).
 
     :param preset: scenario preset the training scenarios are drawn from.
     :param total_steps: agent-steps to train for (at least; whole iterations are run).
-    :param train_batch_size: env steps sampled per training iteration.
+    :param train_batch_size: agent-steps (UAV-steps) sampled per training iteration (the
+        pettingzoo route samples train_batch_size / UAVs env steps, each serving every UAV
+        still flying).
     :param batch_size: minibatch size of the PPO update (agent-steps).
     :param n_epochs: passes over each iteration's batch.
-    :param learning_rate: Adam step size.
+    :param learning_rate: Adam step size (RLlib's default: 5e-5).
     :param gamma: discount factor.
-    :param gae_lambda: GAE lambda.
+    :param gae_lambda: GAE lambda (RLlib's default: 1.0).
     :param clip_range: PPO clipping.
     :param ent_coef: entropy bonus.
     :param net_arch: hidden layer sizes of the policy and value MLPs.
-    :param seed: seeds RLlib (the env runners' envs, the module, the sampling).
+    :param seed: seeds RLlib (the env runners' scenarios, the module, the sampling).
     :param num_env_runners: remote env runners (0 = the driver samples).
     :param num_envs_per_env_runner: scenarios each env runner (or the driver) steps
         together, one module forward pass for all their UAVs.
     :param checkpoint_every: agent-steps between checkpoints.
     :param torch_threads: ``torch.set_num_threads`` in the driver (the learner).
+    :param route: batched (BatchedEnv, many scenarios in one kernel call per step, one
+        single-agent episode per UAV flight) or pettingzoo (the PettingZoo env through
+        RLlib's multi-agent env runner).
+    :param use_kl_loss: PPO's KL penalty on top of the clipping (RLlib's default: on; SB3
+        has none).
+    :param kl_coeff: initial coefficient of the KL penalty (with use_kl_loss).
+    :param vf_clip_param: clip of the value loss (RLlib's default 10; inf: no clipping, as
+        SB3).
+    :param grad_clip: global-norm gradient clipping (0: none, RLlib's default; SB3: 0.5).
+    :param vf_share_layers: one MLP for the policy and the value function
+        (DefaultModelConfig.vf_share_layers; SB3's MlpPolicy: separate).
+    :param reward_scaling: none, or return_std: rewards divided by the running std of the
+        discounted return, clipped to +-10, as SB3's VecNormalize (batched route only).
+    :param normalize_observations: observations through one running mean/std filter of
+        all UAVs (as SB3's VecNormalize).
+    :param normalize_actions: RLlib's normalize_actions: the sample is unsquashed into the
+        action box before the env (on our [-1, 1] box: clipped).
+    :param clip_actions: RLlib's clip_actions: the sample is clipped into the action box
+        before the env (the env clips into [-1, 1] in any case).
     """
 
-    train_batch_size: int = 4000
+    train_batch_size: int = 16_384
     num_env_runners: int = 0
-    num_envs_per_env_runner: int = 8
+    num_envs_per_env_runner: int = 16
+    route: str = "batched"
+    use_kl_loss: bool = True
+    kl_coeff: float = 0.2
+    vf_clip_param: float = 10.0
+    grad_clip: float = 0.0
+    vf_share_layers: bool = False
+    reward_scaling: str = "none"
+    normalize_observations: bool = True
+    normalize_actions: bool = True
+    clip_actions: bool = False
 
     def __post_init__(self) -> None:
+        import math
+
         self._validate(("total_steps", "train_batch_size", "batch_size", "n_epochs",
                         "checkpoint_every", "torch_threads", "num_envs_per_env_runner"),
                        ("num_env_runners", "seed"))
+        if self.route not in ROUTES:
+            raise ValueError(f"route must be one of {ROUTES}, got {self.route!r}")
+        if self.reward_scaling not in REWARD_SCALINGS:
+            raise ValueError(f"reward_scaling must be one of {REWARD_SCALINGS}, got"
+                             f" {self.reward_scaling!r}")
+        if self.reward_scaling != "none" and self.route != "batched":
+            raise ValueError(f"reward_scaling={self.reward_scaling!r} needs route='batched',"
+                             f" got route={self.route!r}")
+        for name in ("use_kl_loss", "vf_share_layers", "normalize_observations",
+                     "normalize_actions", "clip_actions"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        for name in ("kl_coeff", "grad_clip"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                    math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        v = self.vf_clip_param
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+            raise ValueError(f"vf_clip_param must be a number > 0 (inf: no clipping), got {v!r}")
+
+    @property
+    def module_id(self) -> str:
+        """The id of the shared policy's module: ``default_policy`` on the batched route
+        (single-agent episodes), :data:`MODULE_ID` on the pettingzoo route."""
+        if self.route == "batched":
+            from ray.rllib.core import DEFAULT_MODULE_ID
+
+            return DEFAULT_MODULE_ID
+        return MODULE_ID
+
+    def _env_to_module(self, env=None, spaces=None, device=None) -> list:
+        """``env_runners(env_to_module_connector=...)``: the observation filter and the
+        reward scaler each env runner holds (their state is checkpointed by RLlib)."""
+        from .rllib_obs_filter import make_obs_filter
+        from .rllib_reward_norm import ReturnScaler
+
+        pieces = [make_obs_filter()] if self.normalize_observations else []
+        if self.reward_scaling == "return_std":
+            pieces.append(ReturnScaler(gamma=self.gamma))
+        return pieces
 
     def algorithm_config(self):
         """The RLlib ``PPOConfig`` this run trains with."""
+        import functools
+        import math
+
+        import gymnasium as gym
         from ray.rllib.algorithms.ppo import PPOConfig
         from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
         from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
-        from uav_timewindow_env import RewardWeights
-
-        from .rllib_env import register
-        from .rllib_obs_filter import make_obs_filter
+        from uav_timewindow_env import RewardWeights, make_config, parallel_env
 
         module = RLModuleSpec(model_config={"fcnet_hiddens": [int(h) for h in self.net_arch],
-                                            "fcnet_activation": "tanh"})
+                                            "fcnet_activation": "tanh",
+                                            "vf_share_layers": self.vf_share_layers})
+        env_config = {"preset": self.preset,
+                      # the shaping potentials paid with the learner's own discount
+                      "reward": RewardWeights(shaping_gamma=self.gamma)}
+        connectors = (functools.partial(RLlibTrainConfig._env_to_module, self)
+                      if self.normalize_observations or self.reward_scaling != "none"
+                      else None)
+        config = PPOConfig()
+        if self.route == "batched":
+            from .rllib_batched import BatchedEnvRunner
+
+            probe = parallel_env(preset=self.preset)
+            obs_space = probe.observation_space(probe.possible_agents[0])
+            config = (
+                config.environment(observation_space=obs_space,
+                                   action_space=gym.spaces.Box(-1.0, 1.0, (3,), np.float32),
+                                   env_config=env_config,
+                                   normalize_actions=self.normalize_actions,
+                                   clip_actions=self.clip_actions)
+                .rl_module(rl_module_spec=module)
+                .env_runners(env_runner_cls=BatchedEnvRunner,
+                             num_env_runners=self.num_env_runners,
+                             num_envs_per_env_runner=self.num_envs_per_env_runner,
+                             env_to_module_connector=connectors)
+            )
+            batch = self.train_batch_size
+        else:
+            from .rllib_env import exact_agent_ends, register
+
+            config = (
+                config.callbacks(on_episode_end=exact_agent_ends)
+                .environment(register(), env_config=env_config,
+                                   normalize_actions=self.normalize_actions,
+                                   clip_actions=self.clip_actions)
+                .multi_agent(policies={MODULE_ID}, policy_mapping_fn=_shared_policy)
+                .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={MODULE_ID: module}))
+                .env_runners(num_env_runners=self.num_env_runners,
+                             num_envs_per_env_runner=self.num_envs_per_env_runner,
+                             env_to_module_connector=connectors)
+            )
+            batch = math.ceil(self.train_batch_size / make_config(self.preset).n_uavs)
         return (
-            PPOConfig()
-            .environment(register(), env_config={
-                "preset": self.preset,
-                # the shaping potentials paid with the learner's own discount
-                "reward": RewardWeights(shaping_gamma=self.gamma),
-            })
-            .framework("torch")
-            .multi_agent(policies={MODULE_ID}, policy_mapping_fn=_shared_policy)
-            .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={MODULE_ID: module}))
-            .env_runners(num_env_runners=self.num_env_runners,
-                         num_envs_per_env_runner=self.num_envs_per_env_runner,
-                         env_to_module_connector=make_obs_filter)
-            .training(train_batch_size_per_learner=self.train_batch_size,
+            config.framework("torch")
+            .training(train_batch_size_per_learner=batch,
                       minibatch_size=self.batch_size, num_epochs=self.n_epochs,
                       lr=self.learning_rate, gamma=self.gamma, lambda_=self.gae_lambda,
-                      clip_param=self.clip_range, entropy_coeff=self.ent_coef)
+                      clip_param=self.clip_range, entropy_coeff=self.ent_coef,
+                      use_kl_loss=self.use_kl_loss, kl_coeff=self.kl_coeff,
+                      vf_clip_param=self.vf_clip_param,
+                      grad_clip=self.grad_clip or None, grad_clip_by="global_norm")
             .debugging(seed=self.seed, log_level="ERROR")
         )
 
@@ -328,14 +457,14 @@ def write_policy_files(algo, checkpoint: Path, module_id: str = MODULE_ID) -> No
                        destd=bool(s["de_std_to_one"]))
 
 
-def _save(algo, path: Path, progress: dict[str, int]) -> None:
+def _save(algo, path: Path, progress: dict[str, int], module_id: str) -> None:
     """Write a checkpoint to ``path`` through a temporary folder, so that a kill leaves
     either the old checkpoint or the new one, never half of one; the policy also in data
     formats (:func:`write_policy_files`)."""
     tmp = path.with_name(path.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     algo.save_to_path(str(tmp.resolve()))
-    write_policy_files(algo, tmp)
+    write_policy_files(algo, tmp, module_id)
     (tmp / "progress.json").write_text(json.dumps(progress) + "\n")
     shutil.rmtree(path, ignore_errors=True)
     tmp.rename(path)
@@ -380,7 +509,8 @@ def _train_loop(algo, config: RLlibTrainConfig, out: Path, state: dict[str, int]
                       f" {rate:,.0f} agent-steps/s", file=sys.stderr)
             every = config.checkpoint_every
             if state["agent_steps"] // every > before // every:
-                _save(algo, out / "checkpoints" / f"steps_{state['agent_steps']}", state)
+                _save(algo, out / "checkpoints" / f"steps_{state['agent_steps']}", state,
+                      config.module_id)
 
 
 def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = False,
@@ -405,7 +535,7 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
         last = _last_checkpoint(out)
         if last is None:
             raise FileNotFoundError(f"--resume {out}: no checkpoint in {out / 'checkpoints'}")
-        if filter_dir(last) is None:
+        if config.normalize_observations and filter_dir(last) is None:
             raise ValueError(
                 f"--resume {out}: its checkpoint {last.name} has no observation filter (trained"
                 " by a version before observation normalisation), which this version would"
@@ -422,7 +552,7 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
                 algo.restore_from_path(str(last.resolve()))
                 state = json.loads((last / "progress.json").read_text())
             _train_loop(algo, config, out, state, progress)
-            _save(algo, out / "checkpoint", state)
+            _save(algo, out / "checkpoint", state, config.module_id)
         finally:
             algo.stop()
     finally:
