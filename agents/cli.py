@@ -692,7 +692,7 @@ def _readings(args: argparse.Namespace) -> int:
 
 
 def _bench_rllib(args: argparse.Namespace) -> int:
-    from .measuring.bench_rl import bench_rl, bench_rllib
+    from .measuring.bench_rl import bench_rl, bench_rllib, format_rllib_table
 
     try:
         results = bench_rllib(args.steps, args.env_runners, seed=args.seed,
@@ -702,15 +702,7 @@ def _bench_rllib(args: argparse.Namespace) -> int:
         print(f"uav-tw bench rl: error: {exc}", file=sys.stderr)
         return 2
     ours = bench_rl(args.steps, args.n_envs, seed=args.seed, supersuit=False)["ours"]
-    print("| route | PPO agent-steps/s | start-up (s) |\n|---|---:|---:|")
-    print(f"| SB3 through our UAVVecEnv adapter ({args.n_envs} scenarios) | {ours:,.0f} | |")
-    for (n, envs), r in results.items():
-        extra = f" (+ {r['ray_init']:.1f} s Ray start)" if r["ray_init"] else ""
-        print(f"| RLlib, {n} env runner(s) x {envs} scenario(s) | {r['rate']:,.0f} |"
-              f" {r['startup']:.1f}{extra} |")
-    for (n, envs), r in results.items():
-        print(f"adapter / RLlib with {n} env runner(s) x {envs} scenario(s) ="
-              f" {ours / r['rate']:.1f}x")
+    print(format_rllib_table(ours, args.n_envs, results))
     return 0
 
 

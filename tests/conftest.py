@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
-from optional_deps import MISSING
+from optional_deps import MISSING, require
 
 import uav_timewindow_env as U
 from uav_timewindow_env import Scenario, Terrain, UAVLimits
@@ -142,6 +142,16 @@ def equal_outputs() -> Callable[[Any, Any], bool]:
 @pytest.fixture(scope="session")
 def make_env() -> Callable[..., Any]:
     return env_for
+
+
+@pytest.fixture(autouse=True)
+def _rllib_tests_need_rllib(request) -> None:
+    """A test marked ``rllib`` needs ``ray[rllib]`` and torch, checked when it runs (not at
+    import: the first CI venv, built without them, collects such files and deselects
+    their tests)."""
+    if request.node.get_closest_marker("rllib") is not None:
+        require("ray.rllib", "rllib")
+        require("torch", "rllib")
 
 
 def pytest_terminal_summary(terminalreporter) -> None:

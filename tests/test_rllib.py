@@ -288,5 +288,6 @@ def test_bench_rl_rllib_prints_both_engines(capsys):
                  "--env-runners", "0", "--envs-per-runner", "1,2"]) == 0
     text = capsys.readouterr().out
     assert "SB3 through our UAVVecEnv adapter" in text
-    assert "RLlib, 0 env runner(s) x 1 scenario(s)" in text
-    assert "RLlib, 0 env runner(s) x 2 scenario(s)" in text
+    for route in ("batched", "pettingzoo"):
+        assert f"RLlib {route}, 0 env runner(s) x 1 scenario(s)" in text
+        assert f"RLlib {route}, 0 env runner(s) x 2 scenario(s)" in text

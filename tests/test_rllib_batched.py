@@ -11,17 +11,10 @@ import pickle
 
 import numpy as np
 import pytest
-from optional_deps import require
 
 pytestmark = pytest.mark.rllib
 
 from agents.cli import main  # noqa: E402
-
-
-@pytest.fixture(autouse=True)
-def _needs_rllib() -> None:
-    require("ray.rllib", "rllib")
-    require("torch", "rllib")
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ import shutil
 
 import numpy as np
 import pytest
-from optional_deps import require
 from pickle_payload import Marker
 
 pytestmark = pytest.mark.rllib
@@ -24,12 +23,6 @@ TINY = ["--engine", "rllib", "--total-steps", "1", "--train-batch-size", "200",
         "--batch-size", "128", "--n-epochs", "1", "--net-arch", "16,16",
         "--num-envs-per-env-runner", "2", "--no-progress"]
 OBS = np.random.default_rng(0).uniform(-1, 1, (5, 30)).astype(np.float32)
-
-
-@pytest.fixture(autouse=True)
-def _needs_rllib() -> None:
-    require("ray.rllib", "rllib")
-    require("torch", "rllib")
 
 
 @pytest.fixture(scope="module")

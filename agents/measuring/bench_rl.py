@@ -2,17 +2,17 @@
 test.
 
 ``bench rl`` measures PPO training agent-steps per second through our SB3 adapter next to
-SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO for each count
-of remote env runners (``--env-runners``, default 0 and 2) and of scenarios per env runner
-(``--envs-per-runner``) next to our adapter, with RLlib's fixed start-up cost
-(:func:`bench_rllib`).
+SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO on both routes
+(the batched core and the PettingZoo env) for each count of remote env runners
+(``--env-runners``, default 0 and 2) and of scenarios per env runner (``--envs-per-runner``)
+next to our adapter, with RLlib's fixed start-up cost (:func:`bench_rllib`).
 """
 
 from __future__ import annotations
 
 import time
 
-__all__ = ["bench_rl", "bench_rllib"]
+__all__ = ["bench_rl", "bench_rllib", "format_rllib_table"]
 
 
 def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
@@ -58,18 +58,22 @@ def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
 def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
                 batch_size: int = 2048, seed: int = 0, ray_address: str | None = None,
                 envs_per_runner: tuple[int, ...] = (1,),
-                setups: tuple[tuple[int, int], ...] | None = None,
-                ) -> dict[tuple[int, int], dict[str, float]]:
-    """RLlib PPO training agent-steps/s on the PettingZoo env
-    (:class:`agents.training.rllib_env.RLlibUAVEnv`, one shared policy, observations
-    normalised as in training) for each ``(remote env runners, scenarios per env runner)``
-    setup, one after the other in this process, with the settings of :func:`bench_rl`
-    where RLlib has them (minibatch ``batch_size``, 5 epochs, the default ``(128, 128)``
-    MLP, ``torch.set_num_threads(1)``) and 4,096 env steps per iteration.
+                setups: tuple[tuple[str, int, int], ...] | None = None,
+                routes: tuple[str, ...] = ("batched", "pettingzoo"),
+                ) -> dict[tuple[str, int, int], dict[str, float]]:
+    """RLlib PPO training agent-steps/s (one shared policy, observations normalised as in
+    training) for each ``(route, remote env runners, scenarios per env runner)`` setup,
+    one after the other in this process: the batched route
+    (:class:`agents.training.rllib_batched.BatchedEnvRunner`) and the PettingZoo route
+    (:class:`agents.training.rllib_env.RLlibUAVEnv`), with the settings of
+    :func:`bench_rl` where RLlib has them (8,192 agent-steps per iteration as its
+    ``n_steps * n_envs * 4`` UAVs, minibatch ``batch_size``, 5 epochs, the default
+    ``(128, 128)`` MLP, ``torch.set_num_threads(1)``).
 
-    :param setups: the ``(runners, envs)`` pairs to time; default: every runner count of
-        ``runners`` with every count of ``envs_per_runner``.
-    :returns: per ``(runners, envs)`` ``{"rate": agent-steps/s over the training
+    :param setups: the ``(route, runners, envs)`` triples to time; default: every route
+        of ``routes`` with every runner count of ``runners`` and every count of
+        ``envs_per_runner``.
+    :returns: per ``(route, runners, envs)`` ``{"rate": agent-steps/s over the training
         iterations, "startup": seconds to build the algorithm (its env runners included),
         "ray_init": seconds to start or join Ray (the first entry only; 0 after)}``.
     """
@@ -82,17 +86,17 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
 
     require_rllib()
     if setups is None:
-        setups = tuple((n, e) for n in runners for e in envs_per_runner)
+        setups = tuple((r, n, e) for r in routes for n in runners for e in envs_per_runner)
     torch.set_num_threads(1)
-    results: dict[tuple[int, int], dict[str, float]] = {}
+    results: dict[tuple[str, int, int], dict[str, float]] = {}
     start = time.perf_counter()
-    started = start_ray(ray_address, max([2, *(n for n, _ in setups)]))
+    started = start_ray(ray_address, max([2, *(n for _, n, _ in setups)]))
     ray_init = time.perf_counter() - start
     try:
-        for n, envs in setups:
-            config = RLlibTrainConfig(train_batch_size=4096, batch_size=batch_size,
+        for route, n, envs in setups:
+            config = RLlibTrainConfig(train_batch_size=8192, batch_size=batch_size,
                                       n_epochs=5, seed=seed, num_env_runners=n,
-                                      num_envs_per_env_runner=envs)
+                                      num_envs_per_env_runner=envs, route=route)
             t0 = time.perf_counter()
             algo = config.algorithm_config().build_algo()
             startup = time.perf_counter() - t0
@@ -104,9 +108,28 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
                 rate = steps / (time.perf_counter() - t0)
             finally:
                 algo.stop()
-            results[(n, envs)] = {"rate": rate, "startup": startup, "ray_init": ray_init}
+            results[(route, n, envs)] = {"rate": rate, "startup": startup,
+                                         "ray_init": ray_init}
             ray_init = 0.0
     finally:
         if started:
             ray.shutdown()
     return results
+
+
+def format_rllib_table(ours: float, n_envs: int,
+                       results: dict[tuple[str, int, int], dict[str, float]]) -> str:
+    """The markdown table of ``bench rl --engine rllib``: the SB3 adapter's rate
+    (``n_envs`` scenarios) and every :func:`bench_rllib` setup, then each setup's rate
+    against the adapter's."""
+    lines = ["| route | PPO agent-steps/s | start-up (s) |", "|---|---:|---:|",
+             f"| SB3 through our UAVVecEnv adapter ({n_envs} scenarios) | {ours:,.0f} | |"]
+    for (route, n, envs), r in results.items():
+        extra = f" (+ {r['ray_init']:.1f} s Ray start)" if r["ray_init"] else ""
+        lines.append(f"| RLlib {route}, {n} env runner(s) x {envs} scenario(s) |"
+                     f" {r['rate']:,.0f} | {r['startup']:.1f}{extra} |")
+    lines.append("")
+    for (route, n, envs), r in results.items():
+        lines.append(f"RLlib {route} with {n} env runner(s) x {envs} scenario(s) / adapter ="
+                     f" {r['rate'] / ours:.2f}x")
+    return "\n".join(lines)

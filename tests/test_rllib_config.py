@@ -1,0 +1,120 @@
+"""Every setting of the RLlib ablation is a ``train --engine rllib`` flag that reaches
+RLlib's ``AlgorithmConfig``; the ablation runs end to end at a tiny size.
+
+Marked ``rllib``: they need ``ray[rllib]`` (the second CI venv).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+pytestmark = pytest.mark.rllib
+
+from agents.cli import main  # noqa: E402
+
+
+def _pieces(config) -> list[str]:
+    make = config._env_to_module_connector
+    return [] if make is None else [type(p).__name__ for p in make()]
+
+
+def _runner(config) -> str:
+    """The env runner RLlib builds: the one set, or its multi-agent one."""
+    if config.env_runner_cls is not None:
+        return config.env_runner_cls.__name__
+    return "MultiAgentEnvRunner" if config.is_multi_agent else "SingleAgentEnvRunner"
+
+
+# flag, value, what RLlib's AlgorithmConfig holds then, the default's value
+SETTINGS = [
+    ("--learning-rate", "5e-05", lambda c: c.lr, 3e-4),
+    ("--gae-lambda", "1.0", lambda c: c.lambda_, 0.95),
+    ("--use-kl-loss", "false", lambda c: c.use_kl_loss, True),
+    ("--kl-coeff", "0.5", lambda c: c.kl_coeff, 0.2),
+    ("--vf-clip-param", "inf", lambda c: c.vf_clip_param, 10.0),
+    ("--grad-clip", "0.5", lambda c: (c.grad_clip, c.grad_clip_by), (None, "global_norm")),
+    ("--vf-share-layers", "true", lambda c: c.rl_module_spec.model_config["vf_share_layers"],
+     False),
+    ("--reward-scaling", "return_std", _pieces, ["SharedMeanStdFilter"]),
+    ("--normalize-observations", "false", _pieces, ["SharedMeanStdFilter"]),
+    ("--normalize-actions", "false", lambda c: c.normalize_actions, True),
+    ("--clip-actions", "true", lambda c: c.clip_actions, False),
+    ("--route", "pettingzoo", _runner, "BatchedEnvRunner"),
+]
+CHANGED = {"--learning-rate": 5e-5, "--gae-lambda": 1.0, "--use-kl-loss": False,
+           "--kl-coeff": 0.5, "--vf-clip-param": math.inf,
+           "--grad-clip": (0.5, "global_norm"), "--vf-share-layers": True,
+           "--reward-scaling": ["SharedMeanStdFilter", "ReturnScaler"],
+           "--normalize-observations": [], "--normalize-actions": False,
+           "--clip-actions": True, "--route": "MultiAgentEnvRunner"}
+
+
+def _captured(monkeypatch, tmp_path, extra):
+    """The RLlibTrainConfig ``train --engine rllib`` would train with (training itself
+    replaced by a recorder)."""
+    seen = {}
+
+    def record(config, out, **kwargs):
+        seen["config"] = config
+        return out
+
+    monkeypatch.setattr("agents.training.rllib_ppo.train_rllib", record)
+    assert main(["train", "--engine", "rllib", "--no-progress", "--out",
+                 str(tmp_path / "rl"), *extra]) == 0
+    return seen["config"]
+
+
+@pytest.mark.parametrize("flag,value,read,default", SETTINGS, ids=[s[0] for s in SETTINGS])
+def test_each_ablation_flag_reaches_rllibs_config(monkeypatch, tmp_path, flag, value, read,
+                                                  default):
+    assert read(_captured(monkeypatch, tmp_path, []).algorithm_config()) == default
+    assert read(_captured(monkeypatch, tmp_path, [flag, value]).algorithm_config()) == (
+        CHANGED[flag])
+
+
+def test_bad_settings_are_refused_with_one_line(capsys):
+    for args, text in [(["--vf-clip-param", "0"], "vf_clip_param must be a number > 0"),
+                       (["--grad-clip", "-1"], "grad_clip must be a finite number >= 0"),
+                       (["--route", "pettingzoo", "--reward-scaling", "return_std"],
+                        "reward_scaling='return_std' needs route='batched'")]:
+        assert main(["train", "--engine", "rllib", *args]) == 2
+        err = capsys.readouterr().err
+        assert text in err and len(err.strip().splitlines()) == 1
+    with pytest.raises(SystemExit):
+        main(["train", "--engine", "rllib", "--route", "gym"])
+    assert "invalid choice: 'gym'" in capsys.readouterr().err
+
+
+def test_the_ablation_trains_evaluates_and_writes_its_table(tmp_path):
+    import ray
+
+    from agents.measuring.rllib_ablation import VARIANTS, run_ablation
+    from agents.training.rllib_ppo import RLlibTrainConfig
+
+    for changes in VARIANTS.values():  # every row is a valid config
+        RLlibTrainConfig(**changes)
+    tiny = RLlibTrainConfig(train_batch_size=400, batch_size=200, n_epochs=1, net_arch=(8,),
+                            num_envs_per_env_runner=2)
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    try:
+        results = run_ablation(tmp_path, total_steps=1, seed=0, eval_seeds=(2024, 99),
+                               episodes=1, rows=("baseline", "no_kl_loss"), workers=1,
+                               progress=False, base=tiny)
+        stored = json.loads((tmp_path / "no_kl_loss" / "config.json").read_text())
+        assert stored["use_kl_loss"] is False and stored["train_batch_size"] == 400
+        again = run_ablation(tmp_path, total_steps=1, seed=0, eval_seeds=(2024, 99),
+                             episodes=1, rows=("baseline", "no_kl_loss"), workers=1,
+                             progress=False, base=tiny)  # nothing trained again
+    finally:
+        ray.shutdown()
+    assert [r["row"] for r in results] == ["baseline", "no_kl_loss"]
+    assert [r["wall_time_s"] for r in again] == [r["wall_time_s"] for r in results]
+    table = (tmp_path / "ablation.md").read_text().splitlines()
+    assert table[0].startswith("| row | change | on time, seed 2024 (95% CI) | on time, seed 99")
+    assert table[2].startswith("| baseline | (defaults) |")
+    assert table[3].startswith("| no_kl_loss | use_kl_loss=False |")
+    with pytest.raises(ValueError, match="unknown"):
+        run_ablation(tmp_path, rows=("lr",), base=tiny)
