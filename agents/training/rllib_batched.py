@@ -179,7 +179,8 @@ def push_batch(running, x: np.ndarray) -> None:
 class BatchedEnvRunner(SingleAgentEnvRunner):
     """RLlib's ``SingleAgentEnvRunner`` on :class:`BatchedFlights` (module docstring):
     ``num_envs`` is the number of scenarios ``B``; RLlib's state handling (module weights,
-    connector states, checkpoints) is the parent's."""
+    connector states, checkpoints) is the parent's. ``uav_steps_sampled`` counts the
+    UAV-steps this runner has sampled."""
 
     def make_env(self) -> None:
         b = int(self.config.num_envs_per_env_runner)
@@ -188,6 +189,7 @@ class BatchedEnvRunner(SingleAgentEnvRunner):
         self.env = BatchedFlights(b, dict(self.config.env_config), seeds)
         self.num_envs = b
         self._flights_started = False
+        self.uav_steps_sampled = 0  # by this env runner, over its life
 
     # ---------------------------------------------------------------- the observation filter
     def _obs_filter(self):
@@ -362,4 +364,5 @@ class BatchedEnvRunner(SingleAgentEnvRunner):
                 self._t0[s] += k
                 self._k[s] = 0
         self._increase_sampled_metrics(ts, len(done))
+        self.uav_steps_sampled += ts
         return done + chunks
