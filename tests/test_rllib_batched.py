@@ -197,5 +197,7 @@ def test_the_reward_scaler_survives_resume(tmp_path, local_ray):
     counted = _scaler_count(out / "checkpoint")
     assert counted == pytest.approx(1e-4 + done)  # one return per UAV-step
     assert main(["train", *tiny, "--total-steps", "1600", "--out", str(out), "--resume"]) == 0
-    more = json.loads((out / "checkpoint" / "progress.json").read_text())["agent_steps"]
+    progress = json.loads((out / "checkpoint" / "progress.json").read_text())
+    more = progress["agent_steps"]
+    assert progress["wall_seconds"] > 0
     assert _scaler_count(out / "checkpoint") == pytest.approx(1e-4 + more)

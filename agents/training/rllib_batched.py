@@ -223,14 +223,19 @@ class BatchedEnvRunner(SingleAgentEnvRunner):
         if random_actions:
             actions = np.stack([self.env.single_action_space.sample() for _ in range(n)])
             return actions.astype(np.float32), None, None
+        module = self.module
+        if module.training:  # once: this runner's copy only acts, never trains
+            module.eval()
         with torch.no_grad():
             batch = {Columns.OBS: torch.from_numpy(obs)}
+            # the forward passes that forward_exploration/forward_inference wrap, without
+            # their switching every submodule to eval mode and back at every step
             if explore:
-                out = self.module.forward_exploration(batch)
-                dist_cls = self.module.get_exploration_action_dist_cls()
+                out = module._forward_exploration(batch)
+                dist_cls = module.get_exploration_action_dist_cls()
             else:
-                out = self.module.forward_inference(batch)
-                dist_cls = self.module.get_inference_action_dist_cls()
+                out = module._forward_inference(batch)
+                dist_cls = module.get_inference_action_dist_cls()
             inputs = out[Columns.ACTION_DIST_INPUTS]
             dist = dist_cls.from_logits(inputs)
             if not explore:

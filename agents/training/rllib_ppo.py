@@ -26,7 +26,9 @@ existing cluster).
   in data files (:mod:`agents.acting.rllib_folder`: the module's spec and weights and the
   observation filter's statistics), which is what :class:`RLlibAgent` loads;
 - ``progress.csv``: one row per training iteration (agent-steps, env-steps, mean episode
-  return, agent-steps/s), written as it goes.
+  return, agent-steps/s), written as it goes; each checkpoint's ``progress.json`` holds
+  the agent-steps, env steps, iterations and ``wall_seconds`` (the training iterations'
+  wall time so far, over resumes).
 
 **Observations are normalised as the SB3 trainer's ``VecNormalize`` does**: one running
 mean/std over every UAV, clipped to +-10 (:mod:`agents.training.rllib_obs_filter`, RLlib's
@@ -496,6 +498,8 @@ def _train_loop(algo, config: RLlibTrainConfig, out: Path, state: dict[str, int]
             steps = _agent_steps(result)
             rate = steps / max(time.perf_counter() - start, 1e-9)
             before = state["agent_steps"]
+            state["wall_seconds"] = state.get("wall_seconds", 0.0) + (
+                time.perf_counter() - start)
             state["agent_steps"] += steps
             state["env_steps"] += int(result["env_runners"].get("num_env_steps_sampled", 0))
             state["iterations"] += 1
