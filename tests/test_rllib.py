@@ -261,6 +261,16 @@ def test_agent_flies_the_module_behind_the_saved_observation_filter(tmp_path, lo
     assert RLlibAgent.load(out, trust_pickle=True).obs_filter is None
 
 
+def test_resume_refuses_a_run_from_before_the_routes(tmp_path):
+    out = tmp_path / "rl"
+    out.mkdir()
+    stored = RLlibTrainConfig().to_json()
+    del stored["route"]
+    (out / "config.json").write_text(json.dumps({"engine": "rllib", **stored}))
+    with pytest.raises(ValueError, match="before --route"):
+        train_rllib(RLlibTrainConfig(), out, resume=True)
+
+
 def test_resume_refuses_a_checkpoint_without_observation_filter(tmp_path):
     out = tmp_path / "rl"
     old = out / "checkpoints" / "steps_10"

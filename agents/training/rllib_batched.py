@@ -303,7 +303,8 @@ class BatchedEnvRunner(SingleAgentEnvRunner):
         k = int(self._k[s])
         extra = {WEIGHTS_SEQ_NO: [self._weights_seq_no] * k}
         if self._dist_buf is not None:
-            extra[Columns.ACTION_LOGP] = list(self._logp_buf[s, :k])
+            if self._explored:  # log-probabilities of the sampled actions (PPO's ratio)
+                extra[Columns.ACTION_LOGP] = list(self._logp_buf[s, :k])
             extra[Columns.ACTION_DIST_INPUTS] = list(self._dist_buf[s, :k])
         episode = SingleAgentEpisode(
             id_=self._ids[s], observations=list(self._obs_buf[s, :k + 1]),
@@ -325,6 +326,7 @@ class BatchedEnvRunner(SingleAgentEnvRunner):
         ts = eps = 0
         done: list[SingleAgentEpisode] = []
         e = self.env
+        self._explored = explore and not random_actions
         while (ts < num_timesteps) if num_timesteps is not None else (eps < num_episodes):
             fly = np.flatnonzero(e.flying.reshape(-1))
             k = self._k[fly]

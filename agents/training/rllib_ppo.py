@@ -534,6 +534,14 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
     from baselines.ray_backend import start_ray
 
     out = Path(out)
+    stored = out / "config.json"
+    if resume and stored.is_file():
+        old = json.loads(stored.read_text())
+        if old.get("engine") == "rllib" and "route" not in old:
+            raise ValueError(
+                f"--resume {out}: that run was trained by a version before --route (on the"
+                " PettingZoo env, its train_batch_size counting env steps), which this"
+                " version cannot continue; train into another --out")
     config.check_run_folder(out, resume, "rllib", "checkpoint")
     if resume:
         last = _last_checkpoint(out)
