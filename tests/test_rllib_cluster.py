@@ -28,7 +28,8 @@ def test_env_runners_on_the_second_node_sample_the_training(tmp_path):
         assert second.node_id != head and len([n for n in ray.nodes() if n["Alive"]]) == 2
         config = RLlibTrainConfig(num_env_runners=2, num_envs_per_env_runner=2,
                                   train_batch_size=400, batch_size=200, n_epochs=1,
-                                  net_arch=(8,)).algorithm_config()
+                                  net_arch=(8,), reward_scaling="return_std"
+                                  ).algorithm_config()
         config.env_runners(num_cpus_per_env_runner=1,
                            custom_resources_per_env_runner={"uav_runner_node": 1})
         algo = config.build_algo()
@@ -39,6 +40,9 @@ def test_env_runners_on_the_second_node_sample_the_training(tmp_path):
                                 runner.env.n_slots, runner.uav_steps_sampled),
                 local_env_runner=False)
             local = algo.env_runner_group.local_env_runner
+            (scaler,) = [p for p in local._env_to_module.connectors
+                         if type(p).__name__ == "ReturnScaler"]
+            merged = scaler.stats[0]
         finally:
             algo.stop()
     finally:
@@ -50,5 +54,7 @@ def test_env_runners_on_the_second_node_sample_the_training(tmp_path):
     assert all(n >= 400 for n in steps)
     # every sample came from them: each sampled, and together all the training's steps
     assert all(n > 0 for _, _, n in nodes) and sum(n for _, _, n in nodes) == sum(steps)
-    # the driver (head node) samples nothing: its local env runner has no env
-    assert local is None or local.env is None
+    # the driver (head node) samples nothing: its local env runner has no env; the reward
+    # scaler's statistics it holds are the runners' merged: one return per UAV-step
+    assert local.env is None
+    assert merged == pytest.approx(1e-4 + sum(steps))
