@@ -42,6 +42,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "vf_share_layers": {"vf_share_layers": True},
     "reward_return_std": {"reward_scaling": "return_std"},
     "clip_actions": {"normalize_actions": False, "clip_actions": True},
+    "scenarios_64": {"num_envs_per_env_runner": 64},  # faster sampling (docs/cluster.md)
     "sb3_recipe": {"use_kl_loss": False, "vf_clip_param": float("inf"), "grad_clip": 0.5,
                    "reward_scaling": "return_std"},
 }

@@ -26,9 +26,10 @@ existing cluster).
   in data files (:mod:`agents.acting.rllib_folder`: the module's spec and weights and the
   observation filter's statistics), which is what :class:`RLlibAgent` loads;
 - ``progress.csv``: one row per training iteration (agent-steps, env-steps, mean episode
-  return, agent-steps/s), written as it goes; each checkpoint's ``progress.json`` holds
-  the agent-steps, env steps, iterations and ``wall_seconds`` (the training iterations'
-  wall time so far, over resumes).
+  return: of one UAV flight on the batched route, of one scenario, its UAVs' returns
+  summed, on the pettingzoo route; agent-steps/s), written as it goes; each
+  checkpoint's ``progress.json`` holds the agent-steps, env steps, iterations and
+  ``wall_seconds`` (the training iterations' wall time so far, over resumes).
 
 **Observations are normalised as the SB3 trainer's ``VecNormalize`` does**: one running
 mean/std over every UAV, clipped to +-10 (:mod:`agents.training.rllib_obs_filter`, RLlib's
