@@ -193,6 +193,10 @@ def _add_train_flags(parser: argparse.ArgumentParser) -> None:
             from .training.ppo import LR_SCHEDULES
 
             kwargs["choices"] = LR_SCHEDULES
+        elif name in ("route", "reward_scaling"):
+            from .training.rllib_ppo import REWARD_SCALINGS, ROUTES
+
+            kwargs["choices"] = ROUTES if name == "route" else REWARD_SCALINGS
         if isinstance(default, bool):
             parser.add_argument(flag, type=_bool, metavar="BOOL", **kwargs)
         elif isinstance(default, tuple):
@@ -364,7 +368,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train shared-policy PPO (SB3 or RLlib) on the env")
     tr.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
                     help="sb3: Stable-Baselines3 on the batched core; rllib: RLlib PPO on the"
-                         " PettingZoo env (the rllib extra)")
+                         " batched core or, --route pettingzoo, the PettingZoo env (the"
+                         " rllib extra)")
     _add_train_flags(tr)
     tr.add_argument("--ray-address", default=None,
                     help="rllib only: an existing Ray cluster (default: start a local instance)")
@@ -413,7 +418,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-figures", action="store_true", help="tables only")
     ev.add_argument("--trust-pickle", action="store_true",
                     help="also load ppo=DIR folders of the older pickled format"
-                         " (vecnormalize.pkl): this runs whatever code they carry, so only"
+                         " (vecnormalize.pkl) and rllib=DIR checkpoints without"
+                         " rllib_policy.json: this runs whatever code they carry, so only"
                          " for folders you trust")
 
     pl = sub.add_parser("plan", help="plan one scenario with one algorithm and plot it")
@@ -686,7 +692,7 @@ def _readings(args: argparse.Namespace) -> int:
 
 
 def _bench_rllib(args: argparse.Namespace) -> int:
-    from .measuring.bench_rl import bench_rl, bench_rllib
+    from .measuring.bench_rl import bench_rl, bench_rllib, format_rllib_table
 
     try:
         results = bench_rllib(args.steps, args.env_runners, seed=args.seed,
@@ -696,15 +702,7 @@ def _bench_rllib(args: argparse.Namespace) -> int:
         print(f"uav-tw bench rl: error: {exc}", file=sys.stderr)
         return 2
     ours = bench_rl(args.steps, args.n_envs, seed=args.seed, supersuit=False)["ours"]
-    print("| route | PPO agent-steps/s | start-up (s) |\n|---|---:|---:|")
-    print(f"| SB3 through our UAVVecEnv adapter ({args.n_envs} scenarios) | {ours:,.0f} | |")
-    for (n, envs), r in results.items():
-        extra = f" (+ {r['ray_init']:.1f} s Ray start)" if r["ray_init"] else ""
-        print(f"| RLlib, {n} env runner(s) x {envs} scenario(s) | {r['rate']:,.0f} |"
-              f" {r['startup']:.1f}{extra} |")
-    for (n, envs), r in results.items():
-        print(f"adapter / RLlib with {n} env runner(s) x {envs} scenario(s) ="
-              f" {ours / r['rate']:.1f}x")
+    print(format_rllib_table(ours, args.n_envs, results))
     return 0
 
 

@@ -140,13 +140,17 @@ def test_a_damaged_rllib_filter_state_is_a_one_line_error(kind, tmp_path, capsys
         load_filter_state(root)
     message = str(exc.value)
     assert str(root) in message and str(pkl) in message and "\n" not in message
-    with pytest.raises(ValueError, match="observation filter's state"):
+    with pytest.raises(ValueError, match="pickled format"):  # not read without the flag
         RLlibAgent.load(run)
+    with pytest.raises(ValueError, match="observation filter's state"):
+        RLlibAgent.load(run, trust_pickle=True)
     out = tmp_path / "eval"
-    with pytest.raises(SystemExit) as stop:  # refused with the arguments, before any episode
-        main(["evaluate", "--agents", f"straight,rllib={run}", "--episodes", "1",
-              "--no-figures", "--out", str(out)])
+    try:  # refused before any episode, at the arguments or at the config
+        code = main(["evaluate", "--agents", f"straight,rllib={run}", "--episodes", "1",
+                     "--trust-pickle", "--no-figures", "--out", str(out)])
+    except SystemExit as stop:
+        code = stop.code
     err = capsys.readouterr().err
-    assert stop.value.code == 2 and not out.exists()
+    assert code == 2 and not out.exists()
     (line,) = [x for x in err.splitlines() if "error" in x]
     assert "RLlib checkpoint" in line and str(pkl) in line and "Traceback" not in err

@@ -26,7 +26,9 @@ FLOORS = {"uav_timewindow_env": 0,
           "agents": 8}
 # modules whose import needs an optional extra that the main venv may lack
 OPTIONAL = {"agents.training.rllib_env": ("ray", "tree"),
-            "agents.training.rllib_obs_filter": ("ray", "tree")}
+            "agents.training.rllib_obs_filter": ("ray", "tree"),
+            "agents.training.rllib_batched": ("ray", "tree"),
+            "agents.training.rllib_reward_norm": ("ray", "tree")}
 
 
 def module_files() -> dict[str, Path]:

@@ -119,8 +119,8 @@ def test_episode_goes_on_while_agents_fly():
 def test_rllib_samples_short_episodes_with_mixed_ends(local_ray):
     """RLlib's own sampler and learner over episodes cut at 5 steps (mixed last steps
     are common there) complete a training iteration."""
-    config = RLlibTrainConfig(train_batch_size=200, batch_size=100, n_epochs=1,
-                              net_arch=(8,)).algorithm_config()
+    config = RLlibTrainConfig(route="pettingzoo", train_batch_size=800, batch_size=100,
+                              n_epochs=1, net_arch=(8,)).algorithm_config()
     config.environment(env_config={"preset": "paper", "max_steps": 5})
     algo = config.build_algo()
     try:
@@ -217,7 +217,8 @@ def test_agent_flies_the_module_behind_the_saved_observation_filter(tmp_path, lo
     from ray.rllib.algorithms.algorithm import Algorithm
 
     out = tmp_path / "rl"
-    assert main(["train", *TINY, "--total-steps", "1", "--out", str(out)]) == 0
+    assert main(["train", *TINY, "--total-steps", "1", "--route", "pettingzoo",
+                 "--train-batch-size", "800", "--out", str(out)]) == 0
     steps = json.loads((out / "checkpoint" / "progress.json").read_text())["agent_steps"]
     assert _pushes(out / "checkpoint") >= steps > 0
     agent = RLlibAgent.load(out)
@@ -250,9 +251,24 @@ def test_agent_flies_the_module_behind_the_saved_observation_filter(tmp_path, lo
     unfiltered = RLlibAgent(agent.module).act_array(obs)  # the filter changes the actions
     assert not np.allclose(unfiltered, actions)
 
-    # a checkpoint of an older version (no filter) flies unnormalised and is not resumed
-    shutil.rmtree(filter_dir(out / "checkpoint"))
+    # a policy saved without a filter flies unnormalised; so does a checkpoint of an
+    # older version (no data files, no filter), loaded through RLlib with trust_pickle
+    (out / "checkpoint" / "rllib_obs_filter.npz").unlink()
     assert RLlibAgent.load(out).obs_filter is None
+    for name in ("rllib_policy.json", "rllib_policy.pt"):
+        (out / "checkpoint" / name).unlink()
+    shutil.rmtree(filter_dir(out / "checkpoint"))
+    assert RLlibAgent.load(out, trust_pickle=True).obs_filter is None
+
+
+def test_resume_refuses_a_run_from_before_the_routes(tmp_path):
+    out = tmp_path / "rl"
+    out.mkdir()
+    stored = RLlibTrainConfig().to_json()
+    del stored["route"]
+    (out / "config.json").write_text(json.dumps({"engine": "rllib", **stored}))
+    with pytest.raises(ValueError, match="before --route"):
+        train_rllib(RLlibTrainConfig(), out, resume=True)
 
 
 def test_resume_refuses_a_checkpoint_without_observation_filter(tmp_path):
@@ -282,5 +298,6 @@ def test_bench_rl_rllib_prints_both_engines(capsys):
                  "--env-runners", "0", "--envs-per-runner", "1,2"]) == 0
     text = capsys.readouterr().out
     assert "SB3 through our UAVVecEnv adapter" in text
-    assert "RLlib, 0 env runner(s) x 1 scenario(s)" in text
-    assert "RLlib, 0 env runner(s) x 2 scenario(s)" in text
+    for route in ("batched", "pettingzoo"):
+        assert f"RLlib {route}, 0 env runner(s) x 1 scenario(s)" in text
+        assert f"RLlib {route}, 0 env runner(s) x 2 scenario(s)" in text

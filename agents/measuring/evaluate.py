@@ -66,10 +66,8 @@ def check_agent_spec(spec: str) -> str:
     """Validate one ``--agents`` entry; returns it.
 
     :raises ValueError: unknown name, ``ppo=DIR`` / ``rllib=DIR`` whose folder holds no
-        trained model (a ``ppo=DIR`` in the pickled format passes here; whether it may be
-        loaded is :class:`EvaluationConfig`'s ``trust_pickle``), or ``rllib=DIR`` whose
-        observation filter's state is damaged
-        (:func:`~agents.training.rllib_ppo.load_filter_state`).
+        trained model (a folder in the pickled format passes here, unread; whether it may be
+        loaded is :class:`EvaluationConfig`'s ``trust_pickle``).
     """
     if spec in BUILTIN or spec in OPTIMIZERS:
         return spec
@@ -82,13 +80,11 @@ def check_agent_spec(spec: str) -> str:
             raise ValueError(f"agent {spec!r}: {exc}") from None
         return spec
     if spec.startswith("rllib="):
-        from ..training.rllib_ppo import load_filter_state, policy_files
+        from ..training.rllib_ppo import policy_files
 
-        found = policy_files(spec[6:])
-        if found is None:
+        if policy_files(spec[6:]) is None:
             raise ValueError(f"agent {spec!r}: no RLlib checkpoint in {spec[6:]}"
                              " (train one with uav-tw train --engine rllib)")
-        load_filter_state(found[0])  # a damaged filter state: refused before any episode
         return spec
     raise ValueError(
         f"unknown agent {spec!r}; choose from {', '.join(BUILTIN + tuple(OPTIMIZERS))}"
@@ -137,7 +133,7 @@ def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = 
     if spec.startswith("rllib="):
         from ..training.rllib_ppo import RLlibAgent
 
-        return RLlibAgent.load(spec[6:])
+        return RLlibAgent.load(spec[6:], trust_pickle=trust_pickle)
     from ..acting.ppo_agent import PPOAgent
 
     return PPOAgent.load(spec[4:], trust_pickle=trust_pickle)
@@ -163,7 +159,8 @@ class EvaluationConfig:
     :param planner_timing: their ``timing``: ``"window"`` by default, because the time
         adjustment only slows UAVs down and can leave a synchronised plan late.
     :param trust_pickle: load ``ppo=DIR`` folders of the older pickled format
-        (``vecnormalize.pkl``), which runs whatever code they carry; refused otherwise.
+        (``vecnormalize.pkl``) and ``rllib=DIR`` checkpoints of the older format (no
+        ``rllib_policy.json``), which runs whatever code they carry; refused otherwise.
     :param planner_repairs: their ``repair_rounds``: 2 by default, because the optimisers'
         best paths can break a constraint (too long for the window, a turn too sharp, too
         close to another UAV), and flown so they fail (:mod:`agents.acting.plan_repair`).
@@ -191,6 +188,16 @@ class EvaluationConfig:
             if spec.startswith("ppo="):
                 try:
                     check_policy_folder(spec[4:], self.trust_pickle is True)
+                except ValueError as exc:
+                    raise ValueError(f"agent {spec!r}: {exc}") from None
+            elif spec.startswith("rllib="):
+                from ..acting.rllib_folder import check_rllib_folder
+                from ..training.rllib_ppo import load_filter_state
+
+                try:
+                    kind, root = check_rllib_folder(spec[6:], self.trust_pickle is True)
+                    if kind == "pickle":  # trusted: a damaged filter state is refused here,
+                        load_filter_state(root)  # before any episode
                 except ValueError as exc:
                     raise ValueError(f"agent {spec!r}: {exc}") from None
         if len(set(self.agents)) != len(self.agents):
