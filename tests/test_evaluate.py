@@ -154,3 +154,25 @@ def test_a_damaged_rllib_filter_state_is_a_one_line_error(kind, tmp_path, capsys
     assert code == 2 and not out.exists()
     (line,) = [x for x in err.splitlines() if "error" in x]
     assert "RLlib checkpoint" in line and str(pkl) in line and "Traceback" not in err
+
+
+def test_evaluate_never_unpickles_an_rllib_folder_before_trust_is_given(tmp_path, capsys):
+    """A payload in an older-format folder's state.pkl must not run while the agent specs
+    are checked: without --trust-pickle the command refuses in one line and the payload's
+    marker file is never written."""
+    import pickle
+
+    from pickle_payload import Marker
+
+    marker = tmp_path / "ran"
+    run, _, _ = _rllib_folder(tmp_path, pickle.dumps(Marker(marker)))
+    out = tmp_path / "eval"
+    try:
+        code = main(["evaluate", "--agents", f"straight,rllib={run}", "--episodes", "1",
+                     "--no-figures", "--out", str(out)])
+    except SystemExit as stop:
+        code = stop.code
+    err = capsys.readouterr().err
+    assert code == 2 and not out.exists() and not marker.exists()
+    (line,) = [x for x in err.splitlines() if "error" in x]
+    assert "pickled format" in line and "--trust-pickle" in line
