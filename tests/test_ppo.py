@@ -53,7 +53,7 @@ def test_train_reports_the_held_out_evaluation(trained):
                           "arrival_spread", "flight_time_error"}
         assert 0.0 <= r["on_time_rate"] <= 1.0 and 0.0 <= r["in_window_share"] <= 1.0
     # the report is what flying the saved policy on those scenarios gives
-    again = evaluate_policy_episodes(PPOAgent.load(trained), "paper",
+    again = evaluate_policy_episodes(PPOAgent.load(trained),
                                      held_out_scenarios("paper", TrainConfig.eval_seed, [0]))
     for key, value in again.items():  # NaN (nobody arrived) equals NaN here
         stored = report["final"][key]

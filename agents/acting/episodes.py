@@ -27,7 +27,8 @@ import numpy as np
 from baselines.planning.time_sync import flight_time_error, flight_time_spread
 from uav_timewindow_env.metrics import on_time_success, timing_summary, wilson_interval
 
-__all__ = ["fly_episode", "held_out_scenarios", "summarise"]
+__all__ = ["episode_record", "fly_episode", "fly_policy_episodes", "held_out_scenarios",
+           "summarise"]
 
 
 def held_out_scenarios(preset: str, seed: int, episodes: Sequence[int]) -> list:
@@ -75,37 +76,103 @@ def fly_episode(agent: Any, preset: str, scenario, seed: int | None = None,
                        if trajectory else None)
     flights = [last[a] for a in env.possible_agents]
     statuses = [f["status"] for f in flights]
-    times = [f["arrival_time"] if f["status"] == "arrived" else None for f in flights]
+    record = episode_record(
+        scenario, statuses,
+        [f["arrival_time"] if f["status"] == "arrived" else None for f in flights],
+        [float(f["min_separation"]) for f in flights],
+        [f["path_length"] for f in flights], [f["fitness"] for f in flights],
+        timed.seconds)
+    if trajectory:
+        record["trajectory"] = np.array(trail).round(3).tolist()
+    return record
+
+
+def fly_policy_episodes(agent: Any, scenarios: Sequence, trajectory: bool = False
+                        ) -> list[dict[str, Any]]:
+    """Fly a policy agent (:class:`~agents.acting.base.PolicyAgent`: ``act_array``) on
+    every scenario at once, in one :class:`~uav_timewindow_env.BatchedEnv` (each step one
+    ``act_array`` call for the live UAVs of every scenario, one kernel call); the same
+    records as :func:`fly_episode` (plus ``trajectory`` when asked), with
+    ``compute_time`` the agent's time spread evenly over the episodes.
+
+    The world is the same as in the PettingZoo env (the PettingZoo env is this core with
+    one scenario). The actions are the policy's on a larger batch of rows, which torch
+    may reduce in another order than for one episode's rows: tested equal on the
+    trainer's policies, but not promised to the last bit for every policy.
+    """
+    from uav_timewindow_env import STATUS_NAMES, BatchedEnv
+
+    scenarios = list(scenarios)
+    env = BatchedEnv(scenarios)
+    core = env.core
+    agent.check_size(env.obs_size)
+    obs = env.reset()
+    actions = np.zeros((core.n_envs, core.n_uavs, 3), dtype=np.float32)
+    trail = [core.pos.copy()]
+    lengths = np.zeros(core.n_envs, dtype=np.int64)
+    seconds = 0.0
+    steps = 0
+    while True:
+        live = core.flying
+        if not live.any():
+            break
+        lengths[live.any(axis=1)] = steps + 1
+        start = time.perf_counter()
+        actions[live] = agent.act_array(obs[live])
+        seconds += time.perf_counter() - start
+        actions[~live] = 0.0
+        obs = env.step(actions).obs
+        steps += 1
+        if trajectory:
+            trail.append(core.pos.copy())
+    arrived = core.status == STATUS_NAMES.index("arrived")
+    fitness = core.fitness
+    records = []
+    for b, scenario in enumerate(scenarios):
+        record = episode_record(
+            scenario, [STATUS_NAMES[c] for c in core.status[b].tolist()],
+            [float(t) if a else None for t, a in zip(core.arrival_time[b].tolist(),
+                                                      arrived[b].tolist(), strict=True)],
+            core.min_separation[b].tolist(), core.path_length[b].tolist(),
+            fitness[b].tolist(), seconds / len(scenarios))
+        if trajectory:
+            record["trajectory"] = np.array(
+                [p[b] for p in trail[: lengths[b] + 1]]).round(3).tolist()
+        records.append(record)
+    return records
+
+
+def episode_record(scenario, statuses: Sequence[str], times: Sequence[float | None],
+                   separations: Sequence[float], path_lengths: Sequence[float],
+                   fitness: Sequence[float], compute_time: float) -> dict[str, Any]:
+    """One episode's record (module docstring) from every UAV's final ``statuses``,
+    arrival ``times`` (``None`` where it did not arrive), closest approach to another
+    UAV, path length and fitness, and the agent's ``compute_time``."""
     windows = scenario.windows.tolist()
     arrived = [t for t in times if t is not None]
     failed = sum(s in ("crashed", "collided", "out_of_bounds") for s in statuses)
     safe = scenario.limits.safe_distance
-    separations = [float(f["min_separation"]) for f in flights]
     sep_violation = any(m < safe for m in separations)
     inside, centre_error = timing_summary(times, windows)
-    record: dict[str, Any] = {
+    return {
         "on_time": on_time_success(statuses, times, windows, separations, safe),
         "in_window": inside,
         "centre_error": centre_error,
-        "success": len(arrived) == len(flights) and not sep_violation,
+        "success": len(arrived) == len(statuses) and not sep_violation,
         "arrived": len(arrived),
         "failed": int(failed),
         "separation_violation": bool(sep_violation),
-        "window_violations": int(sum(f["status"] == "arrived" and f["window_violation"] > 0
-                                     for f in flights)),
+        "window_violations": len(arrived) - inside,
         "arrival_spread": flight_time_spread(arrived) if len(arrived) >= 2 else None,
         "flight_time_error": flight_time_error(arrived) if len(arrived) >= 2 else None,
-        "path_length": float(np.mean([f["path_length"] for f in flights])),
-        "fitness": float(np.mean([f["fitness"] for f in flights])),
-        "statuses": statuses,
-        "arrival_times": times,
+        "path_length": float(np.mean(path_lengths)),
+        "fitness": float(np.mean(fitness)),
+        "statuses": list(statuses),
+        "arrival_times": list(times),
         "windows": windows,
-        "min_separations": separations,
-        "compute_time": timed.seconds,
+        "min_separations": list(separations),
+        "compute_time": compute_time,
     }
-    if trajectory:
-        record["trajectory"] = np.array(trail).round(3).tolist()
-    return record
 
 
 def summarise(records: Sequence[dict[str, Any]], agents: Sequence[str]) -> list[dict]:

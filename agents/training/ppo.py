@@ -50,7 +50,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-from ..acting.episodes import fly_episode, held_out_scenarios, summarise
+from ..acting.episodes import fly_policy_episodes, held_out_scenarios, summarise
 from ..acting.policy_folder import LinearSchedule
 from ..acting.ppo_agent import PPOAgent
 from .ppo_settings import PPOSettings
@@ -169,14 +169,16 @@ LR_SCHEDULES = ("constant", "linear")
 # --------------------------------------------------------------------------- evaluation
 
 
-def evaluate_policy_episodes(agent: Any, preset: str, scenarios) -> dict[str, float]:
-    """Fly ``agent`` on each scenario (:func:`agents.acting.episodes.fly_episode`); returns
-    the     on-time success rate (:mod:`uav_timewindow_env.metrics`), the share of all UAVs that
-    arrive inside their window, the mean ``|arrival - window centre|`` of the arrived
-    UAVs, the success rate (every UAV arrives, none fails, no separation violation), the
-    mean arrival spread and the mean flight-time error (arrived UAVs)."""
+def evaluate_policy_episodes(agent: Any, scenarios) -> dict[str, float]:
+    """Fly the policy ``agent`` on every scenario at once
+    (:func:`agents.acting.episodes.fly_policy_episodes`: one batched env, one policy call
+    per step for all of them); returns the on-time success rate
+    (:mod:`uav_timewindow_env.metrics`), the share of all UAVs that arrive inside their
+    window, the mean ``|arrival - window centre|`` of the arrived UAVs, the success rate
+    (every UAV arrives, none fails, no separation violation), the mean arrival spread and
+    the mean flight-time error (arrived UAVs)."""
 
-    records = [{"agent": "policy", **fly_episode(agent, preset, s)} for s in scenarios]
+    records = [{"agent": "policy", **r} for r in fly_policy_episodes(agent, scenarios)]
     (row,) = summarise(records, ["policy"])
     return {key: row[key] for key in ("on_time_rate", "in_window_share", "centre_error",
                                       "success_rate", "arrival_spread", "flight_time_error")}
@@ -208,7 +210,7 @@ def _callbacks(config: TrainConfig, out: Path, raw, trainer: dict[str, Any]):
                                    range(config.eval_episodes))
 
     def evaluate(agent: PPOAgent) -> tuple[dict[str, float], list[float]]:
-        result = evaluate_policy_episodes(agent, config.preset, scenarios)
+        result = evaluate_policy_episodes(agent, scenarios)
         return result, list(evaluation_score(result))
 
     checkpoints = Checkpoints(config, out, raw, trainer)
@@ -364,7 +366,6 @@ def write_held_out_report(config: TrainConfig, out: Path) -> dict[str, Any]:
     report: dict[str, Any] = {"episodes": config.eval_episodes, "eval_seed": config.eval_seed}
     for name, folder in (("final", out), ("best", out / "best")):
         if (folder / "model.zip").is_file():
-            report[name] = evaluate_policy_episodes(PPOAgent.load(folder), config.preset,
-                                                    scenarios)
+            report[name] = evaluate_policy_episodes(PPOAgent.load(folder), scenarios)
     (out / "held_out.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
