@@ -40,13 +40,14 @@ from uav_timewindow_env.scenario import make_config
 from uav_timewindow_env.terrain import Terrain
 
 from .minimize import OPTIMIZERS
-from .planner import PAPER_BUDGET, plan
+from .planner import PAPER_BUDGET, PROTOCOLS, plan
 from .results_store import RecordSchema, read_results
 from .sweep import Sweep, backend_map, run_resumable
 from .time_sync import SYNC_PRESETS, resolve_sync
 
 __all__ = [
     "ALGORITHMS",
+    "BUDGETS",
     "PAPER_TABLE3",
     "RUN_SCHEMA",
     "ExperimentConfig",
@@ -59,6 +60,8 @@ __all__ = [
 ]
 
 ALGORITHMS = ("gwo", "wpa", "pso", "afsa", "ga")
+#: The optimisers' budgets: Table 1's, or the same evaluations for every algorithm.
+BUDGETS = ("paper", "equal-evals")
 #: Table 3 of the paper (400 runs): optimal, mean, worst, variance of the flight-time
 #: error. The paper's "GWO" is the wolf-pack algorithm of its Eqs 13-17 (our ``wpa``).
 PAPER_TABLE3 = {
@@ -88,26 +91,29 @@ FIXED_PEAKS = (
 class ExperimentConfig:
     """The arguments that define a sweep (copied to ``DIR/config.json``).
 
-    :param runs: number of random scenarios.
-    :param algorithms: optimiser names.
-    :param budget: ``"paper"`` (Table 1) or ``"equal-evals"``.
-    :param seed: master seed.
-    :param iterations: generations of the ``paper`` budget.
-    :param pop_size: population size.
+    :param runs: random scenarios (the paper: 400).
+    :param algorithms: the optimisers, from gwo, wpa, pso, afsa, ga.
+    :param budget: ``"paper"``: Table 1 (100 individuals, 100 generations);
+        ``"equal-evals"``: the same evaluations per UAV (``evals``) for every algorithm.
+    :param seed: master seed: run r draws its scenario and planner from
+        ``SeedSequence([seed, r])``.
+    :param iterations: generations of the ``paper`` budget (Table 1: 100).
+    :param pop_size: individuals per UAV of the ``paper`` budget (Table 1: 100).
     :param evals: evaluations per UAV of the ``equal-evals`` budget.
-    :param protocol: ``"paper"`` or ``"joint"``.
+    :param protocol: ``"paper"``: one iteration per UAV per generation, then the time
+        adjustment (Section 3.3); ``"joint"``: one optimiser over all UAVs.
     :param sync: the paper protocol's speed adjustment, a preset of ``speed_start`` and
-        ``sync_rounds``: ``"paper"`` (carry, once) or ``"consensus"`` (on_time,
-        fixed_point).
-    :param speed_start: where each generation's speeds start, overriding the preset's:
-        ``"carry"``, ``"v_mid"`` or ``"on_time"`` (:mod:`baselines.time_sync`); ``None``
-        keeps the preset's.
-    :param sync_rounds: rounds of Eqs 18-20 per generation, overriding the preset's:
-        ``"once"`` or ``"fixed_point"``; ``None`` keeps the preset's.
-    :param scenario: ``"fresh"`` (random mountains per run) or ``"fixed"``
-        (:func:`fixed_scenario` in every run).
+        ``sync_rounds``: ``"paper"`` (the paper's literal rule: carry, once) or
+        ``"consensus"`` (on_time, fixed_point).
+    :param speed_start: where each generation's speeds start before Eqs 18-20, overriding
+        the ``sync`` preset's: ``"carry"`` (last generation's), ``"v_mid"`` or
+        ``"on_time"`` (:mod:`baselines.time_sync`); ``None`` keeps the preset's.
+    :param sync_rounds: rounds of Eqs 18-20 per generation, overriding the ``sync``
+        preset's: ``"once"`` or ``"fixed_point"``; ``None`` keeps the preset's.
+    :param scenario: ``"fresh"``: random mountains per run; ``"fixed"``: one documented
+        scenario (:func:`fixed_scenario`) in every run.
     :param goal_slot_radius: radius of the goal slots around the common goal (0: the
-        paper's literal common goal).
+        paper's literal common goal point).
     :param n_waypoints: free waypoints per UAV.
 
     ``sync``, ``speed_start`` and ``sync_rounds`` are stored in one canonical form (so one
@@ -148,10 +154,10 @@ class ExperimentConfig:
             raise ValueError(f"unknown algorithm(s) {unknown}; choose from {sorted(OPTIMIZERS)}")
         if len(set(self.algorithms)) != len(self.algorithms):
             raise ValueError(f"algorithms must not repeat, got {list(self.algorithms)}")
-        if self.budget not in ("paper", "equal-evals"):
-            raise ValueError(f"budget must be 'paper' or 'equal-evals', got {self.budget!r}")
-        if self.protocol not in ("paper", "joint"):
-            raise ValueError(f"protocol must be 'paper' or 'joint', got {self.protocol!r}")
+        if self.budget not in BUDGETS:
+            raise ValueError(f"budget must be one of {BUDGETS}, got {self.budget!r}")
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol must be one of {PROTOCOLS}, got {self.protocol!r}")
         reading = resolve_sync(self.sync, self.speed_start, self.sync_rounds)
         preset = next((k for k, v in SYNC_PRESETS.items() if v == reading), "paper")
         parts = SYNC_PRESETS[preset]

@@ -104,7 +104,7 @@ def test_graph_reader_sees_relative_lazy_and_package_imports():
     assert "agents.acting.episodes" in edges["agents.measuring.evaluate"]  # relative, top
     assert "agents.acting.ppo_agent" in edges["agents.measuring.evaluate"]  # lazy
     assert "agents.training.ppo_checkpoint" in edges["agents.training.ppo"]  # from . import x
-    assert "baselines.experiment" in edges["agents.cli"]  # absolute, lazy
+    assert "baselines.experiment" in edges["agents.cli.reproduce"]  # absolute, lazy
 
 
 def test_cycle_finder_finds_a_planted_cycle():

@@ -143,26 +143,32 @@ def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = 
 class EvaluationConfig:
     """The arguments that define an evaluation (copied to ``DIR/config.json``).
 
-    :param agents: agent specs.
-    :param episodes: held-out episodes per agent.
+    :param agents: agent specs: straight, random, gwo, wpa, pso, afsa, ga, ppo=DIR (a
+        policy trained with ``uav-tw train``), rllib=DIR (``uav-tw train --engine rllib``).
+    :param episodes: held-out scenarios, each flown by every agent.
     :param seed: seed of the held-out scenarios.
-    :param preset: scenario preset.
+    :param preset: scenario preset (the env's ``preset=``).
     :param planner_iterations: generations of the planner agents (Table 1: 100).
-    :param planner_pop_size: their population size.
+    :param planner_pop_size: individuals per UAV of the planner agents (Table 1: 100).
     :param planner_sync: the planners' time adjustment (:func:`baselines.planner.plan`):
         ``"consensus"`` by default, because with the paper's literal rule the speeds drift
         to ``v_min`` over the generations and the UAVs arrive late or time out in the env.
-    :param planner_separation_margin: the planner agents'
-        :class:`~agents.acting.planner_agent.PlannerAgent` ``separation_margin``: 1.5 by
-        default, because the plans' closest approaches sit right at the safe distance
+    :param planner_separation_margin: added to the safe distance when the planner agents
+        plan (:class:`~agents.acting.planner_agent.PlannerAgent` ``separation_margin``):
+        1.5 by default, because the plans' closest approaches sit right at the safe distance
         (the penalty starts there) and tracking deviates from the plan.
-    :param planner_timing: their ``timing``: ``"window"`` by default, because the time
-        adjustment only slows UAVs down and can leave a synchronised plan late.
-    :param trust_pickle: load ``ppo=DIR`` folders of the older pickled format
-        (``vecnormalize.pkl``), which runs whatever code they carry; refused otherwise.
-    :param planner_repairs: their ``repair_rounds``: 2 by default, because the optimisers'
-        best paths can break a constraint (too long for the window, a turn too sharp, too
-        close to another UAV), and flown so they fail (:mod:`agents.acting.plan_repair`).
+    :param planner_timing: their ``timing``: ``"plan"`` flies the plan's speeds,
+        ``"window"`` re-times each planned path to arrive at its window's centre; window
+        by default, because the time adjustment only slows UAVs down and can leave a
+        synchronised plan late.
+    :param trust_pickle: also load ``ppo=DIR`` folders of the older pickled format
+        (``vecnormalize.pkl``): this runs whatever code they carry, so only for folders
+        you trust; refused otherwise.
+    :param planner_repairs: rounds of re-planning the UAVs whose plan breaks a constraint
+        as flown (0: fly the optimiser's plan; their ``repair_rounds``): 2 by default,
+        because the optimisers' best paths can break a constraint (too long for the
+        window, a turn too sharp, too close to another UAV), and flown so they fail
+        (:mod:`agents.acting.plan_repair`).
     """
 
     agents: tuple[str, ...] = ("straight", "random", "gwo", "wpa", "pso", "afsa", "ga")

@@ -1,0 +1,154 @@
+"""``uav-tw bench env|rl|optimizers|soak``: the benchmarks of :mod:`agents.measuring` (the
+env's agent-steps/s next to MPE2 and VMAS, PPO's through our adapter next to SuperSuit or
+RLlib, our optimisers next to their peers) and the soak test."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from .arg_types import (
+    batch_sizes,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    positive_ints,
+    runner_counts,
+)
+from .errors import CommandError
+from .extras import require
+
+__all__ = ["NAME", "add_parser", "run"]
+
+NAME = "bench"
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    from uav_timewindow_env.scenario import PRESETS
+
+    bench = subparsers.add_parser(NAME, help="benchmarks")
+    targets = bench.add_subparsers(dest="target", required=True, metavar="TARGET")
+    env = targets.add_parser("env", help="env agent-steps/s next to MPE2")
+    env.add_argument("--preset", choices=PRESETS, default="paper", help="scenario preset")
+    env.add_argument("--seconds", type=positive_float, default=3.0,
+                     help="measured time per row, over all rounds")
+    env.add_argument("--rounds", type=positive_int, default=5,
+                     help="the rows run interleaved, --seconds/--rounds each per round")
+    env.add_argument("--batch-sizes", type=batch_sizes, default=(1, 64, 1024), metavar="N,N",
+                     help="comma-separated BatchedEnv batch sizes, one row each")
+    env.add_argument("--seed", type=non_negative_int, default=0,
+                     help="seed of the scenarios and the random actions")
+    env.add_argument("--threads", type=positive_int, default=1,
+                     help="numba threads for extra parallel-kernel rows (B >= 256) and torch"
+                          " threads for VMAS (default: 1, serial kernels only)")
+    env.add_argument("--sb3-scenarios", type=positive_int, default=16,
+                     help="scenarios of the SB3 adapter row")
+    env.add_argument("--vmas-envs", type=positive_int, default=1024,
+                     help="VMAS environments (batch size)")
+    env.add_argument("--no-startup", action="store_true",
+                     help="skip the cold and warm start timings (fresh processes)")
+
+    rl = targets.add_parser("rl", help="PPO agent-steps/s: our adapter vs SuperSuit or RLlib")
+    rl.add_argument("--steps", type=positive_int, default=32_768, help="PPO timesteps")
+    rl.add_argument("--n-envs", type=positive_int, default=16, help="scenarios")
+    rl.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
+                    help="sb3: our adapter next to SuperSuit; rllib: RLlib PPO with"
+                         " --env-runners next to our adapter (the rllib extra)")
+    rl.add_argument("--env-runners", type=runner_counts, default=(0, 2), metavar="N,N",
+                    help="rllib: comma-separated remote env runner counts")
+    rl.add_argument("--envs-per-runner", type=positive_ints, default=(1, 8), metavar="N,N",
+                    help="rllib: comma-separated counts of scenarios per env runner, each"
+                         " timed with every --env-runners count")
+    rl.add_argument("--ray-address", default=None,
+                    help="rllib: an existing Ray cluster (default: start a local instance)")
+    rl.add_argument("--seed", type=non_negative_int, default=0, help="PPO and scenario seed")
+
+    opt = targets.add_parser(
+        "optimizers", help="our five optimisers next to pyswarms, niapy and pymoo")
+    opt.add_argument("--evals", type=positive_int, default=10_000, help="budget per run")
+    opt.add_argument("--pop-size", type=positive_int, default=100, help="population size")
+    opt.add_argument("--seeds", type=positive_int, default=5, help="runs per entry (median)")
+    opt.add_argument("--problems", default="path,rastrigin30",
+                     help="comma-separated: path, rastrigin30")
+    opt.add_argument("--no-peers", action="store_true", help="only our optimisers")
+
+    soak = targets.add_parser(
+        "soak", help="random UAV-steps through BatchedEnv and the PettingZoo env, every"
+                     " observation, reward and kinematic limit checked (exit 1 on a violation)")
+    soak.add_argument("--batched-steps", type=non_negative_int, default=1_000_000,
+                      help="UAV-steps through BatchedEnv (0 skips the phase)")
+    soak.add_argument("--env-steps", type=non_negative_int, default=20_000,
+                      help="UAV-steps through the PettingZoo env (0 skips the phase)")
+    soak.add_argument("--seed", type=non_negative_int, default=0,
+                      help="seed of the scenarios and the random actions")
+    soak.add_argument("--faults", action="store_true",
+                      help="instead: kill -9 / resume of tiny reproduce, evaluate and train"
+                           " runs in a temporary folder, compared with uninterrupted runs")
+    return bench
+
+
+def _soak(args: argparse.Namespace) -> int:
+    from ..measuring.soak import FAULT_PHASES, PHASES, format_soak_report, run_soak
+
+    sizes = ({name: PHASES[name][1] for name in FAULT_PHASES} if args.faults
+             else {"batched": args.batched_steps, "env": args.env_steps})
+    report = run_soak(sizes, args.seed)
+    print(format_soak_report(report))
+    return 0 if report.ok else 1
+
+
+def _rl(args: argparse.Namespace) -> int:
+    from ..measuring.bench import bench_rl, bench_rllib
+    from ..measuring.bench_tables import format_rl_report, format_rllib_report
+
+    require("sb3", "bench rl (PPO through our adapter)")
+    if args.engine != "rllib":
+        print(format_rl_report(bench_rl(args.steps, args.n_envs, seed=args.seed)))
+        return 0
+    try:
+        results = bench_rllib(args.steps, args.env_runners, seed=args.seed,
+                              ray_address=args.ray_address,
+                              envs_per_runner=args.envs_per_runner)
+    except ImportError as exc:
+        raise CommandError(exc) from None
+    ours = bench_rl(args.steps, args.n_envs, seed=args.seed, supersuit=False)["ours"]
+    print(format_rllib_report(ours, args.n_envs, results))
+    return 0
+
+
+def _optimizers(args: argparse.Namespace) -> int:
+    from ..measuring.bench_optimizers import PROBLEMS, bench_optimizers
+    from ..measuring.bench_tables import format_optimizer_tables
+
+    problems = tuple(p.strip() for p in args.problems.split(",") if p.strip())
+    bad = [p for p in problems if p not in PROBLEMS]
+    if bad or not problems:
+        raise CommandError(f"unknown problem(s) {bad or args.problems!r};"
+                           f" choose from {','.join(PROBLEMS)}")
+    start = time.perf_counter()
+    rows = bench_optimizers(args.evals, args.pop_size, args.seeds, problems,
+                            include_peers=not args.no_peers)
+    print(format_optimizer_tables(rows))
+    print(f"\ntotal {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _env(args: argparse.Namespace) -> int:
+    from ..measuring.bench import bench_env, format_env_report
+
+    try:
+        report = bench_env(args.preset, args.batch_sizes, args.seconds, args.seed,
+                           threads=args.threads, sb3_scenarios=args.sb3_scenarios,
+                           vmas_envs=args.vmas_envs, startup=not args.no_startup,
+                           rounds=args.rounds)
+    except ValueError as exc:  # e.g. --threads above NUMBA_NUM_THREADS
+        raise CommandError(exc) from None
+    print(format_env_report(report))
+    return 0
+
+
+_TARGETS = {"env": _env, "rl": _rl, "optimizers": _optimizers, "soak": _soak}
+
+
+def run(args: argparse.Namespace) -> int:
+    return _TARGETS[args.target](args)  # argparse enforces the choices

@@ -1,0 +1,35 @@
+"""The optional extras a command needs, checked before its work starts, so that a sweep
+never runs for an hour and then stops for a missing plotting or statistics library."""
+
+from __future__ import annotations
+
+import importlib
+
+from .errors import CommandError
+
+__all__ = ["EXTRAS", "require"]
+
+#: What each need imports, and the extra of ``pyproject.toml`` that installs it.
+EXTRAS = {
+    "figures": (("matplotlib", "PIL"), "plot"),
+    "gif": (("matplotlib", "PIL"), "plot"),
+    "statistics": (("scipy.stats",), "paper"),
+    "sb3": (("torch", "stable_baselines3"), "rl"),
+}
+
+
+def require(need: str, why: str) -> None:
+    """Import what ``need`` (a key of :data:`EXTRAS`) needs.
+
+    :param why: what needs it, for the message (``"reproduce's figures"``).
+    :raises CommandError: a module is missing; the message names it, the extra and the
+        ``pip`` line.
+    """
+    modules, extra = EXTRAS[need]
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:
+            raise CommandError(
+                f"{why} need {name.split('.')[0]}, which is not installed ({exc}):"
+                f" pip install 'uav-timewindow[{extra}]'") from None

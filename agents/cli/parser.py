@@ -1,0 +1,50 @@
+"""The ``uav-tw`` argument parser: one-line errors, every default in the help, and one
+sub-parser per subcommand (each command module's ``add_parser``)."""
+
+from __future__ import annotations
+
+import argparse
+
+from . import bench, evaluate, plan, readings, render, reproduce, train
+from .arg_types import show
+
+__all__ = ["COMMANDS", "HelpFormatter", "Parser", "build_parser"]
+
+#: Each subcommand's module: ``NAME``, ``add_parser(subparsers)`` and ``run(args) -> int``
+#: (``OUT_IS_FILE``: its ``--out`` names a file, not a folder).
+COMMANDS = {m.NAME: m for m in (reproduce, readings, train, evaluate, plan, render, bench)}
+
+
+class Parser(argparse.ArgumentParser):
+    """``argparse`` with one-line errors (``PROG: error: MESSAGE``, exit 2) and every
+    option's default in its help (:class:`HelpFormatter`)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Appends ``(default: X)`` to every option's help that does not say its default
+    already (tuples shown comma-separated, as they are typed)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or action.default is argparse.SUPPRESS or not action.option_strings:
+            return text
+        return f"{text} (default: {show(action.default).replace('%', '%%')})"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every subcommand (:data:`COMMANDS`)."""
+    parser = Parser(
+        prog="uav-tw",
+        description="Multi-UAV path planning with time windows: env, planners, PPO.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in COMMANDS.values():
+        module.add_parser(sub)
+    return parser

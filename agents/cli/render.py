@@ -1,0 +1,46 @@
+"""``uav-tw render``: fly one episode with the straight-line agent and write it as a GIF
+(matplotlib and Pillow, the ``plot`` extra, checked before the episode is flown)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .arg_types import non_negative_int, positive_float
+from .extras import require
+
+__all__ = ["NAME", "OUT_IS_FILE", "add_parser", "run"]
+
+NAME = "render"
+OUT_IS_FILE = True  # --out names the GIF
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    from uav_timewindow_env.scenario import PRESETS
+
+    parser = subparsers.add_parser(NAME, help="fly one episode (straight-line agent) to a GIF")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="scenario seed")
+    parser.add_argument("--preset", choices=PRESETS, default="paper", help="scenario preset")
+    parser.add_argument("--out", type=Path, default=Path("episode.gif"), help="GIF path")
+    parser.add_argument("--fps", type=positive_float, default=10.0, help="frames per second")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    from uav_timewindow_env import parallel_env
+    from uav_timewindow_env.rendering import save_gif
+
+    from ..acting.reference import StraightLineAgent, run_episode
+
+    require("gif", "render")
+    env = parallel_env(preset=args.preset, render_mode="rgb_array")
+    frames = []
+    infos = run_episode(env, StraightLineAgent(), seed=args.seed,
+                        on_step=lambda e: frames.append(e.render()))
+    env.close()
+    path = save_gif(frames, args.out, fps=args.fps)
+    for agent, info in infos.items():
+        arrival = "-" if info["arrival_time"] is None else f"{info['arrival_time']:.2f}s"
+        print(f"{agent}: {info['status']:<13} arrival {arrival:>7}  path {info['path_length']:.1f}")
+    print(f"wrote {len(frames)} frames to {path.resolve()}")
+    return 0

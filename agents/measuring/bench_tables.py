@@ -1,0 +1,55 @@
+"""The Markdown tables ``uav-tw bench rl`` and ``uav-tw bench optimizers`` print, made
+from what :func:`agents.measuring.bench.bench_rl`, :func:`~agents.measuring.bench.bench_rllib`
+and :func:`agents.measuring.bench_optimizers.bench_optimizers` return (``bench env`` has
+:func:`agents.measuring.bench.format_env_report`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["format_optimizer_tables", "format_rl_report", "format_rllib_report"]
+
+
+def format_rl_report(rates: dict[str, float | None]) -> str:
+    """PPO agent-steps/s through our adapter and through SuperSuit (``rates`` from
+    :func:`~agents.measuring.bench.bench_rl`), and their ratio."""
+    ours, theirs = rates["ours"], rates["supersuit"]
+    lines = ["| route | PPO agent-steps/s |", "|---|---:|",
+             f"| our UAVVecEnv adapter | {ours:,.0f} |"]
+    if theirs is None:
+        lines.append("| SuperSuit black_death_v3 | not installed (pip install supersuit) |")
+    else:
+        lines += [f"| SuperSuit black_death_v3 + concat_vec_envs | {theirs:,.0f} |", "",
+                  f"ours / SuperSuit = {ours / theirs:.2f}x"]
+    return "\n".join(lines)
+
+
+def format_rllib_report(ours: float, n_envs: int,
+                        results: dict[tuple[int, int], dict[str, Any]]) -> str:
+    """Our adapter (``ours`` agent-steps/s over ``n_envs`` scenarios) next to RLlib PPO
+    with each (env runners, scenarios per runner) of ``results`` (from
+    :func:`~agents.measuring.bench.bench_rllib`), and the ratios."""
+    lines = ["| route | PPO agent-steps/s | start-up (s) |", "|---|---:|---:|",
+             f"| SB3 through our UAVVecEnv adapter ({n_envs} scenarios) | {ours:,.0f} | |"]
+    for (n, envs), r in results.items():
+        extra = f" (+ {r['ray_init']:.1f} s Ray start)" if r["ray_init"] else ""
+        lines.append(f"| RLlib, {n} env runner(s) x {envs} scenario(s) | {r['rate']:,.0f} |"
+                     f" {r['startup']:.1f}{extra} |")
+    for (n, envs), r in results.items():
+        lines.append(f"adapter / RLlib with {n} env runner(s) x {envs} scenario(s) ="
+                     f" {ours / r['rate']:.1f}x")
+    return "\n".join(lines)
+
+
+def format_optimizer_tables(rows: list[dict[str, Any]]) -> str:
+    """The optimiser table and, where peers ran, ours against the peers of the same
+    algorithm (``rows`` from :func:`~agents.measuring.bench_optimizers.bench_optimizers`)."""
+    from .bench_optimizers import format_optimizer_report, format_peer_comparison, peer_comparison
+
+    text = format_optimizer_report(rows)
+    pairs = peer_comparison(rows)
+    if pairs:
+        text += ("\n\nOurs against the peers of the same algorithm (one-sided Mann-Whitney U "
+                 "over the seeds' final costs; p < 0.05: ours worse):\n\n"
+                 + format_peer_comparison(pairs))
+    return text
