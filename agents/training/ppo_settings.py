@@ -11,6 +11,9 @@ from typing import Any, ClassVar
 
 __all__ = ["PPOSettings"]
 
+_JSON_NAMES = {int: "integer", float: "number", str: "string", bool: "true or false",
+               tuple: "list of integers"}
+
 
 @dataclass(frozen=True)
 class PPOSettings:
@@ -73,11 +76,34 @@ class PPOSettings:
         return d
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]):
-        """The config stored by :meth:`to_json` (an ``"engine"`` key is ignored)."""
+    def from_json(cls, d: Any):
+        """The config stored by :meth:`to_json` (an ``"engine"`` key is ignored).
+
+        :raises ValueError: ``d`` is not a JSON object holding exactly this class's fields
+            (an unknown one comes from another version, a missing one from an older one),
+            each of its field's JSON type; or a value out of range (named).
+        """
+        if not isinstance(d, dict):
+            raise ValueError(f"expected a JSON object of settings, got {type(d).__name__}")
         d = {k: v for k, v in d.items() if k != "engine"}
-        d["net_arch"] = tuple(d["net_arch"])
-        return cls(**d)
+        types = {f.name: type(f.default) for f in fields(cls)}
+        unknown, missing = sorted(set(d) - set(types)), sorted(set(types) - set(d))
+        parts = [f"unknown field(s) {unknown}"] if unknown else []
+        parts += [f"no field(s) {missing}"] if missing else []
+        if parts:
+            raise ValueError(f"it holds {'; '.join(parts)} (a run of another version?)")
+        for name, kind in types.items():
+            value = d[name]
+            if kind is tuple:  # net_arch: a JSON list of integers
+                ok = isinstance(value, list) and all(
+                    isinstance(h, int) and not isinstance(h, bool) for h in value)
+            elif kind is float:
+                ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            else:
+                ok = isinstance(value, kind) and (kind is bool or not isinstance(value, bool))
+            if not ok:
+                raise ValueError(f"{name} must be a JSON {_JSON_NAMES[kind]}, got {value!r}")
+        return cls(**{**d, "net_arch": tuple(d["net_arch"])})
 
     def check_run_folder(self, out: Path, resume: bool, engine: str, final: str) -> None:
         """Check that ``out`` can take this run: a new run needs a folder with no
@@ -88,7 +114,8 @@ class PPOSettings:
 
         :raises FileExistsError: a new run into a folder that holds one.
         :raises FileNotFoundError: ``resume`` with no ``config.json``.
-        :raises ValueError: ``resume`` with another engine or another config.
+        :raises ValueError: ``resume`` with another engine or another config, or a
+            ``config.json`` that is not a config of this version (:meth:`from_json`).
         """
         cfg_path = out / "config.json"
         if not resume:
@@ -99,10 +126,21 @@ class PPOSettings:
             return
         if not cfg_path.is_file():
             raise FileNotFoundError(f"--resume {out}: no config.json there (nothing to resume)")
-        stored_json = json.loads(cfg_path.read_text())
-        if stored_json.get("engine", "sb3") != engine:
+
+        def unreadable(exc: Exception) -> ValueError:
+            return ValueError(f"--resume {out}: {cfg_path} is not a training config this"
+                              f" version resumes: {exc}; train into another --out")
+
+        try:
+            stored_json = json.loads(cfg_path.read_text())
+        except ValueError as exc:  # not JSON, or not UTF-8
+            raise unreadable(exc) from None
+        if isinstance(stored_json, dict) and stored_json.get("engine", "sb3") != engine:
             raise ValueError(f"--resume {out}: that run was not trained with --engine {engine}")
-        stored = type(self).from_json(stored_json)
+        try:
+            stored = type(self).from_json(stored_json)
+        except ValueError as exc:
+            raise unreadable(exc) from None
         if replace(stored, **{k: getattr(self, k) for k in self.resume_may_change}) != self:
             given = self.to_json()
             diff = {k: (v, given[k]) for k, v in stored.to_json().items()
