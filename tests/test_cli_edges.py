@@ -242,3 +242,50 @@ def test_a_creatable_out_is_left_as_it_was_found(tmp_path, capsys):
     rc, err = run_cli([*TINY_PLAN, "--goal-slot-radius", "1000", "--out", str(out)], capsys)
     assert_one_line_refusal(rc, err, "uav-tw plan: error: goal slot radius")
     assert tree(tmp_path) == []
+
+
+# --------------------------------------------------------------------------- found by the fuzz
+
+
+def test_an_unknown_argument_is_refused_by_its_subcommand(capsys):
+    rc, err = run_cli(["bench", "rl", "--steps", "8", "--bogus"], capsys)
+    assert_one_line_refusal(rc, err, "uav-tw bench rl: error: unrecognized arguments: --bogus",
+                            "(see uav-tw bench rl --help)")
+    rc, err = run_cli(["reproduce", "-x", "3"], capsys)
+    assert_one_line_refusal(rc, err, "uav-tw reproduce: error: unrecognized arguments: -x 3")
+
+
+@pytest.mark.parametrize("argv", [
+    [*TINY_REPRODUCE, "--no-figures", "--goal-slot-radius", "1000"],
+    [*WRITERS["readings"], "--goal-slot-radius", "0,1000"],
+], ids=["reproduce", "readings"])
+def test_a_reading_no_scenario_can_take_is_refused_before_the_sweep(argv, tmp_path, capsys):
+    out = tmp_path / "out"
+    rc, err = run_cli([*argv, "--out", str(out)], capsys)
+    assert_one_line_refusal(rc, err, "goal slot radius 1000", "a smaller goal_slot_radius")
+    assert tree(tmp_path) == []
+
+
+def test_a_separation_margin_no_scenario_can_keep_is_refused_before_the_sweep(tmp_path,
+                                                                                capsys):
+    out = tmp_path / "out"
+    rc, err = run_cli(["evaluate", "--agents", "ga", "--episodes", "1", "--no-figures",
+                       "--planner-separation-margin", "1e300", "--out", str(out)], capsys)
+    assert_one_line_refusal(rc, err, "uav-tw evaluate: error: separation_margin=1e+300",
+                            "cannot keep")
+    assert tree(tmp_path) == []
+
+
+@pytest.mark.parametrize("fps", ["1e-300", "0.001", "101", "nan"])
+def test_render_fps_outside_what_a_gif_stores_is_one_line(fps, tmp_path, capsys):
+    rc, err = run_cli(["render", "--fps", fps, "--out", str(tmp_path / "e.gif")], capsys)
+    assert_one_line_refusal(rc, err, "argument --fps: expected frames per second from 0.01"
+                                     f" to 100, got {fps}")
+    assert tree(tmp_path) == []
+
+
+def test_train_seed_beyond_32_bits_is_refused_before_anything_is_written(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc, err = run_cli(["train", "--seed", str(2**32), "--out", str(out)], capsys)
+    assert_one_line_refusal(rc, err, f"uav-tw train: error: seed must be < 2**32, got {2**32}")
+    assert tree(tmp_path) == []

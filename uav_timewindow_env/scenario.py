@@ -49,13 +49,14 @@ import numpy as np
 
 from . import kernels
 from .graph import make_adjacency, validate_adjacency
-from .terrain import Terrain, TerrainConfig
-from .validation import integer, non_negative, positive
+from .terrain import MAX_TRIES, Terrain, TerrainConfig
+from .validation import finite_range, integer, non_negative, numbers, positive
 from .value_cache import ValueCache
 
 __all__ = [
     "DEFAULT_SLOT_RADIUS",
     "MAX_STEPS",
+    "MAX_UAVS",
     "PRESETS",
     "Scenario",
     "ScenarioConfig",
@@ -73,6 +74,9 @@ PAPER_GOAL = (50.0, 50.0, 50.0)
 
 #: The longest episode a scenario may have, in steps (``max_steps``, given or derived).
 MAX_STEPS = 1_000_000
+#: The most UAVs a scenario holds: the communication graph is ``n x n`` and separation is
+#: checked per pair, so a bound keeps a typo of a few digits an error, not gigabytes.
+MAX_UAVS = 1024
 
 #: The goal-slot radius when ``ScenarioConfig.goal_slot_radius`` is ``None`` and
 #: ``n_uavs`` is small enough (up to 7 UAVs at the default ``safe_distance`` of 4).
@@ -165,7 +169,7 @@ class UAVLimits:
 
 
 def _array(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
-    arr = np.array(value, dtype=np.float64)
+    arr = numbers(name, value)
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
     if not np.isfinite(arr).all():
@@ -510,12 +514,14 @@ class ScenarioConfig:
 
     def __post_init__(self) -> None:
         integer("n_uavs", self.n_uavs, 1)
+        if self.n_uavs > MAX_UAVS:
+            raise ValueError(f"n_uavs must be <= {MAX_UAVS}, got {self.n_uavs}")
         lower = _array(self.lower, "lower", (3,))
         upper = _array(self.upper, "upper", (3,))
         if np.any(lower >= upper):
             raise ValueError(f"lower={lower.tolist()} must be < upper={upper.tolist()}")
         if self.starts is not None:
-            starts = np.array(self.starts, dtype=np.float64)
+            starts = numbers("starts", self.starts)
             if starts.shape != (self.n_uavs, 3):
                 raise ValueError(
                     f"starts must have shape (n_uavs, 3) = ({self.n_uavs}, 3), got {starts.shape}"
@@ -540,16 +546,16 @@ class ScenarioConfig:
         non_negative("window_tolerance", self.window_tolerance)
         positive("window_margin", self.window_margin)
         if self.windows is not None:
-            w = np.array(self.windows, dtype=np.float64)
+            w = numbers("windows", self.windows)
             if w.shape != (self.n_uavs, 2):
                 raise ValueError(f"windows must have shape ({self.n_uavs}, 2), got {w.shape}")
             if not np.all(np.isfinite(w)) or np.any(w[:, 0] < 0) or np.any(w[:, 0] > w[:, 1]):
                 raise ValueError(f"windows must satisfy 0 <= lo <= hi, got {w.tolist()}")
-        zlo, zhi = self.start_z_range
-        if not (math.isfinite(zlo) and math.isfinite(zhi) and zlo <= zhi):
-            raise ValueError(f"start_z_range must be finite with low <= high, got {(zlo, zhi)}")
+        finite_range("start_z_range", self.start_z_range)
         non_negative("min_start_goal_distance", self.min_start_goal_distance)
         integer("max_tries", self.max_tries, 1)
+        if self.max_tries > MAX_TRIES:
+            raise ValueError(f"max_tries must be <= {MAX_TRIES}, got {self.max_tries}")
         _check_fitness_weights(self.mile_weight, self.oil_per_mile)
         if self.max_steps is None:  # the derived max_steps, where the window is known now
             if self.windows is not None:
@@ -591,8 +597,9 @@ class ScenarioConfig:
         if not fits:
             raise ValueError(
                 f"goal slot radius {radius:.3f} (n_uavs={self.n_uavs}, safe_distance="
-                f"{self.limits.safe_distance:g}) puts goal slots outside the box; use fewer"
-                " UAVs, a smaller safe_distance or a larger box"
+                f"{self.limits.safe_distance:g}) puts goal slots outside the box; use"
+                + (" a smaller goal_slot_radius," if self.goal_slot_radius else "")
+                + " fewer UAVs, a smaller safe_distance or a larger box"
             )
 
     def sample(self, rng: np.random.Generator) -> Scenario:

@@ -22,9 +22,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .validation import integer
+from .validation import finite, finite_range, integer, non_negative
 
-__all__ = ["Terrain", "TerrainConfig", "terrain_height"]
+__all__ = ["MAX_PEAKS", "MAX_TRIES", "Terrain", "TerrainConfig", "terrain_height"]
+
+#: The most peaks a :class:`TerrainConfig` draws (a bound, so that a typo of a few digits is
+#: an error, not an allocation of gigabytes).
+MAX_PEAKS = 1000
+#: The most draws a recipe may try before it gives up (terrain peaks, random starts): an
+#: impossible recipe then ends in seconds with its error, never runs for hours.
+MAX_TRIES = 1_000_000
 
 
 def terrain_height(
@@ -211,21 +218,20 @@ class TerrainConfig:
 
     def __post_init__(self) -> None:
         integer("n_peaks", self.n_peaks, 0)
-        for name in ("height_range", "spread_range"):
-            lo, hi = getattr(self, name)
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-                raise ValueError(f"{name} must be finite with low <= high, got {(lo, hi)}")
-        if self.height_range[0] < 0:
+        if self.n_peaks > MAX_PEAKS:
+            raise ValueError(f"n_peaks must be <= {MAX_PEAKS}, got {self.n_peaks}")
+        heights = finite_range("height_range", self.height_range)
+        spreads = finite_range("spread_range", self.spread_range)
+        if heights[0] < 0:
             raise ValueError(f"height_range must be >= 0, got {self.height_range}")
-        if self.spread_range[0] <= 0:
+        if spreads[0] <= 0:
             raise ValueError(f"spread_range must be > 0, got {self.spread_range}")
-        if not np.isfinite(self.base_height):
-            raise ValueError(f"base_height must be finite, got {self.base_height}")
-        if not (np.isfinite(self.margin) and self.margin >= 0):
-            raise ValueError(f"margin must be >= 0, got {self.margin}")
-        if not (np.isfinite(self.keep_clear_radius) and self.keep_clear_radius >= 0):
-            raise ValueError(f"keep_clear_radius must be >= 0, got {self.keep_clear_radius}")
+        finite("base_height", self.base_height)
+        non_negative("margin", self.margin)
+        non_negative("keep_clear_radius", self.keep_clear_radius)
         integer("max_tries", self.max_tries, 1)
+        if self.max_tries > MAX_TRIES:
+            raise ValueError(f"max_tries must be <= {MAX_TRIES}, got {self.max_tries}")
 
     def sample(
         self,

@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["check_non_negative_fields", "check_seed", "integer", "non_negative", "positive"]
+__all__ = ["check_non_negative_fields", "check_seed", "finite", "finite_range", "integer",
+           "non_negative", "numbers", "positive"]
 
 
 def _is_number(value: Any) -> bool:
@@ -25,6 +26,37 @@ def non_negative(name: str, value: Any) -> None:
     """``value`` must be a finite number >= 0."""
     if not (_is_number(value) and math.isfinite(value) and value >= 0):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def finite(name: str, value: Any) -> None:
+    """``value`` must be a finite number."""
+    if not (_is_number(value) and math.isfinite(value)):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+
+
+def finite_range(name: str, value: Any) -> tuple[float, float]:
+    """``value`` must be a pair ``(low, high)`` of finite numbers with ``low <= high``;
+    returns it as floats."""
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        lo = hi = None
+    if not (_is_number(lo) and _is_number(hi) and math.isfinite(lo) and math.isfinite(hi)
+            and lo <= hi):
+        raise ValueError(f"{name} must be finite with low <= high, got {value!r}")
+    return float(lo), float(hi)
+
+
+def numbers(name: str, value: Any) -> np.ndarray:
+    """``value`` as a ``float64`` array, or a ``ValueError`` naming ``name`` where it holds
+    anything but real numbers (strings, objects, ragged nesting)."""
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or isinstance(value, (str, bytes)) or np.asarray(value).dtype.kind == "b":
+        raise ValueError(f"{name} must hold real numbers, got {value!r}")
+    return arr
 
 
 def integer(name: str, value: Any, minimum: int, *, allow_none: bool = False) -> None:

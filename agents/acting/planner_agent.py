@@ -184,14 +184,29 @@ class PlannerAgent:
         self._scenario = None
 
     # ------------------------------------------------------------------ reset
+    def planning_scenario(self, scenario: Any) -> Any:
+        """The scenario the optimiser plans: ``scenario`` with the safe distance widened
+        by ``separation_margin``.
+
+        :raises ValueError: the widened safe distance makes the scenario impossible (its
+            starts or goal slots closer than that), naming ``separation_margin``.
+        """
+        if self.separation_margin == 0:
+            return scenario
+        safe = scenario.limits.safe_distance + self.separation_margin
+        try:
+            return dataclasses.replace(scenario, limits=dataclasses.replace(
+                scenario.limits, safe_distance=safe))
+        except ValueError as exc:
+            raise ValueError(f"separation_margin={self.separation_margin:g} plans with a safe"
+                             f" distance of {safe:g}, which this scenario cannot keep: {exc}"
+                             ) from None
+
     def reset(self, env: Any, seed: int | None = None) -> None:
         base = env.unwrapped
         s = base.scenario
         start = time.perf_counter()
-        planned = s
-        if self.separation_margin > 0:
-            planned = dataclasses.replace(s, limits=dataclasses.replace(
-                s.limits, safe_distance=s.limits.safe_distance + self.separation_margin))
+        planned = self.planning_scenario(s)
         result = plan_paths(planned, self.algorithm, seed=seed, **self.planner_options)
         paths = np.asarray(result.paths, dtype=np.float64)
         speeds_of = self._speeds_of(result, s)

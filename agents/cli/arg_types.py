@@ -8,9 +8,9 @@ import argparse
 import math
 
 __all__ = [
-    "agent_specs", "algorithms", "batch_sizes", "int_tuple", "listed", "non_negative_float",
-    "non_negative_int", "one_algorithm", "positive_float", "positive_int", "positive_ints",
-    "runner_counts", "show", "true_or_false",
+    "agent_specs", "algorithms", "batch_sizes", "gif_fps", "int_tuple", "listed",
+    "non_negative_float", "non_negative_int", "one_algorithm", "positive_float",
+    "positive_int", "positive_ints", "runner_counts", "show", "true_or_false",
 ]
 
 
@@ -46,6 +46,16 @@ def positive_float(text: str) -> float:
     value = _number(text)
     if not 0 < value < math.inf:
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
+    return value
+
+
+def gif_fps(text: str) -> float:
+    """Frames per second of a GIF: from 0.01 to 100 (GIF frame times are stored in
+    hundredths of a second, in 16 bits)."""
+    value = _number(text)
+    if not 0.01 <= value <= 100:
+        raise argparse.ArgumentTypeError(f"expected frames per second from 0.01 to 100, got"
+                                         f" {text}")
     return value
 
 

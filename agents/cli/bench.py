@@ -18,7 +18,7 @@ from .arg_types import (
 from .errors import CommandError
 from .extras import require
 
-__all__ = ["NAME", "add_parser", "run"]
+__all__ = ["NAME", "add_parser", "check", "run"]
 
 NAME = "bench"
 
@@ -84,11 +84,27 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     soak.add_argument("--faults", action="store_true",
                       help="instead: kill -9 / resume of tiny reproduce, evaluate and train"
                            " runs in a temporary folder, compared with uninterrupted runs")
+    soak.add_argument("--fuzz", type=positive_int, default=None, metavar="N",
+                      help="instead: N generated cases through the front doors (scenario"
+                           " config, make_config, reset, actions, every subcommand's"
+                           " arguments), each of which must work or end in one line naming"
+                           " the input (agents.measuring.fuzz; the test extra); prints the"
+                           " count tried and every finding (exit 1 on one)")
+    soak.add_argument("--fuzz-full", action="store_true",
+                      help="with --fuzz: run the valid cases of the long commands (train,"
+                           " render, readings, bench) to the end, not only their checks")
     return bench
 
 
 def _soak(args: argparse.Namespace) -> int:
     from ..measuring.soak import FAULT_PHASES, PHASES, format_soak_report, run_soak
+
+    if args.fuzz is not None:
+        from ..measuring.fuzz import format_fuzz_report, run_fuzz
+
+        fuzzed = run_fuzz(args.fuzz, args.seed, full_cli=args.fuzz_full)
+        print(format_fuzz_report(fuzzed))
+        return 0 if fuzzed.ok else 1
 
     sizes = ({name: PHASES[name][1] for name in FAULT_PHASES} if args.faults
              else {"batched": args.batched_steps, "env": args.env_steps})
@@ -97,11 +113,38 @@ def _soak(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
+def check(args: argparse.Namespace) -> None:
+    """What each target checks before it measures.
+
+    :raises CommandError: ``bench rl`` without SB3, an unknown ``bench optimizers``
+        problem, hypothesis missing for ``bench soak --fuzz``, or ``--fuzz-full`` without
+        ``--fuzz``.
+    """
+    if args.target == "rl":
+        require("sb3", "bench rl (PPO through our adapter)")
+    elif args.target == "optimizers":
+        _problems(args)
+    elif args.target == "soak" and args.fuzz is not None:
+        require("hypothesis", "bench soak --fuzz")
+    if args.target == "soak" and args.fuzz_full and args.fuzz is None:
+        raise CommandError("--fuzz-full goes with --fuzz N")
+
+
+def _problems(args: argparse.Namespace) -> tuple[str, ...]:
+    from ..measuring.bench_optimizers import PROBLEMS
+
+    problems = tuple(p.strip() for p in args.problems.split(",") if p.strip())
+    bad = [p for p in problems if p not in PROBLEMS]
+    if bad or not problems:
+        raise CommandError(f"unknown problem(s) {bad or args.problems!r};"
+                           f" choose from {','.join(PROBLEMS)}")
+    return problems
+
+
 def _rl(args: argparse.Namespace) -> int:
     from ..measuring.bench import bench_rl, bench_rllib
     from ..measuring.bench_tables import format_rl_report, format_rllib_report
 
-    require("sb3", "bench rl (PPO through our adapter)")
     if args.engine != "rllib":
         print(format_rl_report(bench_rl(args.steps, args.n_envs, seed=args.seed)))
         return 0
@@ -117,14 +160,10 @@ def _rl(args: argparse.Namespace) -> int:
 
 
 def _optimizers(args: argparse.Namespace) -> int:
-    from ..measuring.bench_optimizers import PROBLEMS, bench_optimizers
+    from ..measuring.bench_optimizers import bench_optimizers
     from ..measuring.bench_tables import format_optimizer_tables
 
-    problems = tuple(p.strip() for p in args.problems.split(",") if p.strip())
-    bad = [p for p in problems if p not in PROBLEMS]
-    if bad or not problems:
-        raise CommandError(f"unknown problem(s) {bad or args.problems!r};"
-                           f" choose from {','.join(PROBLEMS)}")
+    problems = _problems(args)
     start = time.perf_counter()
     rows = bench_optimizers(args.evals, args.pop_size, args.seeds, problems,
                             include_peers=not args.no_peers)
@@ -151,4 +190,5 @@ _TARGETS = {"env": _env, "rl": _rl, "optimizers": _optimizers, "soak": _soak}
 
 
 def run(args: argparse.Namespace) -> int:
+    check(args)
     return _TARGETS[args.target](args)  # argparse enforces the choices

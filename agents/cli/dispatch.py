@@ -12,9 +12,15 @@ from .parser import COMMANDS, build_parser
 __all__ = ["main"]
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, stop_before_work: bool = False) -> int:
     """Run ``uav-tw ARGV``; returns the exit status (0 done, 2 refused, 130 Ctrl-C, or a
-    resumable sweep's signal status)."""
+    resumable sweep's signal status).
+
+    :param stop_before_work: make every check the command makes before its work (the
+        arguments, ``--out``, the extras, the config: its module's ``check(args)``) and
+        return 0 there; the fuzz of :mod:`agents.measuring.fuzz` runs the long commands
+        so.
+    """
     from baselines.worker_pool import SweepInterrupted, ctrl_c_outside_compiles
 
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -29,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
             return refuse(label, problem)
     try:
         with ctrl_c_outside_compiles():  # never lost in numba's first compile of a kernel
+            if stop_before_work:
+                getattr(module, "check", lambda args: None)(args)
+                return 0
             return module.run(args)
     except CommandError as exc:
         return refuse(label, exc)

@@ -15,7 +15,7 @@ from .errors import CommandError
 from .extras import require
 from .sweep_flags import add_pool_flags, run_sweep
 
-__all__ = ["NAME", "add_parser", "run"]
+__all__ = ["NAME", "add_parser", "check", "run"]
 
 NAME = "evaluate"
 
@@ -43,14 +43,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def check(args: argparse.Namespace):
-    """The config of ``args``, once matplotlib imports where the figures need it.
+    """The config of ``args``, once the first held-out scenario and every planner's view
+    of it are made and matplotlib imports where the figures need it.
 
-    :raises CommandError: a bad setting, or matplotlib missing without ``--no-figures``.
+    :raises CommandError: a bad setting (one the scenario cannot take, too), or matplotlib
+        missing without ``--no-figures``.
     """
-    from ..measuring.evaluate import EvaluationConfig
+    from ..measuring.evaluate import EvaluationConfig, planning_scenarios
 
     try:
         config = config_from_args(EvaluationConfig, args)
+        planning_scenarios(config)
     except ValueError as exc:
         raise CommandError(exc) from None
     if not args.no_figures:

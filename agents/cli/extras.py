@@ -15,6 +15,7 @@ EXTRAS = {
     "gif": (("matplotlib", "PIL"), "plot"),
     "statistics": (("scipy.stats",), "paper"),
     "sb3": (("torch", "stable_baselines3"), "rl"),
+    "hypothesis": (("hypothesis",), "test"),
 }
 
 

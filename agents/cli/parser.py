@@ -26,6 +26,24 @@ class Parser(argparse.ArgumentParser):
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
+    def parse_args(self, args=None, namespace=None):
+        """As argparse's, but an unrecognised argument is refused by the subcommand it was
+        given to (``uav-tw reproduce: error: unrecognized arguments: --bogus``), not by
+        the top-level parser, which cannot name the command."""
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            self._chosen(parsed).error(f"unrecognized arguments: {' '.join(extras)}")
+        return parsed
+
+    def _chosen(self, parsed: argparse.Namespace) -> argparse.ArgumentParser:
+        """The deepest subcommand's parser that ``parsed`` chose."""
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                sub = action.choices.get(getattr(parsed, action.dest, None))
+                if sub is not None:
+                    return sub._chosen(parsed) if isinstance(sub, Parser) else sub
+        return self
+
 
 class HelpFormatter(argparse.HelpFormatter):
     """Appends ``(default: X)`` to every option's help that does not say its default

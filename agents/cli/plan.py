@@ -15,7 +15,7 @@ from .errors import CommandError
 from .experiment_flags import add_experiment_flags
 from .extras import require
 
-__all__ = ["NAME", "add_parser", "run"]
+__all__ = ["NAME", "add_parser", "check", "run"]
 
 NAME = "plan"
 FIGURES = ("fig3_fitness.png", "fig4_flight_time.png", "fig5_paths.png")
@@ -31,15 +31,26 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def run(args: argparse.Namespace) -> int:
-    from baselines.experiment import ExperimentConfig, run_one
-    from baselines.figures import write_figures
+def check(args: argparse.Namespace):
+    """The config of ``args``, once matplotlib imports.
+
+    :raises CommandError: a bad setting, or matplotlib missing.
+    """
+    from baselines.experiment import ExperimentConfig
 
     try:
         config = config_from_args(ExperimentConfig, args, runs=1, algorithms=args.algorithm)
     except ValueError as exc:
         raise CommandError(exc) from None
     require("figures", "plan's figures")
+    return config
+
+
+def run(args: argparse.Namespace) -> int:
+    from baselines.experiment import run_one
+    from baselines.figures import write_figures
+
+    config = check(args)
     try:
         record = run_one(config, 0, args.algorithm[0])
     except ValueError as exc:  # e.g. a scenario the readings make impossible

@@ -14,7 +14,7 @@ from .errors import CommandError
 from .experiment_flags import READING_FIELDS, add_experiment_flags, add_reading_lists
 from .extras import require
 
-__all__ = ["NAME", "add_parser", "run"]
+__all__ = ["NAME", "add_parser", "check", "run"]
 
 NAME = "readings"
 
@@ -35,22 +35,34 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def run(args: argparse.Namespace) -> int:
+def check(args: argparse.Namespace):
+    """The base config and every reading's config of ``args``, once scipy imports.
+
+    :raises CommandError: a bad setting or reading, or scipy missing.
+    """
     from baselines.experiment import ExperimentConfig
+    from baselines.readings import reading_grid
+
+    try:
+        base = config_from_args(ExperimentConfig, args, skip=READING_FIELDS)
+        configs = reading_grid(base, **{name: getattr(args, name) for name in READING_FIELDS})
+        for config in configs:  # a reading the scenarios cannot take, before any sweep
+            config.scenario_of(0)
+    except ValueError as exc:
+        raise CommandError(exc) from None
+    require("statistics", "each reading's stats.md")
+    return base, configs
+
+
+def run(args: argparse.Namespace) -> int:
     from baselines.readings import (
         earlier_readings,
-        reading_grid,
         reading_name,
         run_readings,
         sensitivity_markdown,
     )
 
-    try:
-        base = config_from_args(ExperimentConfig, args, skip=READING_FIELDS)
-        configs = reading_grid(base, **{name: getattr(args, name) for name in READING_FIELDS})
-    except ValueError as exc:
-        raise CommandError(exc) from None
-    require("statistics", "each reading's stats.md")
+    base, configs = check(args)
     try:
         results = run_readings(configs, args.out, workers=args.workers)
         earlier = earlier_readings(base, args.out, skip=[reading_name(c) for c in configs])

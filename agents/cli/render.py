@@ -6,10 +6,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .arg_types import non_negative_int, positive_float
+from .arg_types import gif_fps, non_negative_int
 from .extras import require
 
-__all__ = ["NAME", "OUT_IS_FILE", "add_parser", "run"]
+__all__ = ["NAME", "OUT_IS_FILE", "add_parser", "check", "run"]
 
 NAME = "render"
 OUT_IS_FILE = True  # --out names the GIF
@@ -22,8 +22,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=non_negative_int, default=0, help="scenario seed")
     parser.add_argument("--preset", choices=PRESETS, default="paper", help="scenario preset")
     parser.add_argument("--out", type=Path, default=Path("episode.gif"), help="GIF path")
-    parser.add_argument("--fps", type=positive_float, default=10.0, help="frames per second")
+    parser.add_argument("--fps", type=gif_fps, default=10.0,
+                        help="frames per second, from 0.01 to 100 (a GIF frame lasts from"
+                             " 10 ms to 100 s)")
     return parser
+
+
+def check(args: argparse.Namespace) -> None:
+    """:raises CommandError: matplotlib or Pillow missing."""
+    require("gif", "render")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..acting.reference import StraightLineAgent, run_episode
 
-    require("gif", "render")
+    check(args)
     env = parallel_env(preset=args.preset, render_mode="rgb_array")
     frames = []
     infos = run_episode(env, StraightLineAgent(), seed=args.seed,

@@ -15,7 +15,7 @@ from .experiment_flags import add_experiment_flags
 from .extras import require
 from .sweep_flags import add_pool_flags, run_sweep
 
-__all__ = ["NAME", "add_parser", "run"]
+__all__ = ["NAME", "add_parser", "check", "run"]
 
 NAME = "reproduce"
 
@@ -34,14 +34,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def check(args: argparse.Namespace):
-    """The config of ``args``, once every extra the outputs need imports.
+    """The config of ``args``, once run 0's scenario is made and every extra the outputs
+    need imports.
 
-    :raises CommandError: a bad setting, or scipy (or, with figures, matplotlib) missing.
+    :raises CommandError: a bad setting (one the scenario cannot take, too), or scipy
+        (or, with figures, matplotlib) missing.
     """
     from baselines.experiment import ExperimentConfig
 
     try:
         config = config_from_args(ExperimentConfig, args)
+        config.scenario_of(0)  # a reading the scenarios cannot take, before the sweep
     except ValueError as exc:
         raise CommandError(exc) from None
     require("statistics", "reproduce's stats.md (the Friedman and Wilcoxon tests)")

@@ -14,7 +14,7 @@ from .arg_types import non_negative_int
 from .config_flags import add_flag, config_from_args, config_helps
 from .errors import CommandError
 
-__all__ = ["NAME", "add_parser", "run"]
+__all__ = ["NAME", "add_parser", "check", "run"]
 
 NAME = "train"
 ENGINES = ("sb3", "rllib")

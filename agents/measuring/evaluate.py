@@ -226,12 +226,26 @@ class EvaluationConfig:
 _AGENTS: dict[tuple, Any] = {}  # per process: a PPO policy is loaded once
 
 
+def _planner_options(config: EvaluationConfig) -> dict[str, Any]:
+    return {"iterations": config.planner_iterations, "pop_size": config.planner_pop_size,
+            "sync": config.planner_sync, "separation_margin": config.planner_separation_margin,
+            "timing": config.planner_timing, "repair_rounds": config.planner_repairs}
+
+
+def planning_scenarios(config: EvaluationConfig) -> list:
+    """The first held-out scenario as each planner agent of ``config`` plans it (made
+    before a sweep starts, so that a setting the scenarios cannot take is refused then).
+
+    :raises ValueError: e.g. a ``planner_separation_margin`` no scenario can keep.
+    """
+    scenario = held_out_scenarios(config.preset, config.seed, [0])[0]
+    return [make_agent(spec, _planner_options(config)).planning_scenario(scenario)
+            for spec in config.agents if spec in OPTIMIZERS]
+
+
 def run_episode_record(config: EvaluationConfig, episode: int, spec: str) -> dict[str, Any]:
     """Fly one held-out episode with one agent; returns its JSON record."""
-    options = {"iterations": config.planner_iterations, "pop_size": config.planner_pop_size,
-               "sync": config.planner_sync,
-               "separation_margin": config.planner_separation_margin,
-               "timing": config.planner_timing, "repair_rounds": config.planner_repairs}
+    options = _planner_options(config)
     key = (spec, *options.values(), config.trust_pickle)
     if key not in _AGENTS:
         _AGENTS[key] = make_agent(spec, options, config.trust_pickle)

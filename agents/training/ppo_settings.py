@@ -59,6 +59,8 @@ class PPOSettings:
         for name in non_negative:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if not self.seed < 2**32:  # numpy's global seeding, which SB3 calls, takes 32 bits
+            raise ValueError(f"seed must be < 2**32, got {self.seed!r}")
         for name in ("learning_rate", "clip_range"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
