@@ -128,7 +128,7 @@ def test_reproduce_without_matplotlib_refuses_before_the_sweep(tmp_path):
     out = tmp_path / "rep"
     res = run_without("matplotlib", [*TINY_REPRODUCE, "--out", str(out)])
     assert_one_line_refusal(res.returncode, res.stderr, "uav-tw reproduce: error:",
-                            "figures", "matplotlib", "--no-figures")
+                            "each figure of reproduce needs matplotlib", "--no-figures")
     assert not out.exists()
 
 
@@ -288,4 +288,20 @@ def test_train_seed_beyond_32_bits_is_refused_before_anything_is_written(tmp_pat
     out = tmp_path / "run"
     rc, err = run_cli(["train", "--seed", str(2**32), "--out", str(out)], capsys)
     assert_one_line_refusal(rc, err, f"uav-tw train: error: seed must be < 2**32, got {2**32}")
+    assert tree(tmp_path) == []
+
+
+@pytest.mark.parametrize("name", ["e.png", "e", "out/"])
+def test_render_out_that_is_not_a_gif_is_refused_before_the_episode(name, tmp_path, capsys):
+    out = tmp_path / name
+    rc, err = run_cli(["render", "--out", str(out)], capsys)
+    assert_one_line_refusal(rc, err, f"uav-tw render: error: --out {out} does not end in .gif")
+    assert tree(tmp_path) == []
+
+
+def test_train_batch_size_sb3_cannot_take_is_one_line(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc, err = run_cli(["train", "--batch-size", "1", "--out", str(out)], capsys)
+    assert_one_line_refusal(rc, err, "uav-tw train: error: batch_size must be >= 2 for SB3,"
+                                     " got 1")
     assert tree(tmp_path) == []

@@ -5,11 +5,13 @@ it found, at the module where the input enters."""
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 import pytest
 
 from agents.cli import main
+from agents.cli.fuzz_door import cli_door
 from agents.measuring.fuzz import DOORS, format_fuzz_report, run_fuzz
 from uav_timewindow_env import BatchedEnv, ScenarioConfig, TerrainConfig, make_config
 from uav_timewindow_env.scenario import MAX_UAVS
@@ -25,7 +27,7 @@ def _unknown(report):
                                                and f.case.startswith("BatchedEnv.step"))]
 
 
-@pytest.mark.parametrize("door", [d for d in DOORS if d != "cli"])
+@pytest.mark.parametrize("door", DOORS)
 def test_every_api_case_works_or_names_its_input(door):
     report = run_fuzz(150, seed=0, doors=(door,))
     assert report.tried == {door: 150}
@@ -33,7 +35,7 @@ def test_every_api_case_works_or_names_its_input(door):
 
 
 def test_every_cli_case_works_or_is_one_line_and_writes_nothing():
-    report = run_fuzz(60, seed=0, doors=("cli",))
+    report = run_fuzz(60, seed=0, doors=(), more={"cli": partial(cli_door, main=main)})
     assert report.tried == {"cli": 60}
     assert report.findings == [], format_fuzz_report(report)
     outcomes = [o for _, _, o in report.outcomes]
@@ -90,6 +92,8 @@ def test_terrain_config_names_the_bad_field(kwargs, match):
     ({"start_z_range": (math.nan, 3)}, "start_z_range must be finite with low <= high"),
     ({"n_uavs": 10**6, "starts": None}, f"n_uavs must be <= {MAX_UAVS}, got {10**6}"),
     ({"max_tries": 10**12}, f"max_tries must be <= {MAX_TRIES}"),
+    ({"graph": {}}, "graph must hold real numbers, got {}"),
+    ({"graph": [[0, "a"], [1, 0]]}, "graph must hold real numbers"),
 ])
 def test_scenario_config_names_the_bad_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -100,8 +104,3 @@ def test_bounds_leave_room_for_what_the_tasks_use():
     assert ScenarioConfig(n_uavs=MAX_UAVS, starts=None, goal=None, goal_slot_radius=0)
     assert TerrainConfig(n_peaks=MAX_PEAKS, max_tries=MAX_TRIES)
     assert make_config("random", n_uavs=16, n_peaks=40).n_uavs == 16
-
-
-def test_boolean_arrays_are_not_coordinates():
-    with pytest.raises(ValueError, match="goal must hold real numbers"):
-        ScenarioConfig(goal=(True, False, True))

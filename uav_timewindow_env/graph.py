@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .validation import numbers
 from .value_cache import ValueCache
 
 __all__ = ["GRAPH_KINDS", "complete_graph", "make_adjacency", "neighbour_table", "ring_graph",
@@ -36,7 +37,8 @@ def make_adjacency(graph: str | object, n: int) -> np.ndarray:
 
     :param graph: ``"ring"``, ``"complete"`` or an ``(n, n)`` array-like.
     :param n: number of UAVs.
-    :raises ValueError: unknown kind, or a matrix that is not square ``(n, n)``, has a
+    :raises ValueError: unknown kind, a matrix of anything but numbers, or one that is
+        not square ``(n, n)``, has a
         non-zero diagonal, negative or non-finite weights, or is not balanced.
     """
     if isinstance(graph, str):
@@ -45,7 +47,7 @@ def make_adjacency(graph: str | object, n: int) -> np.ndarray:
         if graph == "complete":
             return complete_graph(n)
         raise ValueError(f"graph must be one of {GRAPH_KINDS} or a matrix, got {graph!r}")
-    a = np.array(graph, dtype=np.float64)
+    a = numbers("graph", graph)
     validate_adjacency(a, n)
     return a
 

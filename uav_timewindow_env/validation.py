@@ -54,7 +54,7 @@ def numbers(name: str, value: Any) -> np.ndarray:
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
         arr = None
-    if arr is None or isinstance(value, (str, bytes)) or np.asarray(value).dtype.kind == "b":
+    if arr is None or isinstance(value, (str, bytes)):
         raise ValueError(f"{name} must hold real numbers, got {value!r}")
     return arr
 

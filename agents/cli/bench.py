@@ -80,7 +80,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     soak.add_argument("--env-steps", type=non_negative_int, default=20_000,
                       help="UAV-steps through the PettingZoo env (0 skips the phase)")
     soak.add_argument("--seed", type=non_negative_int, default=0,
-                      help="seed of the scenarios and the random actions")
+                      help="seed of the scenarios and the random actions (with --fuzz: of the"
+                           " generated cases)")
     soak.add_argument("--faults", action="store_true",
                       help="instead: kill -9 / resume of tiny reproduce, evaluate and train"
                            " runs in a temporary folder, compared with uninterrupted runs")
@@ -99,12 +100,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def _soak(args: argparse.Namespace) -> int:
     from ..measuring.soak import FAULT_PHASES, PHASES, format_soak_report, run_soak
 
-    if args.fuzz is not None:
-        from ..measuring.fuzz import format_fuzz_report, run_fuzz
-
-        fuzzed = run_fuzz(args.fuzz, args.seed, full_cli=args.fuzz_full)
-        print(format_fuzz_report(fuzzed))
-        return 0 if fuzzed.ok else 1
+    if args.fuzz is not None:  # it fuzzes every command: agents.cli.dispatch runs it
+        raise RuntimeError("bench soak --fuzz runs from agents.cli.dispatch.main")
 
     sizes = ({name: PHASES[name][1] for name in FAULT_PHASES} if args.faults
              else {"batched": args.batched_steps, "env": args.env_steps})

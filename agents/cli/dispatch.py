@@ -38,6 +38,11 @@ def main(argv: list[str] | None = None, *, stop_before_work: bool = False) -> in
             if stop_before_work:
                 getattr(module, "check", lambda args: None)(args)
                 return 0
+            if getattr(args, "fuzz", None) is not None:  # bench soak --fuzz N runs every
+                module.check(args)  # command, so it runs from here, above them all
+                from .fuzz_door import run_fuzz_command
+
+                return run_fuzz_command(args, main)
             return module.run(args)
     except CommandError as exc:
         return refuse(label, exc)

@@ -57,7 +57,7 @@ def check(args: argparse.Namespace):
     except ValueError as exc:
         raise CommandError(exc) from None
     if not args.no_figures:
-        require("figures", "evaluate's figures (--no-figures writes the tables only)")
+        require("figures", "each figure of evaluate", "--no-figures writes the tables only")
     return config
 
 

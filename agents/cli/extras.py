@@ -9,6 +9,8 @@ from .errors import CommandError
 
 __all__ = ["EXTRAS", "require"]
 
+_PACKAGES = {"PIL": "Pillow", "scipy.stats": "scipy"}  # the names pip installs
+
 #: What each need imports, and the extra of ``pyproject.toml`` that installs it.
 EXTRAS = {
     "figures": (("matplotlib", "PIL"), "plot"),
@@ -19,10 +21,11 @@ EXTRAS = {
 }
 
 
-def require(need: str, why: str) -> None:
+def require(need: str, what: str, hint: str = "") -> None:
     """Import what ``need`` (a key of :data:`EXTRAS`) needs.
 
-    :param why: what needs it, for the message (``"reproduce's figures"``).
+    :param what: what needs it, for the message (``"reproduce's stats.md"``).
+    :param hint: a way round it, said last (``"--no-figures writes the tables only"``).
     :raises CommandError: a module is missing; the message names it, the extra and the
         ``pip`` line.
     """
@@ -31,6 +34,8 @@ def require(need: str, why: str) -> None:
         try:
             importlib.import_module(name)
         except ImportError as exc:
+            package = _PACKAGES.get(name, name.split(".")[0])
             raise CommandError(
-                f"{why} need {name.split('.')[0]}, which is not installed ({exc}):"
-                f" pip install 'uav-timewindow[{extra}]'") from None
+                f"{what} needs {package}, which is not installed ({exc}):"
+                f" pip install 'uav-timewindow[{extra}]'" + (f"; {hint}" if hint else "")
+            ) from None

@@ -42,7 +42,7 @@ def check(args: argparse.Namespace):
         config = config_from_args(ExperimentConfig, args, runs=1, algorithms=args.algorithm)
     except ValueError as exc:
         raise CommandError(exc) from None
-    require("figures", "plan's figures")
+    require("figures", "each figure of plan")
     return config
 
 

@@ -50,7 +50,7 @@ def check(args: argparse.Namespace):
             config.scenario_of(0)
     except ValueError as exc:
         raise CommandError(exc) from None
-    require("statistics", "each reading's stats.md")
+    require("statistics", "each reading's stats.md (the Friedman and Wilcoxon tests)")
     return base, configs
 
 

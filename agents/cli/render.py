@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from .arg_types import gif_fps, non_negative_int
+from .errors import CommandError
 from .extras import require
 
 __all__ = ["NAME", "OUT_IS_FILE", "add_parser", "check", "run"]
@@ -21,7 +22,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(NAME, help="fly one episode (straight-line agent) to a GIF")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="scenario seed")
     parser.add_argument("--preset", choices=PRESETS, default="paper", help="scenario preset")
-    parser.add_argument("--out", type=Path, default=Path("episode.gif"), help="GIF path")
+    parser.add_argument("--out", type=Path, default=Path("episode.gif"),
+                        help="GIF path, ending in .gif")
     parser.add_argument("--fps", type=gif_fps, default=10.0,
                         help="frames per second, from 0.01 to 100 (a GIF frame lasts from"
                              " 10 ms to 100 s)")
@@ -29,8 +31,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def check(args: argparse.Namespace) -> None:
-    """:raises CommandError: matplotlib or Pillow missing."""
-    require("gif", "render")
+    """:raises CommandError: an ``--out`` that does not end in ``.gif`` (the format is
+        read from the name), or matplotlib or Pillow missing."""
+    if args.out.suffix.lower() != ".gif":
+        raise CommandError(f"--out {args.out} does not end in .gif; name the GIF to write,"
+                           " e.g. episode.gif")
+    require("gif", "render's GIF")
 
 
 def run(args: argparse.Namespace) -> int:

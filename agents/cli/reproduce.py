@@ -49,7 +49,7 @@ def check(args: argparse.Namespace):
         raise CommandError(exc) from None
     require("statistics", "reproduce's stats.md (the Friedman and Wilcoxon tests)")
     if not args.no_figures:
-        require("figures", "reproduce's figures (--no-figures writes the tables only)")
+        require("figures", "each figure of reproduce", "--no-figures writes the tables only")
     return config
 
 

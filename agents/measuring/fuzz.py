@@ -12,8 +12,9 @@ The doors:
 - ``reset``: the PettingZoo env's ``reset(seed=, options=)`` and
   :class:`~uav_timewindow_env.BatchedEnv`'s ``reset(index, scenarios)``;
 - ``actions``: the PettingZoo env's ``step(actions)`` and ``BatchedEnv.step(actions)``;
-- ``cli``: argument lists for every ``uav-tw`` subcommand, run in this process with
-  ``--out`` in a temporary folder.
+- ``cli`` (:mod:`agents.cli.fuzz_door`, which ``uav-tw bench soak --fuzz`` adds through
+  :func:`run_fuzz`'s ``more``): argument lists for every ``uav-tw`` subcommand, run in
+  this process with ``--out`` in a temporary folder.
 
 At the API the contract is a ``ValueError`` or ``TypeError`` (``KeyError`` for an unknown
 agent's action) whose one-line message names one of the parameters given; a draw that
@@ -23,12 +24,8 @@ nothing written. Anything else is a *finding*: a traceback (any other exception)
 message of several lines or that names none of the inputs, another exit status, files
 left by a refused command, or a case that runs past its time limit (a hang).
 
-Cases stay cheap by design: sizes (runs, episodes, generations, steps, seconds) are drawn
-tiny when they are valid; a valid case of a command whose work is long (``train``,
-``render``, ``readings``, ``bench``) runs every check the command makes before its work and
-stops there (:func:`agents.cli.dispatch.main`'s ``stop_before_work``) unless
-``full_cli``; ``--backend ray``, ``--engine rllib``, ``bench soak --faults`` and ``--fuzz``
-are never drawn valid (they start clusters, kill processes or recurse).
+Cases stay cheap by design: sizes are drawn tiny where valid, and the CLI door stops the
+valid cases of the long commands after their checks (see :mod:`agents.cli.fuzz_door`).
 
 Generated with hypothesis (the ``test`` extra), seeded, no example database, no shrinking:
 each door's cases are drawn, run and recorded, never stopped at the first finding.
@@ -37,19 +34,15 @@ each door's cases are drawn, run and recorded, never stopped at the first findin
 from __future__ import annotations
 
 import contextlib
-import io
-import os
-import shlex
 import signal
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from pathlib import Path
 from typing import Any
 
-__all__ = ["DOORS", "Finding", "FuzzReport", "format_fuzz_report", "run_fuzz"]
+__all__ = ["DOORS", "Finding", "FuzzReport", "Hang", "Recorder", "drive", "format_fuzz_report",
+           "run_fuzz", "short", "strategies", "time_limit"]
 
-DOORS = ("scenario", "make_config", "reset", "actions", "cli")
+DOORS = ("scenario", "make_config", "reset", "actions")
 CASE_SECONDS = 60.0  # a case that runs longer is a hang
 
 
@@ -81,15 +74,15 @@ class FuzzReport:
         return not self.findings
 
 
-class _Hang(BaseException):
+class Hang(BaseException):
     """Raised by the alarm in a case that runs past :data:`CASE_SECONDS` (a BaseException,
     so that no ``except Exception`` in the code under test swallows it)."""
 
 
 @contextlib.contextmanager
-def _time_limit(seconds: float):
+def time_limit(seconds: float):
     def ring(signum, frame):
-        raise _Hang
+        raise Hang
 
     old = signal.signal(signal.SIGALRM, ring)
     signal.setitimer(signal.ITIMER_REAL, seconds)
@@ -100,7 +93,7 @@ def _time_limit(seconds: float):
         signal.signal(signal.SIGALRM, old)
 
 
-def _short(value: Any, limit: int = 160) -> str:
+def short(value: Any, limit: int = 160) -> str:
     text = value if isinstance(value, str) else repr(value)
     text = text.replace("\n", "\\n")
     return text if len(text) <= limit else text[: limit - 3] + "..."
@@ -118,7 +111,7 @@ def _names(keys) -> list[str]:
 # --------------------------------------------------------------------------- the values
 
 
-def _strategies():
+def strategies():
     """The value strategies (hypothesis is imported only when a fuzz runs)."""
     from hypothesis import strategies as st
 
@@ -153,7 +146,9 @@ def _near(st, default: Any):
 # --------------------------------------------------------------------------- API doors
 
 
-class _Recorder:
+class Recorder:
+    """Runs and records one door's cases into ``report`` (``count``: cases run)."""
+
     def __init__(self, report: FuzzReport, door: str):
         self.report, self.door, self.count = report, door, 0
 
@@ -164,35 +159,40 @@ class _Recorder:
         documented impossible draw) with a one-line message naming one of ``keys``."""
         self.count += 1
         try:
-            with _time_limit(CASE_SECONDS):
+            with time_limit(CASE_SECONDS):
                 call()
-        except _Hang:
-            self._found(case, f"hang: still running after {CASE_SECONDS:g} s")
+        except Hang:
+            self.found(case, f"hang: still running after {CASE_SECONDS:g} s")
         except errors + draw_errors as exc:
             text = str(exc)
-            self.report.outcomes.append((self.door, case, f"{type(exc).__name__}: {text}"))
+            self.outcome(case, f"{type(exc).__name__}: {text}")
             if "\n" in text:
-                self._found(case, f"a message of several lines: {_short(text)}")
+                self.found(case, f"a message of several lines: {short(text)}")
             elif keys and not any(n in text for n in _names(keys)):
-                self._found(case, f"{type(exc).__name__} names none of {sorted(map(str, keys))}:"
-                                  f" {_short(text)}")
+                self.found(case, f"{type(exc).__name__} names none of {sorted(map(str, keys))}:"
+                                  f" {short(text)}")
         except Exception as exc:  # the contract's "traceback"
-            self._found(case, f"{type(exc).__name__}: {_short(str(exc))}")
+            self.found(case, f"{type(exc).__name__}: {short(str(exc))}")
         else:
-            self.report.outcomes.append((self.door, case, "works"))
+            self.outcome(case, "works")
 
-    def _found(self, case: str, what: str) -> None:
+    def outcome(self, case: str, text: str) -> None:
+        """Record a case that kept the contract: ``"works"`` or its one-line message."""
+        self.report.outcomes.append((self.door, case, text))
+
+    def found(self, case: str, what: str) -> None:
+        """Record a finding."""
         self.report.outcomes.append((self.door, case, f"FINDING {what}"))
         self.report.findings.append(Finding(self.door, case, what))
 
 
-def _scenario_door(rec: _Recorder, n: int, seed: int) -> None:
+def _scenario_door(rec: Recorder, n: int, seed: int) -> None:
     import numpy as np
     from hypothesis import given
 
     from uav_timewindow_env import ScenarioConfig, TerrainConfig, UAVLimits
 
-    st, odd = _strategies()
+    st, odd = strategies()
     parts = {cls: {f.name: f.default for f in fields(cls) if not callable(f.default)}
              for cls in (ScenarioConfig, UAVLimits, TerrainConfig)}
     parts[ScenarioConfig].pop("terrain", None)
@@ -203,7 +203,7 @@ def _scenario_door(rec: _Recorder, n: int, seed: int) -> None:
             odd, st.sampled_from(sorted(parts[cls])).flatmap(
                 lambda k: _near(st, parts[cls][k]))), max_size=3)
 
-    @_drive(n, seed)
+    @drive(n, seed)
     @given(values(ScenarioConfig), values(UAVLimits), values(TerrainConfig))
     def case(top, limits, terrain):
         def call():
@@ -214,43 +214,43 @@ def _scenario_door(rec: _Recorder, n: int, seed: int) -> None:
                 kwargs["terrain"] = TerrainConfig(**terrain)
             ScenarioConfig(**kwargs).sample(np.random.default_rng(0))
 
-        text = f"ScenarioConfig({_short(top)}, limits={_short(limits)}, terrain={_short(terrain)})"
+        text = f"ScenarioConfig({short(top)}, limits={short(limits)}, terrain={short(terrain)})"
         rec.api(text, call, [*top, *limits, *terrain, "limits", "terrain"],
                 draw_errors=(RuntimeError,))
 
     case()
 
 
-def _make_config_door(rec: _Recorder, n: int, seed: int) -> None:
+def _make_config_door(rec: Recorder, n: int, seed: int) -> None:
     import numpy as np
     from hypothesis import given
 
     from uav_timewindow_env import PRESETS, ScenarioConfig, make_config
 
-    st, odd = _strategies()
+    st, odd = strategies()
     names = sorted({f.name for f in fields(ScenarioConfig)} | {"n_peaks", "bogus", ""})
     overrides = st.dictionaries(st.sampled_from(names), st.one_of(odd, st.integers(0, 12)),
                                 max_size=3)
 
-    @_drive(n, seed)
+    @drive(n, seed)
     @given(st.one_of(st.sampled_from(PRESETS), odd), overrides)
     def case(preset, kwargs):
         def call():
             make_config(preset, **kwargs).sample(np.random.default_rng(0))
 
-        rec.api(f"make_config({_short(preset)}, **{_short(kwargs)})", call,
+        rec.api(f"make_config({short(preset)}, **{short(kwargs)})", call,
                 ["preset", *kwargs], draw_errors=(RuntimeError,))
 
     case()
 
 
-def _reset_door(rec: _Recorder, n: int, seed: int) -> None:
+def _reset_door(rec: Recorder, n: int, seed: int) -> None:
     import numpy as np
     from hypothesis import given
 
     from uav_timewindow_env import BatchedEnv, make_config, parallel_env
 
-    st, odd = _strategies()
+    st, odd = strategies()
     env = parallel_env(preset="paper")
     scenario = make_config("paper").sample(np.random.default_rng(0))
     other = make_config("random", n_uavs=3).sample(np.random.default_rng(0))
@@ -260,28 +260,28 @@ def _reset_door(rec: _Recorder, n: int, seed: int) -> None:
                                              things, max_size=2))
     seeds = st.one_of(odd, st.integers(0, 2**70), st.just(np.int64(3)))
 
-    @_drive(n, seed)
+    @drive(n, seed)
     @given(st.booleans(), seeds, options, st.one_of(odd, st.lists(st.integers(-3, 3))),
            st.one_of(st.none(), st.lists(things, max_size=3)))
     def case(pettingzoo, seed_value, opts, index, scenarios):
         if pettingzoo:
-            rec.api(f"env.reset(seed={_short(seed_value)}, options={_short(opts)})",
+            rec.api(f"env.reset(seed={short(seed_value)}, options={short(opts)})",
                     lambda: env.reset(seed=seed_value, options=opts),
                     ["seed", "options"])
         else:
-            rec.api(f"BatchedEnv.reset({_short(index)}, {_short(scenarios)})",
+            rec.api(f"BatchedEnv.reset({short(index)}, {short(scenarios)})",
                     lambda: batch.reset(index, scenarios), ["index", "scenario"])
 
     case()
 
 
-def _actions_door(rec: _Recorder, n: int, seed: int) -> None:
+def _actions_door(rec: Recorder, n: int, seed: int) -> None:
     import numpy as np
     from hypothesis import given
 
     from uav_timewindow_env import BatchedEnv, make_config, parallel_env
 
-    st, odd = _strategies()
+    st, odd = strategies()
     env = parallel_env(preset="paper")
     scenario = make_config("paper").sample(np.random.default_rng(0))
     batch = BatchedEnv([scenario])
@@ -298,7 +298,7 @@ def _actions_door(rec: _Recorder, n: int, seed: int) -> None:
     agents = st.sampled_from(["uav_0", "uav_1", "uav_2", "uav_3", "uav_9", "", 0])
     joint = st.one_of(st.dictionaries(agents, one, max_size=5), odd, arrays)
 
-    @_drive(n, seed)
+    @drive(n, seed)
     @given(st.booleans(), joint)
     def case(pettingzoo, actions):
         if pettingzoo:
@@ -307,16 +307,16 @@ def _actions_door(rec: _Recorder, n: int, seed: int) -> None:
                     env.reset(seed=0)
                 env.step(actions)
 
-            rec.api(f"env.step({_short(actions)})", call, ["actions", "agent"],
+            rec.api(f"env.step({short(actions)})", call, ["actions", "agent"],
                     errors=(ValueError, TypeError, KeyError))
         else:
-            rec.api(f"BatchedEnv.step({_short(actions)})", lambda: batch.step(actions),
+            rec.api(f"BatchedEnv.step({short(actions)})", lambda: batch.step(actions),
                     ["actions"])
 
     case()
 
 
-def _drive(n: int, seed: int):
+def drive(n: int, seed: int):
     """Decorate a hypothesis test to run ``n`` generated cases, seeded, without a
     database or shrinking (the case functions record, they never fail)."""
     from hypothesis import HealthCheck, Phase, settings
@@ -330,185 +330,21 @@ def _drive(n: int, seed: int):
     return wrap
 
 
-# --------------------------------------------------------------------------- the CLI door
-
-#: A tiny valid base per subcommand, so that a valid case is cheap.
-_BASES = {
-    "reproduce": ["--runs", "1", "--iterations", "1", "--pop-size", "4", "--algorithms", "ga",
-                  "--workers", "1", "--no-figures"],
-    "readings": ["--runs", "1", "--iterations", "1", "--pop-size", "4", "--algorithms", "ga",
-                 "--workers", "1", "--speed-start", "carry", "--sync-rounds", "once"],
-    "evaluate": ["--episodes", "1", "--agents", "straight", "--workers", "1",
-                 "--planner-iterations", "1", "--planner-pop-size", "4", "--no-figures"],
-    "plan": ["--algorithm", "ga", "--iterations", "1", "--pop-size", "4"],
-    "train": ["--total-steps", "8", "--n-scenarios", "1", "--n-steps", "8", "--batch-size",
-              "8", "--eval-episodes", "1", "--eval-every", "8", "--no-progress"],
-    "render": [],
-    "bench env": ["--seconds", "0.01", "--rounds", "1", "--batch-sizes", "1", "--no-startup",
-                  "--sb3-scenarios", "1", "--vmas-envs", "1"],
-    "bench rl": ["--steps", "8", "--n-envs", "1"],
-    "bench optimizers": ["--evals", "8", "--pop-size", "4", "--seeds", "1", "--problems",
-                         "path", "--no-peers"],
-    "bench soak": ["--batched-steps", "8", "--env-steps", "8"],
-}
-#: Commands whose valid cases stop after their checks unless ``full_cli``.
-_LONG = ("train", "render", "readings", "bench env", "bench rl", "bench optimizers",
-         "bench soak")
-#: Choices never drawn valid: they start clusters or recurse.
-_NEVER = {"--backend": ("ray",), "--engine": ("rllib",)}
-_NEVER_FLAGS = ("--faults", "--fuzz", "--ray-address", "--help")
-_WEIRD = ["", "nan", "-nan", "inf", "-inf", "-1", "0", "-0", "1e308", "9" * 400, "abc", ",",
-          "1,", "1,,2", "é", "--", "0.5", "1_000", "\uff13", " 7 ", "0x10", "1e-320", "None",
-          "true", "\x00"]
-
-
-def _leaves():
-    """``(command words, parser)`` of every ``uav-tw`` subcommand."""
-    import argparse
-
-    from agents.cli import build_parser
-
-    found = []
-
-    def walk(words, parser):
-        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-        if not subs:
-            found.append((words, parser))
-        for action in subs:
-            for name, sub in action.choices.items():
-                walk([*words, name], sub)
-
-    walk([], build_parser())
-    return found
-
-
-def _flag_values(st, action, tmp: Path):
-    """A strategy of argv pieces for one option: the flag and a valid or a weird value."""
-    from agents.cli import arg_types as t
-
-    flag = action.option_strings[-1]
-    if action.nargs == 0:  # a switch
-        return st.just([flag])
-    weird = st.one_of(st.sampled_from(_WEIRD), st.text(max_size=6))
-    kind = action.type
-    dest = action.dest
-    if flag == "--out":
-        (tmp / "a-file").write_text("x")
-        valid = st.sampled_from([str(tmp / "out"), str(tmp / "a-file"), str(tmp / "a-file" / "x"),
-                                 "/proc/uav-tw-fuzz/out", "", "sub/out", "x" * 300])
-    elif action.choices:
-        valid = st.sampled_from([c for c in action.choices if c not in _NEVER.get(flag, ())])
-    elif kind in (t.positive_int, t.non_negative_int) and dest.endswith("seed"):
-        valid = st.integers(0, 2**70).map(str)
-    elif kind in (t.positive_int, t.non_negative_int, int):
-        valid = st.integers(0, 2).map(str)
-    elif kind in (t.positive_float, t.non_negative_float, float):
-        valid = st.sampled_from(["0.01", "0.5", "1", "2.5", "0", "1e-9"])
-    elif kind is t.true_or_false:
-        valid = st.sampled_from(["true", "false", "0", "yes"])
-    elif kind in (t.int_tuple, t.batch_sizes, t.runner_counts, t.positive_ints):
-        valid = st.sampled_from(["1", "1,2", "0", "2,1"])
-    elif kind in (t.algorithms, t.one_algorithm):
-        valid = st.sampled_from(["ga", "pso", "ga,pso", "gwo"])
-    elif kind is t.agent_specs:
-        valid = st.sampled_from(["straight", "random", "straight,random", "ga",
-                                 f"ppo={tmp / 'none'}", "rllib=nowhere"])
-    elif flag == "--problems":
-        valid = st.sampled_from(["path", "rastrigin30", "path,path", "mars"])
-    elif flag == "--reward":
-        valid = st.sampled_from(["window=1", "bogus=1", "window=nan", "window"])
-    elif getattr(kind, "__qualname__", "").startswith("listed"):
-        choices = {"--speed-start": "carry,v_mid", "--sync-rounds": "once",
-                   "--scenario": "fresh,fixed", "--goal-slot-radius": "0,5",
-                   "--waypoints": "1,2"}
-        valid = st.just(choices.get(flag, "1"))
-    else:
-        valid = st.sampled_from(["1", "x"])
-    return st.tuples(st.just(flag), st.one_of(valid, weird)).map(list)
-
-
-def _cli_door(rec: _Recorder, n: int, seed: int, full_cli: bool) -> None:
-    from hypothesis import given
-
-    st, _ = _strategies()
-    leaves = _leaves()
-    unknown = st.sampled_from(["--bogus", "-x", "--runs=", "extra", "--seed=-1", "--out"])
-
-    @_drive(n, seed)
-    @given(st.data())
-    def case(data):
-        words, parser = data.draw(st.sampled_from(leaves))
-        with tempfile.TemporaryDirectory(prefix="uav-tw-fuzz-") as name:
-            tmp = Path(name)
-            options = [a for a in parser._actions if a.option_strings
-                       and a.option_strings[-1] not in _NEVER_FLAGS]
-            chosen = data.draw(st.lists(st.sampled_from(options), max_size=3,
-                                        unique_by=lambda a: a.dest)) if options else []
-            argv = [*words, *_BASES[" ".join(words)]]
-            for action in chosen:
-                argv += data.draw(_flag_values(st, action, tmp))
-            if data.draw(st.integers(0, 9)) == 0:
-                argv.append(data.draw(unknown))
-            has_out = any(a.option_strings[-1] == "--out" for a in parser._actions
-                          if a.option_strings)
-            if has_out and "--out" not in argv:
-                argv += ["--out", str(tmp / ("e.gif" if words == ["render"] else "out"))]
-            _cli_case(rec, argv, tmp, stop=not full_cli and " ".join(words) in _LONG)
-
-    case()
-
-
-def _cli_case(rec: _Recorder, argv: list[str], tmp: Path, stop: bool) -> None:
-    from agents.cli.dispatch import main
-
-    rec.count += 1
-    case = "uav-tw " + shlex.join(argv) + (" [checks only]" if stop else "")
-    before = sorted(p.relative_to(tmp) for p in tmp.rglob("*"))
-    out, err = io.StringIO(), io.StringIO()
-    here = os.getcwd()
-    rc: Any
-    try:
-        os.chdir(tmp)  # default --out folders land in the temporary folder too
-        with _time_limit(CASE_SECONDS), contextlib.redirect_stdout(out), \
-                contextlib.redirect_stderr(err):
-            try:
-                rc = main(argv, stop_before_work=stop)
-            except SystemExit as exc:  # argparse's refusals
-                rc = exc.code
-    except _Hang:
-        rec._found(case, f"hang: still running after {CASE_SECONDS:g} s")
-        return
-    except Exception as exc:
-        rec._found(case, f"traceback: {type(exc).__name__}: {_short(str(exc))}")
-        return
-    finally:
-        os.chdir(here)
-    lines = err.getvalue().strip().splitlines()
-    left = sorted(p.relative_to(tmp) for p in tmp.rglob("*"))
-    if rc == 0:
-        rec.report.outcomes.append((rec.door, case, "works"))
-    elif rc != 2:
-        rec._found(case, f"exit status {rc}: {_short(err.getvalue()[-300:])}")
-    elif len(lines) != 1 or not lines[0].startswith("uav-tw ") or "error:" not in lines[0]:
-        rec._found(case, f"exit 2 without one error line: {_short(err.getvalue())}")
-    elif left != before:
-        new = sorted(set(map(str, left)) - set(map(str, before)))
-        rec._found(case, f"refused but wrote {_short(new)}")
-    else:
-        rec.report.outcomes.append((rec.door, case, lines[0]))
-
-
 # --------------------------------------------------------------------------- the run
 
 
 def run_fuzz(n: int, seed: int = 0, doors: tuple[str, ...] = DOORS,
-             full_cli: bool = False) -> FuzzReport:
-    """Run ``n`` generated cases, shared out over ``doors`` (the remainder to the first
-    ones), and return what was tried and found.
+             more: dict[str, Callable[[Recorder, int, int], None]] | None = None
+             ) -> FuzzReport:
+    """Run ``n`` generated cases, shared out over ``doors`` and the doors of ``more`` (the
+    remainder to the first ones), and return what was tried and found.
 
     :param seed: hypothesis's seed: the same ``n`` and seed draw the same cases.
-    :param full_cli: run the valid cases of the long commands to the end too.
+    :param more: further doors by name, each called as ``door(recorder, n, seed)`` (the
+        command line's: :func:`agents.cli.fuzz_door.cli_door`, which this package cannot
+        import).
     :raises ImportError: hypothesis (the ``test`` extra) is not installed.
+    :raises ValueError: a door that is not one of :data:`DOORS`.
     """
     try:
         import hypothesis  # noqa: F401
@@ -518,18 +354,17 @@ def run_fuzz(n: int, seed: int = 0, doors: tuple[str, ...] = DOORS,
     unknown = [d for d in doors if d not in DOORS]
     if unknown:
         raise ValueError(f"unknown door(s) {unknown}; choose from {DOORS}")
+    runs = {"scenario": _scenario_door, "make_config": _make_config_door,
+            "reset": _reset_door, "actions": _actions_door}
+    runs = {**{d: runs[d] for d in doors}, **(more or {})}
     report = FuzzReport()
-    share, extra = divmod(n, len(doors))
-    for i, door in enumerate(doors):
+    share, extra = divmod(n, len(runs))
+    for i, (door, run) in enumerate(runs.items()):
         count = share + (i < extra)
         if count == 0:
             continue
-        rec = _Recorder(report, door)
-        if door == "cli":
-            _cli_door(rec, count, seed, full_cli)
-        else:
-            {"scenario": _scenario_door, "make_config": _make_config_door,
-             "reset": _reset_door, "actions": _actions_door}[door](rec, count, seed)
+        rec = Recorder(report, door)
+        run(rec, count, seed)
         report.tried[door] = rec.count
     return report
 

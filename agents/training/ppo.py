@@ -116,6 +116,8 @@ class TrainConfig(PPOSettings):
         self._validate(("total_steps", "n_scenarios", "n_steps", "batch_size", "n_epochs",
                         "eval_every", "eval_episodes", "checkpoint_every", "torch_threads"),
                        ("seed", "eval_seed"))
+        if self.batch_size < 2:  # SB3 normalises each minibatch's advantages by their std
+            raise ValueError(f"batch_size must be >= 2 for SB3, got {self.batch_size}")
         m = self.checkpoint_minutes
         if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0 < m < math.inf:
             raise ValueError(f"checkpoint_minutes must be a finite number > 0, got {m!r}")
