@@ -305,3 +305,9 @@ def test_train_batch_size_sb3_cannot_take_is_one_line(tmp_path, capsys):
     assert_one_line_refusal(rc, err, "uav-tw train: error: batch_size must be >= 2 for SB3,"
                                      " got 1")
     assert tree(tmp_path) == []
+
+
+def test_bench_optimizers_population_an_algorithm_cannot_take_is_one_line(capsys):
+    rc, err = run_cli(["bench", "optimizers", "--evals", "8", "--pop-size", "2", "--seeds", "1",
+                       "--problems", "path", "--no-peers"], capsys)
+    assert_one_line_refusal(rc, err, "uav-tw bench optimizers: error: pop_size must be >= 3")

@@ -162,8 +162,11 @@ def _optimizers(args: argparse.Namespace) -> int:
 
     problems = _problems(args)
     start = time.perf_counter()
-    rows = bench_optimizers(args.evals, args.pop_size, args.seeds, problems,
-                            include_peers=not args.no_peers)
+    try:
+        rows = bench_optimizers(args.evals, args.pop_size, args.seeds, problems,
+                                include_peers=not args.no_peers)
+    except ValueError as exc:  # e.g. a population too small for one of the algorithms
+        raise CommandError(exc) from None
     print(format_optimizer_tables(rows))
     print(f"\ntotal {time.perf_counter() - start:.1f} s")
     return 0

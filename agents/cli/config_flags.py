@@ -18,6 +18,7 @@ __all__ = ["add_config_flags", "add_flag", "add_listed_flags", "config_from_args
            "config_helps", "flag_of"]
 
 _ROLE = re.compile(r":\w+:`~?(?:[\w.]*\.)?(\w+)`")  # :class:`~a.B` -> B
+_NONE_CLAUSE = re.compile(r";\s*None [^;]*")  # "; None keeps ...": no list holds None
 _CITED = re.compile(r"\s*\(:\w+:`[^`]*`\)")  # " (:mod:`a.b`)": a pointer into the code
 _LITERAL = re.compile(r"``\"?([^`\"]*)\"?``")  # ``"paper"`` -> paper, ``x`` -> x
 
@@ -145,8 +146,8 @@ def add_listed_flags(
         parser.add_argument(
             flag_of(name, renames), dest=name, type=listed(kind), default=default,
             metavar="A,B",
-            help=f"{docs.get(name, '')}; comma-separated (default: {show(default)})"
-                 .replace("%", "%%"))
+            help=f"{_NONE_CLAUSE.sub('', docs.get(name, ''))}; comma-separated (default:"
+                 f" {show(default)})".replace("%", "%%"))
 
 
 def config_from_args(cls, args: argparse.Namespace, skip: Iterable[str] = (), **given):

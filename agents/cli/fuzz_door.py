@@ -59,7 +59,7 @@ def _long_job(text: str) -> bool:
     """Whether ``text``, as a size, is valid and large (``1_000``, ``9...9``): a long job,
     which is not drawn."""
     try:
-        return float(text) > 2.5
+        return max(float(part) for part in text.split(",")) > 2.5
     except ValueError:
         return False
 _WEIRD = ["", "nan", "-nan", "inf", "-inf", "-1", "0", "-0", "1e308", "9" * 400, "abc", ",",
@@ -97,7 +97,8 @@ def _flag_values(st, action, tmp: Path):
     kind = action.type
     dest = action.dest
     weird = st.one_of(st.sampled_from(_WEIRD), st.text(max_size=6))
-    if flag in _TIMES or (kind in (t.positive_int, t.non_negative_int)
+    if flag in _TIMES or (kind in (t.positive_int, t.non_negative_int, t.batch_sizes,
+                                   t.runner_counts, t.positive_ints)
                           and not dest.endswith("seed")):
         weird = weird.filter(lambda text: not _long_job(text))
     if flag == "--out":
