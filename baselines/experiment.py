@@ -40,6 +40,7 @@ from uav_timewindow_env.scenario import make_config
 from uav_timewindow_env.terrain import Terrain
 
 from .minimize import OPTIMIZERS
+from .optimizer import check_pop_size
 from .planner import PAPER_BUDGET, PROTOCOLS, plan
 from .results_store import RecordSchema, read_results
 from .sweep import Sweep, backend_map, run_resumable
@@ -154,6 +155,8 @@ class ExperimentConfig:
             raise ValueError(f"unknown algorithm(s) {unknown}; choose from {sorted(OPTIMIZERS)}")
         if len(set(self.algorithms)) != len(self.algorithms):
             raise ValueError(f"algorithms must not repeat, got {list(self.algorithms)}")
+        for a in self.algorithms:  # before a sweep starts, not in its first task
+            check_pop_size(self.pop_size, OPTIMIZERS[a].min_pop_size, a)
         if self.budget not in BUDGETS:
             raise ValueError(f"budget must be one of {BUDGETS}, got {self.budget!r}")
         if self.protocol not in PROTOCOLS:

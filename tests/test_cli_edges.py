@@ -311,3 +311,18 @@ def test_bench_optimizers_population_an_algorithm_cannot_take_is_one_line(capsys
     rc, err = run_cli(["bench", "optimizers", "--evals", "8", "--pop-size", "2", "--seeds", "1",
                        "--problems", "path", "--no-peers"], capsys)
     assert_one_line_refusal(rc, err, "uav-tw bench optimizers: error: pop_size must be >= 3")
+
+
+@pytest.mark.parametrize("argv, want", [
+    ([*TINY_REPRODUCE, "--algorithms", "ga,gwo", "--pop-size", "2"],
+     "uav-tw reproduce: error: pop_size must be >= 3 for gwo, got 2"),
+    ([*TINY_EVALUATE, "--agents", "straight,wpa", "--planner-pop-size", "2"],
+     "uav-tw evaluate: error: planner_pop_size must be >= 3 for wpa, got 2"),
+    ([*TINY_PLAN, "--algorithm", "gwo", "--pop-size", "1"],
+     "uav-tw plan: error: pop_size must be >= 3 for gwo, got 1"),
+], ids=["reproduce", "evaluate", "plan"])
+def test_a_population_an_algorithm_cannot_take_is_refused_before_the_sweep(argv, want,
+                                                                            tmp_path, capsys):
+    rc, err = run_cli([*argv, "--out", str(tmp_path / "out")], capsys)
+    assert_one_line_refusal(rc, err, want)
+    assert tree(tmp_path) == []

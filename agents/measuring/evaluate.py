@@ -212,6 +212,11 @@ class EvaluationConfig:
                              f" {self.planner_timing!r}")
         if self.planner_sync not in SYNC_MODES:
             raise ValueError(f"planner_sync must be one of {SYNC_MODES}, got {self.planner_sync!r}")
+        for spec in self.agents:  # before the evaluation starts, not in its first episode
+            least = OPTIMIZERS[spec].min_pop_size if spec in OPTIMIZERS else 1
+            if self.planner_pop_size < least:
+                raise ValueError(f"planner_pop_size must be >= {least} for {spec}, got"
+                                 f" {self.planner_pop_size}")
 
     def to_json(self) -> dict[str, Any]:
         """The stored form; ``trust_pickle`` only when set (so folders written before it
