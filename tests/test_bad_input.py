@@ -465,10 +465,11 @@ def test_zero_slot_radius_still_allowed_for_many_uavs():
 
 @pytest.mark.parametrize("kwargs, want", [
     ({"dt": 1e-9}, r"max_steps=2,000,000,000 \(derived: 2 \* latest window end at least 1"
-                   r" / dt=1e-09\) exceeds MAX_STEPS=1,000,000"),
+                   r" \(window_tolerance\) / dt=1e-09\) exceeds MAX_STEPS=1,000,000"),
     ({"windows": ((0.0, 1e9),) * 4}, r"max_steps=2,000,000,000 \(derived: 2 \* latest window"
-                                     r" end 1e\+09 / dt=1\) exceeds MAX_STEPS"),
-    ({"window_center": 1e9}, r"max_steps=2,000,000,002 .*exceeds MAX_STEPS"),
+                                     r" end 1e\+09 \(the windows\) / dt=1\) exceeds MAX_STEPS"),
+    ({"window_center": 1e9}, r"max_steps=2,000,000,002 .*\(window_center \+ window_tolerance\)"
+                             r" .*exceeds MAX_STEPS"),
     ({"max_steps": 10**7}, r"max_steps=10,000,000 \(given\) exceeds MAX_STEPS"),
 ])
 def test_max_steps_bounded(kwargs, want):

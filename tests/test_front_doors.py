@@ -104,3 +104,10 @@ def test_bounds_leave_room_for_what_the_tasks_use():
     assert ScenarioConfig(n_uavs=MAX_UAVS, starts=None, goal=None, goal_slot_radius=0)
     assert TerrainConfig(n_peaks=MAX_PEAKS, max_tries=MAX_TRIES)
     assert make_config("random", n_uavs=16, n_peaks=40).n_uavs == 16
+
+
+def test_an_arrival_radius_that_reaches_the_goal_names_it():
+    config = make_config("paper", arrival_radius=1e6)
+    with pytest.raises(ValueError, match=r"arrival_radius=1e\+06 reaches from start 0 to its"
+                                         r" goal slot"):
+        config.sample(np.random.default_rng(0))

@@ -563,8 +563,10 @@ class ScenarioConfig:
             else:  # a derived T* is unknown before sampling, but hi >= tol
                 hi = (self.window_center or 0.0) + self.window_tolerance
             at_least = "" if self.windows is not None or self.window_center else "at least "
+            fields = ("the windows" if self.windows is not None else "window_center +"
+                      " window_tolerance" if self.window_center else "window_tolerance")
             _check_max_steps(math.ceil(2.0 * hi / self.dt), f"derived: 2 * latest window end"
-                             f" {at_least}{hi:g} / dt={self.dt:g}")
+                             f" {at_least}{hi:g} ({fields}) / dt={self.dt:g}")
 
     @property
     def slot_radius(self) -> float:
@@ -665,6 +667,11 @@ class ScenarioConfig:
         t_star = self.window_center
         if t_star is None:
             dist = np.linalg.norm(slots - starts, axis=1) - self.arrival_radius
+            if dist.min() <= 0:  # the derived window would end before it starts
+                raise ValueError(
+                    f"arrival_radius={self.arrival_radius:g} reaches from start"
+                    f" {int(dist.argmin())} to its goal slot, so no arrival window follows;"
+                    " use a smaller arrival_radius or give window_center")
             t_star = self.window_margin * float(dist.max()) / self.limits.v_mid
             # keep T* where every UAV can make it flying straight, when such a time exists
             earliest = float(dist.max()) / self.limits.v_max

@@ -203,8 +203,11 @@ def _scenario_door(rec: Recorder, n: int, seed: int) -> None:
             odd, st.sampled_from(sorted(parts[cls])).flatmap(
                 lambda k: _near(st, parts[cls][k]))), max_size=3)
 
+    # limits and terrain are made first: mostly left default, so that the scenario's own
+    # fields are reached
     @drive(n, seed)
-    @given(values(ScenarioConfig), values(UAVLimits), values(TerrainConfig))
+    @given(values(ScenarioConfig), st.one_of(st.just({}), st.just({}), values(UAVLimits)),
+           st.one_of(st.just({}), st.just({}), values(TerrainConfig)))
     def case(top, limits, terrain):
         def call():
             kwargs = dict(top)
