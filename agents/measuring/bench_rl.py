@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 
-__all__ = ["bench_rl", "bench_rllib", "format_rllib_table"]
+__all__ = ["bench_rl", "bench_rllib"]
 
 
 def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
@@ -115,21 +115,3 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
         if started:
             ray.shutdown()
     return results
-
-
-def format_rllib_table(ours: float, n_envs: int,
-                       results: dict[tuple[str, int, int], dict[str, float]]) -> str:
-    """The markdown table of ``bench rl --engine rllib``: the SB3 adapter's rate
-    (``n_envs`` scenarios) and every :func:`bench_rllib` setup, then each setup's rate
-    against the adapter's."""
-    lines = ["| route | PPO agent-steps/s | start-up (s) |", "|---|---:|---:|",
-             f"| SB3 through our UAVVecEnv adapter ({n_envs} scenarios) | {ours:,.0f} | |"]
-    for (route, n, envs), r in results.items():
-        extra = f" (+ {r['ray_init']:.1f} s Ray start)" if r["ray_init"] else ""
-        lines.append(f"| RLlib {route}, {n} env runner(s) x {envs} scenario(s) |"
-                     f" {r['rate']:,.0f} | {r['startup']:.1f}{extra} |")
-    lines.append("")
-    for (route, n, envs), r in results.items():
-        lines.append(f"RLlib {route} with {n} env runner(s) x {envs} scenario(s) / adapter ="
-                     f" {r['rate'] / ours:.2f}x")
-    return "\n".join(lines)

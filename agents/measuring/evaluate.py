@@ -143,27 +143,33 @@ def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = 
 class EvaluationConfig:
     """The arguments that define an evaluation (copied to ``DIR/config.json``).
 
-    :param agents: agent specs.
-    :param episodes: held-out episodes per agent.
+    :param agents: agent specs: straight, random, gwo, wpa, pso, afsa, ga, ppo=DIR (a
+        policy trained with ``uav-tw train``), rllib=DIR (``uav-tw train --engine rllib``).
+    :param episodes: held-out scenarios, each flown by every agent.
     :param seed: seed of the held-out scenarios.
-    :param preset: scenario preset.
+    :param preset: scenario preset (the env's ``preset=``).
     :param planner_iterations: generations of the planner agents (Table 1: 100).
-    :param planner_pop_size: their population size.
+    :param planner_pop_size: individuals per UAV of the planner agents (Table 1: 100).
     :param planner_sync: the planners' time adjustment (:func:`baselines.planner.plan`):
         ``"consensus"`` by default, because with the paper's literal rule the speeds drift
         to ``v_min`` over the generations and the UAVs arrive late or time out in the env.
-    :param planner_separation_margin: the planner agents'
-        :class:`~agents.acting.planner_agent.PlannerAgent` ``separation_margin``: 1.5 by
-        default, because the plans' closest approaches sit right at the safe distance
+    :param planner_separation_margin: added to the safe distance when the planner agents
+        plan (:class:`~agents.acting.planner_agent.PlannerAgent` ``separation_margin``):
+        1.5 by default, because the plans' closest approaches sit right at the safe distance
         (the penalty starts there) and tracking deviates from the plan.
-    :param planner_timing: their ``timing``: ``"window"`` by default, because the time
-        adjustment only slows UAVs down and can leave a synchronised plan late.
-    :param trust_pickle: load ``ppo=DIR`` folders of the older pickled format
+    :param planner_timing: their ``timing``: ``"plan"`` flies the plan's speeds,
+        ``"window"`` re-times each planned path to arrive at its window's centre; window
+        by default, because the time adjustment only slows UAVs down and can leave a
+        synchronised plan late.
+    :param trust_pickle: also load ``ppo=DIR`` folders of the older pickled format
         (``vecnormalize.pkl``) and ``rllib=DIR`` checkpoints of the older format (no
-        ``rllib_policy.json``), which runs whatever code they carry; refused otherwise.
-    :param planner_repairs: their ``repair_rounds``: 2 by default, because the optimisers'
-        best paths can break a constraint (too long for the window, a turn too sharp, too
-        close to another UAV), and flown so they fail (:mod:`agents.acting.plan_repair`).
+        ``rllib_policy.json``): this runs whatever code they carry, so only for folders
+        you trust; refused otherwise.
+    :param planner_repairs: rounds of re-planning the UAVs whose plan breaks a constraint
+        as flown (0: fly the optimiser's plan; their ``repair_rounds``): 2 by default,
+        because the optimisers' best paths can break a constraint (too long for the
+        window, a turn too sharp, too close to another UAV), and flown so they fail
+        (:mod:`agents.acting.plan_repair`).
     """
 
     agents: tuple[str, ...] = ("straight", "random", "gwo", "wpa", "pso", "afsa", "ga")
@@ -217,6 +223,11 @@ class EvaluationConfig:
                              f" {self.planner_timing!r}")
         if self.planner_sync not in SYNC_MODES:
             raise ValueError(f"planner_sync must be one of {SYNC_MODES}, got {self.planner_sync!r}")
+        for spec in self.agents:  # before the evaluation starts, not in its first episode
+            least = OPTIMIZERS[spec].min_pop_size if spec in OPTIMIZERS else 1
+            if self.planner_pop_size < least:
+                raise ValueError(f"planner_pop_size must be >= {least} for {spec}, got"
+                                 f" {self.planner_pop_size}")
 
     def to_json(self) -> dict[str, Any]:
         """The stored form; ``trust_pickle`` only when set (so folders written before it
@@ -231,12 +242,26 @@ class EvaluationConfig:
 _AGENTS: dict[tuple, Any] = {}  # per process: a PPO policy is loaded once
 
 
+def _planner_options(config: EvaluationConfig) -> dict[str, Any]:
+    return {"iterations": config.planner_iterations, "pop_size": config.planner_pop_size,
+            "sync": config.planner_sync, "separation_margin": config.planner_separation_margin,
+            "timing": config.planner_timing, "repair_rounds": config.planner_repairs}
+
+
+def planning_scenarios(config: EvaluationConfig) -> list:
+    """The first held-out scenario as each planner agent of ``config`` plans it (made
+    before a sweep starts, so that a setting the scenarios cannot take is refused then).
+
+    :raises ValueError: e.g. a ``planner_separation_margin`` no scenario can keep.
+    """
+    scenario = held_out_scenarios(config.preset, config.seed, [0])[0]
+    return [make_agent(spec, _planner_options(config)).planning_scenario(scenario)
+            for spec in config.agents if spec in OPTIMIZERS]
+
+
 def run_episode_record(config: EvaluationConfig, episode: int, spec: str) -> dict[str, Any]:
     """Fly one held-out episode with one agent; returns its JSON record."""
-    options = {"iterations": config.planner_iterations, "pop_size": config.planner_pop_size,
-               "sync": config.planner_sync,
-               "separation_margin": config.planner_separation_margin,
-               "timing": config.planner_timing, "repair_rounds": config.planner_repairs}
+    options = _planner_options(config)
     key = (spec, *options.values(), config.trust_pickle)
     if key not in _AGENTS:
         _AGENTS[key] = make_agent(spec, options, config.trust_pickle)
