@@ -64,7 +64,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         NAME, help="train shared-policy PPO (SB3 or RLlib) on the env")
     parser.add_argument("--engine", choices=ENGINES, default="sb3",
                         help="sb3: Stable-Baselines3 on the batched core; rllib: RLlib PPO on"
-                             " the PettingZoo env (the rllib extra)")
+                             " the batched core or, --route pettingzoo, the PettingZoo env"
+                             " (the rllib extra)")
     add_train_flags(parser)
     parser.add_argument("--ray-address", default=None,
                         help="rllib only: an existing Ray cluster (default: start a local"

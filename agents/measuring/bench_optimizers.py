@@ -13,7 +13,7 @@ Problems
 ``"path"``: the paper's 4-UAV path cost, as the cost of **one UAV's path**, the unit every
 algorithm optimises in the paper protocol (one population per UAV, the others held
 fixed). Precisely: the scenario ``make_config("paper").sample(np.random.default_rng(0))``,
-:class:`~baselines.problem.PathProblem` on it, and the cost of UAV 0's candidates
+:class:`~baselines.planning.problem.PathProblem` on it, and the cost of UAV 0's candidates
 ``problem.cost(0, X, v_mid, others)`` flown at ``v_mid = scenario.limits.v_mid``, with
 separation against UAVs 1-3 flying their straight-line paths at ``v_mid``
 (``others = [(problem.decode(j, problem.straight_line(j)[None])[0], v_mid) for j in

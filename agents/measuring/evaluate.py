@@ -5,7 +5,7 @@ Every agent flies the same held-out scenarios (episode ``k`` is
 and windows for everyone) in the PettingZoo env, acting deterministically (the random
 agent is seeded per episode). Results are appended one JSON line per (episode, agent) to
 ``DIR/episodes.jsonl`` as they finish and resume (or extend to more episodes) like
-``uav-tw reproduce`` (:mod:`baselines.sweep`; the file's identity also holds a fingerprint
+``uav-tw reproduce`` (:mod:`baselines.runs.sweep`; the file's identity also holds a fingerprint
 of every ``ppo=DIR``/``rllib=DIR`` model). Agent specs: ``straight``, ``random``, an
 optimiser name (``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a
 :class:`~agents.acting.planner_agent.PlannerAgent`), ``ppo=DIR`` (a
@@ -334,7 +334,7 @@ def run_evaluation(config: EvaluationConfig, out: str | Path, *, workers: int | 
                    ray_address: str | None = None) -> list[dict[str, Any]]:
     """Run (or resume, or extend to more episodes) the evaluation into ``out``; returns
     every record (:func:`evaluation_sweep`; ``backend`` and ``ray_address`` as in
-    :func:`baselines.experiment.run_experiment`)."""
+    :func:`baselines.paper.experiment.run_experiment`)."""
     return run_resumable(Path(out), evaluation_sweep(config), _task, workers=workers,
                          progress=progress, label="episodes",
                          map_tasks=backend_map(backend, _task, ray_address, workers))
