@@ -614,8 +614,9 @@ def test_a_pickled_core_keeps_its_views_and_loads_new_scenarios_as_the_original(
 
 
 def test_a_core_pickled_before_the_start_block_loads():
-    """A pickle of session 7's core holds the start arrays and no ``_start_state``: it
-    loads with the block rebuilt from them, the same as a reset makes it."""
+    """A pickle of a core from before commit edff51e holds the start arrays and no
+    ``_start_state``: it loads with the block rebuilt from them, the same as a reset makes
+    it."""
     from uav_timewindow_env import BatchedEnv, make_config
 
     env = BatchedEnv([make_config("paper").sample(np.random.default_rng(i)) for i in range(2)])

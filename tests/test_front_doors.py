@@ -42,12 +42,15 @@ def test_every_cli_case_works_or_is_one_line_and_writes_nothing():
     assert "works" in outcomes and any(o.startswith("uav-tw ") for o in outcomes)
 
 
-@pytest.mark.xfail(strict=True, reason="check_actions (batched.py) shows the array's repr")
-def test_batched_actions_of_the_wrong_shape_are_one_line():
+@pytest.mark.parametrize("actions", [np.zeros((4, 3)), np.zeros((2, 4, 3)),
+                                     np.full((1, 4, 3), "a"), np.full((3, 4, 3), "a"),
+                                     [[object()] * 3] * 4])
+def test_batched_actions_of_the_wrong_shape_or_kind_are_one_line(actions):
+    """The fuzz (seed 5) found numpy's multi-line repr of the given array in the message."""
     batch = BatchedEnv([make_config("paper").sample(np.random.default_rng(0))])
     batch.reset()
-    with pytest.raises(ValueError) as err:
-        batch.step(np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="^actions must") as err:
+        batch.step(actions)
     assert "\n" not in str(err.value)
 
 

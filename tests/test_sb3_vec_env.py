@@ -182,8 +182,8 @@ def test_the_supersuit_route_runs_ppo_to_the_end_of_episodes():
 def test_set_state_rebinds_the_views_and_takes_a_state_saved_before_the_start_block():
     """set_state keeps the core's limit columns and start arrays views of their blocks
     (a restored copy beside the block went stale at the next scenario with another
-    max_steps), and a state saved without ``core._start_state`` (session 7's format,
-    in checkpoints of runs to resume) continues as the full state does."""
+    max_steps), and a state saved without ``core._start_state`` (the format before commit
+    edff51e, in checkpoints of runs to resume) continues as the full state does."""
     from uav_timewindow_env import kernels
 
     cfg = make_config("random", n_uavs=4)

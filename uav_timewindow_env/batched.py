@@ -46,14 +46,16 @@ def check_actions(actions: object, shape: tuple[int, ...], name: str = "actions"
     try:
         raw = np.asarray(actions)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be numeric, got {actions!r}") from exc
+        shown = " ".join(repr(actions).split())  # one line, whatever the object's repr
+        raise ValueError(f"{name} must be numeric, got {shown[:200]}") from exc
     if raw.dtype.kind not in "biuf":
-        shown = f": {actions!r}" if raw.size <= 12 else f" of shape {raw.shape}"
+        shown = f": {raw.tolist()!r}" if raw.size <= 12 else f" of shape {raw.shape}"
         raise ValueError(f"{name} must be numeric (real floats or integers), got dtype"
                          f" {raw.dtype}{shown}")
     a = raw.astype(np.float64, copy=False)
     if a.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {a.shape}: {actions!r}")
+        shown = f": {a.tolist()}" if a.size <= 12 else ""  # one line, never an array's repr
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}{shown}")
     finite = np.isfinite(a)
     if not finite.all():
         where = tuple(int(i) for i in np.argwhere(~finite)[0])

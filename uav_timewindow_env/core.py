@@ -234,7 +234,7 @@ class BatchedCore:
         return state
 
     def __setstate__(self, state: dict) -> None:
-        if "_start_state" not in state:  # pickled before the start block (session 7)
+        if "_start_state" not in state:  # pickled before the start block (edff51e)
             state = {**state, "_start_state": start_block(
                 state["start_psi"], state["start_speed"], state["start_clearance"],
                 state["start_goal_dist"])}

@@ -136,7 +136,7 @@ class UAVVecEnv(VecEnv):
         core = self.batch.core
         arrays = dict(state["arrays"])
         if "core._start_state" not in arrays and "core.start_psi" in arrays:
-            # saved before the core kept its start arrays as one block (session 7)
+            # saved before the core kept its start arrays as one block (before edff51e)
             arrays["core._start_state"] = start_block(*(
                 arrays[f"core.start_{n}"] for n in ("psi", "speed", "clearance", "goal_dist")))
         mine = self.get_state()["arrays"]
