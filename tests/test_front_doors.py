@@ -49,7 +49,7 @@ def test_batched_actions_of_the_wrong_shape_or_kind_are_one_line(actions):
     """The fuzz (seed 5) found numpy's multi-line repr of the given array in the message."""
     batch = BatchedEnv([make_config("paper").sample(np.random.default_rng(0))])
     batch.reset()
-    with pytest.raises(ValueError, match="^actions must") as err:
+    with pytest.raises(ValueError, match=r"^actions must") as err:
         batch.step(actions)
     assert "\n" not in str(err.value)
 
