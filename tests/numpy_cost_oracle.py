@@ -2,7 +2,9 @@
 the oracle of ``tests/test_cost_kernels.py``.
 
 This is ``PathProblem.evaluate`` as it was in numpy (the terms, the pruning, the penalty
-scheme of ``baselines/planning/problem.py``'s docstring), written as functions of a
+scheme of ``baselines/planning/problem.py``'s docstring), and the joint protocol's
+separation between a candidate's own paths as ``PathProblem.joint_terms`` computed it
+(:func:`joint_separations`), written as functions of a
 :class:`~baselines.planning.problem.PathProblem` (``self``): only tests import it.
 """
 
@@ -12,9 +14,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from baselines.planning.problem import _BLOCK, _MARGIN, PathCost, PathProblem, Traffic
+from baselines.planning.problem import (
+    _BLOCK,
+    _MARGIN,
+    PathCost,
+    PathProblem,
+    Traffic,
+    path_positions,
+)
 
-__all__ = ["evaluate"]
+__all__ = ["evaluate", "joint_separations"]
 
 
 def evaluate(
@@ -189,6 +198,46 @@ def _separation(self: PathProblem, uav, pts, seg, seg_len, speed, mile, others) 
     # sum each candidate's deficits in (j, k) order, as one pass over (N, J, K) would
     order = np.argsort((c_n * n_j + c_j) * (nb * bsz) + c_k, kind="stable")
     return np.bincount(c_n[order], weights=deficit[order], minlength=n)
+
+
+
+def joint_separations(self: PathProblem, x: np.ndarray) -> np.ndarray:
+    """``(U, N)`` separation term of each UAV of ``N`` joint candidates ``(N, U * dim)``
+    (``cost_kernels.joint_separations``): each UAV at its on-time speed, against the
+    other UAVs' paths of the same candidate, all sampled at ``k * time_step`` until the
+    last arrival; a sample counts while both fly and not both are within the waiver
+    radius of their own slots, with the deficit ``d_safe - d`` where ``d^2 < d_safe^2``.
+    Each UAV's deficits are summed one by one in (other UAV, sample) order (a
+    cumulative sum), the order of the kernel's loop, so the two agree to the bit."""
+    x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+    d = self.dim
+    n_u = self.n_uavs
+    scen = self.scenario
+    pts = [self.decode(i, x[:, i * d:(i + 1) * d]) for i in range(n_u)]
+    miles = [np.sqrt((np.diff(p, axis=1) ** 2).sum(-1)).sum(-1) for p in pts]
+    speeds = [self.on_time_speed(i, m) for i, m in enumerate(miles)]
+    ends = [m / v for m, v in zip(miles, speeds, strict=True)]
+    times = np.arange(0.0, float(np.max(ends)) + self.time_step, self.time_step)
+    pos = [path_positions(p, v, times) for p, v in zip(pts, speeds, strict=True)]
+    waive = scen.separation_waiver_radius
+    near = [((q - scen.goals[i]) ** 2).sum(-1) <= waive**2 for i, q in enumerate(pos)]
+    flying = [times <= e[:, None] for e in ends]
+    safe = scen.limits.safe_distance
+    deficits = {}  # (i, j) -> (N, K), the same for (j, i)
+    for i in range(n_u):
+        for j in range(i + 1, n_u):
+            diff = pos[i] - pos[j]
+            d2 = (diff * diff).sum(-1)
+            count = flying[i] & flying[j] & (d2 < safe * safe)
+            if waive > 0:
+                count &= ~(near[i] & near[j])
+            deficits[i, j] = deficits[j, i] = np.where(count, safe - np.sqrt(d2), 0.0)
+    sep = np.zeros((n_u, x.shape[0]))
+    for i in range(n_u):
+        row = np.concatenate([deficits[i, j] for j in range(n_u) if j != i], axis=1)
+        if row.shape[1]:
+            sep[i] = np.cumsum(row, axis=1)[:, -1]
+    return sep
 
 
 

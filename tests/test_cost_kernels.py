@@ -107,6 +107,49 @@ def test_on_time_speeds_pairs_and_the_joint_protocol_equal_the_numpy_cost(monkey
     assert_terms_equal(got, oracle.evaluate(problem, 1, x, None, pairs), "pairs")
 
 
+@pytest.mark.parametrize("waiver", [0.0, 15.0])
+@pytest.mark.parametrize("seed", [0, 5])
+def test_the_joint_separation_equals_the_numpy_oracle_on_random_candidates(seed, waiver):
+    """``PathProblem.joint_terms``'s separation (``cost_kernels.joint_separations``)
+    against ``oracle.joint_separations``, to the bit: the same samples, positions and
+    tests, each UAV's deficits summed in the same order. 100 candidates near the straight
+    lines (many close pairs) and 100 uniform in the box; the waiver of 15 m exempts
+    some of the close samples."""
+    s = make_config("paper").sample(np.random.default_rng(seed))
+    s = dataclasses.replace(s, separation_waiver_radius=waiver)
+    p = PathProblem(s)
+    rng = np.random.default_rng(seed + 50)
+    base = np.concatenate([p.straight_line(i) for i in range(p.n_uavs)])
+    lo, hi = np.tile(p.lower, p.n_uavs), np.tile(p.upper, p.n_uavs)
+    x = np.concatenate([np.clip(base + rng.normal(0, 6.0, (100, base.size)), lo, hi),
+                        rng.uniform(lo, hi, (100, base.size))])
+    want = oracle.joint_separations(p, x)
+    terms = p.joint_terms(x)
+    np.testing.assert_array_equal(np.stack([t.separation for t in terms]), want)
+    assert (want > 0).sum() >= 20
+    unwaived = oracle.joint_separations(
+        PathProblem(dataclasses.replace(s, separation_waiver_radius=0.0)), x)
+    assert (want < unwaived).any() == (waiver > 0)
+    # every other term is the UAV's own evaluate call, the separation added to its total
+    d = p.dim
+    for i, t in enumerate(terms):
+        alone = p.evaluate(i, x[:, i * d:(i + 1) * d])
+        for name in TERMS:
+            if name not in ("separation", "total"):
+                np.testing.assert_array_equal(getattr(t, name), getattr(alone, name))
+        np.testing.assert_array_equal(t.total, alone.total + p.penalties.separation * want[i])
+
+
+def test_bad_joint_candidates():
+    p = PathProblem(make_config("paper").sample(np.random.default_rng(0)))
+    x = np.concatenate([p.straight_line(i) for i in range(p.n_uavs)])[None]
+    with pytest.raises(ValueError, match="must have 48 entries"):
+        p.joint_terms(x[:, :-1])
+    x[0, 3] = np.nan
+    with pytest.raises(ValueError, match="joint decision vectors must be finite, got"):
+        p.joint_terms(x)
+
+
 # one multi-UAV call against a traffic close to every UAV; prints its terms
 CALL = """
 import json, sys

@@ -171,6 +171,30 @@ def test_separation_counts_time_crossing_paths_apart_in_time_do_not_meet():
     assert apart.separation[0] == 0.0
 
 
+def test_joint_separation_between_a_candidates_own_paths_head_on():
+    # UAVs 0 and 1 fly the head-on paths above, UAV 2 a parallel path 40 away; each path
+    # is 80 long and its window centred where 80 - R at speed 2 arrives
+    s = scenario([[10, 50, 10], [90, 52, 10], [10, 90, 50]],
+                 [[90, 50, 10], [10, 52, 10], [90, 90, 50]])
+    centre = (80.0 - s.arrival_radius) / 2.0
+    s = dataclasses.replace(s, windows=np.tile([centre - 1.0, centre + 1.0], (3, 1)))
+    p = PathProblem(s, n_waypoints=1)
+    x = np.array([[50, 50, 10, 50, 52, 10, 50, 90, 50]], dtype=float)
+    terms = p.joint_terms(x)
+    expected = 0.0
+    for k in range(0, 81):  # t = 0, 0.5, ..., 40 (all fly 80 at speed 2)
+        t = 0.5 * k
+        expected += max(0.0, 4.0 - math.hypot((10 + 2 * t) - (90 - 2 * t), 2.0))
+    assert expected > 0
+    sep = [t.separation[0] for t in terms]
+    assert sep == pytest.approx([expected, expected, 0.0])  # a pair counts for both
+    alone = [p.evaluate(i, x[:, 3 * i:3 * i + 3]) for i in range(3)]
+    w = p.penalties.separation
+    for t, a, e in zip(terms, alone, [expected, expected, 0.0], strict=True):
+        assert t.total[0] == pytest.approx(a.total[0] + w * e)
+    assert p.joint_cost(x)[0] == pytest.approx(sum(t.total[0] for t in terms))
+
+
 def test_path_positions_interpolates_by_arc_length():
     pts = np.array([[[0, 0, 0], [10, 0, 0], [10, 10, 0]]], dtype=float)
     pos = path_positions(pts, np.array([2.0]), np.array([0.0, 2.5, 5.0, 7.5, 100.0]))

@@ -2,11 +2,13 @@
 
 Its spec is :mod:`baselines.planning.problem`'s docstring (the cost terms, the pruning and the
 penalty scheme); :meth:`PathProblem.evaluate <baselines.planning.problem.PathProblem.evaluate>`
-validates the input and calls :func:`path_costs` once per call, for every row at once.
-This module is the only copy of that arithmetic in the package;
-``tests/numpy_cost_oracle.py`` keeps the numpy version it replaced and
-``tests/test_cost_kernels.py`` holds the two to 1e-12 on recorded calls of every
-optimiser (on x86-64 with FMA they agree to the bit, see below).
+validates the input and calls :func:`path_costs` once per call, for every row at once;
+``PathProblem.joint_terms`` calls :func:`joint_separations` for the separation of joint
+candidates. This module is the only copy of that arithmetic in the package;
+``tests/numpy_cost_oracle.py`` keeps the numpy versions it replaced and
+``tests/test_cost_kernels.py`` holds ``path_costs`` to them to 1e-12 on recorded calls of
+every optimiser (on x86-64 with FMA they agree to the bit, see below) and
+``joint_separations`` to the bit on random joint candidates.
 
 Conventions as in :mod:`uav_timewindow_env.kernels` (whose Eq 1 kernel,
 ``terrain_height``, these reuse), each kernel made by
@@ -44,8 +46,8 @@ from ..optimizers.numpy_kernels import maximum as _max
 from ..optimizers.numpy_kernels import minimum as _min
 from ..optimizers.numpy_kernels import row_sum as _row_sum
 
-__all__ = ["CONSTRAINT_TERMS", "LIMITS", "TERMS", "on_time_speeds", "path_costs",
-           "path_positions"]
+__all__ = ["CONSTRAINT_TERMS", "LIMITS", "TERMS", "joint_separations", "on_time_speeds",
+           "path_costs", "path_positions"]
 
 # the rows of path_costs's output, one line a row (see uav_timewindow_env.layouts)
 _terms = Rows()
@@ -605,3 +607,80 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
         for k in range(T_TERRAIN, T_TOTAL):
             total += weights[k - T_TERRAIN] * out[k, r]
         out[T_TOTAL, r] = total
+
+
+@kernel
+def joint_separations(x, starts, goals, windows, lim, out):
+    """Eqs 7-9 term of every UAV of ``N`` joint candidates, each UAV flying its path at
+    its on-time speed, separated from the other UAVs' paths of the same candidate: for
+    each row, those paths are the traffic (sampled at ``k * time_step``, owned by their
+    UAVs) and each UAV's term is :func:`_row_separation` against it, so a pair's deficits
+    count for both UAVs of the pair. Filter 1 (:func:`_start_gaps`) is not used (every
+    block passes it); the coarse and the exact filter 2 and the summation order are the
+    shared-traffic term's.
+
+    :param x: ``(N, U * 3 W)`` joint decision vectors (UAV ``u``'s waypoints in columns
+        ``u * 3 W`` to ``(u + 1) * 3 W``), finite.
+    :param starts: ``(U, 3)``; ``goals`` ``(U, 3)``; ``windows`` ``(U, 2)``.
+    :param lim: ``(len(LIMITS),)`` the scalars of :data:`LIMITS` (rows ``LIM_*``).
+    :param out: ``(U, N)`` the terms.
+    """
+    n = x.shape[0]
+    n_u = starts.shape[0]
+    d = x.shape[1] // n_u
+    s = d // 3 + 1
+    v_min, v_max = lim[LIM_V_MIN], lim[LIM_V_MAX]
+    radius_r = lim[LIM_ARRIVAL_RADIUS]
+    step = lim[LIM_TIME_STEP]
+    # every row's paths, lengths, on-time speeds and arrival times
+    pts = np.empty((n, n_u, s + 1, 3))
+    seg = np.empty((n, n_u, s, 3))
+    seg_len = np.empty((n, n_u, s))
+    horiz = np.empty(s)
+    mile = np.empty((n, n_u))
+    speed = np.empty((n, n_u))
+    ends = np.empty((n, n_u))
+    n_k = np.empty(n, dtype=np.intp)
+    k_top = 1
+    for r in range(n):
+        t_top = 0.0
+        for u in range(n_u):
+            _polyline(x[:, u * d:(u + 1) * d], r, u, starts, goals, pts[r, u], seg[r, u],
+                      seg_len[r, u], horiz)
+            mile[r, u] = _row_sum(seg_len[r, u], s)
+            speed[r, u] = on_time_speed(_max(mile[r, u] - radius_r, 0.0), windows[u, 0],
+                                        windows[u, 1], v_min, v_max)
+            ends[r, u] = mile[r, u] / speed[r, u]
+            t_top = max(t_top, ends[r, u])
+        # the samples k * time_step up to two past the row's last arrival
+        n_k[r] = int(t_top / step) + 3
+        k_top = max(k_top, n_k[r])
+    times = np.arange(k_top) * step
+    positions = np.empty((n_u, k_top, 3))
+    step_move = np.empty(n_u)
+    owners = np.arange(n_u)
+    nb_top = -(-k_top // BLOCK)
+    passing = np.empty((n_u, n_u, nb_top), dtype=np.intp)
+    for b in range(nb_top):
+        passing[:, :, b] = b
+    n_pass = np.empty((n_u, n_u), dtype=np.intp)
+    cum = np.empty(s)
+    div = np.empty(s)
+    inv = np.empty(s)
+    own = np.empty(3)
+    for r in range(n):
+        k_r = n_k[r]
+        row_times = times[:k_r]
+        flights = positions[:, :k_r]
+        path_positions(pts[r], speed[r], row_times, flights)
+        for u in range(n_u):
+            top = 0.0
+            for k in range(k_r - 1):
+                top = _max(top, math.sqrt(_dist2(flights[u, k + 1], flights[u, k])))
+            step_move[u] = top
+        n_pass[:, :] = -(-k_r // BLOCK)
+        for u in range(n_u):
+            out[u, r] = _row_separation(u, pts[r, u], seg[r, u], seg_len[r, u], mile[r, u],
+                                        speed[r, u], goals, lim, row_times, flights,
+                                        ends[r], goals, step_move, owners, passing, n_pass,
+                                        cum, div, inv, own)

@@ -55,6 +55,12 @@ are computed and their deficits summed in the plain order (per candidate: other 
 time). The other UAVs' sampled flights are cached per path and speed, and the last few
 traffics whole (:meth:`PathProblem.traffic`).
 
+**Joint candidates** (:meth:`PathProblem.joint_terms`, the ``joint`` protocol): each UAV
+flies at its on-time speed and its traffic is the other UAVs' paths of the same
+candidate; one kernel call scores all rows
+(:func:`baselines.planning.cost_kernels.joint_separations`) with the same filters (2)
+and (3) and summation order (filter 1 is not used), so a pair's deficits count for both.
+
 **Several UAVs in one call.** ``evaluate`` takes one UAV index per row and a
 :class:`Traffic` whose flights name their owners; each row is then scored exactly as a
 call of its own UAV against the flights it does not own (test:
@@ -348,7 +354,13 @@ class PathProblem:
         """Cost terms of every UAV for ``N`` joint candidates ``(N, U * dim)``.
 
         Each UAV flies at its on-time speed; separation is between the candidate's own
-        paths, each pair's deficit counted for both UAVs of the pair.
+        paths, each pair's deficit counted for both UAVs of the pair: each row's other
+        paths are that row's traffic (:func:`.cost_kernels.joint_separations`, the same
+        stages as the separation term of :meth:`evaluate`; its numpy oracle is
+        ``tests/numpy_cost_oracle.py``). Every other term is :meth:`evaluate`'s.
+
+        :param x: ``(N, U * dim)`` joint decision vectors (UAV ``i``'s in columns
+            ``i * dim`` to ``(i + 1) * dim``), finite.
         """
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         d = self.dim
@@ -356,29 +368,16 @@ class PathProblem:
             raise ValueError(
                 f"joint decision vectors must have {d * self.n_uavs} entries, got {x.shape}"
             )
+        if not np.isfinite(x).all():
+            raise ValueError("joint decision vectors must be finite, got "
+                             f"{x[~np.isfinite(x).all(axis=1)][0].tolist()!r}")
         terms = [self.evaluate(i, x[:, i * d:(i + 1) * d]) for i in range(self.n_uavs)]
         if self.n_uavs < 2:
             return terms
         scen = self.scenario
-        pts = [self.decode(i, x[:, i * d:(i + 1) * d]) for i in range(self.n_uavs)]
-        speeds = [self.on_time_speed(i, t.mile) for i, t in enumerate(terms)]
-        ends = [t.mile / v for t, v in zip(terms, speeds, strict=True)]
-        times = np.arange(0.0, float(np.max(ends)) + self.time_step, self.time_step)
-        pos = [path_positions(p, v, times) for p, v in zip(pts, speeds, strict=True)]
-        waive = scen.separation_waiver_radius
-        near = [((q - scen.goals[i]) ** 2).sum(-1) <= waive**2 for i, q in enumerate(pos)]
-        flying = [times <= e[:, None] for e in ends]
-        sep = [np.zeros(x.shape[0]) for _ in range(self.n_uavs)]
-        for i in range(self.n_uavs):
-            for j in range(i + 1, self.n_uavs):
-                diff = pos[i] - pos[j]
-                dist = np.sqrt((diff * diff).sum(-1))
-                both = flying[i] & flying[j]
-                if waive > 0:
-                    both &= ~(near[i] & near[j])
-                deficit = (np.maximum(scen.limits.safe_distance - dist, 0.0) * both).sum(-1)
-                sep[i] += deficit
-                sep[j] += deficit
+        sep = np.empty((self.n_uavs, x.shape[0]))
+        cost_kernels.joint_separations(np.ascontiguousarray(x), scen.starts, scen.goals,
+                                       scen.windows, self._limits, sep)
         w = self.penalties.separation
         for t, extra in zip(terms, sep, strict=True):
             t.separation = extra
