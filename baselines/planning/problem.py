@@ -396,7 +396,8 @@ class PathProblem:
         s = self.scenario
         lo, hi = s.windows[uav].T
         mile, lo, hi = np.broadcast_arrays(np.asarray(mile, dtype=np.float64), lo, hi)
-        flat = [np.ascontiguousarray(a).reshape(-1) for a in (mile, lo, hi)]
+        # copies: numba warns on reading the flags of a broadcast view
+        flat = [np.array(a, dtype=np.float64).reshape(-1) for a in (mile, lo, hi)]
         out = np.empty(flat[0].shape)
         cost_kernels.on_time_speeds(*flat, float(s.arrival_radius), float(s.limits.v_min),
                                     float(s.limits.v_max), out)
