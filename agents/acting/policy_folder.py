@@ -192,14 +192,25 @@ def _box(d: Any, name: str, path: Path):
         raise ValueError(f"{path}: {name} is not a box space ({exc})") from None
 
 
+def read_format_json(path: Path, fmt: str) -> dict[str, Any]:
+    """The JSON object in ``path`` whose ``"format"`` is ``fmt`` (a policy folder's
+    description file: ``policy.json`` here, ``rllib_policy.json`` for RLlib).
+
+    :raises ValueError: the file is unreadable, not JSON, not an object or of another
+        format, in one line naming it.
+    """
+    try:
+        found = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not readable JSON ({str(exc).splitlines()[0]})") from None
+    if not isinstance(found, dict) or found.get("format") != fmt:
+        raise ValueError(f"{path}: format must be {fmt!r}")
+    return found
+
+
 def _read_meta(folder: Path) -> dict[str, Any]:
     path = folder / "policy.json"
-    try:
-        meta = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: not readable JSON ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise ValueError(f"{path}: format must be {FORMAT!r}")
+    meta = read_format_json(path, FORMAT)
     for key in ("learning_rate", "clip_range", "clip_obs", "clip_reward", "epsilon", "gamma"):
         v = meta.get(key)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (

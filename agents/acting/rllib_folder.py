@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from .policy_folder import UnsafePolicyError, _box, _box_json, write_atomic
+from .policy_folder import UnsafePolicyError, _box, _box_json, read_format_json, write_atomic
 
 __all__ = [
     "FILTER_FILE",
@@ -152,12 +152,7 @@ def check_rllib_folder(path: str | Path, trust_pickle: bool = False) -> tuple[st
 
 def _read_spec(root: Path) -> dict[str, Any]:
     path = root / SPEC_FILE
-    try:
-        spec = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: not readable JSON ({str(exc).splitlines()[0]})") from None
-    if not isinstance(spec, dict) or spec.get("format") != FORMAT:
-        raise ValueError(f"{path}: format must be {FORMAT!r}")
+    spec = read_format_json(path, FORMAT)
     if spec.get("module_class") != MODULE_CLASS:
         raise ValueError(f"{path}: module_class must be {MODULE_CLASS!r}, got"
                          f" {spec.get('module_class')!r}")
