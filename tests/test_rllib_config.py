@@ -36,12 +36,12 @@ SETTINGS = [
     ("--kl-coeff", "0.5", lambda c: c.kl_coeff, 0.2),
     ("--vf-clip-param", "inf", lambda c: c.vf_clip_param, 10.0),
     ("--grad-clip", "0.5", lambda c: (c.grad_clip, c.grad_clip_by), (None, "global_norm")),
-    ("--vf-share-layers", "true", lambda c: c.rl_module_spec.model_config["vf_share_layers"],
+    ("--vf-share-layers", None, lambda c: c.rl_module_spec.model_config["vf_share_layers"],
      False),
     ("--reward-scaling", "return_std", _pieces, ["SharedMeanStdFilter"]),
     ("--normalize-observations", "false", _pieces, ["SharedMeanStdFilter"]),
     ("--normalize-actions", "false", lambda c: c.normalize_actions, True),
-    ("--clip-actions", "true", lambda c: c.clip_actions, False),
+    ("--clip-actions", None, lambda c: c.clip_actions, False),
     ("--route", "pettingzoo", _runner, "BatchedEnvRunner"),
 ]
 CHANGED = {"--learning-rate": 5e-5, "--gae-lambda": 1.0, "--use-kl-loss": False,
@@ -71,8 +71,8 @@ def _captured(monkeypatch, tmp_path, extra):
 def test_each_ablation_flag_reaches_rllibs_config(monkeypatch, tmp_path, flag, value, read,
                                                   default):
     assert read(_captured(monkeypatch, tmp_path, []).algorithm_config()) == default
-    assert read(_captured(monkeypatch, tmp_path, [flag, value]).algorithm_config()) == (
-        CHANGED[flag])
+    given = [flag] if value is None else [flag, value]  # a field False by default: a switch
+    assert read(_captured(monkeypatch, tmp_path, given).algorithm_config()) == CHANGED[flag]
 
 
 def test_bad_settings_are_refused_with_one_line(capsys):
