@@ -108,22 +108,20 @@ def fly_policy_episodes(agent: Any, scenarios: Sequence, trajectory: bool = Fals
     agent.check_size(env.obs_size)
     obs = env.reset()
     actions = np.zeros((core.n_envs, core.n_uavs, 3), dtype=np.float32)
-    trail = [core.pos.copy()]
-    lengths = np.zeros(core.n_envs, dtype=np.int64)
+    trail = [core.pos.copy()]  # with trajectory: the positions after reset and each step
+    lengths = np.zeros(core.n_envs, dtype=np.int64)  # with trajectory: steps flown
     seconds = 0.0
-    steps = 0
     while True:
         live = core.flying
         if not live.any():
             break
-        lengths[live.any(axis=1)] = steps + 1
         start = time.perf_counter()
         actions[live] = agent.act_array(obs[live])
         seconds += time.perf_counter() - start
         actions[~live] = 0.0
         obs = env.step(actions).obs
-        steps += 1
         if trajectory:
+            lengths[live.any(axis=1)] = len(trail)
             trail.append(core.pos.copy())
     arrived = core.status == STATUS_NAMES.index("arrived")
     fitness = core.fitness
