@@ -267,10 +267,13 @@ def test_train_flags_of_the_other_engine_are_refused(tmp_path, capsys):
     assert not out.exists()
 
 
-def test_shared_train_flags_mean_the_same_for_both_engines():
-    """A flag both engines take has one default: the two configs agree on it."""
+def test_shared_train_flags_take_each_engines_default():
+    """A flag both engines take is one flag; where the engines' defaults differ, the help
+    names both and each engine's config gets its own default unless the flag is given."""
+    import argparse
     import dataclasses
 
+    from agents.cli.train import add_train_flags, check
     from agents.training.rllib_ppo import RLlibTrainConfig
 
     sb3 = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
@@ -278,7 +281,24 @@ def test_shared_train_flags_mean_the_same_for_both_engines():
     shared = set(sb3) & set(rllib)
     assert {"preset", "total_steps", "batch_size", "n_epochs", "learning_rate", "gamma",
             "seed", "net_arch", "checkpoint_every"} <= shared
-    assert {k: sb3[k] for k in shared} == {k: rllib[k] for k in shared}
+    differ = sorted(k for k in shared if sb3[k] != rllib[k])
+    assert differ, "the engines share every default: this test no longer tests anything"
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--engine", default="sb3")
+    parser.add_argument("--ray-address", default=None)
+    add_train_flags(parser)
+    helps = {a.dest: a.help for a in parser._actions}
+    for name in differ:
+        assert f"default: sb3 {sb3[name]}, rllib {rllib[name]}" in helps[name].replace(
+            "(", "").replace(")", ""), helps[name]
+    for engine, cls, defaults in (("sb3", TrainConfig, sb3),
+                                  ("rllib", RLlibTrainConfig, rllib)):
+        config = check(parser.parse_args(["--engine", engine]))
+        assert isinstance(config, cls)
+        assert {k: getattr(config, k) for k in differ} == {k: defaults[k] for k in differ}
+        flag = "--" + differ[0].replace("_", "-")
+        given = check(parser.parse_args(["--engine", engine, flag, "7"]))
+        assert getattr(given, differ[0]) == 7
 
 
 @pytest.mark.parametrize(
@@ -303,7 +323,7 @@ def test_linear_schedule_anneals_to_zero_and_constant_stays():
     sched = cfg.learning_rate_schedule()
     assert isinstance(sched, LinearSchedule)
     assert sched(1.0) == 3e-4 and sched(0.5) == 1.5e-4 and sched(0.0) == 0.0
-    assert TrainConfig().learning_rate_schedule() == 3e-4  # the default
+    assert TrainConfig().learning_rate_schedule() == TrainConfig.learning_rate  # constant
     with pytest.raises(ValueError, match="lr_schedule must be one of"):
         TrainConfig(lr_schedule="cosine")
 
@@ -326,3 +346,38 @@ def test_train_refuses_a_bad_reward_flag_at_the_cli(tmp_path, capsys):
     assert main(["train", "--reward", "window=-1", "--out", str(out)]) == 2
     assert "reward weight window must be finite and >= 0" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_log_std_init_reaches_sb3(tmp_path):
+    import torch
+
+    from agents.training.ppo import _build_model
+
+    for value in (0.0, -0.5):
+        config = TrainConfig(n_scenarios=2, n_steps=8, batch_size=16, log_std_init=value)
+        _, _, model = _build_model(config, tmp_path)
+        assert torch.equal(model.policy.log_std.detach(), torch.full((3,), value))
+    for bad in (float("nan"), float("inf"), 3.0, True, "x"):
+        with pytest.raises(ValueError, match="log_std_init must be a number in"):
+            TrainConfig(log_std_init=bad)
+
+
+def test_training_curves_read_the_held_out_evaluations_from_tb(trained, tmp_path, capsys):
+    from agents.measuring.training_curves import Curve, first_reaching, main, read_curve
+
+    curve = read_curve(trained)
+    assert curve.steps == [512, 1024]  # TINY evaluates every 512 steps
+    assert all(0.0 <= v <= 1.0 for v in curve.values)
+    assert curve.seconds == sorted(curve.seconds) and curve.seconds[0] >= 0.0
+    hand = Curve(trained, [10, 20, 30], [1.0, 2.0, 3.0], [0.5, 0.9, 0.95])
+    assert first_reaching(hand, 0.9) == (20, 2.0)
+    assert first_reaching(hand, 0.96) is None
+    out = tmp_path / "curves.png"
+    assert main(["--out", str(out), f"tiny={trained}", f"tiny={trained}"]) == 0
+    assert out.stat().st_size > 10_000
+    assert "tiny (" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["--out", str(out), "no-label"])
+    with pytest.raises(SystemExit):
+        main(["--out", str(out), f"x={tmp_path}"])  # no tb/ there
+    assert "no TensorBoard event file" in capsys.readouterr().err

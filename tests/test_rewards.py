@@ -175,6 +175,36 @@ def test_separation_part_head_on(make_scenario, make_env, same_actions):
     assert parts_of(infos, "uav_0")["progress"] == pytest.approx(1.0, abs=1e-12)
 
 
+def test_separation_margin_starts_the_penalty_before_the_constraint(make_scenario, make_env,
+                                                                      same_actions):
+    """Two UAVs flying side by side 5 apart (d_safe = 4): no penalty without a margin;
+    with m = 0.5 it starts at D = 6: -w (6 - 5) / 6 per step, and a head-on pass at 2
+    costs -w (6 - 2) / 6; the violation the infos report is measured from d_safe."""
+    side = make_scenario([[20.0, 40.0, 50.0], [20.0, 45.0, 50.0]],
+                         [[90.0, 40.0, 50.0], [90.0, 45.0, 50.0]], headings=[0.0, 0.0])
+    head_on = make_scenario(
+        [[40.0, 49.0, 50.0], [60.0, 51.0, 50.0]], [[95.0, 49.0, 50.0], [5.0, 51.0, 50.0]],
+        headings=[0.0, math.pi], speeds=[3.0, 3.0])
+    for margin, want_side, want_pass in ((0.0, 0.0, -3.0 * (4.0 - 2.0) / 4.0),
+                                         (0.5, -3.0 * (6.0 - 5.0) / 6.0,
+                                          -3.0 * (6.0 - 2.0) / 6.0)):
+        w = RewardWeights(separation=3.0, shaping_gamma=1.0, separation_margin=margin)
+        env, _, _ = make_env(side, reward=w)
+        for _ in range(3):
+            _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+            assert infos["uav_0"]["min_separation"] == pytest.approx(5.0, abs=1e-9)
+            for agent in ("uav_0", "uav_1"):
+                assert parts_of(infos, agent)["separation"] == pytest.approx(want_side,
+                                                                             abs=1e-12)
+        env, _, _ = make_env(head_on, reward=w)
+        for _ in range(4):
+            _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
+        assert infos["uav_0"]["min_separation"] == pytest.approx(2.0, abs=1e-9)
+        assert parts_of(infos)["separation"] == pytest.approx(want_pass, abs=1e-9)
+    with pytest.raises(ValueError, match="separation_margin"):
+        RewardWeights(separation_margin=-0.1)
+
+
 # ------------------------------------------------------------------ crash and arrival
 
 

@@ -91,6 +91,7 @@ from .layouts import (
     S_PATH_LENGTH,
     S_PSI,
     S_SPEED,
+    W_SEPARATION_MARGIN,
     W_SHAPING_GAMMA,
     W_TIME_SCALE,
     W_WINDOW_BONUS,
@@ -1074,7 +1075,7 @@ def reward_parts(flags, floats, state, eta_prev, failed_before, time, windows, l
         inv_step = 1.0 / (limits[L_V_MAX, b, 0] * t_dt)
         inv_tau = 1.0 / (weights[W_TIME_SCALE] * t_dt)
         lim_h = limits[L_MIN_HEIGHT, b, 0]
-        lim_s = limits[L_SAFE_DISTANCE, b, 0]
+        lim_s = limits[L_SAFE_DISTANCE, b, 0] * (1.0 + weights[W_SEPARATION_MARGIN])
         # the team potential on the offsets from each UAV's own window centre
         off_prev = off_prev_rows[b]
         off_new = off_new_rows[b]

@@ -113,6 +113,7 @@ _weights = Rows(first=N_PARTS)  # rows 0 ... N_PARTS - 1: each part's weight
 W_WINDOW_BONUS = _weights.row("window_bonus")
 W_TIME_SCALE = _weights.row("time_scale")
 W_SHAPING_GAMMA = _weights.row("shaping_gamma")
+W_SEPARATION_MARGIN = _weights.row("separation_margin")
 WEIGHTS = (*REWARD_PARTS, *_weights.names)
 
 # ---------------------------------------------------------------------- a step's output

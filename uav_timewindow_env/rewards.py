@@ -12,8 +12,11 @@ time_scale * dt``, ``g = shaping_gamma``; a potential ``Phi`` is paid as
   (Eqs 10-11, ``oil = K mile``);
 - ``clearance``: ``-w min(1, max(0, H_min - h) / H_min)`` for the height ``h`` above the
   terrain (Eq 6; 0 when ``H_min = 0``; capped at 1, the crash itself is ``crash``);
-- ``separation``: ``-w min(1, max(0, d_safe - s) / d_safe)`` for the closest approach ``s``
-  to any other UAV during the step (Eqs 7-9);
+- ``separation``: ``-w min(1, max(0, D - s) / D)`` for the closest approach ``s`` to any
+  other UAV during the step, ``D = (1 + m) d_safe`` with ``m = separation_margin`` (Eqs
+  7-9 with ``m = 0``; a margin ``m > 0`` starts the penalty before the constraint breaks,
+  so that a policy keeps a buffer: without one, a near miss of a few percent costs a few
+  percent of ``w`` per step, less than a policy gains by cutting the corner);
 - ``crash``: ``-w`` once, on a terrain crash, a collision or leaving the box;
 - ``arrival``: ``+w`` once, on arrival at the slot;
 - ``window``: potential ``Phi_w = -w e / tau`` plus ``window_bonus`` once on an arrival
@@ -114,6 +117,9 @@ class RewardWeights:
         plain differences.
     :param window_target: what the window potential measures the timing error from:
         ``"centre"`` (``t_c``) or ``"window"`` (``[lo, hi]``, 0 inside).
+    :param separation_margin: ``m``: the separation penalty starts at a closest approach
+        of ``(1 + m) d_safe`` (0: at ``d_safe``, Eqs 7-9); what counts as a violation
+        (``metrics``, the episode records) stays ``d_safe``.
     :param window_estimate: which arrival time the window potential judges while a UAV
         flies: ``"reachable"`` the interval ``[t + r / v_max, t + r / v_min]`` of arrival
         times a straight flight at an admissible speed can still reach (independent of
@@ -131,6 +137,7 @@ class RewardWeights:
     sync: float = 1.0
     time_scale: float = 10.0
     shaping_gamma: float = 0.99
+    separation_margin: float = 0.0
     window_target: str = "centre"
     window_estimate: str = "reachable"
 

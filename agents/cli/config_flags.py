@@ -63,13 +63,16 @@ def add_flag(
     types: Mapping[str, object] | None = None,
     note: str = "",
     suppress: bool = False,
+    shown: str | None = None,
 ) -> None:
     """Add the flag of field ``name`` (see :func:`add_config_flags`); ``note`` goes before
     the default in the help (``sb3 only; ``); ``suppress`` leaves the field out of the
-    namespace unless the flag is given."""
+    namespace unless the flag is given; ``shown`` is the help's default where it is not
+    ``default`` alone (``sb3 3, rllib 5``: ``default`` then sets only the flag's type)."""
     if isinstance(default, tuple):
         text += "; comma-separated"
-    help_text = f"{text} ({note}default: {show(default)})".replace("%", "%%")
+    shown = show(default) if shown is None else shown
+    help_text = f"{text} ({note}default: {shown})".replace("%", "%%")
     kwargs: dict = {"dest": name, "help": help_text,
                     "default": argparse.SUPPRESS if suppress else default}
     if default is False:

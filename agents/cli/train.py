@@ -10,7 +10,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from .arg_types import non_negative_int
+from .arg_types import non_negative_int, show
 from .config_flags import add_flag, config_from_args, config_helps
 from .errors import CommandError
 
@@ -31,32 +31,35 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per field of :class:`agents.training.ppo.TrainConfig` (``--engine sb3``) and
     of :class:`agents.training.rllib_ppo.RLlibTrainConfig` (``--engine rllib``), the help
     from their docstrings. A field both have (those of
-    :class:`agents.training.ppo_settings.PPOSettings`, one default each; a subclass
-    overriding one is refused) is one shared flag; a flag of one engine only is left out
-    of the namespace unless given (so :func:`run` can refuse it for the other engine)."""
+    :class:`agents.training.ppo_settings.PPOSettings`) is one shared flag; where the two
+    engines' defaults differ (a subclass overrides the field, e.g. ``n_epochs``), the help
+    names both and the field is left out of the namespace unless given, so that each
+    engine's config takes its own default. A flag of one engine only is left out of the
+    namespace unless given too (so :func:`run` can refuse it for the other engine)."""
     from uav_timewindow_env.scenario import PRESETS
 
     from ..training.ppo import LR_SCHEDULES
     from ..training.rllib_ppo import REWARD_SCALINGS, ROUTES
 
     engines = _configs()
-    seen: dict[str, tuple[object, list[str], str]] = {}
+    seen: dict[str, tuple[dict[str, object], str]] = {}
     for engine, cls in engines.items():
         helps = config_helps(cls)
         for f in dataclasses.fields(cls):
-            if f.name in seen:
-                if seen[f.name][0] != f.default:  # one flag cannot have two defaults
-                    raise RuntimeError(f"train configs disagree on the default of {f.name}")
-                seen[f.name][1].append(engine)
-            else:
-                seen[f.name] = (f.default, [engine], helps.get(f.name, ""))
-    for name, (default, owners, text) in seen.items():
+            defaults, _ = seen.setdefault(f.name, ({}, helps.get(f.name, "")))
+            defaults[engine] = f.default
+    for name, (defaults, text) in seen.items():
+        owners = list(defaults)
         only = len(owners) != len(engines)
-        add_flag(parser, name, default, text,
+        first = defaults[owners[0]]
+        differ = len({repr(v) for v in defaults.values()}) > 1
+        add_flag(parser, name, first, text,
                  choices={"preset": PRESETS, "lr_schedule": LR_SCHEDULES, "route": ROUTES,
                           "reward_scaling": REWARD_SCALINGS},
                  types={"num_env_runners": non_negative_int},
-                 note=f"{owners[0]} only; " if only else "", suppress=only)
+                 note=f"{owners[0]} only; " if only else "", suppress=only or differ,
+                 shown=", ".join(f"{e} {show(v)}" for e, v in defaults.items())
+                 if differ else None)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

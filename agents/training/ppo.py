@@ -77,6 +77,10 @@ class TrainConfig(PPOSettings):
     :param clip_range: PPO clipping.
     :param ent_coef: entropy bonus.
     :param net_arch: hidden layer sizes of the policy and value MLPs.
+    :param log_std_init: the policy's initial log standard deviation of its Gaussian
+        actions (SB3's ``log_std_init``; the actions' range is ``[-1, 1]``, so 0, SB3's
+        default, starts at a standard deviation as wide as the whole range; -0.5 starts at
+        0.61).
     :param lr_schedule: ``linear`` (the step size falls linearly from ``learning_rate``
         to 0 over ``total_steps``, annealing as CleanRL's PPO does) or ``constant``.
     :param reward: overrides of the env's :class:`~uav_timewindow_env.RewardWeights` as
@@ -95,8 +99,12 @@ class TrainConfig(PPOSettings):
     :param torch_threads: ``torch.set_num_threads`` (1 is fastest for small MLPs here).
     """
 
-    n_scenarios: int = 16
-    n_steps: int = 256
+    total_steps: int = 3_000_000
+    n_epochs: int = 3
+    learning_rate: float = 5e-4
+    n_scenarios: int = 64
+    n_steps: int = 64
+    log_std_init: float = -0.5
     lr_schedule: str = "constant"
     reward: str = ""
     normalize_reward: bool = True
@@ -120,6 +128,9 @@ class TrainConfig(PPOSettings):
         m = self.checkpoint_minutes
         if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0 < m < math.inf:
             raise ValueError(f"checkpoint_minutes must be a finite number > 0, got {m!r}")
+        s = self.log_std_init
+        if isinstance(s, bool) or not isinstance(s, (int, float)) or not -20 <= s <= 2:
+            raise ValueError(f"log_std_init must be a number in [-20, 2], got {s!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got"
                              f" {self.lr_schedule!r}")
@@ -312,7 +323,8 @@ def _build_model(config: TrainConfig, out: Path):
         gamma=config.gamma,
         gae_lambda=config.gae_lambda, clip_range=config.clip_range,
         ent_coef=config.ent_coef, seed=config.seed, device="cpu",
-        policy_kwargs={"net_arch": list(config.net_arch)},
+        policy_kwargs={"net_arch": list(config.net_arch),
+                       "log_std_init": config.log_std_init},
         tensorboard_log=str(out / "tb"), verbose=0,
     )
     return raw, venv, model

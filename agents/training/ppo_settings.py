@@ -18,8 +18,10 @@ _JSON_NAMES = {int: "integer", float: "number", str: "string", bool: "true or fa
 @dataclass(frozen=True)
 class PPOSettings:
     """Base of the frozen dataclasses of PPO settings: the fields both engines have, with
-    one default each (each subclass documents them in its own words and adds its own
-    fields). Subclasses call :meth:`_validate` from ``__post_init__``.
+    a default each that a subclass may override where its engine learns best with
+    another (the SB3 trainer's ``total_steps``, ``n_epochs`` and ``learning_rate``); each
+    subclass documents them in its own words and adds its own fields. Subclasses call
+    :meth:`_validate` from ``__post_init__``.
 
     ``resume_may_change`` names the fields a ``--resume`` may give other values than the
     stored run (they do not change the learning problem); every other field must match.
