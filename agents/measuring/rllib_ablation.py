@@ -4,7 +4,9 @@
 default ``--engine rllib`` config (the ``baseline`` row) and, for every entry of
 :data:`VARIANTS`, the same config with that one change, all on the tuning seed
 (``--seed``, default 0) for ``--steps`` agent-steps each; then flies each trained policy
-on the held-out scenarios (``--eval-seeds``, default 2024 and 99, ``--episodes`` each) and
+on the tuning scenarios (``--eval-seeds``, default 1,000,003, the SB3 trainer's own
+evaluation seed: an ablation chooses settings, so it never reads the reporting seeds 2024
+and 99, which measure the chosen defaults afterwards; ``--episodes`` each) and
 writes ``ablation.md`` and ``ablation.json``: per row the change, the on-time success with
 its 95% Wilson interval per held-out seed, the share of UAVs inside their window, the last
 logged mean episode return and the training wall time.
@@ -28,7 +30,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-__all__ = ["VARIANTS", "ablation_markdown", "main", "run_ablation"]
+__all__ = ["TUNING_SEED", "VARIANTS", "ablation_markdown", "main", "run_ablation"]
+
+#: the held-out seed the rows are compared on: the SB3 trainer's evaluation seed
+#: (``TrainConfig.eval_seed``), disjoint from the reporting seeds 2024 and 99.
+TUNING_SEED = 1_000_003
 
 #: row name -> the fields of :class:`~agents.training.rllib_ppo.RLlibTrainConfig` it
 #: changes from the default config (``baseline``: none).
@@ -55,7 +61,7 @@ def _last_return(run: Path) -> float:
 
 
 def run_ablation(out: str | Path, total_steps: int = 5_000_000, seed: int = 0,
-                 eval_seeds: tuple[int, ...] = (2024, 99), episodes: int = 100,
+                 eval_seeds: tuple[int, ...] = (TUNING_SEED,), episodes: int = 100,
                  rows: tuple[str, ...] | None = None, workers: int | None = None,
                  progress: bool = True, base=None) -> list[dict[str, Any]]:
     """Train and evaluate every row of :data:`VARIANTS` (or ``rows``) into ``out``
@@ -136,15 +142,16 @@ def _write(out: Path, results: list[dict[str, Any]], eval_seeds: tuple[int, ...]
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m agents.measuring.rllib_ablation",
-        description="RLlib PPO settings, each changed alone: train on the tuning seed,"
-                    " evaluate on held-out seeds, write ablation.md")
+        description="RLlib PPO settings, each changed alone: train on a training seed,"
+                    " evaluate on the tuning seed, write ablation.md")
     parser.add_argument("--out", type=Path, default=Path("runs/rllib_ablation"),
                         help="output folder (resumed)")
     parser.add_argument("--steps", type=int, default=5_000_000,
                         help="agent-steps per row (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="training (tuning) seed")
-    parser.add_argument("--eval-seeds", default="2024,99",
-                        help="held-out seeds, comma-separated (default: %(default)s)")
+    parser.add_argument("--eval-seeds", default=str(TUNING_SEED),
+                        help="evaluation seeds, comma-separated (default: %(default)s, the tuning"
+                             " seed)")
     parser.add_argument("--episodes", type=int, default=100,
                         help="held-out episodes per seed (default: %(default)s)")
     parser.add_argument("--rows", default=",".join(VARIANTS),
