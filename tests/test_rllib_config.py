@@ -32,24 +32,26 @@ def _runner(config) -> str:
 SETTINGS = [
     ("--learning-rate", "5e-05", lambda c: c.lr, 3e-4),
     ("--gae-lambda", "1.0", lambda c: c.lambda_, 0.95),
-    ("--use-kl-loss", "false", lambda c: c.use_kl_loss, True),
+    ("--use-kl-loss", None, lambda c: c.use_kl_loss, False),
     ("--kl-coeff", "0.5", lambda c: c.kl_coeff, 0.2),
-    ("--vf-clip-param", "inf", lambda c: c.vf_clip_param, 10.0),
-    ("--grad-clip", "0.5", lambda c: (c.grad_clip, c.grad_clip_by), (None, "global_norm")),
+    ("--vf-clip-param", "10", lambda c: c.vf_clip_param, math.inf),
+    ("--grad-clip", "0", lambda c: (c.grad_clip, c.grad_clip_by), (0.5, "global_norm")),
     ("--vf-share-layers", None, lambda c: c.rl_module_spec.model_config["vf_share_layers"],
      False),
-    ("--reward-scaling", "return_std", _pieces, ["SharedMeanStdFilter"]),
-    ("--normalize-observations", "false", _pieces, ["SharedMeanStdFilter"]),
+    ("--reward-scaling", "none", _pieces, ["SharedMeanStdFilter", "ReturnScaler"]),
+    ("--normalize-observations", "false", _pieces, ["SharedMeanStdFilter", "ReturnScaler"]),
     ("--normalize-actions", "false", lambda c: c.normalize_actions, True),
     ("--clip-actions", None, lambda c: c.clip_actions, False),
+    ("--num-envs-per-env-runner", "16", lambda c: c.num_envs_per_env_runner, 64),
     ("--route", "pettingzoo", _runner, "BatchedEnvRunner"),
 ]
-CHANGED = {"--learning-rate": 5e-5, "--gae-lambda": 1.0, "--use-kl-loss": False,
-           "--kl-coeff": 0.5, "--vf-clip-param": math.inf,
-           "--grad-clip": (0.5, "global_norm"), "--vf-share-layers": True,
-           "--reward-scaling": ["SharedMeanStdFilter", "ReturnScaler"],
-           "--normalize-observations": [], "--normalize-actions": False,
-           "--clip-actions": True, "--route": "MultiAgentEnvRunner"}
+CHANGED = {"--learning-rate": 5e-5, "--gae-lambda": 1.0, "--use-kl-loss": True,
+           "--kl-coeff": 0.5, "--vf-clip-param": 10.0,
+           "--grad-clip": (None, "global_norm"), "--vf-share-layers": True,
+           "--reward-scaling": ["SharedMeanStdFilter"],
+           "--normalize-observations": ["ReturnScaler"], "--normalize-actions": False,
+           "--clip-actions": True, "--num-envs-per-env-runner": 16,
+           "--route": "MultiAgentEnvRunner"}
 
 
 def _captured(monkeypatch, tmp_path, extra):

@@ -14,9 +14,11 @@ logged mean episode return and the training wall time.
 Every row trains into ``OUT/<row>/`` and evaluates into ``OUT/<row>/eval_<seed>/``; a row
 whose training finished (``checkpoint/`` written) is not trained again, so a stopped
 ablation goes on where it stopped (a row stopped half-way resumes from its last
-checkpoint). The variants move one setting from RLlib's value toward the SB3 recipe that
-learns (or, where our default already is SB3's, back to RLlib's), as
-docs/training.md's "What made the window learnable" did for SB3.
+checkpoint). The defaults are the SB3 recipe (no KL loss, no value clipping, gradient
+clipping at 0.5, rewards scaled by the return's std, 64 scenarios a runner); each variant
+moves one setting back to RLlib's own default (``rllib_defaults``: all of those at once,
+the ``--engine rllib`` defaults before 2026-12-22), as docs/training.md's "What made the
+window learnable" did for SB3.
 """
 
 from __future__ import annotations
@@ -42,15 +44,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "baseline": {},
     "lr_rllib_5e-5": {"learning_rate": 5e-5},
     "lambda_rllib_1.0": {"gae_lambda": 1.0},
-    "no_kl_loss": {"use_kl_loss": False},
-    "no_vf_clip": {"vf_clip_param": float("inf")},
-    "grad_clip_0.5": {"grad_clip": 0.5},
+    "kl_loss_rllib": {"use_kl_loss": True},
+    "vf_clip_rllib_10": {"vf_clip_param": 10.0},
+    "no_grad_clip_rllib": {"grad_clip": 0.0},
     "vf_share_layers": {"vf_share_layers": True},
-    "reward_return_std": {"reward_scaling": "return_std"},
+    "no_reward_scaling_rllib": {"reward_scaling": "none"},
     "clip_actions": {"normalize_actions": False, "clip_actions": True},
-    "scenarios_64": {"num_envs_per_env_runner": 64},  # faster sampling (docs/cluster.md)
-    "sb3_recipe": {"use_kl_loss": False, "vf_clip_param": float("inf"), "grad_clip": 0.5,
-                   "reward_scaling": "return_std"},
+    "scenarios_16": {"num_envs_per_env_runner": 16},  # slower sampling (docs/cluster.md)
+    "rllib_defaults": {"use_kl_loss": True, "vf_clip_param": 10.0, "grad_clip": 0.0,
+                       "reward_scaling": "none", "num_envs_per_env_runner": 16},
 }
 
 

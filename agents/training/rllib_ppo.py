@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import shutil
 import sys
@@ -97,9 +98,10 @@ _FILTER_PATHS = (("env_runner", "env_to_module_connector", "SharedMeanStdFilter"
 ROUTES = ("batched", "pettingzoo")
 """``route``: the batched core through :class:`~agents.training.rllib_batched.BatchedEnvRunner`,
 or the PettingZoo env through RLlib's multi-agent env runner."""
-REWARD_SCALINGS = ("none", "return_std")
+REWARD_SCALINGS = ("auto", "none", "return_std")
 """``reward_scaling``: raw rewards, or divided by the running std of the discounted return
-(:mod:`agents.training.rllib_reward_norm`)."""
+(:mod:`agents.training.rllib_reward_norm`); ``auto`` is ``return_std`` on the batched route
+and ``none`` on the pettingzoo route (which has no scaler)."""
 
 
 @dataclass(frozen=True)
@@ -137,7 +139,9 @@ class RLlibTrainConfig(PPOSettings):
     :param vf_share_layers: one MLP for the policy and the value function
         (DefaultModelConfig.vf_share_layers; SB3's MlpPolicy: separate).
     :param reward_scaling: none, or return_std: rewards divided by the running std of the
-        discounted return, clipped to +-10, as SB3's VecNormalize (batched route only).
+        discounted return, clipped to +-10, as SB3's VecNormalize (batched route only);
+        auto: return_std on the batched route, none on pettingzoo (the stored config
+        holds the one chosen).
     :param normalize_observations: observations through one running mean/std filter of
         all UAVs (as SB3's VecNormalize).
     :param normalize_actions: RLlib's normalize_actions: the sample is unsquashed into the
@@ -148,14 +152,14 @@ class RLlibTrainConfig(PPOSettings):
 
     train_batch_size: int = 16_384
     num_env_runners: int = 0
-    num_envs_per_env_runner: int = 16
+    num_envs_per_env_runner: int = 64
     route: str = "batched"
-    use_kl_loss: bool = True
+    use_kl_loss: bool = False
     kl_coeff: float = 0.2
-    vf_clip_param: float = 10.0
-    grad_clip: float = 0.0
+    vf_clip_param: float = math.inf
+    grad_clip: float = 0.5
     vf_share_layers: bool = False
-    reward_scaling: str = "none"
+    reward_scaling: str = "auto"
     normalize_observations: bool = True
     normalize_actions: bool = True
     clip_actions: bool = False
@@ -171,6 +175,9 @@ class RLlibTrainConfig(PPOSettings):
         if self.reward_scaling not in REWARD_SCALINGS:
             raise ValueError(f"reward_scaling must be one of {REWARD_SCALINGS}, got"
                              f" {self.reward_scaling!r}")
+        if self.reward_scaling == "auto":
+            object.__setattr__(self, "reward_scaling",
+                               "return_std" if self.route == "batched" else "none")
         if self.reward_scaling != "none" and self.route != "batched":
             raise ValueError(f"reward_scaling={self.reward_scaling!r} needs route='batched',"
                              f" got route={self.route!r}")
