@@ -26,6 +26,7 @@ from uav_timewindow_env.core import (
     BatchedCore,
     StepEvents,
 )
+from uav_timewindow_env.kernels import NEAREST
 from uav_timewindow_env.observations import LOOKAHEAD, NEIGHBOUR_FEATURES, ROUTE, observation_size
 from uav_timewindow_env.rewards import RewardWeights
 from uav_timewindow_env.scenario import Scenario
@@ -307,7 +308,7 @@ def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
     out[..., 21] = need.max(-1)
     if k:
         b_idx = np.arange(b)[:, None, None]
-        nb = core.neighbours  # (B, U, K)
+        nb, nb_valid = nearest_table(core)  # (B, U, K)
         vel = core.speed[..., None] * direction
         nbr = np.empty((b, u, k, NEIGHBOUR_FEATURES))
         nbr[..., 0:3] = (pos[b_idx, nb] - pos[:, :, None, :]) / extent[:, :, None, :]
@@ -315,12 +316,35 @@ def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
             2.0 * core.v_max[..., None, None]
         )
         nbr[..., 6] = eta_err[b_idx, nb]
-        flag = _STATUS_FLAG[core.status[b_idx, nb]] * core.neighbour_valid
+        flag = _STATUS_FLAG[core.status[b_idx, nb]] * nb_valid
         nbr[..., 7] = flag
         nbr *= (flag > 0)[..., None]
         out[..., _OWN_SIZE:] = nbr.reshape(b, u, k * NEIGHBOUR_FEATURES)
     np.clip(out, -1.0, 1.0, out=out)
     return out.astype(np.float32)
+
+
+def nearest_table(core: BatchedCore) -> tuple[np.ndarray, np.ndarray]:
+    """The core's neighbour table with its ``NEAREST`` entries filled (nearest-neighbour
+    sensing, written for this oracle with an argsort, not the kernel's selection): each
+    UAV's entries, in order, get the other UAVs in the air sorted by squared distance
+    (ties by index); an entry left over points at the UAV itself, marked not valid."""
+    nb = core.neighbours.copy()
+    valid = core.neighbour_valid.copy()
+    near = nb == NEAREST
+    m = int(near[0, 0].sum()) if nb.size else 0
+    if m == 0:
+        return nb, valid
+    _b, u = core.n_envs, core.n_uavs
+    diff = core.pos[:, None, :, :] - core.pos[:, :, None, :]  # [b, i, j] = p_j - p_i
+    d = (diff * diff).sum(-1)
+    air = (core.status == FLYING) | (core.status == TIMEOUT)
+    d = np.where(air[:, None, :] & ~np.eye(u, dtype=bool)[None], d, np.inf)
+    order = np.argsort(d, axis=2, kind="stable")[..., :m]
+    found = np.isfinite(np.take_along_axis(d, order, axis=2))
+    nb[near] = np.where(found, order, np.arange(u)[None, :, None]).reshape(-1)
+    valid[near] = found.reshape(-1)
+    return nb, valid
 
 
 # observation flag of a neighbour by status code: flying 1, arrived 0.5, failed 0,

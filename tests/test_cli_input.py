@@ -68,7 +68,7 @@ def test_help_shows_defaults_as_typed():
     assert "(default: gwo,wpa,pso,afsa,ga)" in " ".join(text.split())
     assert "(default: 20)" in text
     train = " ".join(dict(PARSERS)["uav-tw train"].format_help().split())
-    assert "--preset {paper,random}" in train and "--lr-schedule {constant,linear}" in train
+    assert "--task {paper,random,staggered," in train and "--lr-schedule {constant,linear}" in train
     assert "(default: 128,128)" in train
 
 

@@ -161,6 +161,21 @@ CROWDED = U.make_config(
 )
 
 
+SWARM8 = U.make_config("swarm8")
+EDGE6 = U.make_config("random", n_uavs=6, start_layout="edge", nearest=5, n_peaks=3)
+
+
+@pytest.mark.parametrize("config", [SWARM8, EDGE6], ids=["swarm8", "edge6_nearest5"])
+@pytest.mark.parametrize("seed", range(3))
+def test_nearest_neighbour_episodes(config, seed):
+    # nearest-neighbour sensing: the kernel's selection against the oracle's argsort, as
+    # UAVs arrive, fail and drop out of the nearest (B = 1 and B = 33)
+    for n_envs in (1, 33):
+        counts = fly([config], n_envs, U.RewardWeights(), seed=300 + seed, n_steps=120,
+                     noise=0.4)
+        assert counts["arrived"] + counts["crashed"] + counts["collided"] > 0, counts
+
+
 @pytest.mark.parametrize("weights", list(WEIGHTS))
 def test_batch_257_mixed_scenarios(weights):
     counts = fly([PAPER, RANDOM, STAGGERED, WAIVED, CROWDED], 257, WEIGHTS[weights],

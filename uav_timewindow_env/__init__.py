@@ -1,9 +1,11 @@
 """uav_timewindow_env: multi-UAV path planning with arrival time windows.
 
 A native PettingZoo ``ParallelEnv`` (:func:`parallel_env`), a centralised Gymnasium view
-registered as ``uav_timewindow_env/UAVTimeWindow-v0``, and the batched numpy core both
-stand on (:class:`BatchedEnv`). Implements the problem of "Path Planning with Time Windows
-for Multiple UAVs Based on Gray Wolf Algorithm" (Biomimetics 2022, 7(4), 225).
+registered as ``uav_timewindow_env/UAVTimeWindow-v0`` (the ``paper`` task; each task of
+:data:`TASKS` also as :func:`gym_id`, e.g. ``uav_timewindow_env/UAVTimeWindow-swarm16-v0``),
+and the batched numpy core both stand on (:class:`BatchedEnv`). Implements the problem of
+"Path Planning with Time Windows for Multiple UAVs Based on Gray Wolf Algorithm"
+(Biomimetics 2022, 7(4), 225).
 
 This package imports neither torch, Stable-Baselines3 nor matplotlib at import time. Its
 compiled kernels run on one thread unless asked otherwise (:func:`set_num_threads`,
@@ -21,6 +23,7 @@ from .observations import FEATURES, estimated_arrival, feature_slice, observatio
 from .parallel import UAVTimeWindowParallelEnv
 from .rewards import REWARD_PARTS, RewardWeights
 from .scenario import PRESETS, Scenario, ScenarioConfig, UAVLimits, make_config
+from .tasks import TASKS, Task, gym_id
 from .terrain import Terrain, TerrainConfig
 from .threads import get_num_threads, set_num_threads
 from .uav_timewindow_v0 import env, parallel_env, raw_env
@@ -31,6 +34,7 @@ __all__ = [
     "PRESETS",
     "REWARD_PARTS",
     "STATUS_NAMES",
+    "TASKS",
     "BatchedCore",
     "BatchedEnv",
     "RewardWeights",
@@ -38,6 +42,7 @@ __all__ = [
     "ScenarioConfig",
     "StepEvents",
     "StepOutput",
+    "Task",
     "Terrain",
     "TerrainConfig",
     "UAVLimits",
@@ -47,6 +52,7 @@ __all__ = [
     "estimated_arrival",
     "feature_slice",
     "get_num_threads",
+    "gym_id",
     "make_config",
     "observation_size",
     "parallel_env",
@@ -61,3 +67,8 @@ GYM_ID = "uav_timewindow_env/UAVTimeWindow-v0"
 
 if GYM_ID not in gymnasium.registry:
     gymnasium.register(id=GYM_ID, entry_point="uav_timewindow_env.single_agent:UAVTimeWindowEnv")
+for _task in TASKS:
+    if gym_id(_task) not in gymnasium.registry:
+        gymnasium.register(id=gym_id(_task), kwargs={"preset": _task},
+                           entry_point="uav_timewindow_env.single_agent:UAVTimeWindowEnv")
+del _task

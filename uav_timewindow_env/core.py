@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .graph import shared_neighbour_table
-from .kernels import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, TIMEOUT
+from .kernels import ARRIVED, COLLIDED, CRASHED, FLYING, NEAREST, OUT_OF_BOUNDS, TIMEOUT
 from .layouts import (
     CORE_FLAGS,
     CORE_FLOATS,
@@ -175,7 +175,9 @@ class BatchedCore:
     slot now), ``path_length``, ``min_clearance``, ``min_separation``, ``time`` ``(B,)``,
     ``steps`` ``(B,)``. Scenario data are stored as arrays too (``goals``, ``windows``, the terrain
     ``peaks`` padded with flat peaks, the limits as ``(B, 1)`` columns, ``fitness_rate``
-    ``k + (1 - k) K`` of Eqs 10-11, the neighbour table). Each step replaces the state
+    ``k + (1 - k) K`` of Eqs 10-11, the neighbour table: the graph's neighbours, then
+    ``n_nearest`` entries :data:`~.kernels.NEAREST` that the observation fills with the
+    nearest UAVs in flight). Each step replaces the state
     arrays by new ones; the ``(B, U)`` float ones are rows of one block, which the fused
     step kernel reads (assigning one copies the block).
     """
@@ -187,7 +189,9 @@ class BatchedCore:
         self.threads = None if threads is None else check_threads(threads)
         self.n_envs = len(scenarios)
         self.n_uavs = scenarios[0].n_uavs
-        self.n_neighbours = shared_neighbour_table(scenarios[0].adjacency)[0].shape[1]
+        self.n_nearest = scenarios[0].nearest
+        self.n_neighbours = (shared_neighbour_table(scenarios[0].adjacency)[0].shape[1]
+                             + self.n_nearest)
         b, u = self.n_envs, self.n_uavs
         self.scenarios: list[Scenario] = list(scenarios)
         self._alloc_peaks(max(1, max(s.terrain.n_peaks for s in scenarios)))
@@ -238,6 +242,7 @@ class BatchedCore:
             state = {**state, "_start_state": start_block(
                 state["start_psi"], state["start_speed"], state["start_clearance"],
                 state["start_goal_dist"])}
+        state.setdefault("n_nearest", 0)  # pickled before nearest-neighbour sensing
         self.__dict__.update(state)
         self._bind_views()
 
@@ -253,6 +258,9 @@ class BatchedCore:
             if s.n_uavs != like.n_uavs:
                 raise ValueError(f"{name}[{k}] has n_uavs={s.n_uavs}, the batch has"
                                  f" n_uavs={like.n_uavs}; every slot needs the same count")
+            if s.nearest != like.nearest:
+                raise ValueError(f"{name}[{k}] has nearest={s.nearest}, the batch has"
+                                 f" nearest={like.nearest}; every slot needs the same count")
             if s.adjacency is not like.adjacency:
                 d = shared_neighbour_table(s.adjacency)[0].shape[1]
                 if d != degree:
@@ -326,13 +334,16 @@ class BatchedCore:
         self.windows[i] = s.windows
         self._limits[:, i, 0] = limit_column(s)
         nbr, valid = shared_neighbour_table(s.adjacency)
-        if nbr.shape[1] != self.n_neighbours:
+        degree = self.n_neighbours - self.n_nearest
+        if nbr.shape[1] != degree or s.nearest != self.n_nearest:
             raise ValueError(
-                f"scenario graph has largest out-degree {nbr.shape[1]}, this core was built"
-                f" for {self.n_neighbours}"
+                f"scenario graph has largest out-degree {nbr.shape[1]} and nearest="
+                f"{s.nearest}, this core was built for {degree} and {self.n_nearest}"
             )
-        self.neighbours[i] = nbr
-        self.neighbour_valid[i] = valid
+        self.neighbours[i, :, :degree] = nbr
+        self.neighbour_valid[i, :, :degree] = valid
+        self.neighbours[i, :, degree:] = NEAREST  # filled by the observation kernel
+        self.neighbour_valid[i, :, degree:] = True
         self.starts[i] = s.starts
         start = self._start_state[:, i]
         start[S_PSI] = s.start_headings
@@ -450,6 +461,7 @@ class CoreRows:
         self.n_envs = int(rows.size)
         self.n_uavs = core.n_uavs
         self.n_neighbours = core.n_neighbours
+        self.n_nearest = core.n_nearest
         self.threads = core.threads
 
     def __getattr__(self, name: str):

@@ -102,6 +102,7 @@ __all__ = [
     "CRASHED",
     "FLYING",
     "LIMITS",
+    "NEAREST",
     "NEED_MORE",
     "OUT_OF_BOUNDS",
     "PLACED",
@@ -133,6 +134,9 @@ FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = range(6)
 # observation layout (.observations.FEATURES): own features, then 8 per neighbour
 _OWN = 22
 _NEIGHBOUR = 8
+#: a neighbour-table entry that :func:`observe` fills with the next nearest UAV in flight
+#: (nearest-neighbour sensing; the graph's entries come first)
+NEAREST = -1
 
 
 def _parallel_twin(serial, name, calls=None):
@@ -843,18 +847,53 @@ def _terrain_features(b, u, pos, goals, base_height, peaks, lookahead, look_at, 
 
 
 @kernel(inline="always")
+def next_nearest(b, u, pos, status, d_after, j_after):
+    """The UAV of scenario ``b`` nearest to UAV ``u`` that is still in the air (flying
+    or timed out), other than ``u``, among those after ``(d_after, j_after)`` in the
+    order of (squared distance, index): ``(j, d)``, or ``(-1, inf)`` when none is left.
+    Called with ``(-1.0, -1)`` it gives the nearest; with the last answer, the next."""
+    x0 = pos[b, u, 0]
+    y0 = pos[b, u, 1]
+    z0 = pos[b, u, 2]
+    best_j = -1
+    best_d = math.inf
+    for j in range(status.shape[1]):
+        if j == u or not (status[b, j] == FLYING or status[b, j] == TIMEOUT):
+            continue
+        dx = pos[b, j, 0] - x0
+        dy = pos[b, j, 1] - y0
+        dz = pos[b, j, 2] - z0
+        d = dx * dx + dy * dy + dz * dz
+        if (d > d_after or (d == d_after and j > j_after)) and (
+                d < best_d or (d == best_d and j < best_j)):
+            best_j = j
+            best_d = d
+    return best_j, best_d
+
+
+@kernel(inline="always")
 def _neighbour_features(b, u, pos, status, neighbours, neighbour_valid, vel_rows,
                         eta_err_rows, span_x, span_y, span_z, two_v, out):
     """Features ``22 + 8 k ...`` of UAV ``u`` of scenario ``b``, for each neighbour slot
     ``k``: the neighbour's offset and relative velocity (``vel_rows`` ``(B, U, 3)``, over
     ``two_v = 2 v_max``), its timing error (``eta_err_rows`` ``(B, U)``) and its status
-    flag; zeros for a padding slot or a failed neighbour."""
+    flag; zeros for a padding slot or a failed neighbour. A slot whose table entry is
+    :data:`NEAREST` holds the next of ``u``'s nearest UAVs in the air
+    (:func:`next_nearest`: the first such slot the nearest, the second the next), zeros
+    when fewer are left."""
     x0 = pos[b, u, 0]
     y0 = pos[b, u, 1]
     z0 = pos[b, u, 2]
+    near_j = -1
+    near_d = -1.0
     for k in range(neighbours.shape[2]):
         j = neighbours[b, u, k]
-        flag = neighbour_flag(status[b, j]) * (1.0 if neighbour_valid[b, u, k] else 0.0)
+        valid = neighbour_valid[b, u, k]
+        if j == NEAREST:
+            near_j, near_d = next_nearest(b, u, pos, status, near_d, near_j)
+            j = u if near_j < 0 else near_j
+            valid = near_j >= 0
+        flag = neighbour_flag(status[b, j]) * (1.0 if valid else 0.0)
         keep = 1.0 if flag > 0.0 else 0.0
         at = _OWN + _NEIGHBOUR * k
         out[b, u, at + 0] = saturate((pos[b, j, 0] - x0) / span_x * keep)

@@ -149,7 +149,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._n_neighbours = shared_neighbour_table(make_adjacency(config.graph, config.n_uavs))[
             0
-        ].shape[1]
+        ].shape[1] + config.nearest
         obs_size = observation_size(self._n_neighbours)
         self.observation_spaces = {
             a: spaces.Box(-1.0, 1.0, (obs_size,), np.float32) for a in self.possible_agents
@@ -232,7 +232,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
                 f"options['scenario'] has n_uavs={scenario.n_uavs}, this env has"
                 f" {self.config.n_uavs}"
             )
-        degree = shared_neighbour_table(scenario.adjacency)[0].shape[1]
+        degree = shared_neighbour_table(scenario.adjacency)[0].shape[1] + scenario.nearest
         if degree != self._n_neighbours:
             raise ValueError(
                 f"options['scenario'] has a communication graph of largest out-degree {degree};"

@@ -47,9 +47,12 @@ safe distance          20              4           20 m between 4 UAVs convergin
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -65,6 +68,7 @@ __all__ = [
     "MAX_STEPS",
     "MAX_UAVS",
     "PRESETS",
+    "PRESET_CONFIGS",
     "SLOT_MARGIN",
     "Scenario",
     "ScenarioConfig",
@@ -75,7 +79,8 @@ __all__ = [
     "preset_argument",
 ]
 
-PRESETS = ("paper", "random")
+#: How drawn starts are placed (``ScenarioConfig.start_layout``).
+START_LAYOUTS = ("box", "edge")
 
 PAPER_STARTS = ((10.0, 10.0, 10.0), (10.0, 90.0, 10.0), (90.0, 10.0, 10.0), (90.0, 90.0, 10.0))
 PAPER_GOAL = (50.0, 50.0, 50.0)
@@ -97,10 +102,11 @@ DEFAULT_SLOT_RADIUS = 5.0
 SLOT_MARGIN = 0.01
 
 
-def _check_max_steps(max_steps: int, why: str) -> None:
-    if max_steps > MAX_STEPS:
+def _check_max_steps(max_steps: float, why: str) -> None:
+    if max_steps > MAX_STEPS:  # a derived count may be a float too large to round (inf)
+        shown = f"{math.ceil(max_steps):,}" if math.isfinite(max_steps) else "inf"
         raise ValueError(
-            f"max_steps={max_steps:,} ({why}) exceeds MAX_STEPS={MAX_STEPS:,}; use a larger"
+            f"max_steps={shown} ({why}) exceeds MAX_STEPS={MAX_STEPS:,}; use a larger"
             " dt, an earlier window or an explicit max_steps"
         )
 
@@ -117,6 +123,13 @@ def min_slot_radius(n_uavs: int, safe_distance: float, margin: float = SLOT_MARG
     if n_uavs < 2:
         return 0.0
     return (1.0 + margin) * safe_distance / (2.0 * math.sin(math.pi / n_uavs))
+
+
+def _check_nearest(nearest: int, n_uavs: int) -> None:
+    integer("nearest", nearest, 0)
+    if nearest > max(n_uavs - 1, 0):
+        raise ValueError(f"nearest must be <= n_uavs - 1 = {n_uavs - 1} (the other UAVs),"
+                         f" got {nearest}")
 
 
 def _check_fitness_weights(mile_weight: float, oil_per_mile: float) -> None:
@@ -219,6 +232,9 @@ class Scenario:
     :param common_goal: ``(3,)`` the common goal point the slots surround.
     :param mile_weight: ``k`` of Eq 10, in ``[0, 1]``.
     :param oil_per_mile: ``K`` of Eq 11 (fuel per unit of distance).
+    :param nearest: each UAV also observes its ``nearest`` closest UAVs still flying, by
+        their current distance (nearest-neighbour sensing, :mod:`.observations`), after
+        its neighbours on the communication graph; 0 (the default): the graph alone.
     """
 
     lower: np.ndarray
@@ -238,6 +254,7 @@ class Scenario:
     common_goal: np.ndarray | None = None
     mile_weight: float = 0.5
     oil_per_mile: float = 1.0
+    nearest: int = 0
 
     @property
     def fitness_rate(self) -> float:
@@ -281,6 +298,7 @@ class Scenario:
             positive("arrival_radius", self.arrival_radius)
             non_negative("separation_waiver_radius", self.separation_waiver_radius)
             _check_fitness_weights(self.mile_weight, self.oil_per_mile)
+            _check_nearest(self.nearest, n)
         except (TypeError, ValueError, OverflowError):
             return False
         if common.shape != (3,) or not kernels.scenario_fits(
@@ -297,6 +315,7 @@ class Scenario:
             set_(self, name, value)
         set_(self, "dt", float(self.dt))
         set_(self, "max_steps", int(self.max_steps))
+        set_(self, "nearest", int(self.nearest))
         return True
 
     def _checked_init(self) -> None:
@@ -334,6 +353,8 @@ class Scenario:
         positive("arrival_radius", self.arrival_radius)
         non_negative("separation_waiver_radius", self.separation_waiver_radius)
         _check_fitness_weights(self.mile_weight, self.oil_per_mile)
+        _check_nearest(self.nearest, n)
+        set_(self, "nearest", int(self.nearest))
         common = self.goals.mean(axis=0) if self.common_goal is None else self.common_goal
         set_(self, "common_goal", _array(common, "common_goal", (3,)))
         self._validate_geometry()
@@ -512,6 +533,17 @@ class ScenarioConfig:
     :param max_tries: draws allowed for random starts and goal.
     :param mile_weight: ``k`` of Eq 10.
     :param oil_per_mile: ``K`` of Eq 11.
+    :param window_gap: a landing schedule: UAV ``k``'s window opens ``k * window_gap``
+        seconds after UAV 0's (the derived or given common window shifted; with
+        ``windows`` given, added to them), so the UAVs must not arrive together. 0 (the
+        default): no shift.
+    :param nearest: nearest-neighbour sensing: each UAV also observes its ``nearest``
+        closest UAVs still flying (:class:`Scenario` ``nearest``); 0: the graph alone.
+    :param start_layout: how drawn starts (``starts=None``) are placed: ``"box"``
+        anywhere in the box shrunk by half the terrain margin, at least
+        ``min_start_goal_distance`` from the goal; ``"edge"`` around the edge of that
+        box, ``n_uavs`` points evenly spaced along its perimeter from a random phase,
+        each moved by up to a fifth of the spacing along it.
     """
 
     name: str = "custom"
@@ -536,6 +568,9 @@ class ScenarioConfig:
     max_tries: int = 1000
     mile_weight: float = 0.5
     oil_per_mile: float = 1.0
+    window_gap: float = 0.0
+    nearest: int = 0
+    start_layout: str = "box"
 
     def __post_init__(self) -> None:
         integer("n_uavs", self.n_uavs, 1)
@@ -582,15 +617,21 @@ class ScenarioConfig:
         if self.max_tries > MAX_TRIES:
             raise ValueError(f"max_tries must be <= {MAX_TRIES}, got {self.max_tries}")
         _check_fitness_weights(self.mile_weight, self.oil_per_mile)
+        non_negative("window_gap", self.window_gap)
+        _check_nearest(self.nearest, self.n_uavs)
+        if self.start_layout not in START_LAYOUTS:
+            raise ValueError(f"start_layout must be one of {START_LAYOUTS}, got"
+                             f" {self.start_layout!r}")
         if self.max_steps is None:  # the derived max_steps, where the window is known now
             if self.windows is not None:
                 hi = float(np.max(np.array(self.windows, dtype=np.float64)[:, 1]))
             else:  # a derived T* is unknown before sampling, but hi >= tol
                 hi = (self.window_center or 0.0) + self.window_tolerance
+            hi += (self.n_uavs - 1) * self.window_gap
             at_least = "" if self.windows is not None or self.window_center else "at least "
             fields = ("the windows" if self.windows is not None else "window_center +"
                       " window_tolerance" if self.window_center else "window_tolerance")
-            _check_max_steps(math.ceil(2.0 * hi / self.dt), f"derived: 2 * latest window end"
+            _check_max_steps(2.0 * hi / self.dt, f"derived: 2 * latest window end"
                              f" {at_least}{hi:g} ({fields}) / dt={self.dt:g}")
 
     @property
@@ -669,6 +710,7 @@ class ScenarioConfig:
             common_goal=goal,
             mile_weight=self.mile_weight,
             oil_per_mile=self.oil_per_mile,
+            nearest=self.nearest,
         )
 
     def _parts(self, goal: np.ndarray, starts: np.ndarray) -> tuple[Any, ...]:
@@ -689,6 +731,12 @@ class ScenarioConfig:
                 make_adjacency(self.graph, self.n_uavs), max(1, max_steps))
 
     def _windows(self, starts: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        windows = self._common_windows(starts, slots)
+        if self.window_gap:
+            windows += (self.window_gap * np.arange(self.n_uavs))[:, None]
+        return windows
+
+    def _common_windows(self, starts: np.ndarray, slots: np.ndarray) -> np.ndarray:
         if self.windows is not None:
             return np.array(self.windows, dtype=np.float64)
         t_star = self.window_center
@@ -722,6 +770,9 @@ class ScenarioConfig:
         margin = self.terrain.margin * 0.5
         lo_xy, hi_xy = lower[:2] + margin, upper[:2] - margin
         zlo, zhi = self.start_z_range
+        if self.start_layout == "edge":
+            return _edge_starts(rng, self.n_uavs, lo_xy, hi_xy, (zlo, zhi),
+                                self.limits.safe_distance)
         min_gap = 2.0 * self.limits.safe_distance
         starts: list[np.ndarray] = []
         for _ in range(self.max_tries):
@@ -742,6 +793,111 @@ class ScenarioConfig:
         return np.array(starts)
 
 
+    def to_json(self) -> dict[str, Any]:
+        """The config as plain JSON values (nested dicts, lists); the fields added with
+        the task suite (``window_gap``, ``nearest``, ``start_layout``) only where they
+        differ from their defaults, so that a stored identity written before they
+        existed (an evaluation's ``scenario_config``) still matches.
+        :meth:`from_json` reads it back."""
+        d = json.loads(json.dumps(asdict(self)))
+        for name in _TASK_FIELDS:
+            if d[name] == ScenarioConfig.__dataclass_fields__[name].default:
+                del d[name]
+        return d
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> ScenarioConfig:
+        """The config :meth:`to_json` wrote (lists back to tuples).
+
+        :raises ValueError: an unknown field, or any value the config refuses.
+        """
+        if not isinstance(data, dict):
+            raise TypeError(f"data must be a dict, got {type(data).__name__}")
+        unknown = set(data) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown ScenarioConfig field(s) {sorted(unknown)}")
+        values = {k: _tuples(v) for k, v in data.items()}
+        if isinstance(data.get("terrain"), dict):
+            values["terrain"] = TerrainConfig(**values["terrain"])
+        if isinstance(data.get("limits"), dict):
+            values["limits"] = UAVLimits(**values["limits"])
+        return cls(**values)
+
+
+#: :meth:`ScenarioConfig.to_json` leaves these out at their defaults.
+_TASK_FIELDS = ("window_gap", "nearest", "start_layout")
+
+
+def _tuples(value: Any) -> Any:
+    """Lists, nested too, as tuples (the config's fields are tuples)."""
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _tuples(v) for k, v in value.items()}
+    return value
+
+
+_EDGE_SHIFT = 0.2  # edge starts move by up to this fraction of their spacing
+
+
+def _edge_starts(rng: np.random.Generator, n: int, lo_xy: np.ndarray, hi_xy: np.ndarray,
+                 z_range: tuple[float, float], min_gap: float) -> np.ndarray:
+    """``n`` starts around the edge of the rectangle ``[lo_xy, hi_xy]``: evenly spaced
+    along its perimeter from a random phase, each moved by up to a fifth of the spacing
+    along it, at a uniform altitude in ``z_range`` (draws: the phase, then the shifts,
+    then the altitudes).
+
+    :raises ValueError: the spacing can leave two adjacent starts closer than
+        ``min_gap`` (across a corner: ``0.6 spacing / sqrt 2`` at worst).
+    """
+    w, h = hi_xy - lo_xy
+    perimeter = 2.0 * (w + h)
+    spacing = perimeter / n
+    if n > 1 and (1.0 - 2.0 * _EDGE_SHIFT) * spacing / math.sqrt(2.0) < min_gap:
+        raise ValueError(
+            f"n_uavs={n} edge starts {spacing:.2f} apart along a perimeter of"
+            f" {perimeter:g} can come closer than safe_distance={min_gap:g}; use fewer"
+            " UAVs, a smaller safe_distance or a larger box")
+    phase = rng.uniform(0.0, perimeter)
+    shift = rng.uniform(-_EDGE_SHIFT * spacing, _EDGE_SHIFT * spacing, n)
+    z = rng.uniform(z_range[0], z_range[1], n)
+    s = (phase + spacing * np.arange(n) + shift) % perimeter
+    x = np.where(s < w, lo_xy[0] + s, np.where(s < w + h, hi_xy[0], np.where(
+        s < 2 * w + h, hi_xy[0] - (s - w - h), lo_xy[0])))
+    y = np.where(s < w, lo_xy[1], np.where(s < w + h, lo_xy[1] + (s - w), np.where(
+        s < 2 * w + h, hi_xy[1], hi_xy[1] - (s - 2 * w - h))))
+    return np.stack([x, y, z], axis=1)
+
+
+def _swarm(n_uavs: int, nearest: int) -> ScenarioConfig:
+    return ScenarioConfig(name=f"swarm{n_uavs}", n_uavs=n_uavs, starts=None, goal=None,
+                          start_layout="edge", nearest=nearest)
+
+
+#: The presets by name: the recipes of the task suite (:data:`uav_timewindow_env.TASKS`
+#: gives each its description and held-out seed). ``paper`` and ``random`` are the
+#: presets as they were before the suite.
+PRESET_CONFIGS: Mapping[str, ScenarioConfig] = MappingProxyType({
+    # Section 4 of the paper
+    "paper": ScenarioConfig(name="paper"),
+    # 4 random starts, a random goal
+    "random": ScenarioConfig(name="random", n_uavs=4, starts=None, goal=None),
+    # a landing schedule: UAV k's window opens 4 k seconds after UAV 0's
+    "staggered": ScenarioConfig(name="staggered", n_uavs=6, starts=None, goal=None,
+                                window_gap=4.0),
+    # starts around the box's edge; ring neighbour and the nearest UAVs observed
+    "swarm8": _swarm(8, 3),
+    "swarm16": _swarm(16, 4),
+    "swarm32": _swarm(32, 4),
+    # fourteen taller, narrower peaks
+    "dense": ScenarioConfig(name="dense", n_uavs=4, starts=None, goal=None,
+                            terrain=TerrainConfig(n_peaks=14, height_range=(40.0, 75.0),
+                                                  spread_range=(5.0, 9.0))),
+})
+#: The preset (task) names, in order.
+PRESETS = tuple(PRESET_CONFIGS)
+
+
 def make_config(
     preset: str | ScenarioConfig = "paper",
     *,
@@ -751,10 +907,12 @@ def make_config(
 ) -> ScenarioConfig:
     """Build a :class:`ScenarioConfig` from a preset (or from another config).
 
-    :param preset: ``"paper"``: the paper's 4 UAVs at ``(10,10,10)``, ``(10,90,10)``,
-        ``(90,10,10)``, ``(90,90,10)``, common goal ``(50,50,50)``, random mountains.
-        ``"random"``: ``n_uavs`` (default 4) random starts and a random goal. A
-        :class:`ScenarioConfig` is taken as the base to override.
+    :param preset: a preset (task) name of :data:`PRESETS` (its config
+        :data:`PRESET_CONFIGS`). ``"paper"``: the paper's 4 UAVs at
+        ``(10,10,10)``, ``(10,90,10)``, ``(90,10,10)``, ``(90,90,10)``, common goal
+        ``(50,50,50)``, random mountains. ``"random"``: ``n_uavs`` (default 4) random
+        starts and a random goal. A :class:`ScenarioConfig` is taken as the base to
+        override.
     :param n_uavs: number of UAVs (not for ``paper``, which has 4).
     :param n_peaks: number of mountains (default 6).
     :param overrides: any other :class:`ScenarioConfig` field.
@@ -767,9 +925,9 @@ def make_config(
     elif preset == "paper":
         if n_uavs not in (None, 4) and "starts" not in overrides:
             raise ValueError(f"the paper preset has 4 UAVs, got n_uavs={n_uavs}; use 'random'")
-        cfg = ScenarioConfig(name="paper")
+        cfg = PRESET_CONFIGS["paper"]
     else:
-        cfg = ScenarioConfig(name="random", n_uavs=4, starts=None, goal=None)
+        cfg = PRESET_CONFIGS[preset]
     unknown = set(overrides) - set(ScenarioConfig.__dataclass_fields__)
     if unknown:
         raise ValueError(

@@ -33,12 +33,12 @@ __all__ = ["episode_record", "fly_episode", "fly_policy_episodes", "held_out_sce
 
 def held_out_scenarios(preset: str, seed: int, episodes: Sequence[int]) -> list:
     """Episode ``k``'s scenario: ``make_config(preset).sample`` from
-    ``SeedSequence([seed, k])``."""
+    ``SeedSequence([seed, k])`` (:func:`uav_timewindow_env.tasks.held_out_scenarios`; a
+    task's own held-out set is this with its ``held_out_seed``)."""
     from uav_timewindow_env import make_config
+    from uav_timewindow_env.tasks import held_out_scenarios as draw
 
-    config = make_config(preset)
-    return [config.sample(np.random.default_rng(np.random.SeedSequence([seed, k])))
-            for k in episodes]
+    return draw(make_config(preset), seed, episodes)
 
 
 class _Timed:

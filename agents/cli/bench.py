@@ -29,7 +29,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     bench = subparsers.add_parser(NAME, help="benchmarks")
     targets = bench.add_subparsers(dest="target", required=True, metavar="TARGET")
     env = targets.add_parser("env", help="env agent-steps/s next to MPE2")
-    env.add_argument("--preset", choices=PRESETS, default="paper", help="scenario preset")
+    env.add_argument("--task", "--preset", dest="preset", choices=PRESETS, default="paper",
+                     help="the task (uav_timewindow_env.TASKS; --preset: its older name)")
     env.add_argument("--seconds", type=positive_float, default=3.0,
                      help="measured time per row, over all rounds")
     env.add_argument("--rounds", type=positive_int, default=5,

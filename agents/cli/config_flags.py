@@ -14,8 +14,13 @@ from collections.abc import Iterable, Mapping
 
 from .arg_types import int_tuple, listed, non_negative_int, positive_int, show, true_or_false
 
-__all__ = ["add_config_flags", "add_flag", "add_listed_flags", "config_from_args",
+__all__ = ["TASK_FLAG", "add_config_flags", "add_flag", "add_listed_flags", "config_from_args",
            "config_helps", "flag_of"]
+
+#: The configs' ``preset`` field is the task (:data:`uav_timewindow_env.TASKS`; every task
+#: is a preset): its flag is ``--task``, and ``--preset`` the same flag's older spelling
+#: (``renames=TASK_FLAG["renames"], aliases=TASK_FLAG["aliases"]``).
+TASK_FLAG = {"renames": {"preset": "--task"}, "aliases": {"preset": ("--preset",)}}
 
 _ROLE = re.compile(r":\w+:`~?(?:[\w.]*\.)?(\w+)`")  # :class:`~a.B` -> B
 _NONE_CLAUSE = re.compile(r";\s*None [^;]*")  # "; None keeps ...": no list holds None
@@ -61,19 +66,22 @@ def add_flag(
     renames: Mapping[str, str] | None = None,
     choices: Mapping[str, tuple] | None = None,
     types: Mapping[str, object] | None = None,
+    aliases: Mapping[str, tuple[str, ...]] | None = None,
     note: str = "",
     suppress: bool = False,
 ) -> None:
     """Add the flag of field ``name`` (see :func:`add_config_flags`); ``note`` goes before
     the default in the help (``sb3 only; ``); ``suppress`` leaves the field out of the
-    namespace unless the flag is given."""
+    namespace unless the flag is given; ``aliases`` other spellings of a field's flag
+    (``{"preset": ("--preset",)}`` beside ``--task``)."""
     if isinstance(default, tuple):
         text += "; comma-separated"
     help_text = f"{text} ({note}default: {show(default)})".replace("%", "%%")
     kwargs: dict = {"dest": name, "help": help_text,
                     "default": argparse.SUPPRESS if suppress else default}
+    extra = tuple((aliases or {}).get(name, ()))
     if default is False:
-        parser.add_argument(flag_of(name, renames), action="store_true", **kwargs)
+        parser.add_argument(flag_of(name, renames), *extra, action="store_true", **kwargs)
         return
     kind, metavar = _kind(name, default)
     given = (types or {}).get(name)
@@ -84,7 +92,7 @@ def add_flag(
         kwargs["choices"] = choices[name]
     else:  # the flag's own name, not the field's, where they differ
         kwargs["metavar"] = metavar or flag[2:].upper().replace("-", "_")
-    parser.add_argument(flag, type=kind, **kwargs)
+    parser.add_argument(flag, *extra, type=kind, **kwargs)
 
 
 def add_config_flags(
@@ -97,6 +105,7 @@ def add_config_flags(
     types: Mapping[str, object] | None = None,
     defaults: Mapping[str, object] | None = None,
     helps: Mapping[str, str] | None = None,
+    aliases: Mapping[str, tuple[str, ...]] | None = None,
 ) -> list[str]:
     """Add one flag per field of ``cls`` but those in ``skip``; returns the fields added.
 
@@ -108,6 +117,7 @@ def add_config_flags(
     :param defaults: a command-line default other than the field's (e.g. fewer runs).
     :param helps: a help text other than the docstring's (where the command line means
         something more specific).
+    :param aliases: more flag names of a field (the old spelling beside a rename).
 
     A ``bool`` field whose default is ``False`` is a switch (``--trust-pickle``); one whose
     default is ``True`` takes ``BOOL``. Every help ends with ``(default: X)``.
@@ -119,7 +129,7 @@ def add_config_flags(
             continue
         add_flag(parser, f.name, (defaults or {}).get(f.name, f.default),
                  (helps or {}).get(f.name, docs.get(f.name, "")),
-                 renames=renames, choices=choices, types=types)
+                 renames=renames, choices=choices, types=types, aliases=aliases)
         added.append(f.name)
     return added
 

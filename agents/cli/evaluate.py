@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 
 from .arg_types import agent_specs, non_negative_float, non_negative_int
-from .config_flags import add_config_flags, config_from_args
+from .config_flags import TASK_FLAG, add_config_flags, config_from_args
 from .errors import CommandError
 from .extras import require
 from .sweep_flags import add_pool_flags, run_sweep
@@ -32,7 +32,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         parser, EvaluationConfig,
         choices={"preset": PRESETS, "planner_sync": SYNC_MODES, "planner_timing": TIMINGS},
         types={"agents": (agent_specs, "A,A"), "planner_repairs": non_negative_int,
-               "planner_separation_margin": non_negative_float})
+               "planner_separation_margin": non_negative_float, "seed": non_negative_int},
+        **TASK_FLAG)
     add_pool_flags(parser)
     parser.add_argument("--out", type=Path, default=Path("runs/evaluate"),
                         help="output folder (resumed when it holds the same evaluation)")

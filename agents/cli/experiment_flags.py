@@ -21,9 +21,11 @@ def _choices() -> dict[str, tuple]:
     from baselines.paper.experiment import BUDGETS, SCENARIOS
     from baselines.planner import PROTOCOLS, SYNC_MODES
     from baselines.planning.time_sync import SPEED_STARTS, SYNC_ROUNDS
+    from uav_timewindow_env.scenario import PRESETS
 
     return {"budget": BUDGETS, "protocol": PROTOCOLS, "sync": SYNC_MODES,
-            "speed_start": SPEED_STARTS, "sync_rounds": SYNC_ROUNDS, "scenario": SCENARIOS}
+            "speed_start": SPEED_STARTS, "sync_rounds": SYNC_ROUNDS, "scenario": SCENARIOS,
+            "task": PRESETS}
 
 
 _TYPES = {"algorithms": (algorithms, "A,A"), "goal_slot_radius": non_negative_float}

@@ -21,7 +21,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
     parser = subparsers.add_parser(NAME, help="fly one episode (straight-line agent) to a GIF")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="scenario seed")
-    parser.add_argument("--preset", choices=PRESETS, default="paper", help="scenario preset")
+    parser.add_argument("--task", "--preset", dest="preset", choices=PRESETS, default="paper",
+                        help="the task (uav_timewindow_env.TASKS; --preset: its older name)")
     parser.add_argument("--out", type=Path, default=Path("episode.gif"),
                         help="GIF path, ending in .gif")
     parser.add_argument("--fps", type=gif_fps, default=10.0,

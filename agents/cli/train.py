@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from .arg_types import non_negative_int
-from .config_flags import add_flag, config_from_args, config_helps
+from .config_flags import TASK_FLAG, add_flag, config_from_args, config_helps
 from .errors import CommandError
 
 __all__ = ["NAME", "add_parser", "check", "run"]
@@ -55,7 +55,7 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
         add_flag(parser, name, default, text,
                  choices={"preset": PRESETS, "lr_schedule": LR_SCHEDULES, "route": ROUTES,
                           "reward_scaling": REWARD_SCALINGS},
-                 types={"num_env_runners": non_negative_int},
+                 types={"num_env_runners": non_negative_int}, **TASK_FLAG,
                  note=f"{owners[0]} only; " if only else "", suppress=only)
 
 

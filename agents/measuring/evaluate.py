@@ -146,8 +146,10 @@ class EvaluationConfig:
     :param agents: agent specs: straight, random, gwo, wpa, pso, afsa, ga, ppo=DIR (a
         policy trained with ``uav-tw train``), rllib=DIR (``uav-tw train --engine rllib``).
     :param episodes: held-out scenarios, each flown by every agent.
-    :param seed: seed of the held-out scenarios.
-    :param preset: scenario preset (the env's ``preset=``).
+    :param seed: seed of the held-out scenarios; None (the default): the task's own
+        (``TASKS[preset].held_out_seed``: 2024 for paper and random), stored resolved.
+    :param preset: the task (a name of ``uav_timewindow_env.TASKS``, the env's
+        ``preset=``/``task=``; its flag is ``--task``, ``--preset`` the older spelling).
     :param planner_iterations: generations of the planner agents (Table 1: 100).
     :param planner_pop_size: individuals per UAV of the planner agents (Table 1: 100).
     :param planner_sync: the planners' time adjustment (:func:`baselines.planner.plan`):
@@ -174,7 +176,7 @@ class EvaluationConfig:
 
     agents: tuple[str, ...] = ("straight", "random", "gwo", "wpa", "pso", "afsa", "ga")
     episodes: int = 100
-    seed: int = 2024
+    seed: int | None = None
     preset: str = "paper"
     planner_iterations: int = 100
     planner_pop_size: int = 100
@@ -215,6 +217,12 @@ class EvaluationConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        from uav_timewindow_env import TASKS
+
+        if self.preset not in TASKS:
+            raise ValueError(f"preset must be a task of {tuple(TASKS)}, got {self.preset!r}")
+        if self.seed is None:
+            object.__setattr__(self, "seed", TASKS[self.preset].held_out_seed)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
         non_negative("planner_separation_margin", self.planner_separation_margin)
@@ -325,7 +333,7 @@ def evaluation_sweep(config: EvaluationConfig) -> Sweep:
         tasks=[(k, a) for k in range(config.episodes) for a in config.agents],
         tasks_hint=f"--episodes {config.episodes} asks for episode 0-{config.episodes - 1}"
                    f" of {', '.join(config.agents)}",
-        extra={"scenario_config": asdict(make_config(config.preset)), "models": models},
+        extra={"scenario_config": make_config(config.preset).to_json(), "models": models},
     )
 
 

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from uav_timewindow_env.scenario import make_config
+from uav_timewindow_env.scenario import PRESETS, make_config
 from uav_timewindow_env.terrain import Terrain
 
 from ..optimizers.base import check_pop_size
@@ -116,6 +116,10 @@ class ExperimentConfig:
     :param goal_slot_radius: radius of the goal slots around the common goal (0: the
         paper's literal common goal point).
     :param n_waypoints: free waypoints per UAV.
+    :param task: the task the scenarios are drawn from (a name of
+        ``uav_timewindow_env.TASKS``): ``"paper"`` (the paper's experiment, the default)
+        or another task, whose own config then sets the slots (``goal_slot_radius`` and
+        ``scenario="fixed"`` are the paper task's only).
 
     ``sync``, ``speed_start`` and ``sync_rounds`` are stored in one canonical form (so one
     reading has one identity): ``sync`` is the preset the two parts make, or ``"paper"``,
@@ -138,6 +142,7 @@ class ExperimentConfig:
     scenario: str = "fresh"
     goal_slot_radius: float = 5.0
     n_waypoints: int = 4
+    task: str = "paper"
 
     def __post_init__(self) -> None:
         for name in ("runs", "iterations", "pop_size", "evals", "n_waypoints"):
@@ -175,6 +180,12 @@ class ExperimentConfig:
         ):
             raise ValueError(f"goal_slot_radius must be a finite number >= 0, got {r!r}")
         object.__setattr__(self, "goal_slot_radius", float(r))
+        if self.task not in PRESETS:
+            raise ValueError(f"task must be one of {PRESETS}, got {self.task!r}")
+        if self.task != "paper" and (self.scenario != "fresh" or self.goal_slot_radius != 5.0):
+            raise ValueError(f"task={self.task!r} draws its own scenarios and slots; scenario="
+                             f"{self.scenario!r} and goal_slot_radius={self.goal_slot_radius:g}"
+                             " are the paper task's (leave them at fresh and 5)")
 
     @property
     def reading(self) -> tuple[str, str]:
@@ -184,12 +195,12 @@ class ExperimentConfig:
     def scenario_of(self, run: int):
         """The scenario of run ``run`` (the same for every algorithm)."""
         return scenario_for_run(self.seed, run, scenario=self.scenario,
-                                goal_slot_radius=self.goal_slot_radius)
+                                goal_slot_radius=self.goal_slot_radius, task=self.task)
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["algorithms"] = list(self.algorithms)
-        for f in _READING_FIELDS:
+        for f in (*_READING_FIELDS, "task"):
             if d[f] == ExperimentConfig.__dataclass_fields__[f].default:
                 del d[f]
         return d
@@ -210,10 +221,14 @@ def fixed_scenario(goal_slot_radius: float = 5.0):
 
 
 def scenario_for_run(seed: int, run: int, *, scenario: str = "fresh",
-                     goal_slot_radius: float = 5.0):
+                     goal_slot_radius: float = 5.0, task: str = "paper"):
     """The scenario of one run (the same for every algorithm): the ``paper`` preset with
     the given slot radius, random mountains drawn from ``SeedSequence([seed, run])``
-    (``"fresh"``) or :func:`fixed_scenario` (``"fixed"``, whatever the seed and run)."""
+    (``"fresh"``) or :func:`fixed_scenario` (``"fixed"``, whatever the seed and run).
+    Another ``task``: that task's config drawn from the same seed sequence."""
+    if task != "paper":
+        rng = np.random.default_rng(np.random.SeedSequence([seed, run]))
+        return make_config(task).sample(rng)
     if scenario == "fixed":
         return fixed_scenario(goal_slot_radius)
     if scenario != "fresh":
@@ -317,7 +332,7 @@ def run_experiment(
         tasks=[(run, alg) for run in range(config.runs) for alg in config.algorithms],
         tasks_hint=f"--runs {config.runs} asks for run 0-{config.runs - 1} of"
                    f" {', '.join(config.algorithms)}",
-        extra={"scenario_config": asdict(make_config("paper"))},
+        extra={"scenario_config": make_config(config.task).to_json()},
     )
     return run_resumable(Path(out), sweep, _task, workers=workers, progress=progress,
                          label="runs", map_tasks=backend_map(backend, _task, ray_address,
