@@ -42,6 +42,7 @@ def terrain_height(
     y: np.ndarray,
     base: np.ndarray | float,
     peaks: np.ndarray,
+    grids: np.ndarray | None = None,
 ) -> np.ndarray:
     """Height of one or many terrains at points ``(x, y)`` (Eq 1, usual form).
 
@@ -63,7 +64,36 @@ def terrain_height(
     np.negative(ex, out=ex)
     np.exp(ex, out=ex)
     ex *= peaks[..., None, :, 2]
-    return np.asarray(base)[..., None] + ex.sum(axis=-1)
+    heights = np.asarray(base)[..., None] + ex.sum(axis=-1)
+    if grids is not None:
+        heights = heights + grid_height(x, y, grids)
+    return heights
+
+
+def grid_height(x: np.ndarray, y: np.ndarray, grids: np.ndarray) -> np.ndarray:
+    """Bilinear interpolation of the elevation grid blocks ``grids`` ``(..., 1 + ny, C)``
+    at ``(x, y)`` ``(..., M)`` (the leading dims matching), written for this oracle from
+    the grid block's description (``uav_timewindow_env.kernels.grid_height``): 0 where a
+    block holds no grid."""
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+    lead = x.shape[:-1]
+    grids = np.broadcast_to(grids, (*lead, *grids.shape[-2:]))
+    out = np.zeros(x.shape)
+    for idx in np.ndindex(*lead):
+        g = grids[idx]
+        nx, ny = int(g[0, 4]), int(g[0, 5])
+        if nx == 0:
+            continue
+        nodes = g[1:1 + ny, :nx]
+        u = np.clip(np.nan_to_num((x[idx] - g[0, 0]) * g[0, 2], nan=0.0), 0, nx - 1)
+        v = np.clip(np.nan_to_num((y[idx] - g[0, 1]) * g[0, 3], nan=0.0), 0, ny - 1)
+        i = np.minimum(u.astype(int), nx - 2)
+        j = np.minimum(v.astype(int), ny - 2)
+        fx, fy = u - i, v - j
+        low = nodes[j, i] * (1 - fx) + nodes[j, i + 1] * fx
+        high = nodes[j + 1, i] * (1 - fx) + nodes[j + 1, i + 1] * fx
+        out[idx] = low * (1 - fy) + high * fy
+    return out
 
 
 # ---------------------------------------------------------------------- kinematics.py
@@ -138,7 +168,7 @@ class OracleCore(BatchedCore):
         super()._load(i, s)
         t = s.terrain
         self.start_clearance[i] = s.starts[:, 2] - terrain_height(
-            s.starts[:, 0], s.starts[:, 1], t.base_height, t.peaks
+            s.starts[:, 0], s.starts[:, 1], t.base_height, t.peaks, t._kernel_grid[0]
         )
 
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -146,7 +176,7 @@ class OracleCore(BatchedCore):
         shape = x.shape
         xf = x.reshape(self.n_envs, -1)
         yf = y.reshape(self.n_envs, -1)
-        return terrain_height(xf, yf, self.base_height, self.peaks).reshape(shape)
+        return terrain_height(xf, yf, self.base_height, self.peaks, self.grids).reshape(shape)
 
     def step(self, actions: np.ndarray) -> StepEvents:
         """Advance every slot by one ``dt``. Actions of UAVs not flying are ignored.

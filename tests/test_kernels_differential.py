@@ -176,6 +176,22 @@ def test_nearest_neighbour_episodes(config, seed):
         assert counts["arrived"] + counts["crashed"] + counts["collided"] > 0, counts
 
 
+DEM = U.make_config("dem")
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_dem_episodes(seed):
+    # the bilinear elevation grid in every kernel that reads the terrain (the step's
+    # clearance and crashes, the look-ahead and route probes): B = 1, and B = 17 mixing
+    # DEM and Gaussian terrains (grid blocks of no grid among them)
+    counts = fly([DEM], 1, U.RewardWeights(), seed=400 + seed, n_steps=120, noise=0.4)
+    assert counts["arrived"] + counts["crashed"] > 0, counts
+    edge4 = replace(SWARM8, name="edge4", n_uavs=4, nearest=0, goal_slot_radius=None)
+    counts = fly([DEM, RANDOM, edge4], 17, U.RewardWeights(), seed=410 + seed, n_steps=120,
+                 noise=0.4)
+    assert counts["crashed"] > 0, counts
+
+
 @pytest.mark.parametrize("weights", list(WEIGHTS))
 def test_batch_257_mixed_scenarios(weights):
     counts = fly([PAPER, RANDOM, STAGGERED, WAIVED, CROWDED], 257, WEIGHTS[weights],
@@ -267,7 +283,7 @@ def test_two_line_heights_match_oracle_to_rounding():
         wx, wy = rng.uniform(-20, 20, 2)
         base = float(rng.uniform(-5, 5))
         u, w = np.empty(4), np.empty(5)
-        two_line_heights(x, y, ux, uy, wx, wy, base, peaks, u, w)
+        two_line_heights(x, y, ux, uy, wx, wy, base, peaks, np.zeros((1, 1, 6)), 0, u, w)
         m = np.arange(1, 6)
         want_u = oracle_terrain_height(x + m[:4] * ux, y + m[:4] * uy, base, peaks)
         want_w = oracle_terrain_height(x + m * wx, y + m * wy, base, peaks)

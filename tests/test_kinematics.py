@@ -214,3 +214,17 @@ def test_limits_hold_constant_extreme_actions(seed, turn, climb, speed):
     env.reset(seed=seed)
     actions = np.array([[[turn, climb, speed]] * 4], dtype=np.float32)
     assert check_episode(env, actions) >= 1
+
+
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    task=st.sampled_from(U.PRESETS),
+    actions=arrays(np.float32, st.tuples(st.integers(1, 20), st.just(32), st.just(3)),
+                   elements=ACTION_VALUE),
+)
+def test_limits_hold_on_every_task(seed, task, actions):
+    # the task suite's recipes (edge starts, staggered windows, nearest-neighbour
+    # sensing, dense peaks, the DEM's bilinear terrain) leave the kinematics as they were
+    env = U.parallel_env(task=task)
+    env.reset(seed=seed)
+    assert check_episode(env, actions, max_steps=60) >= 1

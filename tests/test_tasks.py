@@ -90,8 +90,16 @@ def test_swarm_starts_lie_on_the_box_edge(name):
     for seed in range(5):
         s = cfg.sample(np.random.default_rng(seed))
         x, y = s.starts[:, 0], s.starts[:, 1]
-        on_edge = np.isclose(x, 5) | np.isclose(x, 95) | np.isclose(y, 5) | np.isclose(y, 95)
-        assert on_edge.all() and (x >= 5 - 1e-9).all() and (x <= 95 + 1e-9).all()
+        hi = cfg.upper[0] - 5  # the box shrunk by half the terrain margin (10)
+        on_edge = np.isclose(x, 5) | np.isclose(x, hi) | np.isclose(y, 5) | np.isclose(y, hi)
+        assert on_edge.all() and (x >= 5 - 1e-9).all() and (x <= hi + 1e-9).all()
+        gaps = np.linalg.norm(s.goals[:, None] - s.goals[None], axis=-1)
+        gaps[np.diag_indices(cfg.n_uavs)] = np.inf
+        assert gaps.min() >= 2 * cfg.limits.safe_distance  # slots 2 safe distances apart
+        # no slot next to a start: each at least min_start_goal_distance / 2 (15) inside
+        # the starts' rectangle
+        apart = np.linalg.norm(s.starts[:, None, :2] - s.goals[None, :, :2], axis=-1)
+        assert apart.min() >= 0.5 * cfg.min_start_goal_distance
         d = np.linalg.norm(s.starts[:, None] - s.starts[None], axis=-1)
         d[np.diag_indices(cfg.n_uavs)] = np.inf
         assert d.min() >= cfg.limits.safe_distance

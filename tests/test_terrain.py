@@ -80,7 +80,8 @@ def test_two_line_heights_by_hand_and_far_from_the_peak():
     # in steps of (0, 0.5): y = 0.5, 1, 1.5 at x = -2 give 2 + 10 e^-(4 + y^2)
     peaks = np.array([[0.0, 0.0, 10.0, 1.0, 1.0]])
     u, w = np.empty(4), np.empty(3)
-    two_line_heights(-2.0, 0.0, 1.0, 0.0, 0.0, 0.5, 2.0, peaks, u, w)
+    none = np.zeros((1, 1, 6))  # the grid block of no grid
+    two_line_heights(-2.0, 0.0, 1.0, 0.0, 0.0, 0.5, 2.0, peaks, none, 0, u, w)
     e = math.exp
     assert u == pytest.approx([2 + 10 * e(-1), 12.0, 2 + 10 * e(-1), 2 + 10 * e(-4)],
                               rel=1e-14, abs=0)
@@ -89,7 +90,7 @@ def test_two_line_heights_by_hand_and_far_from_the_peak():
     # far from the peak (exponents up to 1.3e4: past _FACTOR_LIMIT, one exp a point):
     # from (-30, 0) in steps of (10, 0) the points x = -20, -10, 0, 10
     u = np.empty(4)
-    two_line_heights(-30.0, 0.0, 10.0, 0.0, 0.0, 0.0, 2.0, peaks, u, np.empty(0))
+    two_line_heights(-30.0, 0.0, 10.0, 0.0, 0.0, 0.0, 2.0, peaks, none, 0, u, np.empty(0))
     assert u.tolist() == [2 + 10 * e(-400.0), 2 + 10 * e(-100.0), 12.0, 2 + 10 * e(-100.0)]
 
 

@@ -206,7 +206,8 @@ class BatchedEnv:
         obs = np.empty((b, u, self.obs_size), dtype=np.float32)
         finite = step(
             actions, core.goals, core.windows, core.lower, core.upper, core.base_height,
-            core.peaks, core._limits, core.neighbours, core.neighbour_valid, LOOKAHEAD, ROUTE,
+            core.peaks, core.grids, core._limits, core.neighbours, core.neighbour_valid,
+            LOOKAHEAD, ROUTE,
             weights, core._any_waiver, centre, speed_estimate,
             prev, core._state, core.status, core.time, core.steps, eta_prev, *new, obs,
         )

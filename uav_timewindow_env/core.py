@@ -35,7 +35,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .graph import shared_neighbour_table
-from .kernels import ARRIVED, COLLIDED, CRASHED, FLYING, NEAREST, OUT_OF_BOUNDS, TIMEOUT
+from .kernels import (
+    ARRIVED,
+    COLLIDED,
+    CRASHED,
+    FLYING,
+    GRID_HEADER,
+    NEAREST,
+    OUT_OF_BOUNDS,
+    TIMEOUT,
+)
 from .layouts import (
     CORE_FLAGS,
     CORE_FLOATS,
@@ -173,8 +182,10 @@ class BatchedCore:
     ``status`` (int8, see ``STATUS_NAMES``), ``arrival_time`` (NaN until arrival),
     ``clearance`` (height above the terrain now), ``goal_dist`` (straight distance to the
     slot now), ``path_length``, ``min_clearance``, ``min_separation``, ``time`` ``(B,)``,
-    ``steps`` ``(B,)``. Scenario data are stored as arrays too (``goals``, ``windows``, the terrain
-    ``peaks`` padded with flat peaks, the limits as ``(B, 1)`` columns, ``fitness_rate``
+    ``steps`` ``(B,)``. Scenario data are stored as arrays too (``goals``, ``windows``, the
+    terrain ``peaks`` padded with flat peaks and the elevation ``grids`` (``(B, 1 + ny, C)``
+    grid blocks, :func:`~.kernels.grid_height`; a slot without one says ``nx = 0``), the
+    limits as ``(B, 1)`` columns, ``fitness_rate``
     ``k + (1 - k) K`` of Eqs 10-11, the neighbour table: the graph's neighbours, then
     ``n_nearest`` entries :data:`~.kernels.NEAREST` that the observation fills with the
     nearest UAVs in flight). Each step replaces the state
@@ -195,6 +206,7 @@ class BatchedCore:
         b, u = self.n_envs, self.n_uavs
         self.scenarios: list[Scenario] = list(scenarios)
         self._alloc_peaks(max(1, max(s.terrain.n_peaks for s in scenarios)))
+        self.grids = np.zeros((b, 1, GRID_HEADER))  # grown by _load where a grid needs it
         self.base_height = np.zeros(b)
         self.lower = np.zeros((b, 1, 3))
         self.upper = np.zeros((b, 1, 3))
@@ -243,6 +255,8 @@ class BatchedCore:
                 state["start_psi"], state["start_speed"], state["start_clearance"],
                 state["start_goal_dist"])}
         state.setdefault("n_nearest", 0)  # pickled before nearest-neighbour sensing
+        if "grids" not in state:  # pickled before elevation grids: none in any slot
+            state["grids"] = np.zeros((len(state["scenarios"]), 1, GRID_HEADER))
         self.__dict__.update(state)
         self._bind_views()
 
@@ -328,6 +342,15 @@ class BatchedCore:
         self.peaks[i, :, 3:] = 1.0
         self.peaks[i, :p] = s.terrain.peaks
         self.base_height[i] = s.terrain.base_height
+        block = s.terrain._kernel_grid[0]
+        rows, cols = block.shape
+        if rows > self.grids.shape[1] or cols > self.grids.shape[2]:
+            old = self.grids
+            self.grids = np.zeros((self.n_envs, max(rows, old.shape[1]),
+                                   max(cols, old.shape[2])))
+            self.grids[:, : old.shape[1], : old.shape[2]] = old
+        self.grids[i] = 0.0
+        self.grids[i, :rows, :cols] = block
         self.lower[i, 0] = s.lower
         self.upper[i, 0] = s.upper
         self.goals[i] = s.goals
@@ -368,7 +391,7 @@ class BatchedCore:
         shape = x.shape
         xf = x.reshape(self.n_envs, -1)
         yf = y.reshape(self.n_envs, -1)
-        return terrain_height(xf, yf, self.base_height, self.peaks).reshape(shape)
+        return terrain_height(xf, yf, self.base_height, self.peaks, self.grids).reshape(shape)
 
     @property
     def fitness(self) -> np.ndarray:
@@ -475,7 +498,7 @@ class CoreRows:
         core = self._core
         return terrain_height(
             x.reshape(self.n_envs, -1), y.reshape(self.n_envs, -1),
-            core.base_height[self._rows], core.peaks[self._rows],
+            core.base_height[self._rows], core.peaks[self._rows], core.grids[self._rows],
         ).reshape(shape)
 
     def distance_to_go(self) -> np.ndarray:

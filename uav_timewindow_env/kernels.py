@@ -101,6 +101,7 @@ __all__ = [
     "COLLIDED",
     "CRASHED",
     "FLYING",
+    "GRID_HEADER",
     "LIMITS",
     "NEAREST",
     "NEED_MORE",
@@ -109,9 +110,11 @@ __all__ = [
     "TIMEOUT",
     "add_peak_if_clear",
     "estimated_arrival",
+    "grid_height",
     "integrate_many",
     "observe",
     "observe_parallel",
+    "peaks_height",
     "place_peaks",
     "reward_parts",
     "reward_parts_parallel",
@@ -134,6 +137,10 @@ FLYING, ARRIVED, CRASHED, COLLIDED, OUT_OF_BOUNDS, TIMEOUT = range(6)
 # observation layout (.observations.FEATURES): own features, then 8 per neighbour
 _OWN = 22
 _NEIGHBOUR = 8
+# the header row of an elevation grid block (:func:`grid_height`), its entries in order
+G_X0, G_Y0, G_INV_DX, G_INV_DY, G_NX, G_NY = range(6)
+#: the header's length: a grid block has at least this many columns
+GRID_HEADER = 6
 #: a neighbour-table entry that :func:`observe` fills with the next nearest UAV in flight
 #: (nearest-neighbour sensing; the graph's entries come first)
 NEAREST = -1
@@ -228,7 +235,7 @@ def integrate_many(action, psi, dt, v_min, v_max, max_turn, max_climb, min_turn_
 
 
 @kernel(inline="always")
-def terrain_height(x, y, base, peaks):
+def peaks_height(x, y, base, peaks):
     """Eq 1 (usual form) at one point; ``peaks`` ``(P, 5)``."""
     total = 0.0
     for j in range(peaks.shape[0]):
@@ -239,15 +246,64 @@ def terrain_height(x, y, base, peaks):
 
 
 @kernel(inline="always")
-def _terrain_height_of(x, y, base, peaks, b):
-    """:func:`terrain_height` of scenario ``b``'s terrain, ``peaks`` ``(B, P, 5)`` read
-    in place (the same operations in the same order: the same number)."""
+def grid_height(x, y, grids, b):
+    """Bilinear interpolation of scenario ``b``'s elevation grid at one point; 0 where
+    its grid block holds no grid (``nx = 0``).
+
+    ``grids`` ``(B, 1 + ny, >= max(nx, 6))``: row 0 the header (``G_X0``, ``G_Y0`` the
+    grid's first node, ``G_INV_DX``, ``G_INV_DY`` the reciprocal node spacings, ``G_NX``,
+    ``G_NY`` the node counts, both >= 2 where a grid is held), then row ``1 + j`` the
+    heights of the nodes ``(x0 + i dx, y0 + j dy)``, ``i < nx``. A point outside the grid
+    takes the height of the nearest point of its edge (the coordinates are clamped)::
+
+        u = (x - x0) / dx, v = (y - y0) / dy   (clamped to [0, nx - 1], [0, ny - 1])
+        i = min(floor u, nx - 2), fx = u - i   (j, fy alike)
+        z = (g[j, i] (1 - fx) + g[j, i+1] fx) (1 - fy) + (g[j+1, i] (1 - fx) + g[j+1, i+1] fx) fy
+    """
+    nx = int(grids[b, 0, G_NX])
+    if nx == 0:
+        return 0.0
+    ny = int(grids[b, 0, G_NY])
+    u = (x - grids[b, 0, G_X0]) * grids[b, 0, G_INV_DX]
+    v = (y - grids[b, 0, G_Y0]) * grids[b, 0, G_INV_DY]
+    u = u if u >= 0.0 else 0.0  # NaN -> 0
+    v = v if v >= 0.0 else 0.0
+    u = u if u <= nx - 1.0 else nx - 1.0
+    v = v if v <= ny - 1.0 else ny - 1.0
+    i = min(int(u), nx - 2)
+    j = min(int(v), ny - 2)
+    fx = u - i
+    fy = v - j
+    low = grids[b, 1 + j, i] * (1.0 - fx) + grids[b, 1 + j, i + 1] * fx
+    high = grids[b, 2 + j, i] * (1.0 - fx) + grids[b, 2 + j, i + 1] * fx
+    return low * (1.0 - fy) + high * fy
+
+
+@kernel(inline="always")
+def terrain_height(x, y, base, peaks, grid):
+    """The terrain at one point: Eq 1 (usual form) of ``peaks`` ``(P, 5)`` over ``base``,
+    plus the bilinear elevation grid of the block ``grid`` ``(1, 1 + ny, C)``
+    (:func:`grid_height`; none where its header says ``nx = 0``)."""
+    h = peaks_height(x, y, base, peaks)
+    if grid[0, 0, G_NX] > 0.0:
+        h += grid_height(x, y, grid, 0)
+    return h
+
+
+@kernel(inline="always")
+def _terrain_height_of(x, y, base, peaks, grids, b):
+    """:func:`terrain_height` of scenario ``b``'s terrain, ``peaks`` ``(B, P, 5)`` and
+    ``grids`` ``(B, 1 + ny, C)`` read in place (the same operations in the same order:
+    the same number)."""
     total = 0.0
     for j in range(peaks.shape[1]):
         nx = (x - peaks[b, j, 0]) / peaks[b, j, 3]
         ny = (y - peaks[b, j, 1]) / peaks[b, j, 4]
         total += math.exp(-(nx * nx + ny * ny)) * peaks[b, j, 2]
-    return base + total
+    h = base + total
+    if grids[b, 0, G_NX] > 0.0:
+        h += grid_height(x, y, grids, b)
+    return h
 
 
 # two_line_heights: a peak's terms along a line come from the exp recurrence (2 exp a line
@@ -290,7 +346,7 @@ def _line_terms(ax, ay, e0, a, x, y, ux, uy, px, py, h, isx, isy, out):
 
 
 @kernel(inline="always")
-def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
+def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, grids, b, out_u, out_w):
     """Eq 1 at the points ``(x, y) + m (ux, uy)``, ``m = 1 ... len(out_u)``, into
     ``out_u`` and at ``(x, y) + m (wx, wy)``, ``m = 1 ... len(out_w)``, into ``out_w``:
     equally spaced probes along two lines from one point (the observation's look-ahead
@@ -306,7 +362,8 @@ def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
     lines and lines aimed at a peak from afar (``tests/test_kernels_differential.py``
     holds it to 1e-13). The observations are float32, so this shows only where a value
     lies next to a float32 rounding boundary (one float32 step, as the differential
-    tests allow)."""
+    tests allow). Scenario ``b``'s elevation grid (``grids``, :func:`grid_height`) is
+    then added point by point, as :func:`terrain_height` adds it."""
     for m in range(out_u.shape[0]):
         out_u[m] = 0.0
     for m in range(out_w.shape[0]):
@@ -327,15 +384,24 @@ def two_line_heights(x, y, ux, uy, wx, wy, base, peaks, out_u, out_w):
         out_u[m] = base + out_u[m]
     for m in range(out_w.shape[0]):
         out_w[m] = base + out_w[m]
+    if grids[b, 0, G_NX] > 0.0:
+        for m in range(out_u.shape[0]):
+            out_u[m] += grid_height(x + (m + 1) * ux, y + (m + 1) * uy, grids, b)
+        for m in range(out_w.shape[0]):
+            out_w[m] += grid_height(x + (m + 1) * wx, y + (m + 1) * wy, grids, b)
 
 
 @kernel
-def terrain_heights(x, y, base, peaks, out):
+def terrain_heights(x, y, base, peaks, grids, out):
     """Heights of ``N`` terrains at ``M`` points each: ``x``, ``y``, ``out`` ``(N, M)``,
-    ``base`` ``(N,)``, ``peaks`` ``(N, P, 5)``."""
+    ``base`` ``(N,)``, ``peaks`` ``(N, P, 5)``, ``grids`` ``(N, 1 + ny, C)`` the elevation
+    grid blocks (:func:`grid_height`)."""
     for n in range(x.shape[0]):
         for m in range(x.shape[1]):
-            out[n, m] = terrain_height(x[n, m], y[n, m], base[n], peaks[n])
+            h = peaks_height(x[n, m], y[n, m], base[n], peaks[n])
+            if grids[n, 0, G_NX] > 0.0:
+                h += grid_height(x[n, m], y[n, m], grids, n)
+            out[n, m] = h
 
 
 @kernel
@@ -346,7 +412,7 @@ def add_peak_if_clear(x, y, peak, current, ceiling):
     n_points = x.shape[0]
     total = np.empty(n_points)
     for m in range(n_points):
-        h = current[m] + terrain_height(x[m], y[m], 0.0, peak)
+        h = current[m] + peaks_height(x[m], y[m], 0.0, peak)
         if not h <= ceiling[m]:
             return False
         total[m] = h
@@ -355,7 +421,7 @@ def add_peak_if_clear(x, y, peak, current, ceiling):
 
 
 @kernel
-def _points_fit(points, lower, upper, base, peaks, floor):
+def _points_fit(points, lower, upper, base, peaks, grid, floor):
     """Every row of ``points`` ``(N, 3)`` finite, inside the box and more than ``floor``
     above the terrain."""
     for i in range(points.shape[0]):
@@ -363,14 +429,15 @@ def _points_fit(points, lower, upper, base, peaks, floor):
             v = points[i, k]
             if not (math.isfinite(v) and lower[k] <= v <= upper[k]):
                 return False
-        if not points[i, 2] - terrain_height(points[i, 0], points[i, 1], base, peaks) > floor:
+        if not (points[i, 2] - terrain_height(points[i, 0], points[i, 1], base, peaks, grid)
+                > floor):
             return False
     return True
 
 
 @kernel
 def scenario_fits(lower, upper, starts, goals, windows, headings, speeds, common, base,
-                  peaks, min_height, v_min, v_max, safe_distance):
+                  peaks, grid, min_height, v_min, v_max, safe_distance):
     """Whether a :class:`~uav_timewindow_env.Scenario`'s arrays pass every check of its
     validation that looks at their values (all finite, ``lower < upper``, starts and goals
     inside the box and more than ``max(min_height, 0)`` above the terrain, ``0 <= lo <= hi``
@@ -383,8 +450,8 @@ def scenario_fits(lower, upper, starts, goals, windows, headings, speeds, common
                 and math.isfinite(common[k]) and lower[k] < upper[k]):
             return False
     floor = max(min_height, 0.0)
-    if not (_points_fit(starts, lower, upper, base, peaks, floor)
-            and _points_fit(goals, lower, upper, base, peaks, floor)):
+    if not (_points_fit(starts, lower, upper, base, peaks, grid, floor)
+            and _points_fit(goals, lower, upper, base, peaks, grid, floor)):
         return False
     n = starts.shape[0]
     for i in range(n):
@@ -518,10 +585,11 @@ def outside_box(pos, b, u, lower, upper):
 
 
 @kernel(inline="always")
-def terrain_clearance(pos, b, u, base, peaks):
+def terrain_clearance(pos, b, u, base, peaks, grids):
     """Height of the point ``pos[b, u]`` above scenario ``b``'s terrain (``base`` ``(B,)``,
-    ``peaks`` ``(B, P, 5)``)."""
-    return pos[b, u, 2] - _terrain_height_of(pos[b, u, 0], pos[b, u, 1], base[b], peaks, b)
+    ``peaks`` ``(B, P, 5)``, ``grids`` ``(B, 1 + ny, C)``)."""
+    return pos[b, u, 2] - _terrain_height_of(pos[b, u, 0], pos[b, u, 1], base[b], peaks,
+                                             grids, b)
 
 
 @kernel(inline="always")
@@ -647,7 +715,8 @@ def _fly(b, actions, goals, limits, pos, state, status, time, new_pos, floats, f
 
 
 @kernel(inline="always")
-def _end_flights(b, goals, lower, upper, base_height, peaks, limits, state, status, new_pos,
+def _end_flights(b, goals, lower, upper, base_height, peaks, grids, limits, state, status,
+                 new_pos,
                  floats, flags, new_status, truncated):
     """Steps 3-5's terminations of scenario ``b`` and the rest of its state: a UAV that
     flew and did not arrive leaves the box, else crashes into the terrain, else collides
@@ -655,7 +724,8 @@ def _end_flights(b, goals, lower, upper, base_height, peaks, limits, state, stat
     ``max_steps``; the clearance, distance to the slot, path length and the minima so far.
 
     :param goals: ``(B, U, 3)``; ``lower``, ``upper`` ``(B, 1, 3)`` the box;
-        ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)`` the terrain.
+        ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)``, ``grids`` ``(B, 1 + ny, C)`` the
+        terrain.
     :param state: the state block and ``status`` ``(B, U)`` before the step.
     :param new_pos: ``(B, U, 3)`` after it; ``floats`` and ``flags`` as :func:`_fly` and
         :func:`separation` wrote them, out the rest of their rows; ``new_status`` ``(B, U)``
@@ -665,7 +735,7 @@ def _end_flights(b, goals, lower, upper, base_height, peaks, limits, state, stat
     for u in range(status.shape[1]):
         active = flags[E_ACTIVE, b, u]
         if active:
-            height = terrain_clearance(new_pos, b, u, base_height, peaks)
+            height = terrain_clearance(new_pos, b, u, base_height, peaks, grids)
         else:  # frozen: the clearance computed where its flight ended
             height = state[S_CLEARANCE, b, u]
         floats[F_STEP_CLEARANCE, b, u] = height
@@ -705,7 +775,7 @@ def _end_flights(b, goals, lower, upper, base_height, peaks, limits, state, stat
 
 
 @kernel
-def step_world(actions, goals, lower, upper, base_height, peaks, limits, any_waiver,
+def step_world(actions, goals, lower, upper, base_height, peaks, grids, limits, any_waiver,
                pos, state, status, time, steps,
                new_pos, floats, flags, new_status, new_time, new_steps, truncated):
     """One step of every scenario (:mod:`.core`'s steps 1-6), in named stages per
@@ -715,7 +785,8 @@ def step_world(actions, goals, lower, upper, base_height, peaks, limits, any_wai
 
     :param actions: ``(B, U, 3)`` finite actions (clipped here).
     :param goals: ``(B, U, 3)`` the slots; ``lower``, ``upper`` ``(B, 1, 3)`` the box;
-        ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)`` the terrain (Eq 1).
+        ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)``, ``grids`` ``(B, 1 + ny, C)`` the
+        terrain (Eq 1 and the elevation grid, :func:`grid_height`).
     :param limits: ``(len(LIMITS), B, 1)`` the limit block (rows ``L_*``).
     :param any_waiver: some scenario has a separation waiver radius ``> 0``.
     :param pos: ``(B, U, 3)``, ``state`` ``(>= len(STATE_ROWS), B, U)`` (rows ``S_*``),
@@ -734,7 +805,7 @@ def step_world(actions, goals, lower, upper, base_height, peaks, limits, any_wai
              flags)  # 1-2
         separation(pos, new_pos, flags, goals, b, limits[L_WAIVER_RADIUS, b, 0],
                    any_waiver, floats)  # 5
-        _end_flights(b, goals, lower, upper, base_height, peaks, limits, state, status,
+        _end_flights(b, goals, lower, upper, base_height, peaks, grids, limits, state, status,
                      new_pos, floats, flags, new_status, truncated)  # 3-5, 6
 
 
@@ -813,7 +884,8 @@ def _own_features(b, u, pos, state, goals, windows, lower, limits, t, span_x, sp
 
 
 @kernel(inline="always")
-def _terrain_features(b, u, pos, goals, base_height, peaks, lookahead, look_at, look_unit,
+def _terrain_features(b, u, pos, goals, base_height, peaks, grids, lookahead, look_at,
+                      look_unit,
                       route, tan_climb, z_scale, d0, d1, sin_g, look_ground, route_ground,
                       out):
     """Features 17-21 of UAV ``u`` of scenario ``b``: the clearance under the look-ahead
@@ -830,7 +902,8 @@ def _terrain_features(b, u, pos, goals, base_height, peaks, lookahead, look_at, 
     gz = goals[b, u, 2] - z0
     route_unit = route[0]
     two_line_heights(x0, y0, look_unit * d0, look_unit * d1, route_unit * gx,
-                     route_unit * gy, base_height[b], peaks[b], look_ground, route_ground)
+                     route_unit * gy, base_height[b], peaks[b], grids, b, look_ground,
+                     route_ground)
     for k in range(lookahead.shape[0]):
         pz = z0 + lookahead[k] * sin_g
         out[b, u, 17 + k] = saturate((pz - look_ground[look_at[k]]) * z_scale)
@@ -908,7 +981,7 @@ def _neighbour_features(b, u, pos, status, neighbours, neighbour_valid, vel_rows
 
 @kernel
 def observe(eta, pos, state, status, time, goals, windows, lower, upper, base_height, peaks,
-            limits, neighbours, neighbour_valid, lookahead, route, observed, out):
+            grids, limits, neighbours, neighbour_valid, lookahead, route, observed, out):
     """Every UAV's observation (the table of :mod:`.observations`) into the float32
     ``out`` ``(B, U, 22 + 8 K)``, in three stages per UAV: its own state
     (:func:`_own_features`), the terrain ahead and toward its slot
@@ -919,7 +992,8 @@ def observe(eta, pos, state, status, time, goals, windows, lower, upper, base_he
     :param pos: ``(B, U, 3)``; ``state`` the state block (rows ``S_*``); ``status``
         ``(B, U)``; ``time`` ``(B,)``.
     :param goals: ``(B, U, 3)``; ``windows`` ``(B, U, 2)``; ``lower``, ``upper``
-        ``(B, 1, 3)``; ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)``; ``limits`` the
+        ``(B, 1, 3)``; ``base_height`` ``(B,)``, ``peaks`` ``(B, P, 5)``, ``grids`` ``(B, 1 + ny,
+        C)``; ``limits`` the
         limit block (rows ``L_*``).
     :param neighbours: ``(B, U, K)`` intp, ``neighbour_valid`` ``(B, U, K)`` bool: the
         neighbour table.
@@ -976,7 +1050,7 @@ def observe(eta, pos, state, status, time, goals, windows, lower, upper, base_he
             _own_features(b, u, pos, state, goals, windows, lower, limits, t, span_x, span_y,
                           span_z, diagonal, horizon, z_scale, cos_p, sin_p,
                           eta_err_rows[b, u], eta_off, out)
-            _terrain_features(b, u, pos, goals, base_height, peaks, lookahead, look_at,
+            _terrain_features(b, u, pos, goals, base_height, peaks, grids, lookahead, look_at,
                               look_unit, route, tan_climb, z_scale, d0, d1, sin_g,
                               look_ground, route_ground, out)
         two_v = 2.0 * limits[L_V_MAX, b, 0]
@@ -1163,7 +1237,8 @@ reward_parts_parallel = _parallel_twin(reward_parts, "reward_parts_parallel")
 # ---------------------------------------------------------------------- the whole step
 
 @kernel
-def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, neighbours,
+def step_env(actions, goals, windows, lower, upper, base_height, peaks, grids, limits,
+             neighbours,
              neighbour_valid, lookahead, route, weights, any_waiver, centre_target,
              speed_estimate,
              pos, state, status, time, steps, eta,
@@ -1195,7 +1270,7 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
         for u in range(n_uavs):
             code = status[b, u]
             failed_before[b, u] = CRASHED <= code <= OUT_OF_BOUNDS
-    step_world(actions, goals, lower, upper, base_height, peaks, limits, any_waiver,
+    step_world(actions, goals, lower, upper, base_height, peaks, grids, limits, any_waiver,
                pos, state, status, time, steps,
                new_pos, floats, flags, new_status, new_time, new_steps, truncated)
     estimated_arrival(new_time, floats[S_GOAL_DIST], limits[L_ARRIVAL_RADIUS],
@@ -1209,7 +1284,8 @@ def step_env(actions, goals, windows, lower, upper, base_height, peaks, limits, 
             flags[E_TERMINATED, b, u] = ended
             flags[E_TRUNCATED, b, u] = flags[E_ACTIVE, b, u] and not ended and truncated[b]
     observe(floats[F_ETA], new_pos, floats, new_status, new_time, goals, windows, lower,
-            upper, base_height, peaks, limits, neighbours, neighbour_valid, lookahead, route,
+            upper, base_height, peaks, grids, limits, neighbours, neighbour_valid, lookahead,
+            route,
             flags[E_ACTIVE], obs)  # observed: the UAVs that flew
     return True
 

@@ -39,13 +39,19 @@ index  name               value
                           straight towards the slot cannot clear that terrain (a detour,
                           or an early climb, is needed)
 22+    neighbours         for each neighbour ``j`` on the communication graph (``K`` slots,
-                          the largest out-degree; unused slots are zero), 8 entries:
-                          ``(p_j - p) / E`` (3), ``(vel_j - vel) / (2 v_max)`` (3),
-                          ``(eta_j - t_c) / H`` (its actual arrival time once arrived) and
-                          a status flag: 1 flying, 0.5 arrived, 0 failed or unused
+                          the largest out-degree; unused slots are zero), then for each of
+                          the scenario's ``N = nearest`` closest other UAVs still in the
+                          air (nearest-neighbour sensing, by current distance, nearest
+                          first, ties to the lower index; zeros when fewer are in the air),
+                          8 entries: ``(p_j - p) / E`` (3), ``(vel_j - vel) / (2 v_max)``
+                          (3), ``(eta_j - t_c) / H`` (its actual arrival time once arrived)
+                          and a status flag: 1 flying, 0.5 arrived, 0 failed or unused
 =====  =================  ==================================================================
 
-The observation dimension is ``22 + 8 K`` (30 for the default ring).
+The observation dimension is ``22 + 8 (K + N)`` (30 for the default ring and ``N = 0``;
+62 for the swarm tasks' ring and 4 nearest). The nearest UAVs are chosen in the kernel
+(:func:`.kernels.next_nearest`, ``O(N U)`` per UAV), from the positions after the step:
+at 16 UAVs, separation depends on who is near, which the ring does not say.
 
 After a step, a UAV that had already ended before it gets zeros, the idle observation:
 no API passes it on (the PettingZoo env drops ended agents, the SB3 adapter feeds zeros to
@@ -134,7 +140,7 @@ def estimated_arrival(core: BatchedCore | CoreRows) -> np.ndarray:
 
 def observe(core: BatchedCore | CoreRows, eta: np.ndarray,
             observed: np.ndarray | None = None) -> np.ndarray:
-    """``(B, U, 22 + 8K)`` float32 observations of every UAV (see the module table).
+    """``(B, U, 22 + 8 (K + N))`` float32 observations of every UAV (see the module table).
 
     :param core: the core, or some of its rows (:meth:`BatchedCore.rows`).
     :param eta: ``(B, U)`` estimated arrival times (:func:`estimated_arrival`).
@@ -152,7 +158,7 @@ def observe(core: BatchedCore | CoreRows, eta: np.ndarray,
     kernel = kernels.observe_parallel if use_parallel(b, core.threads) else kernels.observe
     kernel(
         eta, core.pos, core.state_block, core.status, core.time, core.goals, core.windows,
-        core.lower, core.upper, core.base_height, core.peaks, core.limit_block,
+        core.lower, core.upper, core.base_height, core.peaks, core.grids, core.limit_block,
         core.neighbours, core.neighbour_valid, LOOKAHEAD, ROUTE, observed, out,
     )
     return out

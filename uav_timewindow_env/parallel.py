@@ -71,7 +71,8 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
 
     ## Observation Space
     ``Box(-1, 1, (22 + 8K,), float32)`` per UAV, ``K`` the largest out-degree of the
-    communication graph (30 for the default ring). See the table in
+    communication graph plus the scenario's ``nearest`` (30 for the default ring). See the
+    table in
     :mod:`~uav_timewindow_env.observations` (own state, goal, window timing and on-time
     speed, terrain clearance below and ahead, neighbours with their estimated arrival
     times). ``state()`` is the concatenation of all UAVs' observations.

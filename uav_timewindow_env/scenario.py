@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from . import kernels
+from .dem import DEMConfig
 from .graph import make_adjacency, validate_adjacency
 from .terrain import MAX_TRIES, Terrain, TerrainConfig
 from .validation import finite_range, integer, non_negative, numbers, positive
@@ -303,7 +304,8 @@ class Scenario:
             return False
         if common.shape != (3,) or not kernels.scenario_fits(
                 lower, upper, starts, goals, windows, headings, speeds, common,
-                terrain.base_height, terrain._kernel_peaks[0], lim.min_height, lim.v_min,
+                terrain.base_height, terrain._kernel_peaks[0], terrain._kernel_grid,
+                lim.min_height, lim.v_min,
                 lim.v_max, lim.safe_distance):
             return False
         set_ = object.__setattr__
@@ -512,7 +514,9 @@ class ScenarioConfig:
         box).
     :param lower: lower box corner.
     :param upper: upper box corner.
-    :param terrain: how the terrain is drawn.
+    :param terrain: how the terrain is drawn: random Gaussian peaks
+        (:class:`~uav_timewindow_env.TerrainConfig`) or a sub-window of a real elevation
+        grid (:class:`~uav_timewindow_env.dem.DEMConfig`).
     :param limits: the UAVs' limits.
     :param graph: ``"ring"`` (balanced directed ring), ``"complete"``, or an adjacency
         matrix as nested tuples.
@@ -543,7 +547,8 @@ class ScenarioConfig:
         anywhere in the box shrunk by half the terrain margin, at least
         ``min_start_goal_distance`` from the goal; ``"edge"`` around the edge of that
         box, ``n_uavs`` points evenly spaced along its perimeter from a random phase,
-        each moved by up to a fifth of the spacing along it.
+        each moved by up to a fifth of the spacing along it; a drawn goal then keeps its
+        slots at least ``min_start_goal_distance / 2`` inside that rectangle (x and y).
     """
 
     name: str = "custom"
@@ -590,8 +595,9 @@ class ScenarioConfig:
                 _check_inside(f"starts[{i}]", p, lower, upper)
         if self.goal is not None:
             _check_inside("goal", _array(self.goal, "goal", (3,)), lower, upper)
-        if not isinstance(self.terrain, TerrainConfig):
-            raise TypeError(f"terrain must be a TerrainConfig, got {type(self.terrain).__name__}")
+        if not isinstance(self.terrain, (TerrainConfig, DEMConfig)):
+            raise TypeError(f"terrain must be a TerrainConfig or a DEMConfig, got"
+                            f" {type(self.terrain).__name__}")
         if not isinstance(self.limits, UAVLimits):
             raise TypeError(f"limits must be a UAVLimits, got {type(self.limits).__name__}")
         self._check_slot_radius(lower, upper)
@@ -662,6 +668,9 @@ class ScenarioConfig:
         if self.goal is not None:
             g = np.array(self.goal, dtype=np.float64)
             fits = np.all(g[:2] - radius >= lower[:2]) and np.all(g[:2] + radius <= upper[:2])
+        elif self.start_layout == "edge":  # the goal's square of draws must not be empty
+            fits = bool(np.all(2.0 * self._edge_goal_inset(lower, upper)
+                               <= upper[:2] - lower[:2]))
         else:  # a drawn goal lies in the box's central half
             fits = radius <= 0.25 * float(np.min(upper[:2] - lower[:2]))
         if not fits:
@@ -762,7 +771,19 @@ class ScenarioConfig:
         quarter = 0.25 * (upper - lower)
         lo = lower + quarter
         hi = upper - quarter
+        if self.start_layout == "edge":  # x, y: the slots keep clear of the edge starts
+            inset = self._edge_goal_inset(lower, upper)
+            lo[:2] = lower[:2] + inset
+            hi[:2] = upper[:2] - inset
         return rng.uniform(lo, hi)
+
+    def _edge_goal_inset(self, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """How far a drawn goal keeps from the box's sides in x and y with edge starts:
+        half the terrain margin (the starts' rectangle), the slot radius and half of
+        ``min_start_goal_distance``, so that every slot lies at least that half inside
+        the rectangle the starts are placed around."""
+        return np.full(2, 0.5 * self.terrain.margin + self.slot_radius
+                       + 0.5 * self.min_start_goal_distance)
 
     def _draw_starts(self, rng, lower, upper, goal) -> np.ndarray:
         if self.starts is not None:
@@ -818,7 +839,8 @@ class ScenarioConfig:
             raise ValueError(f"unknown ScenarioConfig field(s) {sorted(unknown)}")
         values = {k: _tuples(v) for k, v in data.items()}
         if isinstance(data.get("terrain"), dict):
-            values["terrain"] = TerrainConfig(**values["terrain"])
+            kind = DEMConfig if "source" in values["terrain"] else TerrainConfig
+            values["terrain"] = kind(**values["terrain"])
         if isinstance(data.get("limits"), dict):
             values["limits"] = UAVLimits(**values["limits"])
         return cls(**values)
@@ -869,9 +891,10 @@ def _edge_starts(rng: np.random.Generator, n: int, lo_xy: np.ndarray, hi_xy: np.
     return np.stack([x, y, z], axis=1)
 
 
-def _swarm(n_uavs: int, nearest: int) -> ScenarioConfig:
+def _swarm(n_uavs: int, nearest: int, slot_radius: float, **fields: Any) -> ScenarioConfig:
     return ScenarioConfig(name=f"swarm{n_uavs}", n_uavs=n_uavs, starts=None, goal=None,
-                          start_layout="edge", nearest=nearest)
+                          start_layout="edge", nearest=nearest,
+                          goal_slot_radius=slot_radius, **fields)
 
 
 #: The presets by name: the recipes of the task suite (:data:`uav_timewindow_env.TASKS`
@@ -885,14 +908,21 @@ PRESET_CONFIGS: Mapping[str, ScenarioConfig] = MappingProxyType({
     # a landing schedule: UAV k's window opens 4 k seconds after UAV 0's
     "staggered": ScenarioConfig(name="staggered", n_uavs=6, starts=None, goal=None,
                                 window_gap=4.0),
-    # starts around the box's edge; ring neighbour and the nearest UAVs observed
-    "swarm8": _swarm(8, 3),
-    "swarm16": _swarm(16, 4),
-    "swarm32": _swarm(32, 4),
+    # starts around the box's edge; ring neighbour and the nearest UAVs observed; adjacent
+    # slots about 2 * safe_distance apart (8.4, 8.2, 8.2), so that neighbours converging
+    # on them can keep the planners' margin; 32 slots need a wider box to fit
+    "swarm8": _swarm(8, 3, 11.0),
+    "swarm16": _swarm(16, 4, 21.0),
+    "swarm32": _swarm(32, 4, 42.0, upper=(170.0, 170.0, 100.0),
+                      terrain=TerrainConfig(n_peaks=17)),
     # fourteen taller, narrower peaks
     "dense": ScenarioConfig(name="dense", n_uavs=4, starts=None, goal=None,
                             terrain=TerrainConfig(n_peaks=14, height_range=(40.0, 75.0),
                                                   spread_range=(5.0, 9.0))),
+    # a random sub-window of a real elevation grid (matplotlib's sample DEM); the starts
+    # higher than elsewhere (25-45), since a valley floor rises under them
+    "dem": ScenarioConfig(name="dem", n_uavs=4, starts=None, goal=None, terrain=DEMConfig(),
+                          start_z_range=(25.0, 45.0)),
 })
 #: The preset (task) names, in order.
 PRESETS = tuple(PRESET_CONFIGS)
@@ -938,6 +968,9 @@ def make_config(
         overrides.setdefault("n_uavs", n_uavs)
     if n_peaks is not None:
         terrain = overrides.get("terrain", cfg.terrain)
+        if not isinstance(terrain, TerrainConfig):
+            raise ValueError(f"n_peaks={n_peaks} needs a TerrainConfig terrain; {cfg.name!r}"
+                             f" draws a {type(terrain).__name__}")
         overrides["terrain"] = replace(terrain, n_peaks=n_peaks)
     return replace(cfg, **overrides) if overrides else cfg
 

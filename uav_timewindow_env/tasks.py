@@ -120,24 +120,30 @@ _TASK_LIST = (
         " without crowding the early ones' slots.")),
     Task("swarm8", PRESET_CONFIGS["swarm8"], held_out_seed=2402, description=(
         "Eight UAVs started around the box's edge (evenly spaced along it from a random"
-        " phase, jittered), to eight slots around a random goal, one common window. Each"
-        " UAV observes its ring neighbour and its 3 nearest flying UAVs: who is near"
-        " changes as the swarm converges.")),
+        " phase, jittered), to eight slots (radius 11, 8.4 apart) around a random goal,"
+        " one common window. Each UAV observes its ring neighbour and its 3 nearest"
+        " flying UAVs: who is near changes as the swarm converges.")),
     Task("swarm16", PRESET_CONFIGS["swarm16"], held_out_seed=2403, description=(
-        "Sixteen UAVs from the box's edge to sixteen slots (radius 10.4) around a random"
-        " goal, one common window; each observes its ring neighbour and its 4 nearest"
+        "Sixteen UAVs from the box's edge to sixteen slots (radius 21, 8.2 apart) around a"
+        " random goal, one common window; each observes its ring neighbour and its 4 nearest"
         " flying UAVs. Separation now depends on who is near, and every one of the 16"
         " must arrive on time for the episode to count.")),
     Task("swarm32", PRESET_CONFIGS["swarm32"], held_out_seed=2404, description=(
-        "Thirty-two UAVs from the box's edge (11 apart along it) to thirty-two slots"
-        " (radius 20.6) around a random goal, one common window, ring neighbour and 4"
-        " nearest. The scaling test of the planners: their cost checks every pair of"
-        " paths.")),
+        "Thirty-two UAVs in a wider box (170 x 170 x 100, seventeen mountains: the same"
+        " density) from its edge (20 apart along it) to thirty-two slots (radius 42, 8.2"
+        " apart) around a random goal, one common window, ring neighbour and 4 nearest."
+        " The scaling test of the planners: their cost checks every pair of paths.")),
     Task("dense", PRESET_CONFIGS["dense"], held_out_seed=2405, description=(
         "Four random starts and a random goal over fourteen tall narrow peaks (40-75 high,"
         " spreads 5-9, against 20-60 and 6-14 elsewhere): straight lines meet a peak, and"
         " the valleys between them are narrow, so the UAVs must climb over or thread"
         " through and still arrive inside one common window.")),
+    Task("dem", PRESET_CONFIGS["dem"], held_out_seed=2406, description=(
+        "Real terrain: four random starts and a random goal over a random 64 x 64-node"
+        " sub-window (in one of 8 orientations) of matplotlib's sample elevation model"
+        " jacksboro_fault_dem.npz (a ridge in Tennessee, 3 arc-second grid), its relief"
+        " scaled to 50 (less where a start or slot needs it, down to 25) and interpolated"
+        " bilinearly. Ridges and valleys instead of round hills; one common window.")),
 )
 
 #: Every task by name, in the order of :data:`~uav_timewindow_env.scenario.PRESETS`

@@ -11,6 +11,10 @@ form, with one spread per axis and peak:
     z(x, y) = h0 + sum_j h_j * exp(-((x - x_j) / sx_j)^2 - ((y - y_j) / sy_j)^2)
 
 (the paper's ``k / x_j`` becomes ``1 / sx_j``).
+
+A terrain may also hold an elevation grid (a digital elevation model, the ``dem`` task:
+:mod:`.dem`), added to Eq 1 by bilinear interpolation between its nodes
+(:func:`.kernels.grid_height`); every kernel that reads the terrain reads both.
 """
 
 from __future__ import annotations
@@ -24,7 +28,8 @@ import numpy as np
 from . import kernels
 from .validation import finite, finite_range, integer, non_negative
 
-__all__ = ["MAX_PEAKS", "MAX_TRIES", "Terrain", "TerrainConfig", "terrain_height"]
+__all__ = ["MAX_PEAKS", "MAX_TRIES", "Terrain", "TerrainConfig", "grid_block",
+           "terrain_height"]
 
 #: The most peaks a :class:`TerrainConfig` draws (a bound, so that a typo of a few digits is
 #: an error, not an allocation of gigabytes).
@@ -34,19 +39,38 @@ MAX_PEAKS = 1000
 MAX_TRIES = 1_000_000
 
 
+def grid_block(grid: np.ndarray | None, origin=(0.0, 0.0), spacing=(1.0, 1.0)) -> np.ndarray:
+    """The ``(1, 1 + ny, max(nx, 6))`` block the kernels read (:func:`.kernels.grid_height`)
+    of the elevation grid ``grid`` ``(ny, nx)`` whose node ``(j, i)`` lies at ``origin +
+    (i, j) * spacing``; for ``None`` the block of no grid, ``(1, 1, 6)`` zeros (its header
+    says ``nx = 0``). Always a new writable array (the kernels take one type)."""
+    if grid is None:
+        return np.zeros((1, 1, kernels.GRID_HEADER))
+    ny, nx = grid.shape
+    block = np.zeros((1, 1 + ny, max(nx, kernels.GRID_HEADER)))
+    block[0, 0, :kernels.GRID_HEADER] = (origin[0], origin[1], 1.0 / spacing[0],
+                                         1.0 / spacing[1], nx, ny)
+    block[0, 1:, :nx] = grid
+    return block
+
+
 def terrain_height(
     x: np.ndarray,
     y: np.ndarray,
     base: np.ndarray | float,
     peaks: np.ndarray,
+    grids: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Height of one or many terrains at points ``(x, y)`` (Eq 1, usual form).
+    """Height of one or many terrains at points ``(x, y)`` (Eq 1, usual form, plus an
+    elevation grid where one is given).
 
     :param x: x coordinates, shape ``(..., M)`` broadcastable against the peaks' leading dims.
     :param y: y coordinates, same shape as ``x``.
     :param base: base height ``h0``, a float or shape ``(...)``.
     :param peaks: ``(..., P, 5)`` array of rows ``(x_j, y_j, h_j, sx_j, sy_j)``; the leading
         dims are the batch, matching ``x``'s leading dims.
+    :param grids: ``(..., 1 + ny, C)`` grid blocks (:func:`grid_block`) with the same
+        leading dims; ``None``: no grid.
     :returns: heights of shape ``(..., M)``.
     """
     x = np.asarray(x, dtype=np.float64)
@@ -58,15 +82,17 @@ def terrain_height(
     if peaks.ndim < 2 or peaks.shape[-1] != 5:
         raise ValueError(f"peaks must have shape (..., P, 5), got {peaks.shape}")
     m, p = x.shape[-1], peaks.shape[-2]
-    if x.ndim == 1 and peaks.ndim == 2 and base.ndim == 0:  # one terrain: no broadcasting
+    grids = grid_block(None)[0] if grids is None else np.asarray(grids, dtype=np.float64)
+    if x.ndim == 1 and peaks.ndim == 2 and base.ndim == 0 and grids.ndim == 2:  # one terrain
         out = np.empty((1, m))
-        kernels.terrain_heights(_row(x), _row(y), _row(base), _row(peaks), out)
+        kernels.terrain_heights(_row(x), _row(y), _row(base), _row(peaks), _row(grids), out)
         return out[0]
-    lead = np.broadcast_shapes(x.shape[:-1], peaks.shape[:-2], base.shape)
+    lead = np.broadcast_shapes(x.shape[:-1], peaks.shape[:-2], base.shape, grids.shape[:-2])
     out = np.empty((*lead, m))
     kernels.terrain_heights(
         _rows(x, lead, (m,)), _rows(y, lead, (m,)), _rows(base, lead, ()),
-        _rows(peaks, lead, (p, 5)), out.reshape(math.prod(lead), m),
+        _rows(peaks, lead, (p, 5)), _rows(grids, lead, grids.shape[-2:]),
+        out.reshape(math.prod(lead), m),
     )
     return out
 
@@ -99,21 +125,48 @@ def _frozen_array(value: object, name: str, shape_tail: tuple[int, ...]) -> np.n
 
 @dataclass(frozen=True, eq=False)
 class Terrain:
-    """A concrete terrain: base height and a set of Gaussian peaks.
+    """A concrete terrain: base height and a set of Gaussian peaks, and optionally an
+    elevation grid added to them.
 
     :param base_height: ``h0`` of Eq 1.
     :param peaks: ``(P, 5)`` rows ``(x_j, y_j, h_j, sx_j, sy_j)``: centre, height (>= 0) and
         the spread along x and y (> 0). ``P`` may be 0 (flat ground).
+    :param grid: ``(ny, nx)`` finite heights at the nodes ``grid_origin + (i, j) *
+        grid_spacing`` (node ``(j, i)``; both counts >= 2), interpolated bilinearly between
+        them and clamped to the grid's edge outside it; ``None``: no grid.
+    :param grid_origin: ``(x0, y0)`` the grid's node ``(0, 0)``.
+    :param grid_spacing: ``(dx, dy)`` > 0 between nodes.
     """
 
     base_height: float
     peaks: np.ndarray
+    grid: np.ndarray | None = None
+    grid_origin: tuple[float, float] = (0.0, 0.0)
+    grid_spacing: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
         # one kernel pass when all is well (a reset draws a new terrain); else the checks
         # one by one, raising the first that fails
         if not self._fast():
             self._checked_init()
+        self._set_grid()
+
+    def _set_grid(self) -> None:
+        """Check and freeze the elevation grid and make its kernel block."""
+        if self.grid is None:
+            object.__setattr__(self, "_kernel_grid", grid_block(None))
+            return
+        grid = _frozen_array(self.grid, "grid", (-1, -1))
+        if min(grid.shape) < 2:
+            raise ValueError(f"grid must have at least 2 x 2 nodes, got shape {grid.shape}")
+        origin = _frozen_array(self.grid_origin, "grid_origin", (2,))
+        spacing = _frozen_array(self.grid_spacing, "grid_spacing", (2,))
+        if (spacing <= 0).any():
+            raise ValueError(f"grid_spacing must be > 0, got {spacing.tolist()}")
+        object.__setattr__(self, "grid", grid)
+        object.__setattr__(self, "grid_origin", (float(origin[0]), float(origin[1])))
+        object.__setattr__(self, "grid_spacing", (float(spacing[0]), float(spacing[1])))
+        object.__setattr__(self, "_kernel_grid", grid_block(grid, origin, spacing))
 
     def _fast(self) -> bool:
         """Convert and check the fields in one pass (:func:`.kernels.peaks_fit`);
@@ -155,7 +208,11 @@ class Terrain:
         object.__setattr__(self, "_kernel_base", np.full(1, self.base_height))
 
     def __getstate__(self) -> dict[str, object]:
-        return {"base_height": self.base_height, "peaks": self.peaks}
+        state: dict[str, object] = {"base_height": self.base_height, "peaks": self.peaks}
+        if self.grid is not None:
+            state.update(grid=self.grid, grid_origin=self.grid_origin,
+                         grid_spacing=self.grid_spacing)
+        return state
 
     def __setstate__(self, state: dict[str, object]) -> None:
         # also a Terrain pickled before the kernel arrays existed (its state: the fields);
@@ -166,6 +223,10 @@ class Terrain:
         object.__setattr__(self, "base_height", state["base_height"])
         object.__setattr__(self, "peaks", peaks)
         self._set_kernel_arrays()
+        object.__setattr__(self, "grid", state.get("grid"))
+        object.__setattr__(self, "grid_origin", state.get("grid_origin", (0.0, 0.0)))
+        object.__setattr__(self, "grid_spacing", state.get("grid_spacing", (1.0, 1.0)))
+        self._set_grid()
 
     @property
     def n_peaks(self) -> int:
@@ -178,16 +239,26 @@ class Terrain:
         if x.ndim == 1 and x.shape == y.shape:  # the common case, without broadcasting
             out = np.empty((1, x.shape[0]))
             kernels.terrain_heights(_row(x), _row(y), self._kernel_base, self._kernel_peaks,
-                                    out)
+                                    self._kernel_grid, out)
             return out[0]
         shape = np.broadcast_shapes(x.shape, y.shape)
         xf = np.broadcast_to(x, shape).reshape(-1)
         yf = np.broadcast_to(y, shape).reshape(-1)
-        return terrain_height(xf, yf, self.base_height, self.peaks).reshape(shape)
+        return terrain_height(xf, yf, self.base_height, self.peaks,
+                              self._kernel_grid[0]).reshape(shape)
+
+    @property
+    def has_grid(self) -> bool:
+        """Whether the terrain holds an elevation grid."""
+        return self.grid is not None
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Terrain):
             return NotImplemented
+        if (self.grid is None) != (other.grid is None) or (self.grid is not None and not (
+                np.array_equal(self.grid, other.grid) and self.grid_origin == other.grid_origin
+                and self.grid_spacing == other.grid_spacing)):
+            return False
         return self.base_height == other.base_height and np.array_equal(self.peaks, other.peaks)
 
     __hash__ = None  # type: ignore[assignment]
@@ -227,11 +298,7 @@ class TerrainConfig:
         if spreads[0] <= 0:
             raise ValueError(f"spread_range must be > 0, got {self.spread_range}")
         finite("base_height", self.base_height)
-        non_negative("margin", self.margin)
-        non_negative("keep_clear_radius", self.keep_clear_radius)
-        integer("max_tries", self.max_tries, 1)
-        if self.max_tries > MAX_TRIES:
-            raise ValueError(f"max_tries must be <= {MAX_TRIES}, got {self.max_tries}")
+        check_draw_settings(self.margin, self.keep_clear_radius, self.max_tries)
 
     def sample(
         self,
@@ -306,6 +373,16 @@ class TerrainConfig:
                 np.ascontiguousarray(probes[..., 1].reshape(-1)), ceiling,
                 np.array([lower[:2] + self.margin, upper[:2] - self.margin]),
                 np.array([self.height_range, self.spread_range], dtype=np.float64))
+
+
+def check_draw_settings(margin: float, keep_clear_radius: float, max_tries: int) -> None:
+    """The settings every terrain recipe shares (:class:`TerrainConfig`,
+    :class:`~uav_timewindow_env.dem.DEMConfig`), each refused naming it."""
+    non_negative("margin", margin)
+    non_negative("keep_clear_radius", keep_clear_radius)
+    integer("max_tries", max_tries, 1)
+    if max_tries > MAX_TRIES:
+        raise ValueError(f"max_tries must be <= {MAX_TRIES}, got {max_tries}")
 
 
 def _clear_probes(points: np.ndarray, radius: float) -> np.ndarray:

@@ -55,6 +55,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from uav_timewindow_env import BatchedEnv, RewardWeights, ScenarioConfig, make_config
 from uav_timewindow_env.core import ARRIVED, STATUS_NAMES, start_block
+from uav_timewindow_env.kernels import GRID_HEADER
 from uav_timewindow_env.layouts import STATE_ROWS
 from uav_timewindow_env.observations import estimated_arrival, observe
 from uav_timewindow_env.rewards import window_distance
@@ -139,13 +140,15 @@ class UAVVecEnv(VecEnv):
             # saved before the core kept its start arrays as one block (before edff51e)
             arrays["core._start_state"] = start_block(*(
                 arrays[f"core.start_{n}"] for n in ("psi", "speed", "clearance", "goal_dist")))
+        if "core.grids" not in arrays:  # saved before elevation grids: every slot has none
+            arrays["core.grids"] = np.zeros((self.n_scenarios, 1, GRID_HEADER))
         mine = self.get_state()["arrays"]
         if set(arrays) != set(mine):
             raise ValueError(f"state: arrays {sorted(set(arrays) ^ set(mine))} do not match"
                              " this adapter")
         for name, value in arrays.items():
             value = np.asarray(value)
-            same_shape = value.shape == mine[name].shape or name == "core.peaks"
+            same_shape = value.shape == mine[name].shape or name in ("core.peaks", "core.grids")
             if not same_shape or value.dtype != mine[name].dtype:
                 raise ValueError(f"state: {name} is {value.dtype}{list(value.shape)}, this"
                                  f" adapter has {mine[name].dtype}{list(mine[name].shape)}")

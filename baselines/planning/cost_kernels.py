@@ -183,7 +183,8 @@ def path_positions(points, speed, times, out):
 
 
 @kernel
-def _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks, min_height, buf):
+def _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks, grid, min_height,
+             buf):
     """Eq 6 term of one path; a sample that clears the ground bound by ``min_height``
     contributes exactly 0 without the terrain model."""
     m = fractions.shape[0]
@@ -204,7 +205,7 @@ def _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks, min_h
             cy = cy if cy <= top else top
             v = 0.0
             if not (z - bound[int(cx) * width + int(cy)] >= min_height):
-                v = _max(min_height - (z - terrain_height(x, y, base, peaks)), 0.0)
+                v = _max(min_height - (z - terrain_height(x, y, base, peaks, grid)), 0.0)
             buf[i * m + q] = v
     return _row_sum(buf, seg.shape[0] * m) / m
 
@@ -532,8 +533,8 @@ def _row_separation(u, pts, seg, seg_len, mile, v, goals, lim, times, positions,
 
 @kernel
 def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fractions,
-               bound, slope, shift, cells, base, peaks, lim, weights, times, positions,
-               ends, their_goals, step_move, owners, out):
+               bound, slope, shift, cells, base, peaks, grid, lim, weights, times,
+               positions, ends, their_goals, step_move, owners, out):
     """Every cost term of ``N`` candidate paths (:mod:`baselines.planning.problem`'s
     docstring), row by row in named stages: the polyline (:func:`_polyline`), its length,
     terrain (:func:`_terrain`), turn and fillet (:func:`_turn_and_fillet`), climb
@@ -547,7 +548,9 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
         ``upper`` ``(3,)`` the box.
     :param fractions: ``(m,)`` terrain sample fractions; ``bound`` the flattened ground
         bound of ``cells + 2`` squared cells, ``slope``, ``shift`` ``(2,)`` its cell map;
-        ``base``, ``peaks`` ``(P, 5)`` the terrain (Eq 1).
+        ``base``, ``peaks`` ``(P, 5)``, ``grid`` ``(1, 1 + ny, C)`` the terrain (Eq 1 and
+        the elevation grid, :func:`uav_timewindow_env.kernels.terrain_height`: the
+        env's terrain).
     :param lim: ``(len(LIMITS),)`` the scalars of :data:`LIMITS` (rows ``LIM_*``);
         ``weights`` ``(len(CONSTRAINT_TERMS),)`` the penalty weights in
         :data:`CONSTRAINT_TERMS` order.
@@ -578,7 +581,7 @@ def path_costs(x, uav, speed, on_time, starts, goals, windows, lower, upper, fra
         _polyline(x, r, u, starts, goals, pts, seg, seg_len, horiz)
         mile = _row_sum(seg_len, s)
         terrain = _terrain(pts, seg, fractions, bound, slope, shift, cells, base, peaks,
-                           lim[LIM_MIN_HEIGHT], buf)
+                           grid, lim[LIM_MIN_HEIGHT], buf)
         turn, radius = _turn_and_fillet(seg, horiz, lim[LIM_MAX_TURN],
                                         lim[LIM_MIN_TURN_RADIUS], terms, fillet)
         climb = _climb(seg, horiz, lim[LIM_TAN_CLIMB], terms)

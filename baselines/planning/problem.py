@@ -319,7 +319,8 @@ class PathProblem:
         cost_kernels.path_costs(
             x, rows, speed, on_time, s.starts, s.goals, s.windows, s.lower, s.upper,
             self._fractions, b.bound, b.slope, b.shift, b.cells, s.terrain.base_height,
-            s.terrain.peaks, self._limits, self._weights, *flights, out,
+            s.terrain.peaks, s.terrain._kernel_grid, self._limits, self._weights, *flights,
+            out,
         )
         return PathCost(*out)
 
@@ -463,8 +464,10 @@ class PathProblem:
 
 class _GroundBound:
     """An upper bound on the terrain height: the box's xy split into cells, each bounded
-    by the sum of every peak's height at its nearest point of the cell (slightly
-    enlarged), plus 1e-6; ``+inf`` outside the box."""
+    by the sum of every peak's height at its nearest point of the cell, plus the highest
+    node of the elevation grid (if any) among those around the cell (a bilinear surface
+    lies below its nodes; the grid's edge nodes bound it outside), slightly enlarged,
+    plus 1e-6; ``+inf`` outside the box."""
 
     def __init__(self, terrain, lower: np.ndarray, upper: np.ndarray, cells: int = 50) -> None:
         self.lo = np.asarray(lower[:2], dtype=np.float64)
@@ -483,11 +486,35 @@ class _GroundBound:
             gaps.append(gap * gap)  # (cells, P)
         inner = np.exp(-(gaps[0][:, None, :] + gaps[1][None, :, :])) * pk[None, None, :, 2]
         top = terrain.base_height + inner.sum(-1)
+        if terrain.has_grid:
+            top = top + _grid_cell_max(terrain, edges)
         bound[1:-1, 1:-1] = top + 1e-6 * (1.0 + np.abs(top))
         self.bound = bound.reshape(-1)
         # cell index + 1 = (x - lo) * scale + 1 = x * slope + shift
         self.slope = self.scale.copy()
         self.shift = 1.0 - self.lo * self.scale
+
+
+def _grid_cell_max(terrain, edges: list[np.ndarray]) -> np.ndarray:
+    """``(cells, cells)``: the highest grid node of ``terrain`` among the nodes around
+    each cell (edges ``edges[0]`` along x, ``edges[1]`` along y): those from the node at
+    or below the cell's low edge to the one at or above its high edge, clamped into the
+    grid."""
+    grid = terrain.grid
+    spans = []
+    for axis, e in enumerate(edges):
+        n = grid.shape[1 - axis]
+        u = (e - terrain.grid_origin[axis]) / terrain.grid_spacing[axis]
+        lo = np.clip(np.floor(u[:-1] - 1e-9), 0, n - 1).astype(int)
+        hi = np.clip(np.ceil(u[1:] + 1e-9), 0, n - 1).astype(int)
+        spans.append((lo, hi))
+    (xlo, xhi), (ylo, yhi) = spans
+    out = np.empty((xlo.size, ylo.size))
+    for a in range(xlo.size):
+        column = grid[:, xlo[a]:xhi[a] + 1].max(axis=1)  # (ny,) over the cell's x nodes
+        for c in range(ylo.size):
+            out[a, c] = column[ylo[c]:yhi[c] + 1].max()
+    return out
 
 
 def _read_only(a: np.ndarray, dtype) -> np.ndarray:
