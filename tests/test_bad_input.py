@@ -640,3 +640,9 @@ def test_gym_and_batched_refuse_non_real_actions(batch, dtype):
 def test_integer_actions_still_accepted(env):
     env.step({a: np.array([1, 0, -1]) for a in env.agents})
     assert env.core.steps[0] == 1
+
+
+def test_a_derived_episode_length_past_float_range_is_the_max_steps_error():
+    # 2 * (1e308 + 1) / dt overflows to inf: refused in one line, not an OverflowError
+    with pytest.raises(ValueError, match=r"max_steps=inf \(derived"):
+        U.make_config("random", window_center=1e308)

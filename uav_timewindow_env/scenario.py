@@ -921,7 +921,7 @@ PRESET_CONFIGS: Mapping[str, ScenarioConfig] = MappingProxyType({
                                                   spread_range=(5.0, 9.0))),
     # a random sub-window of a real elevation grid (matplotlib's sample DEM); the starts
     # higher than elsewhere (25-45), since a valley floor rises under them
-    "dem": ScenarioConfig(name="dem", n_uavs=4, starts=None, goal=None, terrain=DEMConfig(),
+    "dem": ScenarioConfig(name="dem", n_uavs=6, starts=None, goal=None, terrain=DEMConfig(),
                           start_z_range=(25.0, 45.0)),
 })
 #: The preset (task) names, in order.

@@ -139,7 +139,7 @@ _TASK_LIST = (
         " the valleys between them are narrow, so the UAVs must climb over or thread"
         " through and still arrive inside one common window.")),
     Task("dem", PRESET_CONFIGS["dem"], held_out_seed=2406, description=(
-        "Real terrain: four random starts and a random goal over a random 64 x 64-node"
+        "Real terrain: six random starts and a random goal over a random 64 x 64-node"
         " sub-window (in one of 8 orientations) of matplotlib's sample elevation model"
         " jacksboro_fault_dem.npz (a ridge in Tennessee, 3 arc-second grid), its relief"
         " scaled to 50 (less where a start or slot needs it, down to 25) and interpolated"
