@@ -26,6 +26,7 @@ from uav_timewindow_env.core import (
     BatchedCore,
     StepEvents,
 )
+from uav_timewindow_env.kernels import NEAREST
 from uav_timewindow_env.observations import LOOKAHEAD, NEIGHBOUR_FEATURES, ROUTE, observation_size
 from uav_timewindow_env.rewards import RewardWeights
 from uav_timewindow_env.scenario import Scenario
@@ -41,6 +42,7 @@ def terrain_height(
     y: np.ndarray,
     base: np.ndarray | float,
     peaks: np.ndarray,
+    grids: np.ndarray | None = None,
 ) -> np.ndarray:
     """Height of one or many terrains at points ``(x, y)`` (Eq 1, usual form).
 
@@ -62,7 +64,36 @@ def terrain_height(
     np.negative(ex, out=ex)
     np.exp(ex, out=ex)
     ex *= peaks[..., None, :, 2]
-    return np.asarray(base)[..., None] + ex.sum(axis=-1)
+    heights = np.asarray(base)[..., None] + ex.sum(axis=-1)
+    if grids is not None:
+        heights = heights + grid_height(x, y, grids)
+    return heights
+
+
+def grid_height(x: np.ndarray, y: np.ndarray, grids: np.ndarray) -> np.ndarray:
+    """Bilinear interpolation of the elevation grid blocks ``grids`` ``(..., 1 + ny, C)``
+    at ``(x, y)`` ``(..., M)`` (the leading dims matching), written for this oracle from
+    the grid block's description (``uav_timewindow_env.kernels.grid_height``): 0 where a
+    block holds no grid."""
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+    lead = x.shape[:-1]
+    grids = np.broadcast_to(grids, (*lead, *grids.shape[-2:]))
+    out = np.zeros(x.shape)
+    for idx in np.ndindex(*lead):
+        g = grids[idx]
+        nx, ny = int(g[0, 4]), int(g[0, 5])
+        if nx == 0:
+            continue
+        nodes = g[1:1 + ny, :nx]
+        u = np.clip(np.nan_to_num((x[idx] - g[0, 0]) * g[0, 2], nan=0.0), 0, nx - 1)
+        v = np.clip(np.nan_to_num((y[idx] - g[0, 1]) * g[0, 3], nan=0.0), 0, ny - 1)
+        i = np.minimum(u.astype(int), nx - 2)
+        j = np.minimum(v.astype(int), ny - 2)
+        fx, fy = u - i, v - j
+        low = nodes[j, i] * (1 - fx) + nodes[j, i + 1] * fx
+        high = nodes[j + 1, i] * (1 - fx) + nodes[j + 1, i + 1] * fx
+        out[idx] = low * (1 - fy) + high * fy
+    return out
 
 
 # ---------------------------------------------------------------------- kinematics.py
@@ -137,7 +168,7 @@ class OracleCore(BatchedCore):
         super()._load(i, s)
         t = s.terrain
         self.start_clearance[i] = s.starts[:, 2] - terrain_height(
-            s.starts[:, 0], s.starts[:, 1], t.base_height, t.peaks
+            s.starts[:, 0], s.starts[:, 1], t.base_height, t.peaks, t._kernel_grid[0]
         )
 
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -145,7 +176,7 @@ class OracleCore(BatchedCore):
         shape = x.shape
         xf = x.reshape(self.n_envs, -1)
         yf = y.reshape(self.n_envs, -1)
-        return terrain_height(xf, yf, self.base_height, self.peaks).reshape(shape)
+        return terrain_height(xf, yf, self.base_height, self.peaks, self.grids).reshape(shape)
 
     def step(self, actions: np.ndarray) -> StepEvents:
         """Advance every slot by one ``dt``. Actions of UAVs not flying are ignored.
@@ -307,7 +338,7 @@ def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
     out[..., 21] = need.max(-1)
     if k:
         b_idx = np.arange(b)[:, None, None]
-        nb = core.neighbours  # (B, U, K)
+        nb, nb_valid = nearest_table(core)  # (B, U, K)
         vel = core.speed[..., None] * direction
         nbr = np.empty((b, u, k, NEIGHBOUR_FEATURES))
         nbr[..., 0:3] = (pos[b_idx, nb] - pos[:, :, None, :]) / extent[:, :, None, :]
@@ -315,12 +346,35 @@ def observe(core: BatchedCore, eta: np.ndarray) -> np.ndarray:
             2.0 * core.v_max[..., None, None]
         )
         nbr[..., 6] = eta_err[b_idx, nb]
-        flag = _STATUS_FLAG[core.status[b_idx, nb]] * core.neighbour_valid
+        flag = _STATUS_FLAG[core.status[b_idx, nb]] * nb_valid
         nbr[..., 7] = flag
         nbr *= (flag > 0)[..., None]
         out[..., _OWN_SIZE:] = nbr.reshape(b, u, k * NEIGHBOUR_FEATURES)
     np.clip(out, -1.0, 1.0, out=out)
     return out.astype(np.float32)
+
+
+def nearest_table(core: BatchedCore) -> tuple[np.ndarray, np.ndarray]:
+    """The core's neighbour table with its ``NEAREST`` entries filled (nearest-neighbour
+    sensing, written for this oracle with an argsort, not the kernel's selection): each
+    UAV's entries, in order, get the other UAVs in the air sorted by squared distance
+    (ties by index); an entry left over points at the UAV itself, marked not valid."""
+    nb = core.neighbours.copy()
+    valid = core.neighbour_valid.copy()
+    near = nb == NEAREST
+    m = int(near[0, 0].sum()) if nb.size else 0
+    if m == 0:
+        return nb, valid
+    _b, u = core.n_envs, core.n_uavs
+    diff = core.pos[:, None, :, :] - core.pos[:, :, None, :]  # [b, i, j] = p_j - p_i
+    d = (diff * diff).sum(-1)
+    air = (core.status == FLYING) | (core.status == TIMEOUT)
+    d = np.where(air[:, None, :] & ~np.eye(u, dtype=bool)[None], d, np.inf)
+    order = np.argsort(d, axis=2, kind="stable")[..., :m]
+    found = np.isfinite(np.take_along_axis(d, order, axis=2))
+    nb[near] = np.where(found, order, np.arange(u)[None, :, None]).reshape(-1)
+    valid[near] = found.reshape(-1)
+    return nb, valid
 
 
 # observation flag of a neighbour by status code: flying 1, arrived 0.5, failed 0,

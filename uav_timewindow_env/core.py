@@ -35,7 +35,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .graph import shared_neighbour_table
-from .kernels import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, TIMEOUT
+from .kernels import (
+    ARRIVED,
+    COLLIDED,
+    CRASHED,
+    FLYING,
+    GRID_HEADER,
+    NEAREST,
+    OUT_OF_BOUNDS,
+    TIMEOUT,
+)
 from .layouts import (
     CORE_FLAGS,
     CORE_FLOATS,
@@ -173,9 +182,13 @@ class BatchedCore:
     ``status`` (int8, see ``STATUS_NAMES``), ``arrival_time`` (NaN until arrival),
     ``clearance`` (height above the terrain now), ``goal_dist`` (straight distance to the
     slot now), ``path_length``, ``min_clearance``, ``min_separation``, ``time`` ``(B,)``,
-    ``steps`` ``(B,)``. Scenario data are stored as arrays too (``goals``, ``windows``, the terrain
-    ``peaks`` padded with flat peaks, the limits as ``(B, 1)`` columns, ``fitness_rate``
-    ``k + (1 - k) K`` of Eqs 10-11, the neighbour table). Each step replaces the state
+    ``steps`` ``(B,)``. Scenario data are stored as arrays too (``goals``, ``windows``, the
+    terrain ``peaks`` padded with flat peaks and the elevation ``grids`` (``(B, 1 + ny, C)``
+    grid blocks, :func:`~.kernels.grid_height`; a slot without one says ``nx = 0``), the
+    limits as ``(B, 1)`` columns, ``fitness_rate``
+    ``k + (1 - k) K`` of Eqs 10-11, the neighbour table: the graph's neighbours, then
+    ``n_nearest`` entries :data:`~.kernels.NEAREST` that the observation fills with the
+    nearest UAVs in flight). Each step replaces the state
     arrays by new ones; the ``(B, U)`` float ones are rows of one block, which the fused
     step kernel reads (assigning one copies the block).
     """
@@ -187,10 +200,13 @@ class BatchedCore:
         self.threads = None if threads is None else check_threads(threads)
         self.n_envs = len(scenarios)
         self.n_uavs = scenarios[0].n_uavs
-        self.n_neighbours = shared_neighbour_table(scenarios[0].adjacency)[0].shape[1]
+        self.n_nearest = scenarios[0].nearest
+        self.n_neighbours = (shared_neighbour_table(scenarios[0].adjacency)[0].shape[1]
+                             + self.n_nearest)
         b, u = self.n_envs, self.n_uavs
         self.scenarios: list[Scenario] = list(scenarios)
         self._alloc_peaks(max(1, max(s.terrain.n_peaks for s in scenarios)))
+        self.grids = np.zeros((b, 1, GRID_HEADER))  # grown by _load where a grid needs it
         self.base_height = np.zeros(b)
         self.lower = np.zeros((b, 1, 3))
         self.upper = np.zeros((b, 1, 3))
@@ -238,6 +254,9 @@ class BatchedCore:
             state = {**state, "_start_state": start_block(
                 state["start_psi"], state["start_speed"], state["start_clearance"],
                 state["start_goal_dist"])}
+        state.setdefault("n_nearest", 0)  # pickled before nearest-neighbour sensing
+        if "grids" not in state:  # pickled before elevation grids: none in any slot
+            state["grids"] = np.zeros((len(state["scenarios"]), 1, GRID_HEADER))
         self.__dict__.update(state)
         self._bind_views()
 
@@ -253,6 +272,9 @@ class BatchedCore:
             if s.n_uavs != like.n_uavs:
                 raise ValueError(f"{name}[{k}] has n_uavs={s.n_uavs}, the batch has"
                                  f" n_uavs={like.n_uavs}; every slot needs the same count")
+            if s.nearest != like.nearest:
+                raise ValueError(f"{name}[{k}] has nearest={s.nearest}, the batch has"
+                                 f" nearest={like.nearest}; every slot needs the same count")
             if s.adjacency is not like.adjacency:
                 d = shared_neighbour_table(s.adjacency)[0].shape[1]
                 if d != degree:
@@ -320,19 +342,31 @@ class BatchedCore:
         self.peaks[i, :, 3:] = 1.0
         self.peaks[i, :p] = s.terrain.peaks
         self.base_height[i] = s.terrain.base_height
+        block = s.terrain._kernel_grid[0]
+        rows, cols = block.shape
+        if rows > self.grids.shape[1] or cols > self.grids.shape[2]:
+            old = self.grids
+            self.grids = np.zeros((self.n_envs, max(rows, old.shape[1]),
+                                   max(cols, old.shape[2])))
+            self.grids[:, : old.shape[1], : old.shape[2]] = old
+        self.grids[i] = 0.0
+        self.grids[i, :rows, :cols] = block
         self.lower[i, 0] = s.lower
         self.upper[i, 0] = s.upper
         self.goals[i] = s.goals
         self.windows[i] = s.windows
         self._limits[:, i, 0] = limit_column(s)
         nbr, valid = shared_neighbour_table(s.adjacency)
-        if nbr.shape[1] != self.n_neighbours:
+        degree = self.n_neighbours - self.n_nearest
+        if nbr.shape[1] != degree or s.nearest != self.n_nearest:
             raise ValueError(
-                f"scenario graph has largest out-degree {nbr.shape[1]}, this core was built"
-                f" for {self.n_neighbours}"
+                f"scenario graph has largest out-degree {nbr.shape[1]} and nearest="
+                f"{s.nearest}, this core was built for {degree} and {self.n_nearest}"
             )
-        self.neighbours[i] = nbr
-        self.neighbour_valid[i] = valid
+        self.neighbours[i, :, :degree] = nbr
+        self.neighbour_valid[i, :, :degree] = valid
+        self.neighbours[i, :, degree:] = NEAREST  # filled by the observation kernel
+        self.neighbour_valid[i, :, degree:] = True
         self.starts[i] = s.starts
         start = self._start_state[:, i]
         start[S_PSI] = s.start_headings
@@ -357,7 +391,7 @@ class BatchedCore:
         shape = x.shape
         xf = x.reshape(self.n_envs, -1)
         yf = y.reshape(self.n_envs, -1)
-        return terrain_height(xf, yf, self.base_height, self.peaks).reshape(shape)
+        return terrain_height(xf, yf, self.base_height, self.peaks, self.grids).reshape(shape)
 
     @property
     def fitness(self) -> np.ndarray:
@@ -450,6 +484,7 @@ class CoreRows:
         self.n_envs = int(rows.size)
         self.n_uavs = core.n_uavs
         self.n_neighbours = core.n_neighbours
+        self.n_nearest = core.n_nearest
         self.threads = core.threads
 
     def __getattr__(self, name: str):
@@ -463,7 +498,7 @@ class CoreRows:
         core = self._core
         return terrain_height(
             x.reshape(self.n_envs, -1), y.reshape(self.n_envs, -1),
-            core.base_height[self._rows], core.peaks[self._rows],
+            core.base_height[self._rows], core.peaks[self._rows], core.grids[self._rows],
         ).reshape(shape)
 
     def distance_to_go(self) -> np.ndarray:
