@@ -154,6 +154,16 @@ def _rllib_tests_need_rllib(request) -> None:
         require("torch", "rllib")
 
 
+@pytest.fixture(autouse=True)
+def _marl_tests_need_marl(request) -> None:
+    """A test marked ``marl`` needs torchrl, tensordict and benchmarl (the ``marl`` extra),
+    checked when it runs, as for ``rllib``: the other CI venvs collect such files and
+    deselect their tests."""
+    if request.node.get_closest_marker("marl") is not None:
+        for module in ("torch", "tensordict", "torchrl", "benchmarl"):
+            require(module, "marl")
+
+
 def pytest_terminal_summary(terminalreporter) -> None:
     """Name every optional dependency that was missing (:func:`optional_deps.require`),
     so that a skip for one is never silent."""
