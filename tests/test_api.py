@@ -14,6 +14,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import uav_timewindow_env as U
+from uav_timewindow_env.infos import reward_parts, status_name
 
 PRESETS = ["paper", "random"]
 
@@ -266,7 +267,7 @@ def test_gym_view_truncation():
     assert not term and not trunc
     _, _, term, trunc, info = env.step(np.tile([0.0, 0.0, -1.0], 4).astype(np.float32))
     assert trunc and not term
-    assert {i["status"] for i in info["agents"].values()} == {"timeout"}
+    assert {status_name(i) for i in info["agents"].values()} == {"timeout"}
 
 
 # ------------------------------------------------------------------ pickling
@@ -328,7 +329,7 @@ def test_parallel_env_dicts_are_the_batched_step_while_uavs_end_one_by_one():
                 assert rewards[a] == out.reward[0, i] and type(rewards[a]) is float
                 assert terms[a] is bool(out.terminated[0, i])
                 assert truncs[a] is bool(out.truncated[0, i])
-                parts = infos[a]["reward_parts"]
+                parts = reward_parts(infos[a])
                 assert parts == {n: out.parts[n][0, i] for n in U.REWARD_PARTS}
                 assert infos[a]["path_length"] == batch.core.path_length[0, i]
                 assert infos[a]["min_separation"] == batch.core.min_separation[0, i]

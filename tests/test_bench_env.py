@@ -15,7 +15,7 @@ from pettingzoo.test import parallel_api_test
 
 from agents.cli import main
 from agents.measuring import bench_env as bench
-from uav_timewindow_env import REWARD_PARTS, parallel_env, threads
+from uav_timewindow_env import INFO_KEYS, parallel_env, threads
 
 
 class EmptiedInPlace(ParallelEnv):
@@ -81,7 +81,8 @@ def test_the_floor_env_passes_the_parallel_api_test_and_keeps_our_info_contract(
         assert got.keys() == want.keys()
     for a, info in theirs[4].items():
         assert info.keys() == mine[4][a].keys()
-        assert list(info["reward_parts"]) == list(REWARD_PARTS)
+        assert tuple(info) == INFO_KEYS
+        assert all(isinstance(v, (int, float)) for v in info.values())
 
 
 def _tiny(monkeypatch, **kwargs):

@@ -13,10 +13,13 @@ from hypothesis.extra.numpy import arrays
 import uav_timewindow_env as U
 from agents.acting.reference import StraightLineAgent, run_episode
 from uav_timewindow_env.core import ARRIVED, COLLIDED, CRASHED, FLYING, OUT_OF_BOUNDS, TIMEOUT
+from uav_timewindow_env.infos import reward_parts, status_name
 
+# the flat layout of uav_timewindow_env.infos, written out
 INFO_KEYS = {
     "arrival_time", "path_length", "fitness", "min_clearance", "min_separation",
-    "window_violation", "status", "reward_parts",
+    "window_violation", "status", "reward_progress", "reward_step_cost", "reward_clearance",
+    "reward_separation", "reward_crash", "reward_arrival", "reward_window", "reward_sync",
 }
 FULL = np.array([0.0, 0.0, 1.0], dtype=np.float32)  # straight, level, v_max
 
@@ -83,14 +86,14 @@ def test_arrival_time_interpolated_and_segment_cut(make_scenario, make_env, same
     for _step in range(1, 10):
         _, _, terms, truncs, infos = env.step(same_actions(env.agents, FULL))
         assert not terms["uav_0"] and not truncs["uav_0"]
-        assert infos["uav_0"]["arrival_time"] is None
-        assert infos["uav_0"]["status"] == "flying"
+        assert math.isinf(infos["uav_0"]["arrival_time"])
+        assert status_name(infos["uav_0"]) == "flying"
         assert env.agents == ["uav_0"]
     assert env.core.pos[0, 0, 0] == pytest.approx(37.0)
     _, _rewards, terms, truncs, infos = env.step(same_actions(env.agents, FULL))
     info = infos["uav_0"]
     assert terms["uav_0"] is True and truncs["uav_0"] is False
-    assert info["status"] == "arrived"
+    assert status_name(info) == "arrived"
     # enters the radius-2 sphere at x = 38, one third into step 10
     assert info["arrival_time"] == pytest.approx(9.0 + 1.0 / 3.0, abs=1e-9)
     assert info["path_length"] == pytest.approx(28.0, abs=1e-9)
@@ -150,7 +153,7 @@ def test_head_on_separation_violation_recorded(make_scenario, make_env, same_act
     assert seps[2] == pytest.approx(math.sqrt(8.0), abs=1e-9)
     assert seps[3] == pytest.approx(2.0, abs=1e-9)
     assert seps[4] == pytest.approx(2.0, abs=1e-9)
-    assert [infos[a]["status"] for a in infos] == ["flying", "flying"]
+    assert [status_name(infos[a]) for a in infos] == ["flying", "flying"]
 
 
 def test_head_on_collision(make_scenario, make_env, same_actions):
@@ -163,9 +166,9 @@ def test_head_on_collision(make_scenario, make_env, same_actions):
     assert terms == {"uav_0": True, "uav_1": True}
     assert truncs == {"uav_0": False, "uav_1": False}
     for a in ("uav_0", "uav_1"):
-        assert infos[a]["status"] == "collided"
+        assert status_name(infos[a]) == "collided"
         assert infos[a]["min_separation"] == pytest.approx(0.5, abs=1e-9)
-        assert infos[a]["reward_parts"]["crash"] == -10.0
+        assert reward_parts(infos[a])["crash"] == -10.0
     assert env.agents == []
     assert list(env.core.status[0]) == [COLLIDED, COLLIDED]
 
@@ -179,7 +182,7 @@ def test_collision_detected_between_step_endpoints(make_scenario, make_env, same
         assert not any(terms.values())
     _, _, terms, _, infos = env.step(same_actions(env.agents, FULL))
     assert terms == {"uav_0": True, "uav_1": True}
-    assert infos["uav_0"]["status"] == "collided"
+    assert status_name(infos["uav_0"]) == "collided"
     assert infos["uav_0"]["min_separation"] == pytest.approx(0.5, abs=1e-9)
 
 
@@ -212,10 +215,10 @@ def test_out_of_bounds_x_and_z(make_scenario, make_env, same_actions):
     s = make_scenario([[95.0, 50.0, 50.0]], [[10.0, 50.0, 50.0]], headings=[0.0])
     env, _, _ = make_env(s)
     _, _, terms, _, infos = env.step(same_actions(env.agents, FULL))
-    assert not terms["uav_0"] and infos["uav_0"]["status"] == "flying"
+    assert not terms["uav_0"] and status_name(infos["uav_0"]) == "flying"
     _, _, terms, truncs, infos = env.step(same_actions(env.agents, FULL))
     assert terms["uav_0"] and not truncs["uav_0"]
-    assert infos["uav_0"]["status"] == "out_of_bounds"
+    assert status_name(infos["uav_0"]) == "out_of_bounds"
     assert env.core.status[0, 0] == OUT_OF_BOUNDS
     assert env.agents == []
     s2 = make_scenario([[50.0, 50.0, 97.0]], [[10.0, 10.0, 50.0]], headings=[0.0])
@@ -225,7 +228,7 @@ def test_out_of_bounds_x_and_z(make_scenario, make_env, same_actions):
     assert not terms["uav_0"]
     assert env2.core.pos[0, 0, 2] == pytest.approx(97.0 + 3.0 * math.sin(math.pi / 4))
     _, _, terms, _, infos = env2.step(same_actions(env2.agents, climb))
-    assert terms["uav_0"] and infos["uav_0"]["status"] == "out_of_bounds"
+    assert terms["uav_0"] and status_name(infos["uav_0"]) == "out_of_bounds"
 
 
 def test_crash_into_mountain_with_clearance_by_hand(make_scenario, make_env, same_actions):
@@ -241,15 +244,15 @@ def test_crash_into_mountain_with_clearance_by_hand(make_scenario, make_env, sam
     assert not terms["uav_0"]
     assert infos["uav_0"]["min_clearance"] == pytest.approx(10.0 - h(23.0), abs=1e-12)
     _, _, terms, _, infos = env.step(same_actions(env.agents, FULL))
-    assert not terms["uav_0"] and infos["uav_0"]["status"] == "flying"
+    assert not terms["uav_0"] and status_name(infos["uav_0"]) == "flying"
     assert infos["uav_0"]["min_clearance"] == pytest.approx(10.0 - h(26.0), abs=1e-12)
     assert infos["uav_0"]["min_clearance"] < 5.0  # a violation, not terminal
     _, _, terms, _, infos = env.step(same_actions(env.agents, FULL))
     assert terms["uav_0"]
-    assert infos["uav_0"]["status"] == "crashed"
+    assert status_name(infos["uav_0"]) == "crashed"
     assert env.core.status[0, 0] == CRASHED
     assert infos["uav_0"]["min_clearance"] == pytest.approx(10.0 - h(29.0), abs=1e-12)
-    assert infos["uav_0"]["reward_parts"]["crash"] == -10.0
+    assert reward_parts(infos["uav_0"])["crash"] == -10.0
 
 
 def test_truncation_at_max_steps(make_scenario, make_env, same_actions):
@@ -264,7 +267,7 @@ def test_truncation_at_max_steps(make_scenario, make_env, same_actions):
     _, _, terms, truncs, infos = env.step(same_actions(env.agents, slow))
     assert truncs == {"uav_0": True}
     assert terms == {"uav_0": False}
-    assert infos["uav_0"]["status"] == "timeout"
+    assert status_name(infos["uav_0"]) == "timeout"
     assert infos["uav_0"]["window_violation"] == pytest.approx(3.0)
     assert env.core.status[0, 0] == TIMEOUT
     assert env.agents == []
@@ -283,7 +286,7 @@ def test_dive_onto_flat_ground_crashes_just_below_zero(make_scenario, make_env, 
         assert infos["uav_0"]["min_clearance"] == pytest.approx(6.0 - k * dz, abs=1e-9)
     assert 0.0 < infos["uav_0"]["min_clearance"] < 0.5
     _, _, terms, _, infos = env.step(same_actions(env.agents, dive))
-    assert terms["uav_0"] and infos["uav_0"]["status"] == "crashed"
+    assert terms["uav_0"] and status_name(infos["uav_0"]) == "crashed"
     assert infos["uav_0"]["min_clearance"] == pytest.approx(6.0 - 9 * dz, abs=1e-9)
     assert -0.5 < infos["uav_0"]["min_clearance"] < 0.0
     # with the box floor on the ground, going below it leaves the box first
@@ -291,7 +294,7 @@ def test_dive_onto_flat_ground_crashes_just_below_zero(make_scenario, make_env, 
     env2, _, _ = make_env(s2)
     for _ in range(9):
         _, _, terms, _, infos = env2.step(same_actions(env2.agents, dive))
-    assert terms["uav_0"] and infos["uav_0"]["status"] == "out_of_bounds"
+    assert terms["uav_0"] and status_name(infos["uav_0"]) == "out_of_bounds"
 
 
 @pytest.mark.parametrize("preset", ["paper", "random"])
@@ -316,7 +319,7 @@ def test_truncation_through_preset(same_actions):
         _, _, terms, truncs, infos = env.step(same_actions(env.agents, [0.0, 0.0, -1.0]))
     assert all(truncs.values()) and len(truncs) == 4
     assert not any(terms.values())
-    assert {i["status"] for i in infos.values()} == {"timeout"}
+    assert {status_name(i) for i in infos.values()} == {"timeout"}
     assert env.agents == []
 
 
@@ -355,8 +358,8 @@ def test_infos_always_hold_all_keys(same_actions):
         assert set(infos) == set(env.possible_agents)
         for info in infos.values():
             assert set(info) == INFO_KEYS
-            assert set(info["reward_parts"]) == set(U.REWARD_PARTS)
-            assert info["arrival_time"] is None and info["path_length"] == 0.0
+            assert set(reward_parts(info)) == set(U.REWARD_PARTS)
+            assert math.isinf(info["arrival_time"]) and info["path_length"] == 0.0
         for _ in range(env.scenario.max_steps):
             if not env.agents:
                 break
@@ -365,8 +368,11 @@ def test_infos_always_hold_all_keys(same_actions):
             assert set(infos) == set(acts)
             for a, info in infos.items():
                 assert set(info) == INFO_KEYS
-                assert info["status"] in U.STATUS_NAMES
-                assert rewards[a] == pytest.approx(sum(info["reward_parts"].values()), abs=1e-9)
+                assert tuple(info) == U.INFO_KEYS  # the documented order
+                assert type(info["status"]) is int
+                assert all(type(v) is float for k, v in info.items() if k != "status")
+                assert status_name(info) in U.STATUS_NAMES
+                assert rewards[a] == pytest.approx(sum(reward_parts(info).values()), abs=1e-9)
 
 
 def test_reset_restores_state_after_episode(make_scenario, make_env, same_actions):
@@ -377,7 +383,7 @@ def test_reset_restores_state_after_episode(make_scenario, make_env, same_action
     obs1, infos1 = env.reset(options={"scenario": s})
     assert np.array_equal(obs0["uav_0"], obs1["uav_0"])
     assert env.agents == ["uav_0"]
-    assert infos1["uav_0"]["path_length"] == 0.0 and infos1["uav_0"]["status"] == "flying"
+    assert infos1["uav_0"]["path_length"] == 0.0 and status_name(infos1["uav_0"]) == "flying"
     assert env.core.time[0] == 0.0 and env.core.steps[0] == 0
 
 
@@ -395,7 +401,7 @@ def test_straight_line_agent_arrives_in_window_on_flat_paper(seed, flat_terrain)
     assert env.scenario is s
     for i, a in enumerate(env.possible_agents):
         info = infos[a]
-        assert info["status"] == "arrived", (a, info)
+        assert status_name(info) == "arrived", (a, info)
         lo, hi = s.windows[i]
         assert lo <= info["arrival_time"] <= hi
         assert info["window_violation"] == 0.0
@@ -412,7 +418,7 @@ def test_straight_line_agent_on_constructed_flat_scenario(make_scenario):
     env = U.parallel_env(preset="random", n_uavs=2)
     infos = run_episode(env, StraightLineAgent(), options={"scenario": s})
     for a in env.possible_agents:
-        assert infos[a]["status"] == "arrived"
+        assert status_name(infos[a]) == "arrived"
         assert 30.0 <= infos[a]["arrival_time"] <= 33.0
 
 
@@ -453,7 +459,7 @@ def test_pettingzoo_and_batched_give_identical_trajectories(seed, preset, action
             assert terms[a] == bool(out.terminated[0, i])
             assert truncs[a] == bool(out.truncated[0, i])
             for name in U.REWARD_PARTS:
-                assert infos[a]["reward_parts"][name] == float(out.parts[name][0, i])
+                assert reward_parts(infos[a])[name] == float(out.parts[name][0, i])
         dead = ~batch.core.flying[0]
         for i in np.flatnonzero(dead):
             assert env.possible_agents[i] not in env.agents
@@ -648,10 +654,10 @@ def test_an_arrived_uav_has_left_the_airspace(make_scenario, make_env):
     while env.agents:
         actions = {a: fast if a == "uav_0" else slow for a in env.agents}
         _, _, _, _, infos = env.step(actions)
-        penalties += [i["reward_parts"]["separation"] for i in infos.values()]
+        penalties += [reward_parts(i)["separation"] for i in infos.values()]
         last.update(infos)
     core = env.unwrapped.core
-    assert [last[a]["status"] for a in ("uav_0", "uav_1")] == ["arrived", "arrived"]
+    assert [status_name(last[a]) for a in ("uav_0", "uav_1")] == ["arrived", "arrived"]
     np.testing.assert_allclose(core.pos[0, 0], [50.0, 48.0, 50.0], atol=1e-9)
     np.testing.assert_allclose(core.pos[0, 1], [52.5, 50.0, 50.0], atol=1e-9)
     assert np.linalg.norm(core.pos[0, 0] - core.pos[0, 1]) == pytest.approx(math.hypot(2.5, 2))

@@ -5,6 +5,7 @@ count and protocol."""
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -15,6 +16,7 @@ from agents.acting.reference import StraightLineAgent, run_episode
 from baselines.paper import figures as F
 from baselines.paper.experiment import ExperimentConfig, run_one, scenario_for_run
 from uav_timewindow_env import parallel_env
+from uav_timewindow_env.infos import status_name
 from uav_timewindow_env.rendering import UAV_COLOURS, uav_colour
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
@@ -154,7 +156,7 @@ def test_failed_uavs_get_a_cross_in_their_colour_where_they_ended(plan_records):
 def test_render_frame_labels_every_uav_and_marks_the_one_that_crashed():
     env = parallel_env(config="paper", render_mode="rgb_array")
     infos = run_episode(env, StraightLineAgent(), seed=0)  # uav_2 crashes (the CLI's demo)
-    assert infos["uav_2"]["status"] == "crashed"
+    assert status_name(infos["uav_2"]) == "crashed"
     env.render()
     renderer = env.unwrapped._renderer
     fig = renderer.fig
@@ -170,9 +172,9 @@ def test_render_frame_labels_every_uav_and_marks_the_one_that_crashed():
     end = np.array(env.unwrapped._trails)[-1, 2]
     np.testing.assert_allclose([c[0] for c in cross._offsets3d], end)
     texts = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert texts[:4] == [f"uav_{u}: {infos[f'uav_{u}']['status']}"
+    assert texts[:4] == [f"uav_{u}: {status_name(infos[f'uav_{u}'])}"
                          + (f" at {infos[f'uav_{u}']['arrival_time']:.1f} s"
-                            if infos[f"uav_{u}"]["arrival_time"] is not None else "")
+                            if math.isfinite(infos[f"uav_{u}"]["arrival_time"]) else "")
                          for u in range(4)]
     assert texts[4:] == ["start", "goal slot", "now", "failed here"]
     assert "failed 1" in renderer.ax.get_title()

@@ -24,6 +24,7 @@ from baselines.planner import plan
 from baselines.planning.problem import PathProblem
 from baselines.planning.time_sync import flight_lengths, generation_speeds
 from uav_timewindow_env.graph import ring_graph
+from uav_timewindow_env.infos import status_name
 from uav_timewindow_env.scenario import PAPER_GOAL, PAPER_STARTS
 from uav_timewindow_env.terrain import _clear_probes
 
@@ -152,7 +153,7 @@ def test_one_definition_of_flight_time_planner_on_time_speed_and_env(make_scenar
     while env.agents:
         _, _, _, _, infos = env.step(same_actions(env.agents, [0.0, 0.0, 0.0]))
         for agent, info in infos.items():
-            if info["status"] == "arrived":
+            if status_name(info) == "arrived":
                 arrival.setdefault(agent, info["arrival_time"])
     np.testing.assert_allclose([arrival["uav_0"], arrival["uav_1"]], planner_times, atol=1e-9)
     # the on-time speed flies that same length in the window's centre (35 s)

@@ -19,6 +19,7 @@ from agents.acting.reference import run_episode
 from baselines.planner import PlanResult
 from baselines.planning.problem import PathProblem
 from uav_timewindow_env import Scenario, Terrain
+from uav_timewindow_env.infos import status_name
 
 BUDGET = {"pop_size": 30, "iterations": 30}
 
@@ -123,7 +124,7 @@ def test_the_agent_flies_a_repaired_crossing_apart_and_on_time(monkeypatch, timi
     assert min(f["min_separation"] for f in plain.values()) < s.limits.safe_distance
     agent, last = results[2]
     assert agent.repair.repaired
-    assert [f["status"] for f in last.values()] == ["arrived", "arrived"]
+    assert [status_name(f) for f in last.values()] == ["arrived", "arrived"]
     assert min(f["min_separation"] for f in last.values()) >= s.limits.safe_distance
     # both timings arrive at the window centre, 39 s: the plan reaches the arrival spheres
     # (2 before the slots) at 78 / 2 = 39 s, and a repaired path keeps its UAV's arrival

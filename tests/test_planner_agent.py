@@ -30,6 +30,7 @@ from agents.acting.planner_agent import PlannerAgent, sphere_entry_times, window
 from agents.acting.reference import run_episode
 from baselines import OPTIMIZERS
 from uav_timewindow_env import Scenario, Terrain
+from uav_timewindow_env.infos import status_name
 
 FLAT_BUDGET = {"iterations": 50, "pop_size": 50, "sync": "consensus"}
 SMALL_BUDGET = {"iterations": 15, "pop_size": 30}
@@ -118,7 +119,7 @@ def test_every_algorithm_flies_a_paper_episode(algorithm):
     assert agent.plan.algorithm == algorithm
     assert agent.plan.paths.shape == (4, 6, 3)
     assert 0.0 < agent.planning_time < 30.0
-    assert {info["status"] for info in last.values()} <= set(U.STATUS_NAMES[1:])
+    assert {status_name(info) for info in last.values()} <= set(U.STATUS_NAMES[1:])
     assert agent.planning_time >= agent.plan.wall_time
 
 

@@ -17,6 +17,7 @@ from agents.acting.reference import run_episode  # noqa: E402
 from agents.cli import main  # noqa: E402
 from agents.training.ppo import TrainConfig  # noqa: E402
 from uav_timewindow_env import parallel_env  # noqa: E402
+from uav_timewindow_env.infos import status_name  # noqa: E402
 
 TINY = ["--total-steps", "1024", "--n-scenarios", "2", "--n-steps", "64", "--batch-size",
         "256", "--n-epochs", "1", "--eval-every", "512", "--eval-episodes", "1",
@@ -213,7 +214,7 @@ def test_ppo_agent_round_trip_gives_identical_actions(trained):
     env = parallel_env(preset="paper")
     infos = run_episode(env, a, seed=3)
     assert set(infos) == set(env.possible_agents)
-    assert all(i["status"] != "flying" for i in infos.values())
+    assert all(status_name(i) != "flying" for i in infos.values())
 
 
 def test_bad_train_input(trained, tmp_path, capsys):

@@ -18,6 +18,7 @@ import pytest
 
 import uav_timewindow_env as U
 from uav_timewindow_env import RewardWeights
+from uav_timewindow_env.infos import reward_parts, status_name
 
 PLAIN = RewardWeights(shaping_gamma=1.0, window_target="window", window_estimate="speed",
                       window=1.0)
@@ -28,7 +29,7 @@ MID = [0.0, 0.0, 0.0]  # straight, level, v_mid = 2
 
 
 def parts_of(infos, agent="uav_0"):
-    return infos[agent]["reward_parts"]
+    return reward_parts(infos[agent])
 
 
 def line(make_scenario, windows=((0.0, 1000.0),), **kw):
@@ -99,7 +100,7 @@ def test_progress_discounted_sum_is_path_independent(seed, make_scenario, make_e
         _, _, _, _, infos = env.step({"uav_0": np.array([0.0, 0.0, rng.uniform(-1, 1)])})
         total += 0.99**t * parts_of(infos)["progress"]
         t += 1
-    assert infos["uav_0"]["status"] == "arrived"
+    assert status_name(infos["uav_0"]) == "arrived"
     d_end = 30.0 - infos["uav_0"]["path_length"]  # straight line: flown + left = 30
     assert total == pytest.approx((30.0 - 0.99**t * d_end) / 3.0, abs=1e-9)
 
@@ -125,7 +126,7 @@ def test_clearance_part_by_hand(make_scenario, make_env, same_actions):
     assert h < 5.0
     assert parts_of(infos)["clearance"] == pytest.approx(-2.0 * (5.0 - h) / 5.0, abs=1e-12)
     _, _, _terms, _, infos = env.step(same_actions(env.agents, FULL))
-    assert infos["uav_0"]["status"] == "crashed"
+    assert status_name(infos["uav_0"]) == "crashed"
     assert parts_of(infos)["clearance"] < 0.0
 
 
@@ -187,7 +188,7 @@ def test_crash_part_out_of_bounds_and_window_frozen(make_scenario, make_env, sam
     assert parts_of(infos)["window"] != 0.0  # flying away: eta moves away from the window
     _, _rewards, _, _, infos = env.step(same_actions(env.agents, FULL))
     p = parts_of(infos)
-    assert infos["uav_0"]["status"] == "out_of_bounds"
+    assert status_name(infos["uav_0"]) == "out_of_bounds"
     assert p["crash"] == -3.0
     assert p["window"] == 0.0  # a failed UAV keeps its last eta
     assert p["arrival"] == 0.0
@@ -272,7 +273,7 @@ def test_window_part_edge_target_by_hand(make_scenario, make_env, same_actions):
         windows.append(parts_of(infos)["window"])
     # constant speed on a straight line: eta stays 28/3; arrival outside: no bonus
     assert windows == pytest.approx([0.0] * len(windows), abs=1e-12)
-    assert infos["uav_0"]["status"] == "arrived"
+    assert status_name(infos["uav_0"]) == "arrived"
 
 
 def test_window_centre_pulls_inside_the_window(make_scenario, make_env, same_actions):
@@ -304,7 +305,7 @@ def test_no_window_bonus_just_outside(make_scenario, make_env, same_actions):
     env, _, _ = make_env(line(make_scenario, windows=[[9.0, 28.0 / 3.0 - 0.01]]), reward=w)
     while env.agents:
         _, _, _, _, infos = env.step(same_actions(env.agents, FULL))
-    assert infos["uav_0"]["status"] == "arrived"
+    assert status_name(infos["uav_0"]) == "arrived"
     assert parts_of(infos)["window"] == 0.0
 
 
@@ -336,7 +337,7 @@ def test_window_part_telescopes(seed, target, estimate, make_scenario, make_env)
         total += 0.99**steps * parts_of(infos)["window"]
         steps += 1
     t = infos["uav_0"]["arrival_time"]
-    assert infos["uav_0"]["status"] == "arrived"
+    assert status_name(infos["uav_0"]) == "arrived"
 
     def err(x):
         if target == "centre":
@@ -394,7 +395,7 @@ def test_sync_failed_uav_keeps_last_eta(make_scenario, make_env):
     )
     env, _, _ = make_env(s, reward=PLAIN)
     _, _, _terms, _, infos = env.step({"uav_0": np.array(SLOW), "uav_1": np.array(FULL)})
-    assert infos["uav_1"]["status"] == "out_of_bounds"
+    assert status_name(infos["uav_1"]) == "out_of_bounds"
     want = (abs(14.0 - 13.0) - abs(28.0 - 13.0)) / 10.0
     assert parts_of(infos, "uav_0")["sync"] == pytest.approx(want, abs=1e-12)
     # the failing UAV itself is paid no timing part in the step it fails
@@ -460,7 +461,7 @@ def test_weights_scale_parts_linearly():
         for a in r1:
             assert r2[a] == pytest.approx(2 * r1[a], rel=1e-12, abs=1e-12)
             for n in U.REWARD_PARTS:
-                p1, p2 = i1[a]["reward_parts"][n], i2[a]["reward_parts"][n]
+                p1, p2 = reward_parts(i1[a])[n], reward_parts(i2[a])[n]
                 assert p2 == pytest.approx(2 * p1, rel=1e-12, abs=1e-12)
                 if p1 != 0.0:
                     seen_nonzero.add(n)

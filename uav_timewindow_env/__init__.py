@@ -17,6 +17,7 @@ import gymnasium
 from . import uav_timewindow_v0
 from .batched import BatchedEnv, StepOutput, check_actions
 from .core import STATUS_NAMES, BatchedCore, StepEvents
+from .infos import INFO_KEYS, status_name
 from .observations import FEATURES, estimated_arrival, feature_slice, observation_size
 from .parallel import UAVTimeWindowParallelEnv
 from .rewards import REWARD_PARTS, RewardWeights
@@ -28,6 +29,7 @@ from .uav_timewindow_v0 import env, parallel_env, raw_env
 __all__ = [
     "FEATURES",
     "GYM_ID",
+    "INFO_KEYS",
     "PRESETS",
     "REWARD_PARTS",
     "STATUS_NAMES",
@@ -52,6 +54,7 @@ __all__ = [
     "parallel_env",
     "raw_env",
     "set_num_threads",
+    "status_name",
     "uav_timewindow_v0",
 ]
 

@@ -10,8 +10,9 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from .batched import BatchedEnv, check_actions
-from .core import ARRIVED, FLYING, STATUS_NAMES
+from .core import ARRIVED, FLYING
 from .graph import make_adjacency, shared_neighbour_table
+from .infos import PART_KEYS
 from .kernels import timing_error
 from .layouts import (
     E_TERMINATED,
@@ -19,7 +20,6 @@ from .layouts import (
     F_FIRST_PART,
     F_REWARD,
     FLOAT_ROWS,
-    REWARD_PARTS,
     S_ARRIVAL_TIME,
     S_MIN_CLEARANCE,
     S_MIN_SEPARATION,
@@ -35,18 +35,25 @@ __all__ = ["UAVTimeWindowParallelEnv"]
 
 # the action given to the kernel for a UAV no longer flying (the kernel ignores it)
 _NO_ACTION = np.zeros(3)
+_NOT_ARRIVED = float("inf")  # the arrival time of a UAV that has not arrived
 
 
 
-def _parts_display():
-    """``values -> {part: values[row]}`` over :data:`.layouts.REWARD_PARTS` and their rows
-    of the step's float block, written out as one dict display (a third of the time of
-    ``dict(zip(...))`` a UAV and step), made from the table so that it lists every part."""
-    items = ", ".join(f"{name!r}: v[{F_FIRST_PART + k}]" for k, name in enumerate(REWARD_PARTS))
-    return eval(f"lambda v: {{{items}}}")  # the names and rows above only
+def _info_display():
+    """``(v, when, rate, violation, code) -> info`` (the layout of :mod:`.infos`), ``v`` a
+    UAV's column of the step's float block: written out as one dict display (a third of
+    the time of building it key by key, a UAV and step), made from the tables so that it
+    lists every reward part."""
+    parts = "".join(f", {key!r}: v[{F_FIRST_PART + k}]"
+                    for k, key in enumerate(PART_KEYS.values()))
+    body = (f"{{'arrival_time': when, 'path_length': v[{S_PATH_LENGTH}],"
+            f" 'fitness': rate * v[{S_PATH_LENGTH}], 'min_clearance': v[{S_MIN_CLEARANCE}],"
+            f" 'min_separation': v[{S_MIN_SEPARATION}], 'window_violation': violation,"
+            f" 'status': code{parts}}}")
+    return eval(f"lambda v, when, rate, violation, code: {body}")  # the rows above only
 
 
-_reward_parts_of = _parts_display()
+_info_of = _info_display()
 
 
 class UAVTimeWindowParallelEnv(ParallelEnv):
@@ -82,7 +89,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
     :mod:`~uav_timewindow_env.rewards` for the formulas and why they make arriving inside
     the window learnable (the timing terms are potentials paid as ``g Phi' - Phi`` with
     ``g = RewardWeights.shaping_gamma``, 0.99 by default: set it to your learner's
-    discount). Each part is reported in ``infos[agent]["reward_parts"]``.
+    discount). Each part is reported in ``infos[agent]["reward_<part>"]``.
 
     ## Starting State
     Each UAV at its start, heading horizontally toward its slot, level, at
@@ -97,10 +104,14 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
     when it is empty.
 
     ## Infos
-    ``infos[agent]``: ``arrival_time`` (None until arrival, interpolated inside the step),
-    ``path_length`` (Eq 12), ``fitness`` (Eq 10), ``min_clearance``, ``min_separation``,
+    ``infos[agent]`` is a flat dict of numbers (the table in :mod:`~uav_timewindow_env.infos`):
+    ``arrival_time`` (inf until arrival, interpolated inside the step), ``path_length``
+    (Eq 12), ``fitness`` (Eq 10), ``min_clearance``, ``min_separation``,
     ``window_violation`` (distance of the arrival time from the window; before arrival the
-    lateness so far, ``max(0, t - hi)``), ``status`` and ``reward_parts``.
+    lateness so far, ``max(0, t - hi)``), ``status`` (the code; ``STATUS_NAMES[code]``, or
+    :func:`~uav_timewindow_env.infos.status_name`, is its name) and one ``reward_<part>``
+    per reward part (:func:`~uav_timewindow_env.infos.reward_parts` regroups them). Every
+    value is a number, so TorchRL's ``PettingZooWrapper`` reads them as tensors.
 
     ## Arguments
     :param preset: a preset name (``"paper"``, ``"random"``) or a :class:`ScenarioConfig`
@@ -111,7 +122,9 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         applied to the preset, e.g. ``parallel_env("random", n_uavs=6)``.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version. Infos made flat and numeric (``arrival_time`` inf, not None,
+      before arrival; ``status`` a code; ``reward_<part>`` keys for the ``reward_parts``
+      dict).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -324,8 +337,7 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
         of :meth:`BatchedEnv._advance`), ``status[row]`` its status code."""
         windows, rate = self._episode
         now = self._batch.core.time.item()
-        names = STATUS_NAMES
-        parts_of = _reward_parts_of
+        info_of = _info_of
         infos = {}
         for a, i in pairs:  # as little Python as a dict per UAV allows
             v = values[i]
@@ -335,19 +347,9 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
                 when = v[S_ARRIVAL_TIME]
                 violation = timing_error(when, when, lo, hi, False)  # from the window
             else:  # not arrived (yet): the lateness so far
-                when = None
+                when = _NOT_ARRIVED
                 violation = now - hi if now > hi else 0.0
-            path = v[S_PATH_LENGTH]
-            infos[a] = {
-                "arrival_time": when,
-                "path_length": path,
-                "fitness": rate * path,
-                "min_clearance": v[S_MIN_CLEARANCE],
-                "min_separation": v[S_MIN_SEPARATION],
-                "window_violation": violation,
-                "status": names[code],
-                "reward_parts": parts_of(v),
-            }
+            infos[a] = info_of(v, when, rate, violation, code)
         return infos
 
     def state(self) -> np.ndarray:

@@ -64,7 +64,7 @@ def fly_episode(agent: Any, preset: str, scenario, seed: int | None = None,
                 trajectory: bool = False) -> dict[str, Any]:
     """Fly ``agent`` on ``scenario`` in the PettingZoo env; the episode's metrics (see the
     module docstring), plus ``trajectory`` ``(T, U, 3)`` when asked."""
-    from uav_timewindow_env import parallel_env
+    from uav_timewindow_env import parallel_env, status_name
 
     from .reference import run_episode
 
@@ -75,10 +75,11 @@ def fly_episode(agent: Any, preset: str, scenario, seed: int | None = None,
                        on_step=(lambda e: trail.append(e.unwrapped.core.pos[0].copy()))
                        if trajectory else None)
     flights = [last[a] for a in env.possible_agents]
-    statuses = [f["status"] for f in flights]
+    statuses = [status_name(f) for f in flights]
     record = episode_record(
         scenario, statuses,
-        [f["arrival_time"] if f["status"] == "arrived" else None for f in flights],
+        [f["arrival_time"] if s == "arrived" else None
+         for f, s in zip(flights, statuses, strict=True)],
         [float(f["min_separation"]) for f in flights],
         [f["path_length"] for f in flights], [f["fitness"] for f in flights],
         timed.seconds)

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from .arg_types import gif_fps, non_negative_int
@@ -40,7 +41,7 @@ def check(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uav_timewindow_env import parallel_env
+    from uav_timewindow_env import parallel_env, status_name
     from uav_timewindow_env.rendering import save_gif
 
     from ..acting.reference import StraightLineAgent, run_episode
@@ -53,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
     env.close()
     path = save_gif(frames, args.out, fps=args.fps)
     for agent, info in infos.items():
-        arrival = "-" if info["arrival_time"] is None else f"{info['arrival_time']:.2f}s"
-        print(f"{agent}: {info['status']:<13} arrival {arrival:>7}  path {info['path_length']:.1f}")
+        arrival = "-" if math.isinf(info["arrival_time"]) else f"{info['arrival_time']:.2f}s"
+        print(f"{agent}: {status_name(info):<13} arrival {arrival:>7}  path"
+              f" {info['path_length']:.1f}")
     print(f"wrote {len(frames)} frames to {path.resolve()}")
     return 0

@@ -9,7 +9,7 @@ every row alike; the random actions of every row, VMAS's too, are drawn ahead in
 so the timed loops pay a dict build and not the sampler):
 
 - ``floor``: :class:`FloorEnv`, a ``ParallelEnv`` with our env's agents, spaces, dicts and
-  infos (the same info keys and ``reward_parts`` dict) and no physics: the ceiling of any
+  infos (the same flat info dicts) and no physics: the ceiling of any
   env with this API contract in Python on this machine;
 - our PettingZoo env (``parallel_env``);
 - the Gymnasium view (``gymnasium.make("uav_timewindow_env/UAVTimeWindow-v0")``);
@@ -40,6 +40,7 @@ again with the cache that first start filled (the warm start), timed inside the 
 from __future__ import annotations
 
 import importlib
+import math
 import os
 import subprocess
 import sys
@@ -100,8 +101,8 @@ class EnvReport:
 
 class FloorEnv(ParallelEnv):
     """No physics, our API contract: the agents, spaces, dicts and infos of
-    :class:`~uav_timewindow_env.UAVTimeWindowParallelEnv` (the same info keys, a
-    ``reward_parts`` dict of the same parts), zero observations and rewards, every agent
+    :class:`~uav_timewindow_env.UAVTimeWindowParallelEnv` (the same flat info dicts of
+    numbers, :data:`~uav_timewindow_env.INFO_KEYS`), zero observations and rewards, every agent
     flying ``max_steps`` steps (those of a scenario of ``config``) and truncated then. A
     step reads the actions (stacks them, as an env must to use them) and builds the five
     dicts, nothing else."""
@@ -110,7 +111,7 @@ class FloorEnv(ParallelEnv):
                                           "is_parallelizable": True}
 
     def __init__(self, config: Any = "paper") -> None:
-        from uav_timewindow_env import REWARD_PARTS, parallel_env
+        from uav_timewindow_env import INFO_KEYS, parallel_env
 
         ours = parallel_env(preset=config)
         self.possible_agents = list(ours.possible_agents)
@@ -119,7 +120,7 @@ class FloorEnv(ParallelEnv):
         self.max_steps = ours.config.sample(np.random.default_rng(0)).max_steps  # a scenario's
         self.render_mode = None
         self.agents: list[str] = []
-        self._parts = tuple(REWARD_PARTS)
+        self._keys = tuple(INFO_KEYS)
         size = self.observation_spaces[self.possible_agents[0]].shape[0]
         self._obs = np.zeros((len(self.possible_agents), size), dtype=np.float32)
         self._steps = 0
@@ -131,9 +132,7 @@ class FloorEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def _infos(self, agents: list[str]) -> dict[str, dict[str, Any]]:
-        return {a: {"arrival_time": None, "path_length": 0.0, "fitness": 0.0,
-                    "min_clearance": 0.0, "min_separation": 0.0, "window_violation": 0.0,
-                    "status": "flying", "reward_parts": dict.fromkeys(self._parts, 0.0)}
+        return {a: {**dict.fromkeys(self._keys, 0.0), "arrival_time": math.inf, "status": 0}
                 for a in agents}
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -25,9 +25,10 @@ episode terminated if any agent ever terminated, and then gives every agent of t
 at ``max_steps`` after another UAV of its scenario had crashed or arrived (most episodes)
 was thus stored as terminated, and PPO did not bootstrap its value. :func:`exact_agent_ends`
 (an ``on_episode_end`` callback, run before the episode is handed to the learner) puts back
-each such agent's own end, read from its last ``info["status"]`` (``"timeout"``: truncated;
-anything else: terminated), so that this route's per-UAV ends, and so its bootstrapping,
-are the env's, as on the batched route (tested: both routes give the same episodes).
+each such agent's own end, read from its last ``info["status"]`` (the code of
+``"timeout"``: truncated; anything else: terminated), so that this route's per-UAV ends,
+and so its bootstrapping, are the env's, as on the batched route (tested: both routes give
+the same episodes).
 
 Ray is imported here, so import this module only where RLlib is installed
 (``pip install 'uav-timewindow[rllib]'``).
@@ -38,6 +39,8 @@ from __future__ import annotations
 from typing import Any
 
 from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+
+from uav_timewindow_env.core import TIMEOUT
 
 __all__ = ["ENV_NAME", "RLlibUAVEnv", "episode_end", "exact_agent_ends", "register"]
 
@@ -80,7 +83,7 @@ def exact_agent_ends(*, episode, **kwargs) -> None:
     back, from its last info's ``status`` (module docstring)."""
     for agent in episode.agent_episodes.values():
         if agent.is_terminated and agent.is_truncated:
-            timed_out = agent.get_infos(-1).get("status") == "timeout"
+            timed_out = agent.get_infos(-1).get("status") == TIMEOUT
             agent.is_terminated, agent.is_truncated = not timed_out, timed_out
 
 
