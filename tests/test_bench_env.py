@@ -87,27 +87,32 @@ def test_the_floor_env_passes_the_parallel_api_test_and_keeps_our_info_contract(
 
 def _tiny(monkeypatch, **kwargs):
     monkeypatch.setattr(bench, "_start_time", lambda cache, preset: 1.5)
-    return bench.bench_env("paper", (1, 2), 0.01, 0, sb3_scenarios=1, vmas_envs=2, **kwargs)
+    return bench.bench_env("paper", (1, 2), 0.01, 0, sb3_scenarios=1, vmas_envs=2,
+                           torchrl_envs=2, **kwargs)
 
 
 OURS = ["floor: a ParallelEnv with our API contract, no physics",
         "PettingZoo env (parallel_env)", "Gymnasium view (gymnasium.make)",
         "BatchedEnv B=1", "BatchedEnv B=2", "SB3 adapter UAVVecEnv.step (1 scenarios)"]
+TORCHRL = [f"TorchRL env UAVTorchRLEnv B=2 (step_and_maybe_reset, 1 torch thread(s), {what})"
+           for what in ("ended scenarios restart", "new scenarios drawn")]
 
 
 def test_bench_env_without_peers_says_so_loudly(monkeypatch):
     monkeypatch.setattr(bench, "_import_mpe2", lambda: None)
     monkeypatch.setattr(bench, "_import_vmas", lambda: None)
+    monkeypatch.setattr(bench, "_import_torchrl", lambda: None)
     report = _tiny(monkeypatch)
     names = [r.name for r in report.rows]
-    assert names == [*OURS, "MPE2 simple_spread (continuous)",
+    assert names == [*OURS, *TORCHRL, "MPE2 simple_spread (continuous)",
                      "VMAS simple_spread B=2 (torch CPU, 1 thread(s), 4 agents)"]
     assert all(r.rate > 0 for r in report.rows[:len(OURS)])
-    assert report.rows[-1].rate is None and report.rows[-2].rate is None
+    assert all(r.rate is None for r in report.rows[len(OURS):])
     assert report.reference is None
     assert (report.cold_start, report.warm_start) == (1.5, 1.5)
     text = bench.format_env_report(report)
     assert "mpe2 is NOT INSTALLED" in text and "vmas is NOT INSTALLED" in text
+    assert "torchrl is NOT INSTALLED" in text
     assert "x MPE2" not in text and "| agent-steps/s |" in text
     assert "cold: empty numba cache" in text
 
@@ -122,6 +127,9 @@ def test_bench_env_with_peers_gives_their_rows_and_the_ratio(monkeypatch):
             yield 4 * b, 0.5
 
     monkeypatch.setattr(bench, "_vmas_loop", fake_vmas)
+    monkeypatch.setattr(bench, "_import_torchrl", lambda: "torchrl")
+    monkeypatch.setattr(bench, "_torchrl_loop", lambda config, b, seed, t, redraw: fake_vmas(
+        None, b, seed, t))
     extra = []
     if numba.config.NUMBA_NUM_THREADS >= 2:
         monkeypatch.setattr(threads, "PARALLEL_MIN_BATCH", 2)
@@ -129,7 +137,8 @@ def test_bench_env_with_peers_gives_their_rows_and_the_ratio(monkeypatch):
     report = _tiny(monkeypatch, threads=2 if extra else 1, startup=False)
     mpe = "MPE2 simple_spread_v4 (continuous, 3 agents; mpe2 9.9)"
     vmas = f"VMAS simple_spread B=2 (torch CPU, {2 if extra else 1} thread(s), 4 agents)"
-    assert [r.name for r in report.rows] == [*OURS[:5], *extra, OURS[5], mpe, vmas]
+    torchrl = [n.replace("1 torch", f"{2 if extra else 1} torch") for n in TORCHRL]
+    assert [r.name for r in report.rows] == [*OURS[:5], *extra, OURS[5], *torchrl, mpe, vmas]
     assert report.reference == mpe and report.missing == []
     assert report.rate(vmas) == 16.0
     assert report.cold_start is None
@@ -169,6 +178,7 @@ def test_the_rows_run_interleaved_in_rounds_and_add_up(monkeypatch):
     monkeypatch.setattr(bench, "_sb3_loop", recorder("sb3"))
     monkeypatch.setattr(bench, "_import_mpe2", lambda: None)
     monkeypatch.setattr(bench, "_import_vmas", lambda: None)
+    monkeypatch.setattr(bench, "_import_torchrl", lambda: None)
     report = bench.bench_env("paper", (1,), 0.3, 0, startup=False, rounds=3)
     one_round = ["FloorEnv", "UAVTimeWindowParallelEnv", "gym", "batched", "sb3"]
     assert [label for label, _ in order] == one_round * 3

@@ -28,7 +28,9 @@ FLOORS = {"uav_timewindow_env": 0,
 OPTIONAL = {"agents.training.rllib_env": ("ray", "tree"),
             "agents.training.rllib_obs_filter": ("ray", "tree"),
             "agents.training.rllib_batched": ("ray", "tree"),
-            "agents.training.rllib_reward_norm": ("ray", "tree")}
+            "agents.training.rllib_reward_norm": ("ray", "tree"),
+            "agents.training.torchrl_env": ("tensordict", "torchrl"),
+            "agents.training.benchmarl_task": ("benchmarl", "tensordict", "torchrl")}
 
 
 def module_files() -> dict[str, Path]:

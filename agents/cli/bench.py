@@ -45,6 +45,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                      help="scenarios of the SB3 adapter row")
     env.add_argument("--vmas-envs", type=positive_int, default=1024,
                      help="VMAS environments (batch size)")
+    env.add_argument("--torchrl-envs", type=positive_int, default=1024,
+                     help="scenarios of the TorchRL env row (its batch size)")
     env.add_argument("--no-startup", action="store_true",
                      help="skip the cold and warm start timings (fresh processes)")
 
@@ -178,7 +180,8 @@ def _env(args: argparse.Namespace) -> int:
     try:
         report = bench_env(args.preset, args.batch_sizes, args.seconds, args.seed,
                            threads=args.threads, sb3_scenarios=args.sb3_scenarios,
-                           vmas_envs=args.vmas_envs, startup=not args.no_startup,
+                           vmas_envs=args.vmas_envs, torchrl_envs=args.torchrl_envs,
+                           startup=not args.no_startup,
                            rounds=args.rounds)
     except ValueError as exc:  # e.g. --threads above NUMBA_NUM_THREADS
         raise CommandError(exc) from None

@@ -19,6 +19,13 @@ so the timed loops pay a dict build and not the sampler):
   ``threads`` numba threads;
 - the SB3 adapter's raw ``step`` (:class:`agents.training.sb3_vec_env.UAVVecEnv`,
   ``sb3_scenarios`` scenarios, no policy) when Stable-Baselines3 is installed;
+- the TorchRL env (:class:`agents.training.torchrl_env.UAVTorchRLEnv`, ``torchrl_envs``
+  scenarios, no policy, torch on ``threads`` threads), stepped as TorchRL's collectors
+  step it (``step_and_maybe_reset``: the tensordict layer and the reset of the scenarios
+  that ended), when torchrl is installed (the ``marl`` extra), in two rows: ended
+  scenarios restart, as in the ``BatchedEnv`` rows (beside ``BatchedEnv`` at the same
+  ``B``: the cost of the tensordict layer alone), and new scenarios drawn, as in training
+  (drawing a scenario, rejection sampling of its terrain, is Python once per episode);
 - MPE2's ``simple_spread`` (``simple_spread_v4``, else ``simple_spread_v3``; continuous
   actions, its defaults: 3 agents, 25 cycles) when ``mpe2`` is installed;
 - VMAS's ``simple_spread`` (torch on the CPU with ``threads`` torch threads, 4 agents,
@@ -26,8 +33,8 @@ so the timed loops pay a dict build and not the sampler):
 
 Counting is the same for all: the agents alive **before** each step (PettingZoo:
 ``len(env.agents)`` before ``step``, since MPE2 empties its agents list in place at the
-episode's end; the Gymnasium view: its UAVs still flying; batched, SB3 adapter: the UAV
-slots flying, not idle; VMAS: every agent of every environment, all of them run until
+episode's end; the Gymnasium view: its UAVs still flying; batched, SB3 adapter, TorchRL
+env: the UAV slots flying, not idle; VMAS: every agent of every environment, all of them run until
 their episode ends together). A peer that is not installed gives a row without a rate and
 a loud line in the report; without MPE2 there is no ratio column.
 
@@ -308,6 +315,67 @@ def _sb3_loop(config, n_scenarios: int, seed: int) -> Loop:
     return _timed(step)
 
 
+def _on_torch_threads(threads: int) -> Callable[[Callable[[], Any]], Any]:
+    """``on(fn)``: ``fn()`` with torch on ``threads`` threads, the process's own setting
+    put back after (so the rows around it keep theirs)."""
+    import torch
+
+    def on(fn):
+        before = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            return fn()
+        finally:
+            torch.set_num_threads(before)
+
+    return on
+
+
+def _torchrl_loop(config, n_scenarios: int, seed: int, threads: int = 1,
+                  redraw: bool = False) -> Loop:
+    """Slices of :class:`~agents.training.torchrl_env.UAVTorchRLEnv` stepped as a TorchRL
+    collector steps it (``step_and_maybe_reset``), torch on ``threads`` threads while a
+    slice runs (as for VMAS: torch's own threads on a busy machine made its masked reset
+    merge ten times slower here). ``redraw=False``: an ended scenario restarts, as in the
+    ``BatchedEnv`` rows (the tensordict layer alone); ``True``: a new one is drawn, as in
+    training."""
+    import torch
+
+    from ..training.torchrl_env import GROUP, UAVTorchRLEnv
+
+    on_threads = _on_torch_threads(threads)
+    env = UAVTorchRLEnv(n_scenarios, preset=config, seed=seed, redraw=redraw)
+    rng = np.random.default_rng(seed)
+    actions = torch.from_numpy(rng.uniform(-1.0, 1.0, size=(
+        BATCHED_ACTION_BLOCK, n_scenarios, env.n_uavs, 3)).astype(np.float32))
+
+    def first():
+        td = env.reset()
+        td[GROUP, "action"] = actions[0]
+        return env.step_and_maybe_reset(td)[1]  # untimed
+
+    td = on_threads(first)
+    k = 0
+
+    def step() -> int:
+        nonlocal k, td
+        live = int(env.batch.core.flying.sum())  # slots flying (not idle) before the step
+        td[GROUP, "action"] = actions[k % BATCHED_ACTION_BLOCK]
+        _, td = env.step_and_maybe_reset(td)
+        k += 1
+        return live
+
+    return _timed(step, around=on_threads)
+
+
+def _import_torchrl() -> Any | None:
+    try:
+        import torchrl
+    except ImportError:
+        return None
+    return torchrl
+
+
 def _import_mpe2() -> tuple[Any, str, str] | None:
     """``(module, name, mpe2 version)`` of MPE2's ``simple_spread`` (``v4``, else ``v3``),
     ``None`` when mpe2 is not installed."""
@@ -341,13 +409,7 @@ def _vmas_loop(vmas: Any, n_envs: int, seed: int, threads: int) -> Loop:
     rows draw theirs."""
     import torch
 
-    def on_threads(fn):
-        before = torch.get_num_threads()
-        torch.set_num_threads(threads)
-        try:
-            return fn()
-        finally:
-            torch.set_num_threads(before)
+    on_threads = _on_torch_threads(threads)
 
     def build():
         env = vmas.make_env("simple_spread", num_envs=n_envs, device="cpu",
@@ -426,6 +488,7 @@ def bench_env(
     threads: int = 1,
     sb3_scenarios: int = 16,
     vmas_envs: int = 1024,
+    torchrl_envs: int = 1024,
     startup: bool = True,
     rounds: int = 5,
 ) -> EnvReport:
@@ -449,7 +512,8 @@ def bench_env(
     config = make_config(preset)
     report = EnvReport()
     loops = _our_loops(config, batch_sizes, seed, threads)
-    loops += _peer_loops(report, config, seed, sb3_scenarios, vmas_envs, threads)
+    loops += _peer_loops(report, config, seed, sb3_scenarios, vmas_envs, threads,
+                         torchrl_envs)
     totals = _run_interleaved(loops, seconds, rounds)
     report.rows = [EnvRow(name, None, "not installed") if loop is None
                    else EnvRow(name, totals[name][0] / totals[name][1])
@@ -482,9 +546,9 @@ def _our_loops(config, batch_sizes: tuple[int, ...], seed: int, threads: int
 
 
 def _peer_loops(report: EnvReport, config, seed: int, sb3_scenarios: int, vmas_envs: int,
-                threads: int) -> list[tuple[str, Loop | None]]:
-    """The rows of the SB3 adapter, MPE2 and VMAS, built; a ``None`` loop for each one
-    not installed, with its loud line added to ``report.missing``. Sets
+                threads: int, torchrl_envs: int = 1024) -> list[tuple[str, Loop | None]]:
+    """The rows of the SB3 adapter, the TorchRL env, MPE2 and VMAS, built; a ``None`` loop
+    for each one not installed, with its loud line added to ``report.missing``. Sets
     ``report.reference`` to the MPE2 row's name when MPE2 is installed."""
     loops: list[tuple[str, Loop | None]] = []
     name = f"SB3 adapter UAVVecEnv.step ({sb3_scenarios} scenarios)"
@@ -497,6 +561,18 @@ def _peer_loops(report: EnvReport, config, seed: int, sb3_scenarios: int, vmas_e
             " (pip install 'uav-timewindow[rl]')")
     else:
         loops.append((name, _sb3_loop(config, sb3_scenarios, seed)))
+    names = [(f"TorchRL env UAVTorchRLEnv B={torchrl_envs} (step_and_maybe_reset,"
+              f" {threads} torch thread(s), {what})", redraw)
+             for what, redraw in (("ended scenarios restart", False),
+                                  ("new scenarios drawn", True))]
+    if _import_torchrl() is None:
+        loops += [(name, None) for name, _ in names]
+        report.missing.append(
+            "!!! torchrl is NOT INSTALLED: no TorchRL env rows (pip install"
+            " 'uav-timewindow[marl]')")
+    else:
+        loops += [(name, _torchrl_loop(config, torchrl_envs, seed, threads, redraw))
+                  for name, redraw in names]
     found = _import_mpe2()
     if found is None:
         loops.append(("MPE2 simple_spread (continuous)", None))
