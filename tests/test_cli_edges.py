@@ -168,6 +168,14 @@ def test_plan_without_matplotlib_refuses_before_planning(tmp_path):
     assert not out.exists()
 
 
+def test_train_benchmarl_without_benchmarl_names_the_marl_extra(tmp_path):
+    out = tmp_path / "bm"
+    res = run_without("benchmarl", ["train", "--engine", "benchmarl", "--total-steps", "1024",
+                                    "--out", str(out)])
+    assert_one_line_refusal(res.returncode, res.stderr, "uav-tw train: error:", "benchmarl",
+                            'pip install -e ".[marl]"')
+
+
 def test_bench_rl_without_sb3_is_one_line():
     res = run_without("stable_baselines3", ["bench", "rl", "--steps", "8", "--n-envs", "1"])
     assert_one_line_refusal(res.returncode, res.stderr, "uav-tw bench rl: error:",

@@ -41,7 +41,8 @@ import numpy as np
 
 __all__ = [
     "FORMAT", "UnsafePolicyError", "check_policy_folder", "load_model", "load_policy",
-    "recover_folder", "replace_folder", "write_atomic", "write_policy_folder",
+    "read_format_json", "read_weights", "recover_folder", "replace_folder", "write_atomic",
+    "write_policy_folder",
 ]
 
 FORMAT = "uav-tw-sb3-policy/1"
@@ -206,6 +207,31 @@ def read_format_json(path: Path, fmt: str) -> dict[str, Any]:
     if not isinstance(found, dict) or found.get("format") != fmt:
         raise ValueError(f"{path}: format must be {fmt!r}")
     return found
+
+
+def read_weights(path: Path) -> dict[str, Any]:
+    """The ``{name: tensor}`` state dict in ``path`` (a policy folder's weights file),
+    read with ``torch.load(weights_only=True)``: plain tensors only.
+
+    :raises UnsafePolicyError: the file holds anything torch's safe loader refuses.
+    :raises ValueError: an unreadable file, or not a dict of named tensors, naming it.
+    """
+    import pickle
+
+    import torch
+
+    try:
+        weights = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise UnsafePolicyError(f"{path}: not plain tensors (torch.load weights_only refused"
+                                f" it: {str(exc).splitlines()[0]})") from None
+    except (OSError, RuntimeError, EOFError, ValueError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{path}: not readable weights ({str(exc).splitlines()[0]})"
+                         ) from None
+    if not isinstance(weights, dict) or not all(
+            isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in weights.items()):
+        raise ValueError(f"{path}: expected a dict of named tensors")
+    return weights
 
 
 def _read_meta(folder: Path) -> dict[str, Any]:

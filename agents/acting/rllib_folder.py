@@ -30,14 +30,20 @@ from __future__ import annotations
 
 import json
 import math
-import pickle
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .policy_folder import UnsafePolicyError, _box, _box_json, read_format_json, write_atomic
+from .policy_folder import (
+    UnsafePolicyError,
+    _box,
+    _box_json,
+    read_format_json,
+    read_weights,
+    write_atomic,
+)
 
 __all__ = [
     "FILTER_FILE",
@@ -181,21 +187,7 @@ def _read_spec(root: Path) -> dict[str, Any]:
 
 
 def _read_weights(root: Path) -> dict[str, Any]:
-    import torch
-
-    path = root / WEIGHTS_FILE
-    try:
-        weights = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as exc:
-        raise UnsafePolicyError(f"{path}: not plain tensors (torch.load weights_only refused"
-                                f" it: {str(exc).splitlines()[0]})") from None
-    except (OSError, RuntimeError, EOFError, ValueError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"{path}: not readable weights ({str(exc).splitlines()[0]})"
-                         ) from None
-    if not isinstance(weights, dict) or not all(
-            isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in weights.items()):
-        raise ValueError(f"{path}: expected a dict of named tensors")
-    return weights
+    return read_weights(root / WEIGHTS_FILE)
 
 
 def _read_filter(root: Path, size: int):

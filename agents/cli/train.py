@@ -1,7 +1,10 @@
-"""``uav-tw train``: shared-policy PPO with Stable-Baselines3 (:mod:`agents.training.ppo`)
-or, ``--engine rllib``, RLlib (:mod:`agents.training.rllib_ppo`). The flags are the fields
-of :class:`~agents.training.ppo.TrainConfig` and
-:class:`~agents.training.rllib_ppo.RLlibTrainConfig`, their help the classes' docstrings."""
+"""``uav-tw train``: shared-policy PPO with Stable-Baselines3 (:mod:`agents.training.ppo`),
+``--engine rllib``, RLlib (:mod:`agents.training.rllib_ppo`), or ``--engine benchmarl``,
+BenchMARL's MAPPO, IPPO or MASAC (:mod:`agents.training.benchmarl_train`). The flags are
+the fields of :class:`~agents.training.ppo.TrainConfig`,
+:class:`~agents.training.rllib_ppo.RLlibTrainConfig` and
+:class:`~agents.training.benchmarl_train.BenchMARLTrainConfig`, their help the classes'
+docstrings."""
 
 from __future__ import annotations
 
@@ -17,14 +20,16 @@ from .errors import CommandError
 __all__ = ["NAME", "add_parser", "check", "run"]
 
 NAME = "train"
-ENGINES = ("sb3", "rllib")
+ENGINES = ("sb3", "rllib", "benchmarl")
+EXTRAS = {"sb3": "rl", "rllib": "rllib", "benchmarl": "marl"}
 
 
 def _configs() -> dict:
+    from ..training.benchmarl_train import BenchMARLTrainConfig
     from ..training.ppo import TrainConfig
     from ..training.rllib_ppo import RLlibTrainConfig
 
-    return {"sb3": TrainConfig, "rllib": RLlibTrainConfig}
+    return {"sb3": TrainConfig, "rllib": RLlibTrainConfig, "benchmarl": BenchMARLTrainConfig}
 
 
 def add_train_flags(parser: argparse.ArgumentParser) -> None:
@@ -36,6 +41,7 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
     of the namespace unless given (so :func:`run` can refuse it for the other engine)."""
     from uav_timewindow_env.scenario import PRESETS
 
+    from ..training.benchmarl_train import ALGORITHMS
     from ..training.ppo import LR_SCHEDULES
     from ..training.rllib_ppo import REWARD_SCALINGS, ROUTES
 
@@ -54,18 +60,20 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
         only = len(owners) != len(engines)
         add_flag(parser, name, default, text,
                  choices={"preset": PRESETS, "lr_schedule": LR_SCHEDULES, "route": ROUTES,
-                          "reward_scaling": REWARD_SCALINGS},
+                          "reward_scaling": REWARD_SCALINGS, "algorithm": ALGORITHMS},
                  types={"num_env_runners": non_negative_int},
-                 note=f"{owners[0]} only; " if only else "", suppress=only)
+                 note=f"{', '.join(owners)} only; " if only else "", suppress=only)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(
-        NAME, help="train shared-policy PPO (SB3 or RLlib) on the env")
+        NAME, help="train shared-policy PPO (SB3 or RLlib) or MAPPO/IPPO/MASAC (BenchMARL)"
+                   " on the env")
     parser.add_argument("--engine", choices=ENGINES, default="sb3",
                         help="sb3: Stable-Baselines3 on the batched core; rllib: RLlib PPO on"
                              " the batched core or, --route pettingzoo, the PettingZoo env"
-                             " (the rllib extra)")
+                             " (the rllib extra); benchmarl: BenchMARL's --algorithm on the"
+                             " batched TorchRL env (the marl extra)")
     add_train_flags(parser)
     parser.add_argument("--ray-address", default=None,
                         help="rllib only: an existing Ray cluster (default: start a local"
@@ -75,7 +83,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="continue the run in --out from its last checkpoint (from"
                              " scratch when it has none yet); with a larger --total-steps,"
                              " extend a finished run")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar (sb3, rllib; BenchMARL shows its own)")
     return parser
 
 
@@ -125,6 +134,11 @@ def run(args: argparse.Namespace) -> int:
             out = train_rllib(config, args.out, resume=args.resume,
                               progress=not args.no_progress, ray_address=args.ray_address)
             names_out = ("config.json", "checkpoint", "checkpoints", "progress.csv")
+        elif args.engine == "benchmarl":
+            from ..training.benchmarl_train import train_benchmarl
+
+            out = train_benchmarl(config, args.out, resume=args.resume)
+            names_out = ("config.json", "benchmarl", "policy")
         else:
             from ..training.ppo import train
 
@@ -132,8 +146,8 @@ def run(args: argparse.Namespace) -> int:
             names_out = ("config.json", "model.zip", "policy.json", "vecnormalize.npz", "best",
                          "checkpoints", "tb", "held_out.json")
             print_held_out(out)
-    except ImportError as exc:  # torch or SB3 (or Ray) not installed: name the extra
-        extra = "rllib" if args.engine == "rllib" else "rl"
+    except ImportError as exc:  # torch or SB3 (or Ray, BenchMARL) not installed: name the extra
+        extra = EXTRAS[args.engine]
         raise CommandError(f"{exc}; --engine {args.engine} needs the {extra} extra:"
                            f' pip install -e ".[{extra}]"') from None
     except (ValueError, FileExistsError, FileNotFoundError) as exc:

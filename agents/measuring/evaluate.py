@@ -6,11 +6,13 @@ and windows for everyone) in the PettingZoo env, acting deterministically (the r
 agent is seeded per episode). Results are appended one JSON line per (episode, agent) to
 ``DIR/episodes.jsonl`` as they finish and resume (or extend to more episodes) like
 ``uav-tw reproduce`` (:mod:`baselines.runs.sweep`; the file's identity also holds a fingerprint
-of every ``ppo=DIR``/``rllib=DIR`` model). Agent specs: ``straight``, ``random``, an
-optimiser name (``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a
+of every ``ppo=DIR``/``rllib=DIR``/``benchmarl=DIR`` model). Agent specs: ``straight``,
+``random``, an optimiser name (``gwo``, ``wpa``, ``pso``, ``afsa``, ``ga``: a
 :class:`~agents.acting.planner_agent.PlannerAgent`), ``ppo=DIR`` (a
-:class:`~agents.acting.ppo_agent.PPOAgent` trained into ``DIR``) and ``rllib=DIR`` (an
-:class:`~agents.training.rllib_ppo.RLlibAgent` trained with ``uav-tw train --engine rllib``).
+:class:`~agents.acting.ppo_agent.PPOAgent` trained into ``DIR``), ``rllib=DIR`` (an
+:class:`~agents.training.rllib_ppo.RLlibAgent` trained with ``uav-tw train --engine
+rllib``) and ``benchmarl=DIR`` (a :class:`~agents.acting.benchmarl_folder.BenchMARLAgent`
+trained with ``uav-tw train --engine benchmarl``).
 
 Per episode (:func:`agents.acting.episodes.fly_episode`): ``on_time``, the headline
 (:func:`uav_timewindow_env.metrics.on_time_success`: every UAV arrives inside its own
@@ -86,9 +88,17 @@ def check_agent_spec(spec: str) -> str:
             raise ValueError(f"agent {spec!r}: no RLlib checkpoint in {spec[6:]}"
                              " (train one with uav-tw train --engine rllib)")
         return spec
+    if spec.startswith("benchmarl="):
+        from ..acting.benchmarl_folder import policy_root
+
+        try:
+            policy_root(spec[10:])
+        except FileNotFoundError as exc:
+            raise ValueError(f"agent {spec!r}: {exc}") from None
+        return spec
     raise ValueError(
         f"unknown agent {spec!r}; choose from {', '.join(BUILTIN + tuple(OPTIMIZERS))}"
-        ", ppo=DIR or rllib=DIR"
+        ", ppo=DIR, rllib=DIR or benchmarl=DIR"
     )
 
 
@@ -110,14 +120,14 @@ def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = 
     """The agent an ``--agents`` entry names (``trust_pickle``: see
     :meth:`agents.acting.ppo_agent.PPOAgent.load`).
 
-    A learned policy (``ppo=DIR``, ``rllib=DIR``) sets this process's torch to one thread:
-    a small MLP acts fastest so, and the evaluation's workers already take every core
-    (with torch's default of one thread per core, two workers on two cores ran four
-    threads, and a policy's compute per episode grew with the number of policies
+    A learned policy (``ppo=DIR``, ``rllib=DIR``, ``benchmarl=DIR``) sets this process's
+    torch to one thread: a small MLP acts fastest so, and the evaluation's workers already
+    take every core (with torch's default of one thread per core, two workers on two cores
+    ran four threads, and a policy's compute per episode grew with the number of policies
     evaluated together)."""
     from ..acting.reference import RandomAgent, StraightLineAgent
 
-    if spec.startswith(("ppo=", "rllib=")):
+    if spec.startswith(("ppo=", "rllib=", "benchmarl=")):
         import torch
 
         torch.set_num_threads(1)
@@ -134,6 +144,10 @@ def make_agent(spec: str, planner_options: dict[str, Any], trust_pickle: bool = 
         from ..training.rllib_ppo import RLlibAgent
 
         return RLlibAgent.load(spec[6:], trust_pickle=trust_pickle)
+    if spec.startswith("benchmarl="):
+        from ..acting.benchmarl_folder import BenchMARLAgent
+
+        return BenchMARLAgent.load(spec[10:])
     from ..acting.ppo_agent import PPOAgent
 
     return PPOAgent.load(spec[4:], trust_pickle=trust_pickle)
@@ -144,7 +158,9 @@ class EvaluationConfig:
     """The arguments that define an evaluation (copied to ``DIR/config.json``).
 
     :param agents: agent specs: straight, random, gwo, wpa, pso, afsa, ga, ppo=DIR (a
-        policy trained with ``uav-tw train``), rllib=DIR (``uav-tw train --engine rllib``).
+        policy trained with ``uav-tw train``), rllib=DIR (``uav-tw train --engine rllib``),
+        benchmarl=DIR (``uav-tw train --engine benchmarl``: its ``policy/`` data files,
+        never BenchMARL's pickles).
     :param episodes: held-out scenarios, each flown by every agent.
     :param seed: seed of the held-out scenarios.
     :param preset: scenario preset (the env's ``preset=``).
@@ -204,6 +220,16 @@ class EvaluationConfig:
                     kind, root = check_rllib_folder(spec[6:], self.trust_pickle is True)
                     if kind == "pickle":  # trusted: a damaged filter state is refused here,
                         load_filter_state(root)  # before any episode
+                except ValueError as exc:
+                    raise ValueError(f"agent {spec!r}: {exc}") from None
+            elif spec.startswith("benchmarl="):  # read whole: a doctored file is refused
+                from ..acting.benchmarl_folder import load_benchmarl_policy  # here
+
+                try:
+                    load_benchmarl_policy(spec[10:])
+                except ImportError as exc:
+                    raise ValueError(f"agent {spec!r}: {exc}; benchmarl=DIR needs the marl"
+                                     ' extra: pip install -e ".[marl]"') from None
                 except ValueError as exc:
                     raise ValueError(f"agent {spec!r}: {exc}") from None
         if len(set(self.agents)) != len(self.agents):
@@ -297,7 +323,8 @@ def model_fingerprint(spec: str) -> str | None:
     """A fingerprint of the model files an agent spec loads (``None`` for a named
     agent): for ``ppo=DIR`` every file directly in ``DIR`` (model, normalisation
     statistics, config; not its ``checkpoints/``, ``best/`` or logs), for ``rllib=DIR``
-    every file of the checkpoint's policy module and observation filter. An evaluation
+    every file of the checkpoint's policy module and observation filter, for
+    ``benchmarl=DIR`` the two files of its policy. An evaluation
     resumed after the model changed is refused."""
     kind, sep, folder = spec.partition("=")
     if not sep:
@@ -308,6 +335,11 @@ def model_fingerprint(spec: str) -> str | None:
 
         found = policy_files(root)
         root, files = found if found else (root, [p for p in root.rglob("*") if p.is_file()])
+    elif kind == "benchmarl":
+        from ..acting.benchmarl_folder import policy_root
+
+        root = policy_root(root)
+        files = [p for p in root.iterdir() if p.is_file()]
     else:
         files = [p for p in root.iterdir() if p.is_file()]
     return fingerprint_files(files, root)
@@ -315,7 +347,7 @@ def model_fingerprint(spec: str) -> str | None:
 
 def evaluation_sweep(config: EvaluationConfig) -> Sweep:
     """The resumable sweep of ``config``: its identity holds the scenario preset's config
-    and :func:`model_fingerprint` of every ``ppo=``/``rllib=`` agent."""
+    and :func:`model_fingerprint` of every ``ppo=``/``rllib=``/``benchmarl=`` agent."""
     from uav_timewindow_env import make_config
 
     models = {spec: model_fingerprint(spec) for spec in config.agents if "=" in spec}

@@ -1,0 +1,123 @@
+"""BenchMARL's custom task for our env: :class:`UAVTask` (the ``Task`` enum) and
+:class:`UAVTaskClass` (its ``TaskClass``), a vectorised task on
+:class:`~agents.training.torchrl_env.UAVTorchRLEnv`.
+
+``UAVTask.PAPER.get_task()`` (or ``get_task(config={...})``) is what BenchMARL's
+``Experiment(task=...)`` takes; ``RANDOM`` is the same for the ``random`` preset. The
+task's config (:class:`UAVTaskConfig`, also what ``get_task()`` uses without a config;
+no YAML file is read) holds ``preset`` (the enum member's name by default) and
+``threads`` (numba threads of the batched kernels). The env is vectorised: BenchMARL's
+``n_envs_per_worker`` is its ``batch_size`` (the number of scenarios ``B``), so
+BenchMARL wraps it in no ``SerialEnv``/``ParallelEnv``.
+
+One group, ``"uavs"``; continuous actions only (``Box(-1, 1, (3,))`` per UAV); no
+global state (a centralised critic, MAPPO's, reads the group's observations); no action
+mask, no render. ``max_steps`` is the longest ``max_steps`` of the env's scenarios (the
+length of BenchMARL's evaluation rollouts); ``log_info`` adds the number of UAV flights
+that ended in a collected batch and the share of them truncated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import torch
+from benchmarl.environments.common import Task, TaskClass
+from torchrl.data import Composite
+
+from .torchrl_env import GROUP, UAVTorchRLEnv
+
+__all__ = ["UAVTask", "UAVTaskClass", "UAVTaskConfig"]
+
+
+@dataclass(frozen=True)
+class UAVTaskConfig:
+    """The config of a :class:`UAVTask`.
+
+    :param preset: the scenario preset the env draws from (``paper``, ``random``).
+    :param threads: numba threads of the batched kernels (1: the serial kernels).
+    """
+
+    preset: str = "paper"
+    threads: int = 1
+
+
+class UAVTaskClass(TaskClass):
+    """The BenchMARL ``TaskClass`` of our env (module docstring)."""
+
+    def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
+                    device) -> Any:
+        if not continuous_actions:
+            raise ValueError("the uav_timewindow tasks have continuous actions only;"
+                             " set prefer_continuous_actions=True")
+        config = UAVTaskConfig(**self.config)
+        return lambda: UAVTorchRLEnv(num_envs, preset=config.preset, seed=seed,
+                                     threads=config.threads, device=device)
+
+    def supports_continuous_actions(self) -> bool:
+        return True
+
+    def supports_discrete_actions(self) -> bool:
+        return False
+
+    def has_render(self, env) -> bool:
+        return False
+
+    def max_steps(self, env) -> int:
+        """The longest ``max_steps`` of the env's scenarios (``paper``: the same for all)."""
+        base = getattr(env, "base_env", env)
+        return int(base.batch.core.max_steps.max())
+
+    def group_map(self, env) -> dict[str, list[str]]:
+        return env.group_map
+
+    def observation_spec(self, env) -> Composite:
+        return env.full_observation_spec_unbatched.clone()
+
+    def info_spec(self, env) -> Composite | None:
+        return None
+
+    def state_spec(self, env) -> Composite | None:
+        return None
+
+    def action_spec(self, env) -> Composite:
+        return env.full_action_spec_unbatched
+
+    def action_mask_spec(self, env) -> Composite | None:
+        return None
+
+    @staticmethod
+    def env_name() -> str:
+        return "uav_timewindow"
+
+    @staticmethod
+    def log_info(batch) -> dict[str, float]:
+        """The number of UAV flights that ended in ``batch`` (idle steps not counted) and
+        the share of them truncated at ``max_steps``."""
+        nxt = batch.get("next")
+        ended = nxt.get((GROUP, "done")) & ~batch.get((GROUP, "done"), torch.zeros_like(
+            nxt.get((GROUP, "done"))))
+        n = int(ended.sum())
+        truncated = int((nxt.get((GROUP, "truncated")) & ended).sum())
+        return {"uav_ends": float(n),
+                "uav_truncated_share": truncated / n if n else float("nan")}
+
+
+class UAVTask(Task):
+    """BenchMARL's enum of our tasks: one member per preset."""
+
+    PAPER = None
+    RANDOM = None
+
+    @staticmethod
+    def associated_class():
+        return UAVTaskClass
+
+    def get_task(self, config: dict[str, Any] | None = None) -> TaskClass:
+        """The task with ``config`` (:class:`UAVTaskConfig` fields), by default this
+        member's preset; no YAML file is read."""
+        fields = asdict(UAVTaskConfig(preset=self.name.lower()))
+        fields.update(config or {})
+        UAVTaskConfig(**fields)  # an unknown or missing field is Python's one-line error
+        return self.associated_class()(name=self.name, config=fields)
