@@ -11,6 +11,9 @@ own, tell the test more:
   block: that text is what the block prints; the test compares it line for line.
 - ``<!-- readme-test: skip: REASON -->`` right before a python block: the block cannot
   run here (e.g. it needs a cluster); the test reports it as skipped with the reason.
+
+A block that imports torchrl, tensordict, benchmarl or our modules on them is marked
+``marl`` (it runs in the venv with the ``marl`` extra, as the other ``marl`` tests).
 """
 
 from __future__ import annotations
@@ -91,6 +94,14 @@ def blocks_of(path: Path) -> list[Block]:
 
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 BLOCKS = [b for doc in DOCS for b in blocks_of(doc)]
+# a block that imports TorchRL, BenchMARL or our modules on them needs the marl extra:
+# marked ``marl`` like the other tests that do (run in .venv-marl, deselected elsewhere)
+MARL = re.compile(r"^\s*(?:from|import)\s+(?:torchrl|benchmarl|tensordict"
+                  r"|agents\.training\.(?:torchrl_env|benchmarl_\w+))\b", re.M)
+
+
+def _param(block: Block):
+    return pytest.param(block, marks=pytest.mark.marl) if MARL.search(block.code) else block
 
 
 def test_the_readme_has_examples_and_the_parser_reads_the_marks(tmp_path):
@@ -122,7 +133,7 @@ def _one_torch_thread():
         torch.set_num_threads(before)
 
 
-@pytest.mark.parametrize("block", BLOCKS, ids=[b.name for b in BLOCKS])
+@pytest.mark.parametrize("block", [_param(b) for b in BLOCKS], ids=[b.name for b in BLOCKS])
 def test_example_runs_as_printed(block: Block, tmp_path, monkeypatch):
     if block.skip:
         pytest.skip(f"{block.name} is marked not run: {block.skip}")

@@ -168,3 +168,14 @@ def test_the_fast_partial_reset_gives_the_generic_one():
     for x, y in zip(ra, rb, strict=True):
         assert set(x.keys(True, True)) == set(y.keys(True, True))
         assert (x == y).all()
+
+
+def test_bad_arguments_are_one_line_errors(make_scenario):
+    cls = _env_class()
+    with pytest.raises(ValueError, match="n_scenarios must be an integer >= 1, got 0"):
+        cls(0)
+    with pytest.raises(ValueError, match=r"scenarios: expected 2 \(n_scenarios\), got 1"):
+        cls(2, scenarios=[make_scenario([[10.0, 10.0, 20.0]], [[20.0, 10.0, 20.0]])])
+    one = make_scenario([[10.0, 10.0, 20.0]], [[20.0, 10.0, 20.0]])
+    with pytest.raises(ValueError, match="each must have the 4 UAVs of preset 'paper'"):
+        cls(1, scenarios=[one])

@@ -124,8 +124,11 @@ class BenchMARLTrainConfig(PPOSettings):
             per_iter)
         c.on_policy_n_envs_per_worker = c.off_policy_n_envs_per_worker = self.num_envs
         c.on_policy_minibatch_size = c.off_policy_train_batch_size = minibatch
-        c.on_policy_n_minibatch_iters = c.off_policy_n_optimizer_steps = (
-            self.n_epochs * per_iter // minibatch)
+        # BenchMARL's on-policy loop runs n_minibatch_iters passes over the whole batch
+        # (each train_batch_size / minibatch_size steps): our epochs; off-policy, each of
+        # its n_optimizer_steps is one minibatch
+        c.on_policy_n_minibatch_iters = self.n_epochs
+        c.off_policy_n_optimizer_steps = self.n_epochs * per_iter // minibatch
         c.evaluation = False  # uav-tw evaluate flies the held-out scenarios
         c.render = False
         c.loggers = ["csv"]

@@ -98,6 +98,10 @@ class UAVTorchRLEnv(EnvBase):
         self.rng = np.random.default_rng(seed)
         if scenarios is not None and len(scenarios) != b:
             raise ValueError(f"scenarios: expected {b} (n_scenarios), got {len(scenarios)}")
+        if scenarios is not None and any(sc.n_uavs != self.config.n_uavs for sc in scenarios):
+            raise ValueError(f"scenarios: each must have the {self.config.n_uavs} UAVs of"
+                             f" preset {self.config.name!r}, got"
+                             f" {sorted({sc.n_uavs for sc in scenarios})}")
         self.batch = BatchedEnv(self._draw(b) if scenarios is None else list(scenarios),
                                 reward, threads)
         self.n_scenarios, self.n_uavs = b, self.batch.n_uavs
