@@ -187,7 +187,8 @@ def test_dem_episodes(seed):
     counts = fly([DEM], 1, U.RewardWeights(), seed=400 + seed, n_steps=120, noise=0.4)
     assert counts["arrived"] + counts["crashed"] > 0, counts
     edge4 = replace(SWARM8, name="edge4", n_uavs=4, nearest=0, goal_slot_radius=None)
-    counts = fly([DEM, RANDOM, edge4], 17, U.RewardWeights(), seed=410 + seed, n_steps=120,
+    dem4 = replace(DEM, n_uavs=4)
+    counts = fly([dem4, RANDOM, edge4], 17, U.RewardWeights(), seed=410 + seed, n_steps=120,
                  noise=0.4)
     assert counts["crashed"] > 0, counts
 

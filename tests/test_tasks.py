@@ -167,6 +167,23 @@ def test_nearest_neighbours_by_hand():
                                atol=1e-7)
 
 
+def test_nearest_relative_velocity_and_timing_by_hand():
+    # as above, but UAV 2 flies +y (its slot 40 up y): heading pi/2 at v_mid 2, so its
+    # velocity relative to UAV 0's (2, 0, 0) is (-2, 2, 0), over 2 v_max = 6; its timing
+    # entry: eta = (40 - arrival radius 2) / 2 = 19 s against its window's centre 20 s,
+    # over the horizon max_steps * dt = 100 s: -0.01
+    starts = np.array([(10, 10, 20), (10, 17, 20), (14, 10, 20), (40, 40, 20)], float)
+    goals = starts + np.array([(40, 0, 0), (40, 0, 0), (0, 40, 0), (40, 0, 0)], float)
+    s = build_scenario(starts, goals, nearest=2, windows=[[10.0, 30.0]] * 4)
+    core = BatchedCore([s])
+    obs = _obs(core)
+    at = NEIGHBOURS + 8  # slot 1: the nearest, UAV 2
+    np.testing.assert_allclose(obs[0, at:at + 3], [0.04, 0.0, 0.0], atol=1e-7)
+    np.testing.assert_allclose(obs[0, at + 3:at + 6], [-1 / 3, 1 / 3, 0.0], atol=1e-7)
+    assert obs[0, at + 6] == pytest.approx(-0.01, abs=1e-7)
+    assert obs[0, at + 7] == 1.0
+
+
 def test_nearest_skips_uavs_no_longer_in_the_air():
     starts = [(10, 10, 20), (10, 17, 20), (14, 10, 20), (40, 40, 20)]
     core = _core(starts, nearest=2)

@@ -233,11 +233,12 @@ class UAVTimeWindowParallelEnv(ParallelEnv):
                 f"options['scenario'] has n_uavs={scenario.n_uavs}, this env has"
                 f" {self.config.n_uavs}"
             )
-        degree = shared_neighbour_table(scenario.adjacency)[0].shape[1] + scenario.nearest
-        if degree != self._n_neighbours:
+        degree = shared_neighbour_table(scenario.adjacency)[0].shape[1]
+        if degree + scenario.nearest != self._n_neighbours:
             raise ValueError(
-                f"options['scenario'] has a communication graph of largest out-degree {degree};"
-                f" this env's observation space was built for {self._n_neighbours}"
+                f"options['scenario'] has a communication graph of largest out-degree {degree}"
+                f" and nearest={scenario.nearest}; this env's observation space was built for"
+                f" {self._n_neighbours} neighbour slots"
             )
 
     def step(self, actions: dict[str, Any]):
