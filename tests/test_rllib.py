@@ -120,7 +120,8 @@ def test_rllib_samples_short_episodes_with_mixed_ends(local_ray):
     """RLlib's own sampler and learner over episodes cut at 5 steps (mixed last steps
     are common there) complete a training iteration."""
     config = RLlibTrainConfig(route="pettingzoo", train_batch_size=800, batch_size=100,
-                              n_epochs=1, net_arch=(8,)).algorithm_config()
+                              n_epochs=1, net_arch=(8,), num_envs_per_env_runner=8
+                              ).algorithm_config()
     config.environment(env_config={"preset": "paper", "max_steps": 5})
     algo = config.build_algo()
     try:

@@ -66,7 +66,8 @@ def test_both_routes_fly_the_same_per_uav_episodes_on_the_same_seeds(local_ray):
     for route in ("pettingzoo", "batched"):
         config = RLlibTrainConfig(route=route, seed=11, num_envs_per_env_runner=2,
                                   train_batch_size=400, batch_size=100, n_epochs=1,
-                                  net_arch=(8,), normalize_observations=False
+                                  net_arch=(8,), normalize_observations=False,
+                                  reward_scaling="none"  # the raw rewards of both routes
                                   ).algorithm_config()
         config.environment(env_config={**config.env_config, "max_steps": 20})
         algo = config.build_algo()

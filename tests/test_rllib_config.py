@@ -103,20 +103,20 @@ def test_the_ablation_trains_evaluates_and_writes_its_table(tmp_path):
     ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
     try:
         results = run_ablation(tmp_path, total_steps=1, seed=0, eval_seeds=(2024, 99),
-                               episodes=1, rows=("baseline", "no_kl_loss"), workers=1,
+                               episodes=1, rows=("baseline", "kl_loss_rllib"), workers=1,
                                progress=False, base=tiny)
-        stored = json.loads((tmp_path / "no_kl_loss" / "config.json").read_text())
-        assert stored["use_kl_loss"] is False and stored["train_batch_size"] == 400
+        stored = json.loads((tmp_path / "kl_loss_rllib" / "config.json").read_text())
+        assert stored["use_kl_loss"] is True and stored["train_batch_size"] == 400
         again = run_ablation(tmp_path, total_steps=1, seed=0, eval_seeds=(2024, 99),
-                             episodes=1, rows=("baseline", "no_kl_loss"), workers=1,
+                             episodes=1, rows=("baseline", "kl_loss_rllib"), workers=1,
                              progress=False, base=tiny)  # nothing trained again
     finally:
         ray.shutdown()
-    assert [r["row"] for r in results] == ["baseline", "no_kl_loss"]
+    assert [r["row"] for r in results] == ["baseline", "kl_loss_rllib"]
     assert [r["wall_time_s"] for r in again] == [r["wall_time_s"] for r in results]
     table = (tmp_path / "ablation.md").read_text().splitlines()
     assert table[0].startswith("| row | change | on time, seed 2024 (95% CI) | on time, seed 99")
     assert table[2].startswith("| baseline | (defaults) |")
-    assert table[3].startswith("| no_kl_loss | use_kl_loss=False |")
+    assert table[3].startswith("| kl_loss_rllib | use_kl_loss=True |")
     with pytest.raises(ValueError, match="unknown"):
         run_ablation(tmp_path, rows=("lr",), base=tiny)
