@@ -42,8 +42,11 @@ checkpoint (restored by ``resume``) and :class:`RLlibAgent` applies it frozen.
 ``vf_share_layers``, ``reward_scaling`` (``return_std``: rewards divided by the running std
 of the discounted return, as ``VecNormalize``; :mod:`agents.training.rllib_reward_norm`, a
 connector whose state RLlib checkpoints and ``resume`` restores; batched route only),
-``normalize_observations``, ``normalize_actions`` and ``clip_actions``;
-``agents/measuring/rllib_ablation.py`` measures each alone. No held-out evaluation during
+``normalize_observations``, ``normalize_actions`` and ``clip_actions``. The defaults
+are the SB3 recipe where the two differ (no KL loss, no value clipping, gradient clipping
+at 0.5, rewards scaled by the return's std on the batched route), with which RLlib's PPO
+arrives on time as SB3's does (docs/cluster.md) and with RLlib's own values of which it
+did not; ``agents/measuring/rllib_ablation.py`` moves each back alone. No held-out evaluation during
 training (use ``uav-tw evaluate --agents rllib=DIR``). ``train_batch_size``,
 ``total_steps`` and ``checkpoint_every`` count agent-steps (UAV-steps), as SB3 does. Runs
 are seeded (``config.debugging(seed=...)``), but RLlib does not promise bit-identical
