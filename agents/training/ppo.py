@@ -33,7 +33,8 @@ updates and, on the same machine and thread count, the same weights. A run kille
 before its first checkpoint restarts from scratch. A finished run is extended by a
 larger ``total_steps``; the settings in :attr:`TrainConfig.resume_may_change` may also
 change; the others (``preset``, ``reward``, ``gamma``, ``normalize_reward``,
-``n_scenarios``, ``net_arch``, ``seed``, ``eval_seed``, ``eval_episodes``) define the
+``n_scenarios``, ``net_arch``, ``log_std_init``, ``seed``, ``eval_seed``,
+``eval_episodes``) define the
 learning problem, the state a checkpoint holds or what ``best/`` is ranked on, and are
 refused. With ``lr_schedule="linear"`` a larger ``total_steps`` stretches the schedule
 over the new total (the step size resumes at ``learning_rate * (1 - steps / total)``).
