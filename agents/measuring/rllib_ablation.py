@@ -32,11 +32,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from ..training.ppo import TrainConfig
+
 __all__ = ["TUNING_SEED", "VARIANTS", "ablation_markdown", "main", "run_ablation"]
 
-#: the held-out seed the rows are compared on: the SB3 trainer's evaluation seed
-#: (``TrainConfig.eval_seed``), disjoint from the reporting seeds 2024 and 99.
-TUNING_SEED = 1_000_003
+#: the held-out seed the rows are compared on: the SB3 trainer's evaluation seed, disjoint
+#: from the reporting seeds 2024 and 99.
+TUNING_SEED = TrainConfig.eval_seed
 
 #: row name -> the fields of :class:`~agents.training.rllib_ppo.RLlibTrainConfig` it
 #: changes from the default config (``baseline``: none).

@@ -126,12 +126,9 @@ class TrainConfig(PPOSettings):
                        ("seed", "eval_seed"))
         if self.batch_size < 2:  # SB3 normalises each minibatch's advantages by their std
             raise ValueError(f"batch_size must be >= 2 for SB3, got {self.batch_size}")
-        m = self.checkpoint_minutes
-        if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0 < m < math.inf:
-            raise ValueError(f"checkpoint_minutes must be a finite number > 0, got {m!r}")
-        s = self.log_std_init
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not -20 <= s <= 2:
-            raise ValueError(f"log_std_init must be a number in [-20, 2], got {s!r}")
+        self._check_number("checkpoint_minutes", lambda m: 0 < m < math.inf,
+                           "a finite number > 0")
+        self._check_number("log_std_init", lambda s: -20 <= s <= 2, "a number in [-20, 2]")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got"
                              f" {self.lr_schedule!r}")

@@ -74,6 +74,13 @@ class PPOSettings:
         if not self.net_arch or any(int(h) < 1 for h in self.net_arch):
             raise ValueError(f"net_arch must be positive layer sizes, got {self.net_arch!r}")
 
+    def _check_number(self, name: str, ok, want: str) -> None:
+        """Raise ``ValueError("<name> must be <want>, got <value>")`` unless the field
+        ``name`` is an int or float (not a bool) for which ``ok(value)`` holds."""
+        v = getattr(self, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not ok(v):
+            raise ValueError(f"{name} must be {want}, got {v!r}")
+
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["net_arch"] = list(self.net_arch)

@@ -168,8 +168,6 @@ class RLlibTrainConfig(PPOSettings):
     clip_actions: bool = False
 
     def __post_init__(self) -> None:
-        import math
-
         self._validate(("total_steps", "train_batch_size", "batch_size", "n_epochs",
                         "checkpoint_every", "torch_threads", "num_envs_per_env_runner"),
                        ("num_env_runners", "seed"))
@@ -189,13 +187,9 @@ class RLlibTrainConfig(PPOSettings):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("kl_coeff", "grad_clip"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                    math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-        v = self.vf_clip_param
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
-            raise ValueError(f"vf_clip_param must be a number > 0 (inf: no clipping), got {v!r}")
+            self._check_number(name, lambda v: math.isfinite(v) and v >= 0,
+                               "a finite number >= 0")
+        self._check_number("vf_clip_param", lambda v: v > 0, "a number > 0 (inf: no clipping)")
 
     @property
     def module_id(self) -> str:
@@ -221,7 +215,6 @@ class RLlibTrainConfig(PPOSettings):
     def algorithm_config(self):
         """The RLlib ``PPOConfig`` this run trains with."""
         import functools
-        import math
 
         import gymnasium as gym
         from ray.rllib.algorithms.ppo import PPOConfig
