@@ -182,6 +182,12 @@ def test_bench_rl_without_sb3_is_one_line():
                             "stable_baselines3", "pip install 'uav-timewindow[rl]'")
 
 
+def test_bench_rl_minibatch_larger_than_an_iteration_is_one_line(capsys):
+    rc, err = run_cli(["bench", "rl", "--n-envs", "2", "--n-steps", "16"], capsys)
+    assert_one_line_refusal(rc, err, "uav-tw bench rl: error: --batch-size 2048",
+                            "--n-envs x --n-steps x 4 UAVs = 128 agent-steps")
+
+
 # --------------------------------------------------------------------------- plan's scenario
 
 

@@ -129,6 +129,40 @@ def test_no_idle_slot_reaches_the_learner_and_chunks_continue(local_ray):
     assert not unfinished  # every cut flight went on
 
 
+def test_numpy_built_episodes_equal_the_list_built_ones(local_ray):
+    """The runner builds its episodes numpy-backed (``episodes_to_numpy``, RLlib's
+    default); with ``episodes_to_numpy=False`` it keeps RLlib's list form. Same seed,
+    same steps: the same observations, actions, rewards, log-probabilities and ends, and
+    the numpy episodes hold copies, not views of the runner's reused buffers."""
+    from agents.training.rllib_ppo import RLlibTrainConfig
+
+    sampled = {}
+    for to_numpy in (True, False):
+        config = RLlibTrainConfig(seed=5, num_envs_per_env_runner=3, train_batch_size=300,
+                                  batch_size=100, n_epochs=1, net_arch=(8,)).algorithm_config()
+        config.environment(env_config={**config.env_config, "max_steps": 25})
+        config.env_runners(episodes_to_numpy=to_numpy)
+        algo = config.build_algo()
+        try:
+            first = algo.env_runner.sample(num_timesteps=150, explore=True)
+            algo.env_runner.sample(num_timesteps=150, explore=True)  # reuses the buffers
+        finally:
+            algo.stop()
+        assert all(e.is_numpy == to_numpy for e in first)
+        sampled[to_numpy] = first
+    assert len(sampled[True]) == len(sampled[False])
+    for a, b in zip(sampled[True], sampled[False], strict=True):
+        assert (a.is_terminated, a.is_truncated, a.t_started, len(a)) == (
+            b.is_terminated, b.is_truncated, b.t_started, len(b))
+        assert np.array_equal(a.get_observations(slice(None)),
+                              np.stack(b.get_observations(slice(None))))
+        assert np.array_equal(a.get_actions(slice(None)), np.stack(b.get_actions(slice(None))))
+        assert np.array_equal(a.get_rewards(slice(None)), np.asarray(b.get_rewards(slice(None))))
+        for column in ("action_logp", "action_dist_inputs", "weights_seq_no"):
+            assert np.array_equal(a.get_extra_model_outputs(column),
+                                  np.asarray(b.get_extra_model_outputs(column)))
+
+
 def test_push_batch_matches_rllibs_per_row_push():
     from ray.rllib.utils.filter import MeanStdFilter
 

@@ -53,13 +53,23 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
     rl = targets.add_parser("rl", help="PPO agent-steps/s: our adapter vs SuperSuit or RLlib")
     rl.add_argument("--steps", type=positive_int, default=32_768, help="PPO timesteps")
-    rl.add_argument("--n-envs", type=positive_int, default=16, help="scenarios")
+    rl.add_argument("--n-envs", type=positive_int, default=64,
+                    help="scenarios of the SB3 adapter (uav-tw train's default)")
+    rl.add_argument("--n-steps", type=positive_int, default=64,
+                    help="SB3 rollout steps; RLlib samples the same n-envs x n-steps x 4"
+                         " agent-steps an iteration")
+    rl.add_argument("--batch-size", type=positive_int, default=2048,
+                    help="PPO minibatch (agent-steps), both engines; at most"
+                         " n-envs x n-steps x 4")
+    rl.add_argument("--n-epochs", type=positive_int, default=5,
+                    help="PPO passes over each iteration's batch, both engines (5: RLlib's"
+                         " training default; uav-tw train's SB3 default is 3)")
     rl.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
                     help="sb3: our adapter next to SuperSuit; rllib: RLlib PPO with"
                          " --env-runners next to our adapter (the rllib extra)")
     rl.add_argument("--env-runners", type=runner_counts, default=(0, 2), metavar="N,N",
                     help="rllib: comma-separated remote env runner counts")
-    rl.add_argument("--envs-per-runner", type=positive_ints, default=(1, 8), metavar="N,N",
+    rl.add_argument("--envs-per-runner", type=positive_ints, default=(64,), metavar="N,N",
                     help="rllib: comma-separated counts of scenarios per env runner, each"
                          " timed with every --env-runners count")
     rl.add_argument("--ray-address", default=None,
@@ -122,6 +132,10 @@ def check(args: argparse.Namespace) -> None:
     """
     if args.target == "rl":
         require("sb3", "bench rl (PPO through our adapter)")
+        batch = args.n_envs * args.n_steps * 4
+        if args.batch_size > batch:
+            raise CommandError(f"--batch-size {args.batch_size} is more than an iteration's"
+                               f" --n-envs x --n-steps x 4 UAVs = {batch} agent-steps")
     elif args.target == "optimizers":
         _problems(args)
     elif args.target == "soak" and args.fuzz is not None:
@@ -145,16 +159,20 @@ def _rl(args: argparse.Namespace) -> int:
     from ..measuring.bench_rl import bench_rl, bench_rllib
     from ..measuring.bench_tables import format_rl_report, format_rllib_report
 
+    sizes = {"n_envs": args.n_envs, "n_steps": args.n_steps, "n_epochs": args.n_epochs,
+             "batch_size": args.batch_size}
     if args.engine != "rllib":
-        print(format_rl_report(bench_rl(args.steps, args.n_envs, seed=args.seed)))
+        print(format_rl_report(bench_rl(args.steps, seed=args.seed, **sizes)))
         return 0
     try:
-        results = bench_rllib(args.steps, args.env_runners, seed=args.seed,
+        results = bench_rllib(args.steps, args.env_runners, args.batch_size, seed=args.seed,
                               ray_address=args.ray_address,
-                              envs_per_runner=args.envs_per_runner)
+                              envs_per_runner=args.envs_per_runner,
+                              train_batch_size=args.n_envs * args.n_steps * 4,
+                              n_epochs=args.n_epochs)
     except ImportError as exc:
         raise CommandError(exc) from None
-    ours = bench_rl(args.steps, args.n_envs, seed=args.seed, supersuit=False)["ours"]
+    ours = bench_rl(args.steps, seed=args.seed, supersuit=False, **sizes)["ours"]
     print(format_rllib_report(ours, args.n_envs, results))
     return 0
 

@@ -15,27 +15,34 @@ import time
 __all__ = ["bench_rl", "bench_rllib"]
 
 
-def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
-             batch_size: int = 2048, seed: int = 0,
-             supersuit: bool = True) -> dict[str, float | None]:
+def bench_rl(total_steps: int = 32_768, n_envs: int = 64, n_steps: int = 64,
+             batch_size: int = 2048, seed: int = 0, supersuit: bool = True,
+             n_epochs: int = 5, net_arch: tuple[int, ...] = (128, 128),
+             ) -> dict[str, float | None]:
     """PPO training agent-steps/s through our adapter and through SuperSuit +
-    ``black_death_v3``, same env, same PPO settings (``n_envs`` scenarios of 4 UAVs each,
-    ``torch.set_num_threads(1)``), measured one after the other in this process.
+    ``black_death_v3``, same env, same PPO as ``uav-tw train`` builds it: the trainer's
+    ``net_arch`` MLP (default ``(128, 128)``; SB3's own default is ``(64, 64)``, about
+    half the update's cost) behind ``VecNormalize`` (observations and rewards), ``n_envs``
+    scenarios of 4 UAVs each stepped ``n_steps`` a rollout, ``n_epochs`` passes in
+    minibatches of ``batch_size``, ``torch.set_num_threads(1)``; measured one after the
+    other in this process.
 
     :returns: ``{"ours": rate, "supersuit": rate or None when not installed or not
         asked for}``.
     """
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
 
     from ..training.sb3_vec_env import UAVVecEnv
 
     torch.set_num_threads(1)
-    settings = {"n_steps": n_steps, "batch_size": batch_size, "n_epochs": 5, "device": "cpu",
-                "verbose": 0}
+    settings = {"n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs,
+                "device": "cpu", "verbose": 0,
+                "policy_kwargs": {"net_arch": [int(h) for h in net_arch]}}
 
     def rate(venv, **extra) -> float:
-        model = PPO("MlpPolicy", venv, **settings, **extra)
+        model = PPO("MlpPolicy", VecNormalize(venv, gamma=0.99), **settings, **extra)
         start = time.perf_counter()
         model.learn(total_steps)
         return model.num_timesteps / (time.perf_counter() - start)
@@ -57,7 +64,8 @@ def bench_rl(total_steps: int = 32_768, n_envs: int = 16, n_steps: int = 128,
 
 def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
                 batch_size: int = 2048, seed: int = 0, ray_address: str | None = None,
-                envs_per_runner: tuple[int, ...] = (1,),
+                envs_per_runner: tuple[int, ...] = (64,), train_batch_size: int = 16_384,
+                n_epochs: int = 5,
                 setups: tuple[tuple[str, int, int], ...] | None = None,
                 routes: tuple[str, ...] = ("batched", "pettingzoo"),
                 ) -> dict[tuple[str, int, int], dict[str, float]]:
@@ -66,9 +74,10 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     one after the other in this process: the batched route
     (:class:`agents.training.rllib_batched.BatchedEnvRunner`) and the PettingZoo route
     (:class:`agents.training.rllib_env.RLlibUAVEnv`), with the settings of
-    :func:`bench_rl` where RLlib has them (8,192 agent-steps per iteration as its
-    ``n_steps * n_envs * 4`` UAVs, minibatch ``batch_size``, 5 epochs, the default
-    ``(128, 128)`` MLP, ``torch.set_num_threads(1)``).
+    :func:`bench_rl` where RLlib has them (``train_batch_size`` agent-steps per iteration,
+    :func:`bench_rl`'s ``n_steps * n_envs * 4`` UAVs; minibatch ``batch_size``;
+    ``n_epochs``; the default ``(128, 128)`` MLP; observations and rewards normalised
+    as the trainer's defaults do; ``torch.set_num_threads(1)``).
 
     :param setups: the ``(route, runners, envs)`` triples to time; default: every route
         of ``routes`` with every runner count of ``runners`` and every count of
@@ -94,9 +103,10 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     ray_init = time.perf_counter() - start
     try:
         for route, n, envs in setups:
-            config = RLlibTrainConfig(train_batch_size=8192, batch_size=batch_size,
-                                      n_epochs=5, seed=seed, num_env_runners=n,
-                                      num_envs_per_env_runner=envs, route=route)
+            config = RLlibTrainConfig(train_batch_size=train_batch_size,
+                                      batch_size=batch_size, n_epochs=n_epochs, seed=seed,
+                                      num_env_runners=n, num_envs_per_env_runner=envs,
+                                      route=route)
             t0 = time.perf_counter()
             algo = config.algorithm_config().build_algo()
             startup = time.perf_counter() - t0

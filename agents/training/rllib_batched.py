@@ -63,6 +63,7 @@ import numpy as np
 from ray.rllib.core.columns import Columns
 from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 from ray.rllib.env.single_agent_episode import SingleAgentEpisode
+from ray.rllib.env.utils.infinite_lookback_buffer import InfiniteLookbackBuffer
 from ray.rllib.utils.metrics import WEIGHTS_SEQ_NO
 
 from uav_timewindow_env import BatchedEnv, RewardWeights, make_config
@@ -300,20 +301,32 @@ class BatchedEnvRunner(SingleAgentEnvRunner):
             self._ids[s] = uuid.uuid4().hex
 
     def _episode(self, s: int, terminated: bool, truncated: bool) -> SingleAgentEpisode:
+        """Slot ``s``'s current chunk as a ``SingleAgentEpisode``: numpy-backed from the
+        start (copies of the slot's buffers in RLlib's ``InfiniteLookbackBuffer``, no
+        lookback), as ``to_numpy()`` would leave a list-built one, without building and
+        stacking ``k`` per-step arrays; the list form when the runner keeps lists
+        (``episodes_to_numpy=False``)."""
         k = int(self._k[s])
-        extra = {WEIGHTS_SEQ_NO: [self._weights_seq_no] * k}
+        extra = {WEIGHTS_SEQ_NO: np.full(k, self._weights_seq_no, dtype=np.int64)}
         if self._dist_buf is not None:
             if self._explored:  # log-probabilities of the sampled actions (PPO's ratio)
-                extra[Columns.ACTION_LOGP] = list(self._logp_buf[s, :k])
-            extra[Columns.ACTION_DIST_INPUTS] = list(self._dist_buf[s, :k])
-        episode = SingleAgentEpisode(
-            id_=self._ids[s], observations=list(self._obs_buf[s, :k + 1]),
-            actions=list(self._act_buf[s, :k]), rewards=list(self._rew_buf[s, :k]),
-            infos=[{} for _ in range(k + 1)], extra_model_outputs=extra,
-            terminated=terminated, truncated=truncated, t_started=int(self._t0[s]),
-            len_lookback_buffer=0, observation_space=self.env.single_observation_space,
+                extra[Columns.ACTION_LOGP] = self._logp_buf[s, :k].copy()
+            extra[Columns.ACTION_DIST_INPUTS] = self._dist_buf[s, :k].copy()
+        data = {"observations": self._obs_buf[s, :k + 1].copy(),
+                "actions": self._act_buf[s, :k].copy(),
+                "rewards": self._rew_buf[s, :k].copy()}
+        if self.episodes_to_numpy:  # the episode sets the spaces of its buffers
+            data = {name: InfiniteLookbackBuffer(a) for name, a in data.items()}
+            extra = {name: InfiniteLookbackBuffer(a) for name, a in extra.items()}
+        else:
+            data = {name: list(a) for name, a in data.items()}
+            extra = {name: list(a) for name, a in extra.items()}
+        return SingleAgentEpisode(
+            id_=self._ids[s], **data, infos=[{} for _ in range(k + 1)],
+            extra_model_outputs=extra, terminated=terminated, truncated=truncated,
+            t_started=int(self._t0[s]), len_lookback_buffer=0,
+            observation_space=self.env.single_observation_space,
             action_space=self.env.single_action_space)
-        return episode.to_numpy() if self.episodes_to_numpy else episode
 
     def _sample(self, *, num_timesteps: int | None = None, num_episodes: int | None = None,
                 explore: bool, random_actions: bool = False,
