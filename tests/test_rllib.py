@@ -296,10 +296,10 @@ def test_agent_refuses_wrong_observation_size(tmp_path, local_ray):
 
 def test_bench_rl_rllib_prints_both_engines(capsys):
     assert main(["bench", "rl", "--engine", "rllib", "--steps", "300", "--n-envs", "2",
-                 "--n-steps", "16", "--batch-size", "32", "--n-epochs", "2",
+                 "--n-steps", "16", "--batch-size", "32", "--n-epochs", "2", "--rounds", "2",
                  "--env-runners", "0", "--envs-per-runner", "1,2"]) == 0
     text = capsys.readouterr().out
-    assert "SB3 through our UAVVecEnv adapter" in text
+    assert "SB3 through our UAVVecEnv adapter (2 scenarios)" in text
     for route in ("batched", "pettingzoo"):
         assert f"RLlib {route}, 0 env runner(s) x 1 scenario(s)" in text
         assert f"RLlib {route}, 0 env runner(s) x 2 scenario(s)" in text

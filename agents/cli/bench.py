@@ -72,6 +72,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     rl.add_argument("--envs-per-runner", type=positive_ints, default=(64,), metavar="N,N",
                     help="rllib: comma-separated counts of scenarios per env runner, each"
                          " timed with every --env-runners count")
+    rl.add_argument("--rounds", type=positive_int, default=3,
+                    help="rllib: rounds in which every row trains in turn (interleaved)")
     rl.add_argument("--ray-address", default=None,
                     help="rllib: an existing Ray cluster (default: start a local instance)")
     rl.add_argument("--seed", type=non_negative_int, default=0, help="PPO and scenario seed")
@@ -165,15 +167,13 @@ def _rl(args: argparse.Namespace) -> int:
         print(format_rl_report(bench_rl(args.steps, seed=args.seed, **sizes)))
         return 0
     try:
-        results = bench_rllib(args.steps, args.env_runners, args.batch_size, seed=args.seed,
+        results = bench_rllib(args.steps, args.env_runners, seed=args.seed,
                               ray_address=args.ray_address,
-                              envs_per_runner=args.envs_per_runner,
-                              train_batch_size=args.n_envs * args.n_steps * 4,
-                              n_epochs=args.n_epochs)
+                              envs_per_runner=args.envs_per_runner, rounds=args.rounds,
+                              **sizes)
     except ImportError as exc:
         raise CommandError(exc) from None
-    ours = bench_rl(args.steps, seed=args.seed, supersuit=False, **sizes)["ours"]
-    print(format_rllib_report(ours, args.n_envs, results))
+    print(format_rllib_report(results))
     return 0
 
 

@@ -4,13 +4,16 @@ test.
 ``bench rl`` measures PPO training agent-steps per second through our SB3 adapter next to
 SuperSuit's route (:func:`bench_rl`), or, with ``--engine rllib``, RLlib's PPO on both routes
 (the batched core and the PettingZoo env) for each count of remote env runners
-(``--env-runners``, default 0 and 2) and of scenarios per env runner (``--envs-per-runner``)
-next to our adapter, with RLlib's fixed start-up cost (:func:`bench_rllib`).
+(``--env-runners``, default 0 and 2) and of scenarios per env runner (``--envs-per-runner``),
+interleaved round by round with our adapter's row, with each row's start-up cost
+(:func:`bench_rllib`). Every row is the same PPO: the trainer's (128, 128) MLP, observations
+and rewards normalised, the same iteration, minibatch and epochs.
 """
 
 from __future__ import annotations
 
 import time
+from typing import Any
 
 __all__ = ["bench_rl", "bench_rllib"]
 
@@ -31,23 +34,16 @@ def bench_rl(total_steps: int = 32_768, n_envs: int = 64, n_steps: int = 64,
         asked for}``.
     """
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from ..training.sb3_vec_env import UAVVecEnv
 
     torch.set_num_threads(1)
-    settings = {"n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs,
-                "device": "cpu", "verbose": 0,
-                "policy_kwargs": {"net_arch": [int(h) for h in net_arch]}}
 
-    def rate(venv, **extra) -> float:
-        model = PPO("MlpPolicy", VecNormalize(venv, gamma=0.99), **settings, **extra)
+    def rate(venv=None, seed=None) -> float:
+        model = _sb3_model(n_envs, n_steps, batch_size, n_epochs, net_arch, seed, venv)
         start = time.perf_counter()
         model.learn(total_steps)
         return model.num_timesteps / (time.perf_counter() - start)
 
-    rates: dict[str, float | None] = {"ours": rate(UAVVecEnv(n_envs, seed=seed), seed=seed)}
+    rates: dict[str, float | None] = {"ours": rate(seed=seed)}
     if not supersuit:
         rates["supersuit"] = None
         return rates
@@ -62,29 +58,50 @@ def bench_rl(total_steps: int = 32_768, n_envs: int = 64, n_steps: int = 64,
     return rates
 
 
+def _sb3_model(n_envs: int, n_steps: int, batch_size: int, n_epochs: int,
+               net_arch: tuple[int, ...], seed: int | None, venv=None):
+    """The PPO of :func:`bench_rl`'s rows on ``venv`` (default: our adapter with
+    ``n_envs`` scenarios)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ..training.sb3_vec_env import UAVVecEnv
+
+    venv = UAVVecEnv(n_envs, seed=seed) if venv is None else venv
+    return PPO("MlpPolicy", VecNormalize(venv, gamma=0.99), n_steps=n_steps,
+               batch_size=batch_size, n_epochs=n_epochs, device="cpu", verbose=0,
+               policy_kwargs={"net_arch": [int(h) for h in net_arch]},
+               **({} if seed is None else {"seed": seed}))
+
+
 def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
                 batch_size: int = 2048, seed: int = 0, ray_address: str | None = None,
-                envs_per_runner: tuple[int, ...] = (64,), train_batch_size: int = 16_384,
-                n_epochs: int = 5,
+                envs_per_runner: tuple[int, ...] = (64,), n_envs: int = 64,
+                n_steps: int = 64, n_epochs: int = 5, rounds: int = 3,
                 setups: tuple[tuple[str, int, int], ...] | None = None,
                 routes: tuple[str, ...] = ("batched", "pettingzoo"),
                 ) -> dict[tuple[str, int, int], dict[str, float]]:
-    """RLlib PPO training agent-steps/s (one shared policy, observations normalised as in
-    training) for each ``(route, remote env runners, scenarios per env runner)`` setup,
-    one after the other in this process: the batched route
-    (:class:`agents.training.rllib_batched.BatchedEnvRunner`) and the PettingZoo route
-    (:class:`agents.training.rllib_env.RLlibUAVEnv`), with the settings of
-    :func:`bench_rl` where RLlib has them (``train_batch_size`` agent-steps per iteration,
-    :func:`bench_rl`'s ``n_steps * n_envs * 4`` UAVs; minibatch ``batch_size``;
-    ``n_epochs``; the default ``(128, 128)`` MLP; observations and rewards normalised
-    as the trainer's defaults do; ``torch.set_num_threads(1)``).
+    """RLlib PPO training agent-steps/s (one shared policy, observations and rewards
+    normalised as the trainer's defaults do) for each ``(route, remote env runners,
+    scenarios per env runner)`` setup, **interleaved** with our SB3 adapter's row (the
+    PPO of :func:`bench_rl`, ``n_envs`` scenarios x ``n_steps``): every row is built
+    first and trains one warm-up iteration, then ``rounds`` rounds each train every row
+    in turn for ``total_steps / rounds`` agent-steps (at least one iteration), so a
+    machine whose speed drifts (other jobs, frequency) slows every row alike. The
+    routes: the batched one (:class:`agents.training.rllib_batched.BatchedEnvRunner`)
+    and the PettingZoo one (:class:`agents.training.rllib_env.RLlibUAVEnv`). Same PPO on
+    every row: ``n_envs * n_steps * 4`` agent-steps an iteration, minibatch
+    ``batch_size``, ``n_epochs``, the default ``(128, 128)`` MLP,
+    ``torch.set_num_threads(1)``.
 
     :param setups: the ``(route, runners, envs)`` triples to time; default: every route
         of ``routes`` with every runner count of ``runners`` and every count of
         ``envs_per_runner``.
-    :returns: per ``(route, runners, envs)`` ``{"rate": agent-steps/s over the training
-        iterations, "startup": seconds to build the algorithm (its env runners included),
-        "ray_init": seconds to start or join Ray (the first entry only; 0 after)}``.
+    :returns: per row, keyed ``("sb3", 0, n_envs)`` for the adapter and ``(route,
+        runners, envs)`` for RLlib: ``{"rate": agent-steps/s over the timed iterations,
+        "low"/"high": the slowest and fastest round's rate, "startup": seconds to build
+        the row (RLlib: its env runners included), "ray_init": seconds to start or join
+        Ray (the first RLlib row only; 0 elsewhere)}``.
     """
     import ray
     import torch
@@ -96,32 +113,53 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     require_rllib()
     if setups is None:
         setups = tuple((r, n, e) for r in routes for n in runners for e in envs_per_runner)
+    iteration = n_envs * n_steps * 4
     torch.set_num_threads(1)
-    results: dict[tuple[str, int, int], dict[str, float]] = {}
     start = time.perf_counter()
-    started = start_ray(ray_address, max([2, *(n for _, n, _ in setups)]))
+    # every row's env runners live at once: Ray must see a CPU for each
+    started = start_ray(ray_address, max([2, sum(n for _, n, _ in setups)]))
     ray_init = time.perf_counter() - start
+    rows: dict[tuple[str, int, int], dict[str, Any]] = {}
     try:
+        t0 = time.perf_counter()
+        model = _sb3_model(n_envs, n_steps, batch_size, n_epochs, (128, 128), seed)
+
+        def sb3_iteration() -> int:
+            before = model.num_timesteps
+            model.learn(iteration, reset_num_timesteps=False)
+            return model.num_timesteps - before
+
+        rows[("sb3", 0, n_envs)] = {"train": sb3_iteration,
+                                    "startup": time.perf_counter() - t0, "ray_init": 0.0}
         for route, n, envs in setups:
-            config = RLlibTrainConfig(train_batch_size=train_batch_size,
-                                      batch_size=batch_size, n_epochs=n_epochs, seed=seed,
-                                      num_env_runners=n, num_envs_per_env_runner=envs,
-                                      route=route)
+            config = RLlibTrainConfig(train_batch_size=iteration, batch_size=batch_size,
+                                      n_epochs=n_epochs, seed=seed, num_env_runners=n,
+                                      num_envs_per_env_runner=envs, route=route)
             t0 = time.perf_counter()
             algo = config.algorithm_config().build_algo()
-            startup = time.perf_counter() - t0
-            steps = 0
-            try:
-                t0 = time.perf_counter()
-                while steps < total_steps:
-                    steps += _agent_steps(algo.train())
-                rate = steps / (time.perf_counter() - t0)
-            finally:
-                algo.stop()
-            results[(route, n, envs)] = {"rate": rate, "startup": startup,
-                                         "ray_init": ray_init}
+            rows[(route, n, envs)] = {"algo": algo, "startup": time.perf_counter() - t0,
+                                      "ray_init": ray_init,
+                                      "train": lambda a=algo: _agent_steps(a.train())}
             ray_init = 0.0
+        for row in rows.values():  # warm-up: first-call costs stay out of the rates
+            row["train"]()
+            row["steps"], row["seconds"], row["rounds"] = 0, 0.0, []
+        share = max(1, total_steps // rounds)
+        for _ in range(rounds):
+            for row in rows.values():
+                steps, t0 = 0, time.perf_counter()
+                while steps < share:
+                    steps += row["train"]()
+                seconds = time.perf_counter() - t0
+                row["steps"] += steps
+                row["seconds"] += seconds
+                row["rounds"].append(steps / seconds)
     finally:
+        for row in rows.values():
+            if "algo" in row:
+                row["algo"].stop()
         if started:
             ray.shutdown()
-    return results
+    return {key: {"rate": r["steps"] / r["seconds"], "low": min(r["rounds"]),
+                  "high": max(r["rounds"]), "startup": r["startup"],
+                  "ray_init": r["ray_init"]} for key, r in rows.items()}

@@ -24,22 +24,29 @@ def format_rl_report(rates: dict[str, float | None]) -> str:
     return "\n".join(lines)
 
 
-def format_rllib_report(ours: float, n_envs: int,
-                        results: dict[tuple[str, int, int], dict[str, Any]]) -> str:
-    """Our adapter (``ours`` agent-steps/s over ``n_envs`` scenarios) next to RLlib PPO
-    with each (route, env runners, scenarios per runner) of ``results`` (from
-    :func:`~agents.measuring.bench_rl.bench_rllib`), then each setup's rate against the
+def format_rllib_report(results: dict[tuple[str, int, int], dict[str, Any]]) -> str:
+    """Our adapter (the ``("sb3", 0, n_envs)`` row) and RLlib PPO with each (route, env
+    runners, scenarios per runner) of ``results`` (from
+    :func:`~agents.measuring.bench_rl.bench_rllib`): each row's rate over its timed
+    rounds, its slowest and fastest round, its start-up, then each RLlib rate against the
     adapter's."""
-    lines = ["| route | PPO agent-steps/s | start-up (s) |", "|---|---:|---:|",
-             f"| SB3 through our UAVVecEnv adapter ({n_envs} scenarios) | {ours:,.0f} | |"]
+    lines = ["| route | PPO agent-steps/s | slowest - fastest round | start-up (s) |",
+             "|---|---:|---:|---:|"]
+    ours = None
     for (route, n, envs), r in results.items():
+        if route == "sb3":
+            ours = r["rate"]
+            name = f"SB3 through our UAVVecEnv adapter ({envs} scenarios)"
+        else:
+            name = f"RLlib {route}, {n} env runner(s) x {envs} scenario(s)"
         extra = f" (+ {r['ray_init']:.1f} s Ray start)" if r["ray_init"] else ""
-        lines.append(f"| RLlib {route}, {n} env runner(s) x {envs} scenario(s) |"
-                     f" {r['rate']:,.0f} | {r['startup']:.1f}{extra} |")
+        lines.append(f"| {name} | {r['rate']:,.0f} | {r['low']:,.0f} - {r['high']:,.0f} |"
+                     f" {r['startup']:.1f}{extra} |")
     lines.append("")
     for (route, n, envs), r in results.items():
-        lines.append(f"RLlib {route} with {n} env runner(s) x {envs} scenario(s) / adapter ="
-                     f" {r['rate'] / ours:.2f}x")
+        if route != "sb3" and ours:
+            lines.append(f"RLlib {route} with {n} env runner(s) x {envs} scenario(s) /"
+                         f" adapter = {r['rate'] / ours:.2f}x")
     return "\n".join(lines)
 
 

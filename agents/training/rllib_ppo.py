@@ -441,11 +441,11 @@ class RLlibAgent(PolicyAgent):
 
 
 def _agent_steps(result: dict[str, Any]) -> int:
-    """Agent-steps sampled in one iteration (RLlib reports them per agent id)."""
+    """Agent-steps sampled in one iteration (RLlib reports them per agent id; an agent id
+    that sampled nothing in the iteration is reported NaN, which counts 0)."""
     sampled = result.get("env_runners", {}).get("num_agent_steps_sampled", {})
-    if isinstance(sampled, dict):
-        return int(sum(float(v) for v in sampled.values()))
-    return int(sampled)
+    values = sampled.values() if isinstance(sampled, dict) else [sampled]
+    return int(sum(v for v in map(float, values) if not math.isnan(v)))
 
 
 def _last_checkpoint(out: Path) -> Path | None:
