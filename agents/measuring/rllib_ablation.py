@@ -53,6 +53,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "no_reward_scaling_rllib": {"reward_scaling": "none"},
     "clip_actions": {"normalize_actions": False, "clip_actions": True},
     "scenarios_16": {"num_envs_per_env_runner": 16},  # slower sampling (docs/cluster.md)
+    # the SB3 trainer's defaults since 2026-12-22 (fewer epochs, a larger step): would
+    # halve RLlib's update time if RLlib learned with them
+    "sb3_epochs_3_lr_5e-4": {"n_epochs": 3, "learning_rate": 5e-4},
+    "epochs_3": {"n_epochs": 3},
     "rllib_defaults": {"use_kl_loss": True, "vf_clip_param": 10.0, "grad_clip": 0.0,
                        "reward_scaling": "none", "num_envs_per_env_runner": 16},
 }
