@@ -76,7 +76,11 @@ def test_one_name_for_the_scenario_preset():
     """The CLI's ``--preset`` and the env's ``preset=`` take the same names."""
     for name, parser in LEAVES:
         for action in options(parser):
-            if "--preset" in action.option_strings:
+            if "--preset" in action.option_strings and action.choices is None:
+                # train: a task, or a mixture of them (agents.training.mixture)
+                assert [action.type(p) for p in PRESETS] == list(PRESETS), name
+                assert action.type("mixture") == "mixture", name
+            elif "--preset" in action.option_strings:
                 assert tuple(action.choices) == PRESETS, name
     for preset in PRESETS:
         assert parallel_env(preset=preset).config.name == preset

@@ -242,7 +242,7 @@ def test_incompatible_model_is_refused(trained):
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [("n_steps", 2.5, "n_steps must be an integer"), ("seed", True, "seed must be an integer"),
-     ("net_arch", (), "net_arch must be positive"), ("preset", "x", "preset must be one of"),
+     ("net_arch", (), "net_arch must be positive"), ("preset", "x", "preset must be a task of"),
      ("learning_rate", 0.0, "learning_rate must be > 0"),
      ("checkpoint_minutes", 0.0, "checkpoint_minutes must be a finite number > 0"),
      ("checkpoint_minutes", float("inf"), "checkpoint_minutes must be a finite number > 0")],

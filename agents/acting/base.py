@@ -29,14 +29,33 @@ class PolicyAgent:
     :meth:`act_array` (``(n, O)`` observations -> ``(n, 3)`` actions)."""
 
     obs_size: int
+    #: trained on observations padded with unused neighbour slots (a mixture of tasks,
+    #: :mod:`agents.training.mixture`): a smaller observation is padded the same way
+    pads_neighbour_slots: bool = False
 
     def check_size(self, size: int) -> None:
-        """:raises ValueError: ``size`` is not the policy's observation size."""
-        if size != self.obs_size:
-            raise ValueError(
-                f"this policy was trained on observations of size {self.obs_size}, the env"
-                f" gives {size} (another graph or preset?)"
-            )
+        """:raises ValueError: ``size`` is not the policy's observation size (nor, for a
+        padding policy, smaller by whole neighbour slots)."""
+        from uav_timewindow_env.observations import NEIGHBOUR_FEATURES, observation_size
+
+        if size == self.obs_size or (
+                self.pads_neighbour_slots and observation_size(0) <= size < self.obs_size
+                and (self.obs_size - size) % NEIGHBOUR_FEATURES == 0):
+            return
+        raise ValueError(
+            f"this policy was trained on observations of size {self.obs_size}, the env"
+            f" gives {size} (another graph or preset?)"
+        )
+
+    def fit_size(self, obs: np.ndarray) -> np.ndarray:
+        """``obs`` ``(n, O)`` checked (:meth:`check_size`) and, for a padding policy,
+        padded with zeros (unused neighbour slots) to :attr:`obs_size`."""
+        self.check_size(obs.shape[-1])
+        if obs.shape[-1] == self.obs_size:
+            return obs
+        out = np.zeros((*obs.shape[:-1], self.obs_size), dtype=obs.dtype)
+        out[..., : obs.shape[-1]] = obs
+        return out
 
     def act_array(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError

@@ -41,6 +41,7 @@ import numpy as np
 
 __all__ = [
     "FORMAT", "UnsafePolicyError", "check_policy_folder", "load_model", "load_policy",
+    "pads_neighbour_slots",
     "read_format_json", "read_weights", "recover_folder", "replace_folder", "write_atomic",
     "write_policy_folder",
 ]
@@ -87,7 +88,8 @@ def _box_json(space) -> dict[str, Any]:
 
 
 def write_policy_folder(folder: Path, model, vec_normalize, learning_rate: float,
-                        lr_schedule: str, clip_range: float) -> None:
+                        lr_schedule: str, clip_range: float,
+                        pads_neighbour_slots: bool = False) -> None:
     """Write ``model.zip``, ``policy.json`` and ``vecnormalize.npz`` into ``folder``.
 
     :param model: the SB3 ``PPO``.
@@ -95,6 +97,11 @@ def write_policy_folder(folder: Path, model, vec_normalize, learning_rate: float
     :param learning_rate: the step size at the start (``TrainConfig.learning_rate``).
     :param lr_schedule: ``"constant"`` or ``"linear"`` (``TrainConfig.lr_schedule``).
     :param clip_range: PPO's clipping (a constant).
+    :param pads_neighbour_slots: the policy was trained on a mixture of tasks, its
+        observations padded with unused nearest-neighbour slots
+        (:mod:`agents.training.mixture`): written as ``policy.json``'s
+        ``pads_neighbour_slots`` (only when true), so that its agent pads a smaller task's
+        observations the same way.
     """
     folder.mkdir(parents=True, exist_ok=True)
     vn = vec_normalize
@@ -108,6 +115,8 @@ def write_policy_folder(folder: Path, model, vec_normalize, learning_rate: float
         "epsilon": float(vn.epsilon), "gamma": float(vn.gamma),
         "norm_obs": bool(vn.norm_obs), "norm_reward": bool(vn.norm_reward),
     }
+    if pads_neighbour_slots:
+        meta["pads_neighbour_slots"] = True
     stats = {"obs_mean": vn.obs_rms.mean, "obs_var": vn.obs_rms.var,
              "obs_count": np.float64(vn.obs_rms.count), "ret_mean": vn.ret_rms.mean,
              "ret_var": vn.ret_rms.var, "ret_count": np.float64(vn.ret_rms.count)}
@@ -326,6 +335,21 @@ def load_statistics(folder: str | Path, observation_size: int) -> dict[str, np.n
     if not (np.isfinite(stats["obs_mean"]).all() and (stats["obs_var"] >= 0).all()):
         raise ValueError(f"{path}: obs_mean must be finite and obs_var >= 0")
     return stats
+
+
+def pads_neighbour_slots(folder: str | Path) -> bool:
+    """Whether the policy in ``folder`` was trained on padded observations (a mixture of
+    tasks: ``policy.json``'s ``pads_neighbour_slots``; a pickled folder never was).
+
+    :raises ValueError: an entry that is not true or false.
+    """
+    path = Path(folder) / "policy.json"
+    if not path.is_file():
+        return False
+    value = read_format_json(path, FORMAT).get("pads_neighbour_slots", False)
+    if not isinstance(value, bool):
+        raise ValueError(f"{path}: pads_neighbour_slots must be true or false, got {value!r}")
+    return value
 
 
 def load_policy(folder: str | Path, trust_pickle: bool = False):

@@ -19,14 +19,18 @@ __all__ = ["PPOAgent"]
 
 class PPOAgent(PolicyAgent):
     """A trained policy flying every live UAV, with its normalisation statistics;
-    deterministic actions. Use :meth:`load`."""
+    deterministic actions. Use :meth:`load`. A generalist trained on a mixture of tasks
+    (``pads_neighbour_slots``) also flies a task of smaller observations, padded with
+    unused neighbour slots (:mod:`agents.training.mixture`)."""
 
-    def __init__(self, model, obs_rms, clip_obs: float, epsilon: float) -> None:
+    def __init__(self, model, obs_rms, clip_obs: float, epsilon: float,
+                 pads_neighbour_slots: bool = False) -> None:
         self.model = model
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
         self.epsilon = epsilon
         self.obs_size = int(model.observation_space.shape[0])
+        self.pads_neighbour_slots = bool(pads_neighbour_slots)
 
     @classmethod
     def load(cls, path: str | Path, trust_pickle: bool = False) -> PPOAgent:
@@ -40,9 +44,9 @@ class PPOAgent(PolicyAgent):
         :raises UnsafePolicyError: (a ``ValueError``) a folder that would need
             unpickling, without ``trust_pickle``.
         """
-        from .policy_folder import load_policy
+        from .policy_folder import load_policy, pads_neighbour_slots
 
-        return cls(*load_policy(path, trust_pickle))
+        return cls(*load_policy(path, trust_pickle), pads_neighbour_slots(path))
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         o = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
@@ -50,6 +54,6 @@ class PPOAgent(PolicyAgent):
 
     def act_array(self, obs: np.ndarray) -> np.ndarray:
         """``(n, O)`` observations -> ``(n, 3)`` deterministic actions."""
-        self.check_size(obs.shape[-1])
+        obs = self.fit_size(obs)
         actions, _ = self.model.predict(self.normalize(obs), deterministic=True)
         return np.clip(actions, -1.0, 1.0)

@@ -10,7 +10,7 @@ import math
 __all__ = [
     "agent_specs", "algorithms", "batch_sizes", "gif_fps", "int_tuple", "listed",
     "non_negative_float", "non_negative_int", "one_algorithm", "positive_float",
-    "positive_int", "positive_ints", "runner_counts", "show", "true_or_false",
+    "positive_int", "positive_ints", "runner_counts", "show", "training_task", "true_or_false",
 ]
 
 
@@ -170,3 +170,16 @@ def show(value: object) -> str:
     if value is None:
         return "none"
     return ",".join(map(str, value)) if isinstance(value, tuple) else str(value)
+
+
+def training_task(text: str) -> str:
+    """What ``uav-tw train --task`` takes: a task, ``mixture`` (every task) or two or more
+    tasks separated by commas (:func:`agents.training.mixture.mixture_tasks`)."""
+    from ..training.mixture import mixture_tasks
+
+    text = text.strip()
+    try:
+        tasks = mixture_tasks(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("preset: ")) from None
+    return text if tasks is None or text == "mixture" else ",".join(tasks)

@@ -35,6 +35,9 @@ _BASES = {
                  "--workers", "1", "--speed-start", "carry", "--sync-rounds", "once"],
     "evaluate": ["--episodes", "1", "--agents", "straight", "--workers", "1",
                  "--planner-iterations", "1", "--planner-pop-size", "4", "--no-figures"],
+    "leaderboard": ["--tasks", "paper", "--episodes", "1", "--planner-episodes", "1",
+                    "--planners", "ga", "--planner-iterations", "1", "--planner-pop-size", "4",
+                    "--ppo", "", "--generalist", ""],
     "plan": ["--algorithm", "ga", "--iterations", "1", "--pop-size", "4"],
     "train": ["--total-steps", "8", "--n-scenarios", "1", "--n-steps", "8", "--batch-size",
               "8", "--eval-episodes", "1", "--eval-every", "8", "--no-progress"],
@@ -47,8 +50,8 @@ _BASES = {
     "bench soak": ["--batched-steps", "8", "--env-steps", "8"],
 }
 #: Commands whose valid cases stop after their checks unless ``full``.
-_LONG = ("train", "render", "readings", "bench env", "bench rl", "bench optimizers",
-         "bench soak")
+_LONG = ("train", "render", "readings", "leaderboard", "bench env", "bench rl",
+         "bench optimizers", "bench soak")
 #: Choices never drawn valid: they start clusters or recurse.
 _NEVER = {"--backend": ("ray",), "--engine": ("rllib",)}
 _NEVER_FLAGS = ("--faults", "--fuzz", "--ray-address", "--help")

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import argparse
 
-from . import bench, evaluate, plan, readings, render, reproduce, train
+from . import bench, evaluate, leaderboard, plan, readings, render, reproduce, train
 from .arg_types import show
 
 __all__ = ["COMMANDS", "HelpFormatter", "Parser", "build_parser"]
 
 #: Each subcommand's module: ``NAME``, ``add_parser(subparsers)`` and ``run(args) -> int``
 #: (``OUT_IS_FILE``: its ``--out`` names a file, not a folder).
-COMMANDS = {m.NAME: m for m in (reproduce, readings, train, evaluate, plan, render, bench)}
+COMMANDS = {m.NAME: m for m in (reproduce, readings, train, evaluate, leaderboard, plan, render,
+                                 bench)}
 
 
 class Parser(argparse.ArgumentParser):

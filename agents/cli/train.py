@@ -13,7 +13,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from .arg_types import non_negative_int, show
+from .arg_types import non_negative_int, show, training_task
 from .config_flags import TASK_FLAG, add_flag, config_from_args, config_helps
 from .errors import CommandError
 
@@ -61,9 +61,11 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
         first = defaults[owners[0]]
         differ = len({repr(v) for v in defaults.values()}) > 1
         add_flag(parser, name, first, text,
-                 choices={"preset": PRESETS, "lr_schedule": LR_SCHEDULES, "route": ROUTES,
+                 choices={"lr_schedule": LR_SCHEDULES, "route": ROUTES,
                           "reward_scaling": REWARD_SCALINGS, "algorithm": ALGORITHMS},
-                 types={"num_env_runners": non_negative_int}, **TASK_FLAG,
+                 types={"num_env_runners": non_negative_int,
+                        "preset": (training_task, "{" + ",".join((*PRESETS, "mixture")) + "}")},
+                 **TASK_FLAG,
                  note=f"{', '.join(owners)} only; " if only else "", suppress=only or differ,
                  shown=", ".join(f"{e} {show(v)}" for e, v in defaults.items())
                  if differ else None)

@@ -66,7 +66,10 @@ __all__ = [
 class TrainConfig(PPOSettings):
     """Everything that defines a training run (the ``uav-tw train`` flags).
 
-    :param preset: scenario preset the training scenarios are drawn from.
+    :param preset: the task the training scenarios are drawn from; ``mixture`` (every
+        task) or two or more tasks separated by commas (``paper,swarm8``) train one
+        generalist on all of them (:mod:`agents.training.mixture`: observations padded
+        to the largest task's size; the evaluations fly each task and average).
     :param total_steps: SB3 timesteps (agent-steps) to train for.
     :param n_scenarios: scenarios stepped together (``B``; slots = ``B x U``).
     :param n_steps: rollout length per slot between updates.
@@ -114,6 +117,7 @@ class TrainConfig(PPOSettings):
     eval_seed: int = 1_000_003
     checkpoint_minutes: float = 3.0
 
+    trains_mixtures: ClassVar[bool] = True
     resume_may_change: ClassVar[tuple[str, ...]] = (
         "total_steps", "n_steps", "batch_size", "n_epochs", "learning_rate", "lr_schedule",
         "gae_lambda", "clip_range", "ent_coef", "eval_every", "checkpoint_every",
@@ -133,6 +137,18 @@ class TrainConfig(PPOSettings):
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got"
                              f" {self.lr_schedule!r}")
         self.reward_weights()  # raises on a bad override
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        """The tasks trained on: ``(preset,)``, or a mixture's tasks."""
+        from .mixture import mixture_tasks
+
+        return mixture_tasks(self.preset) or (self.preset,)
+
+    @property
+    def is_mixture(self) -> bool:
+        """Whether ``preset`` names a mixture of tasks."""
+        return len(self.tasks) > 1
 
     def reward_weights(self):
         """The env's reward: :class:`RewardWeights` with the ``reward`` overrides and
@@ -195,6 +211,27 @@ def evaluate_policy_episodes(agent: Any, scenarios) -> dict[str, float]:
                                       "success_rate", "arrival_spread", "flight_time_error")}
 
 
+def evaluate_tasks(agent: Any, scenarios_by_task: dict[str, list]) -> dict[str, float]:
+    """:func:`evaluate_policy_episodes` on each task's scenarios, each figure averaged over
+    the tasks (NaN-aware: a task where no UAV arrived adds nothing to the centre error);
+    one task: its result."""
+    results = [evaluate_policy_episodes(agent, s) for s in scenarios_by_task.values()]
+    if len(results) == 1:
+        return results[0]
+    out = {}
+    for key in results[0]:
+        values = [r[key] for r in results if not math.isnan(r[key])]
+        out[key] = sum(values) / len(values) if values else math.nan
+    return out
+
+
+def evaluation_scenarios(config: TrainConfig) -> dict[str, list]:
+    """The held-out scenarios of a training's evaluations: ``eval_episodes`` of each task
+    (``eval_seed``)."""
+    return {t: held_out_scenarios(t, config.eval_seed, range(config.eval_episodes))
+            for t in config.tasks}
+
+
 def evaluation_score(result: dict[str, float]) -> tuple[float, float, float]:
     """How the trainer ranks held-out evaluations (higher is better): on-time success
     first, then the share of UAVs inside their window, then the smaller mean distance
@@ -217,11 +254,10 @@ def _callbacks(config: TrainConfig, out: Path, raw, trainer: dict[str, Any]):
 
     from .ppo_callbacks import Checkpoints, Telemetry
 
-    scenarios = held_out_scenarios(config.preset, config.eval_seed,
-                                   range(config.eval_episodes))
+    scenarios = evaluation_scenarios(config)
 
     def evaluate(agent: PPOAgent) -> tuple[dict[str, float], list[float]]:
-        result = evaluate_policy_episodes(agent, scenarios)
+        result = evaluate_tasks(agent, scenarios)
         return result, list(evaluation_score(result))
 
     checkpoints = Checkpoints(config, out, raw, trainer)
@@ -265,7 +301,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False,
     trainer = _restore_trainer(out, found, model, venv, raw, say)
     _learn_remaining(config, out, model, raw, trainer, found is None, progress, say)
     write_policy_folder(out, model, venv, config.learning_rate, config.lr_schedule,
-                        config.clip_range)
+                        config.clip_range, pads_neighbour_slots=config.is_mixture)
     write_held_out_report(config, out)
     return out
 
@@ -309,10 +345,14 @@ def _build_model(config: TrainConfig, out: Path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from .sb3_vec_env import UAVVecEnv
+    from .sb3_vec_env import MixtureVecEnv, UAVVecEnv
 
-    raw = UAVVecEnv(config.n_scenarios, preset=config.preset, seed=config.seed,
-                    reward=config.reward_weights())
+    if config.is_mixture:
+        raw = MixtureVecEnv(config.tasks, config.n_scenarios, seed=config.seed,
+                            reward=config.reward_weights())
+    else:
+        raw = UAVVecEnv(config.n_scenarios, preset=config.preset, seed=config.seed,
+                        reward=config.reward_weights())
     venv = VecNormalize(raw, norm_obs=True, norm_reward=config.normalize_reward,
                         gamma=config.gamma)
     model = PPO(
@@ -373,11 +413,12 @@ def write_held_out_report(config: TrainConfig, out: Path) -> dict[str, Any]:
     import json
 
 
-    scenarios = held_out_scenarios(config.preset, config.eval_seed,
-                                   range(config.eval_episodes))
+    scenarios = evaluation_scenarios(config)
     report: dict[str, Any] = {"episodes": config.eval_episodes, "eval_seed": config.eval_seed}
+    if config.is_mixture:  # eval_episodes of each task, each figure averaged over them
+        report["tasks"] = list(config.tasks)
     for name, folder in (("final", out), ("best", out / "best")):
         if (folder / "model.zip").is_file():
-            report[name] = evaluate_policy_episodes(PPOAgent.load(folder), scenarios)
+            report[name] = evaluate_tasks(PPOAgent.load(folder), scenarios)
     (out / "held_out.json").write_text(json.dumps(report, indent=2) + "\n")
     return report

@@ -73,7 +73,7 @@ class Telemetry(BaseCallback):
         """Fly the policy on the held-out scenarios, log the result, keep it if best."""
         vn = self.model.get_vec_normalize_env()
         result, score = self.evaluate(PPOAgent(self.model, vn.obs_rms, vn.clip_obs,
-                                               vn.epsilon))
+                                               vn.epsilon, self.config.is_mixture))
         for k, v in result.items():
             self.logger.record(f"eval/{k}", v)
         best = self.trainer["best"]
@@ -86,7 +86,8 @@ class Telemetry(BaseCallback):
         config, vn = self.config, self.model.get_vec_normalize_env()
         staging = self.out / "best.new"
         write_policy_folder(staging, self.model, vn, config.learning_rate,
-                            config.lr_schedule, config.clip_range)
+                            config.lr_schedule, config.clip_range,
+                            pads_neighbour_slots=config.is_mixture)
         write_atomic(staging / "score.json", lambda tmp: tmp.write_text(json.dumps(
             {**self.trainer["best"], "result": result}, indent=2) + "\n"))
         replace_folder(staging, self.out / "best")

@@ -28,6 +28,8 @@ class PPOSettings:
     """
 
     resume_may_change: ClassVar[tuple[str, ...]] = ("total_steps",)
+    #: whether ``preset`` may name a mixture of tasks (:mod:`agents.training.mixture`)
+    trains_mixtures: ClassVar[bool] = False
 
     preset: str = "paper"
     total_steps: int = 5_000_000
@@ -49,8 +51,14 @@ class PPOSettings:
         below 0, and the PPO hyperparameters' ranges."""
         from uav_timewindow_env.scenario import PRESETS
 
-        if self.preset not in PRESETS:
-            raise ValueError(f"preset must be one of {PRESETS}, got {self.preset!r}")
+        if self.trains_mixtures:
+            from .mixture import check_training_task
+
+            check_training_task(self.preset)
+        elif self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {PRESETS}, got {self.preset!r}"
+                             + (" (a mixture of tasks trains with --engine sb3)"
+                                if "," in str(self.preset) or self.preset == "mixture" else ""))
         for f in fields(self):  # the int fields (annotations are strings here)
             v = getattr(self, f.name)
             if f.type == "int" and (isinstance(v, bool) or not isinstance(v, int)):

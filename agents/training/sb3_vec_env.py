@@ -45,6 +45,7 @@ rejection sampling, once per episode).
 
 from __future__ import annotations
 
+import itertools
 import time
 from typing import Any
 
@@ -61,10 +62,35 @@ from uav_timewindow_env.observations import estimated_arrival, observe
 from uav_timewindow_env.rewards import window_distance
 from uav_timewindow_env.scenario import preset_argument
 
-__all__ = ["UAVVecEnv"]
+__all__ = ["MixtureVecEnv", "UAVVecEnv"]
 
 
-class UAVVecEnv(VecEnv):
+class _BatchedSlots(VecEnv):
+    """What both adapters share: every slot lives in batched worlds, so attributes are the
+    adapter's own, and no slot is a wrapped Gymnasium env."""
+
+    def close(self) -> None:
+        return None
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError(f"{type(self).__name__} slots share batched worlds; cannot set"
+                             f" {attr_name!r} per slot")
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
+                   **method_kwargs) -> list[Any]:
+        method = getattr(self, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper],
+                       indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+
+class UAVVecEnv(_BatchedSlots):
     """``B`` scenarios x ``U`` UAVs as ``B * U`` SB3 slots (see the module docstring).
 
     :param n_scenarios: ``B``.
@@ -249,23 +275,113 @@ class UAVVecEnv(VecEnv):
             obs = obs.reshape(n, obs_size)
         return obs, rewards, dones, infos
 
-    def close(self) -> None:
-        return None
 
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        value = getattr(self, attr_name)
-        return [value for _ in self._get_indices(indices)]
+class MixtureVecEnv(_BatchedSlots):
+    """One :class:`UAVVecEnv` per task of a mixture, side by side: their slots concatenated
+    in the tasks' order, every observation padded with zeros to one size (the missing
+    nearest-neighbour slots; :mod:`agents.training.mixture` says why), so that one
+    shared policy acts for every UAV of every task. Each task's slots keep the
+    :class:`UAVVecEnv` contract (idle slots, auto-reset, ``terminal_observation``, padded
+    too); each info dict of a slot also names its ``task``.
 
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise AttributeError(
-            f"UAVVecEnv slots share one batched world; cannot set {attr_name!r} per slot"
-        )
+    :param tasks: the tasks (:func:`agents.training.mixture.mixture_tasks`).
+    :param n_scenarios: the mixture's size: task ``t`` steps
+        :func:`~agents.training.mixture.scenarios_per_task` scenarios.
+    :param reward: reward weights (the same for every task).
+    :param seed: task ``i``'s generator is seeded from ``SeedSequence([seed, i])``.
+    :param threads: as :class:`UAVVecEnv`'s.
+    """
 
-    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
-                   **method_kwargs) -> list[Any]:
-        method = getattr(self, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+    def __init__(self, tasks, n_scenarios: int = 64, reward: RewardWeights | None = None,
+                 seed: int | None = None, threads: int | None = None) -> None:
+        from .mixture import mixture_observation_size, scenarios_per_task
 
-    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper],
-                       indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
+        self.tasks = tuple(tasks)
+        if len(self.tasks) < 2:
+            raise ValueError(f"tasks: a mixture needs two or more, got {list(self.tasks)}")
+        self.obs_size = mixture_observation_size(self.tasks)
+        counts = scenarios_per_task(self.tasks, int(n_scenarios))
+        self.parts = [UAVVecEnv(counts[t], preset=t, reward=reward,
+                                seed=self._task_seed(seed, i), threads=threads)
+                      for i, t in enumerate(self.tasks)]
+        bounds = np.cumsum([0] + [p.num_envs for p in self.parts])
+        self._slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
+        obs_space = spaces.Box(-1.0, 1.0, (self.obs_size,), np.float32)
+        act_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.render_mode = None
+        super().__init__(int(bounds[-1]), obs_space, act_space)
+        self._actions: np.ndarray | None = None
+
+    @staticmethod
+    def _task_seed(seed: int | None, i: int) -> int | None:
+        if seed is None:
+            return None
+        return int(np.random.SeedSequence([int(seed), i]).generate_state(1)[0])
+
+    def _pad(self, obs: np.ndarray) -> np.ndarray:
+        out = np.zeros((obs.shape[0], self.obs_size), dtype=np.float32)
+        out[:, : obs.shape[1]] = obs
+        return out
+
+    # ------------------------------------------------------------------ state
+    def get_state(self) -> dict[str, Any]:
+        """Every task's :meth:`UAVVecEnv.get_state`, its arrays' names prefixed with
+        ``<task>/``, the generators' states by task and ``any_waiver`` as a list."""
+        states = [p.get_state() for p in self.parts]
+        arrays = {f"{t}/{k}": v for t, s in zip(self.tasks, states, strict=True)
+                  for k, v in s["arrays"].items()}
+        return {"arrays": arrays,
+                "rng": {t: s["rng"] for t, s in zip(self.tasks, states, strict=True)},
+                "any_waiver": [s["any_waiver"] for s in states]}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`get_state` of a mixture of the same tasks and size.
+
+        :raises ValueError: a state of other tasks, or one a task's adapter refuses.
+        """
+        if set(state["rng"]) != set(self.tasks):
+            raise ValueError(f"state: tasks {sorted(state['rng'])} are not this mixture's"
+                             f" {list(self.tasks)}")
+        for i, (t, part) in enumerate(zip(self.tasks, self.parts, strict=True)):
+            prefix = f"{t}/"
+            part.set_state({"arrays": {k[len(prefix):]: v for k, v in state["arrays"].items()
+                                       if k.startswith(prefix)},
+                            "rng": state["rng"][t], "any_waiver": state["any_waiver"][i]})
+        self._reset_seeds()
+        self._actions = None
+
+    # ------------------------------------------------------------------ VecEnv API
+    def reset(self) -> np.ndarray:
+        if self._seeds[0] is not None:
+            for i, part in enumerate(self.parts):
+                part.seed(self._task_seed(self._seeds[0], i))
+        self._reset_seeds()
+        self._reset_options()
+        obs = np.concatenate([self._pad(p.reset()) for p in self.parts])
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs, 3):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {a.shape}")
+        for part, s in zip(self.parts, self._slices, strict=True):
+            part.step_async(a[s])  # each checks its actions
+        self._actions = a
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async(actions)")
+        obs, rewards, dones, infos = [], [], [], []
+        for t, part in zip(self.tasks, self.parts, strict=True):
+            o, r, d, info = part.step_wait()
+            for i in info:
+                i["task"] = t
+                if "terminal_observation" in i:
+                    i["terminal_observation"] = self._pad(i["terminal_observation"][None])[0]
+            obs.append(self._pad(o))
+            rewards.append(r)
+            dones.append(d)
+            infos.extend(info)
+        self._actions = None
+        return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), infos

@@ -54,6 +54,7 @@ __all__ = [
     "ExperimentConfig",
     "fixed_scenario",
     "friedman",
+    "friedman_matrix",
     "load_runs",
     "run_experiment",
     "summarise",
@@ -457,21 +458,34 @@ def friedman(records, algorithms) -> dict[str, Any]:
     a run; ties share their mean rank). scipy's ``friedmanchisquare`` (with its tie
     correction) needs at least 3 algorithms and 2 runs; otherwise, or when every run ties
     every algorithm, ``statistic`` and ``p`` are NaN."""
-    stats = _scipy_stats()
     algorithms = list(algorithms)
     by = {a: {r["run"]: r["flight_time_error"] for r in records if r["algorithm"] == a}
           for a in algorithms}
     runs = sorted(set.intersection(*(set(v) for v in by.values()))) if algorithms else []
     x = np.array([[by[a][r] for a in algorithms] for r in runs]).reshape(len(runs),
                                                                           len(algorithms))
+    return friedman_matrix(x, algorithms)
+
+
+def friedman_matrix(x, names) -> dict[str, Any]:
+    """Friedman test of ``x`` ``(blocks, treatments)`` (smaller is better: rank 1 is the
+    smallest value of a block; ties share their mean rank), the treatments named
+    ``names``: ``{"n": blocks, "k": treatments, "statistic", "p", "mean_ranks": {name:
+    rank}}``. scipy's ``friedmanchisquare`` (with its tie correction) needs at least 3
+    treatments and 2 blocks; otherwise, or when every block ties every treatment,
+    ``statistic`` and ``p`` are NaN. :func:`friedman` (runs as blocks) and the task
+    leaderboard (tasks as blocks, :mod:`agents.measuring.leaderboard`) use it."""
+    stats = _scipy_stats()
+    names = list(names)
+    x = np.asarray(x, dtype=np.float64).reshape(-1, len(names))
     stat = p = float("nan")
-    if len(algorithms) >= 3 and len(runs) >= 2 and not np.all(x == x[:, :1]):
+    if len(names) >= 3 and len(x) >= 2 and not np.all(x == x[:, :1]):
         res = stats.friedmanchisquare(*x.T)
         stat, p = float(res.statistic), float(res.pvalue)
-    mean_ranks = (stats.rankdata(x, axis=1).mean(axis=0) if runs
-                  else np.full(len(algorithms), np.nan))
-    return {"n": len(runs), "k": len(algorithms), "statistic": stat, "p": p,
-            "mean_ranks": {a: float(m) for a, m in zip(algorithms, mean_ranks, strict=True)}}
+    mean_ranks = (stats.rankdata(x, axis=1).mean(axis=0) if len(x)
+                  else np.full(len(names), np.nan))
+    return {"n": len(x), "k": len(names), "statistic": stat, "p": p,
+            "mean_ranks": {a: float(m) for a, m in zip(names, mean_ranks, strict=True)}}
 
 
 def pairwise_wilcoxon(records, algorithms) -> list[dict[str, Any]]:
