@@ -112,6 +112,7 @@ def test_every_agent_flies_its_tasks_held_out_set_and_a_rerun_resumes(tmp_path, 
     summary = (out / "summary.md").read_text()
     assert "| straight | " in summary and "(3) | " in summary
     assert "Friedman test across 2 tasks" in summary
+    assert "Compute per episode (seconds of planning and acting):" in summary
     lines = (out / "paper" / "straight" / "episodes.jsonl").read_text().splitlines()
     again = run_leaderboard(config, out, progress=False)  # resumes: nothing flown again
     assert (out / "paper" / "straight" / "episodes.jsonl").read_text().splitlines() == lines
@@ -176,7 +177,8 @@ def test_friedman_matrix_is_the_run_friedman_and_scipys():
 
 
 def _rows(table):
-    return [{"task": t, "name": g, "group": g, "episodes": 10, "on_time_rate": v}
+    return [{"task": t, "name": g, "group": g, "episodes": 10, "on_time_rate": v,
+             "compute_time": 0.5}
             for g, by in table.items() for t, v in by.items()]
 
 
@@ -196,10 +198,11 @@ def test_a_group_missing_a_task_gets_a_second_test_on_the_tasks_all_have():
     rows = _rows({"a": {"t1": 0.9, "t2": 0.8, "t3": 1.0}, "b": {"t1": 0.5, "t2": 0.9},
                   "c": {"t1": 0.1, "t2": 0.2, "t3": 0.6}})
     rows += [{"task": "t1", "name": "b_s1", "group": "b", "episodes": 30,
-              "on_time_rate": 0.7}]
+              "on_time_rate": 0.7, "compute_time": 1.5}]
     rates = group_rates(rows)
     assert rates["b"]["t1"]["rate"] == pytest.approx(0.6)  # the mean over its seeds
     assert rates["b"]["t1"]["episodes"] == 40 and rates["b"]["t1"]["on_time"] == 26
+    assert rates["b"]["t1"]["compute"] == pytest.approx(1.0)
     first, second = friedman_across_tasks(rates, ["t1", "t2", "t3"])
     assert set(first["mean_ranks"]) == {"a", "c"} and first["left_out"] == ["b"]
     assert second["tasks"] == ["t1", "t2"] and set(second["mean_ranks"]) == {"a", "b", "c"}

@@ -261,21 +261,24 @@ def _seconds(x: float) -> str:
 
 
 def group_rates(rows: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
-    """``{group: {task: {"rate", "episodes", "on_time", "low", "high", "members"}}}``: a
-    group's on-time success on a task, the per-task PPO's the mean over its seeds (its
-    interval from the pooled episodes)."""
+    """``{group: {task: {"rate", "episodes", "on_time", "low", "high", "members",
+    "compute"}}}``: a group's on-time success on a task, the per-task PPO's the mean over
+    its seeds (its interval from the pooled episodes), and its compute per episode (the
+    mean over the seeds)."""
     out: dict[str, dict[str, dict[str, Any]]] = {}
     for r in rows:
         if "missing" in r:
             continue
         g = out.setdefault(r["group"], {}).setdefault(
-            r["task"], {"rates": [], "episodes": 0, "on_time": 0})
+            r["task"], {"rates": [], "episodes": 0, "on_time": 0, "seconds": []})
         g["rates"].append(r["on_time_rate"])
+        g["seconds"].append(r["compute_time"])
         g["episodes"] += r["episodes"]
         g["on_time"] += round(r["on_time_rate"] * r["episodes"])
     for tasks in out.values():
         for g in tasks.values():
             g["rate"] = float(np.mean(g["rates"]))
+            g["compute"] = float(np.mean(g["seconds"]))
             g["low"], g["high"] = wilson_interval(g["on_time"], g["episodes"])
             g["members"] = len(g["rates"])
     return out
@@ -340,6 +343,11 @@ def summary_markdown(rows: list[dict[str, Any]], tasks) -> str:
     for g, by_task in rates.items():
         cells = [f"{_pct(by_task[t]['rate'])} ({by_task[t]['episodes']})" if t in by_task
                  else "-" for t in tasks]
+        lines.append(f"| {g} | " + " | ".join(cells) + " |")
+    lines += ["", "Compute per episode (seconds of planning and acting):", "", head,
+              "|---|" + "---:|" * len(tasks)]
+    for g, by_task in rates.items():
+        cells = [_seconds(by_task[t]["compute"]) if t in by_task else "-" for t in tasks]
         lines.append(f"| {g} | " + " | ".join(cells) + " |")
     for test in friedman_across_tasks(rates, tasks):
         order = sorted(test["mean_ranks"], key=test["mean_ranks"].get)
