@@ -200,6 +200,8 @@ def test_a_group_missing_a_task_gets_a_second_test_on_the_tasks_all_have():
     rows += [{"task": "t1", "name": "b_s1", "group": "b", "episodes": 30,
               "on_time_rate": 0.7, "compute_time": 1.5}]
     rates = group_rates(rows)
+    assert list(group_rates(_rows({"generalist": {"t1": 0.1}, "ppo": {"t1": 0.2},
+                                   "ga": {"t1": 0.3}}))) == ["ga", "ppo", "generalist"]
     assert rates["b"]["t1"]["rate"] == pytest.approx(0.6)  # the mean over its seeds
     assert rates["b"]["t1"]["episodes"] == 40 and rates["b"]["t1"]["on_time"] == 26
     assert rates["b"]["t1"]["compute"] == pytest.approx(1.0)

@@ -275,6 +275,8 @@ def group_rates(rows: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any
         g["seconds"].append(r["compute_time"])
         g["episodes"] += r["episodes"]
         g["on_time"] += round(r["on_time_rate"] * r["episodes"])
+    # in table order, the learned ones last: per-task PPO, then the generalist
+    out = {g: out[g] for g in sorted(out, key=lambda g: (g == GENERALIST, g == PPO_ROW))}
     for tasks in out.values():
         for g in tasks.values():
             g["rate"] = float(np.mean(g["rates"]))
