@@ -363,6 +363,46 @@ def test_impossible_terrain():
         e.reset(seed=0)
 
 
+def test_a_terrain_that_fails_once_is_drawn_again(monkeypatch):
+    """One draw whose peaks cannot be placed (about one in 10,000 of swarm16) redraws
+    the goal, the starts and the terrain from where the generator stands: same seed, same
+    scenario; a draw that succeeds at once is unchanged; after SCENARIO_REDRAWS failures
+    the error names the count."""
+    from uav_timewindow_env.scenario import SCENARIO_REDRAWS
+    from uav_timewindow_env.terrain import PeakPlacementError
+
+    cfg = make_config("random")
+    first = cfg.sample(np.random.default_rng(5))
+    original = TerrainConfig.sample
+    calls = []
+
+    def fails_first(self, rng, *args):
+        calls.append(1)
+        if len(calls) == 1:
+            rng.random(7)  # a failed draw takes numbers from the generator
+            raise PeakPlacementError("could not place peak 1 of n_peaks=6 (test)")
+        return original(self, rng, *args)
+
+    monkeypatch.setattr(TerrainConfig, "sample", fails_first)
+    rng = np.random.default_rng(5)
+    cfg.sample(rng)
+    cfg.sample(rng)
+    assert len(calls) == 3  # one failure redrawn, then the next sample() at once
+    calls.clear()
+    a = cfg.sample(np.random.default_rng(5))
+    calls.clear()
+    b = cfg.sample(np.random.default_rng(5))
+    assert np.array_equal(a.starts, b.starts) and np.array_equal(a.terrain.peaks, b.terrain.peaks)
+    assert not np.array_equal(a.starts, first.starts)  # a redraw, from where rng stood
+
+    def always_fails(self, rng, *args):
+        raise PeakPlacementError("could not place peak 6 of n_peaks=6 (test)")
+
+    monkeypatch.setattr(TerrainConfig, "sample", always_fails)
+    with pytest.raises(PeakPlacementError, match=f"in each of {SCENARIO_REDRAWS} draws"):
+        cfg.sample(np.random.default_rng(5))
+
+
 def test_impossible_starts():
     cfg = make_config("random", n_uavs=20, max_tries=19)  # 19 draws cannot give 20 starts
     with pytest.raises(RuntimeError, match="n_uavs=20"):

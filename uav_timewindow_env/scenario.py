@@ -60,7 +60,7 @@ import numpy as np
 from . import kernels
 from .dem import DEMConfig
 from .graph import make_adjacency, validate_adjacency
-from .terrain import MAX_TRIES, Terrain, TerrainConfig
+from .terrain import MAX_TRIES, PeakPlacementError, Terrain, TerrainConfig
 from .validation import finite_range, integer, non_negative, numbers, positive
 from .value_cache import ValueCache
 
@@ -70,6 +70,7 @@ __all__ = [
     "MAX_UAVS",
     "PRESETS",
     "PRESET_CONFIGS",
+    "SCENARIO_REDRAWS",
     "SLOT_MARGIN",
     "Scenario",
     "ScenarioConfig",
@@ -79,6 +80,10 @@ __all__ = [
     "min_slot_radius",
     "preset_argument",
 ]
+
+#: Whole draws of a scenario (goal, starts, terrain) :meth:`ScenarioConfig.sample` makes
+#: before it gives up on placing the terrain's peaks clear of the starts and goals.
+SCENARIO_REDRAWS = 20
 
 #: How drawn starts are placed (``ScenarioConfig.start_layout``).
 START_LAYOUTS = ("box", "edge")
@@ -682,24 +687,41 @@ class ScenarioConfig:
             )
 
     def sample(self, rng: np.random.Generator) -> Scenario:
-        """Draw one scenario; every random number comes from ``rng``."""
+        """Draw one scenario; every random number comes from ``rng``.
+
+        When the terrain cannot place a peak clear of the drawn starts and goal slots
+        (:class:`~uav_timewindow_env.terrain.PeakPlacementError`; about one draw in
+        10,000 of ``swarm16``), the goal, the starts and the terrain are drawn again from
+        where ``rng`` stands, up to :data:`SCENARIO_REDRAWS` draws in all, so one unlucky
+        draw never stops a training or an evaluation; a draw that succeeds the first
+        time is the draw it always was.
+
+        :raises PeakPlacementError: no draw of :data:`SCENARIO_REDRAWS` placed the peaks.
+        """
         lower = np.array(self.lower, dtype=np.float64)
         upper = np.array(self.upper, dtype=np.float64)
-        goal = self._draw_goal(rng, lower, upper)
-        starts = self._draw_starts(rng, lower, upper, goal)
-        if self.goal is not None and self.starts is not None:  # the same every draw
-            key = (goal.tobytes(), starts.tobytes())
-            kept = self.__dict__.get("_kept_parts")  # not a field: this config's last draw
-            if kept is None or kept[0] != key:
-                kept = (key, self._parts(goal, starts))
-                object.__setattr__(self, "_kept_parts", kept)
-            parts = kept[1]
-        else:
-            parts = self._parts(goal, starts)
-        slots, windows, headings, adjacency, max_steps = parts
-        terrain = self.terrain.sample(
-            rng, lower, upper, np.concatenate([starts, slots]), self.limits.min_height
-        )
+        for attempt in range(1, SCENARIO_REDRAWS + 1):
+            goal = self._draw_goal(rng, lower, upper)
+            starts = self._draw_starts(rng, lower, upper, goal)
+            if self.goal is not None and self.starts is not None:  # the same every draw
+                key = (goal.tobytes(), starts.tobytes())
+                kept = self.__dict__.get("_kept_parts")  # not a field: this config's last
+                if kept is None or kept[0] != key:
+                    kept = (key, self._parts(goal, starts))
+                    object.__setattr__(self, "_kept_parts", kept)
+                parts = kept[1]
+            else:
+                parts = self._parts(goal, starts)
+            slots, windows, headings, adjacency, max_steps = parts
+            try:
+                terrain = self.terrain.sample(
+                    rng, lower, upper, np.concatenate([starts, slots]), self.limits.min_height
+                )
+                break
+            except PeakPlacementError as exc:
+                if attempt == SCENARIO_REDRAWS:
+                    raise PeakPlacementError(f"{exc} (in each of {SCENARIO_REDRAWS} draws of"
+                                             " the scenario)") from None
         return Scenario(
             lower=lower,
             upper=upper,

@@ -28,8 +28,15 @@ import numpy as np
 from . import kernels
 from .validation import finite, finite_range, integer, non_negative
 
-__all__ = ["MAX_PEAKS", "MAX_TRIES", "Terrain", "TerrainConfig", "grid_block",
-           "terrain_height"]
+__all__ = ["MAX_PEAKS", "MAX_TRIES", "PeakPlacementError", "Terrain", "TerrainConfig",
+           "grid_block", "terrain_height"]
+
+
+class PeakPlacementError(RuntimeError):
+    """A drawn terrain could not place one of its peaks clear of the starts and goals in
+    ``max_tries`` draws: a matter of the draw (another draw of the starts and the
+    terrain may succeed, which :meth:`ScenarioConfig.sample` tries), unlike a
+    ``RuntimeError`` for a base height that no draw can fix."""
 
 #: The most peaks a :class:`TerrainConfig` draws (a bound, so that a typo of a few digits is
 #: an error, not an allocation of gigabytes).
@@ -313,7 +320,7 @@ class TerrainConfig:
         Peaks are drawn one at a time; a peak is accepted when, with it, the terrain within
         ``keep_clear_radius`` of every point stays at least ``min_height`` below that point.
 
-        :raises RuntimeError: when a peak cannot be placed in ``max_tries`` draws.
+        :raises PeakPlacementError: when a peak cannot be placed in ``max_tries`` draws.
         """
         key = (keep_clear.shape, keep_clear.tobytes(), lower.tobytes(), upper.tobytes(),
                float(min_height))
@@ -345,7 +352,7 @@ class TerrainConfig:
         bitgen.state = before
         rng.random(int(used[0]))
         if code != kernels.PLACED:
-            raise RuntimeError(
+            raise PeakPlacementError(
                 f"could not place peak {code + 1} of n_peaks={self.n_peaks} clear of the starts"
                 f" and goals in max_tries={self.max_tries} draws; lower n_peaks,"
                 f" height_range={self.height_range} or keep_clear_radius="
