@@ -105,6 +105,7 @@ def test_every_agent_flies_its_tasks_held_out_set_and_a_rerun_resumes(tmp_path, 
     stored = json.loads((out / "staggered" / "ga" / "config.json").read_text())
     assert stored["seed"] == TASKS["staggered"].held_out_seed  # the task's own held-out set
     assert stored["preset"] == "staggered" and stored["planner_iterations"] == 2
+    assert stored["planner_pop_size"] == 4
     assert stored["agents"] == ["ga"]
     table = (out / "staggered.md").read_text()
     assert "held-out seed 2401" in table

@@ -135,6 +135,17 @@ def test_a_generalist_trains_resumes_and_flies_each_task_padded(tmp_path, capsys
     records = [json.loads(line) for line in (ev / "episodes.jsonl").read_text().splitlines()[1:]]
     assert len(records) == 2 and all(len(r["statuses"]) == 4 for r in records)
 
+    from agents.measuring.leaderboard import LeaderboardConfig, run_leaderboard
+
+    board = LeaderboardConfig(tasks=("paper", "swarm8"), episodes="1", planners=(), ppo="",
+                              generalist=str(out))
+    rows = run_leaderboard(board, tmp_path / "lb", progress=False)
+    assert [(r["task"], r["name"], r["episodes"]) for r in rows] == [
+        ("paper", "straight", 1), ("paper", "generalist", 1), ("swarm8", "straight", 1),
+        ("swarm8", "generalist", 1)]
+    stored = json.loads((tmp_path / "lb" / "swarm8" / "generalist" / "config.json").read_text())
+    assert stored["agents"] == [f"ppo={out}"] and stored["seed"] == TASKS["swarm8"].held_out_seed
+
 
 def test_train_refuses_a_bad_mixture_in_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit):
