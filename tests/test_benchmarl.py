@@ -183,3 +183,78 @@ def test_a_folder_without_a_policy_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:  # argparse's refusal of --agents
         _evaluate(tmp_path, tmp_path, capsys)
     assert info.value.code == 2 and "no BenchMARL policy" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("reward_scaling", "auto", "reward_scaling must be one of"),
+    ("normalize_advantage", 1, "normalize_advantage must be true or false"),
+    ("grad_clip", -0.5, "grad_clip must be a finite number >= 0"),
+    ("grad_clip", float("inf"), "grad_clip must be a finite number >= 0"),
+    ("mappo_critic", "shared", "mappo_critic must be one of"),
+])
+def test_bad_settings_are_refused_by_name(field, value, message):
+    from agents.training.benchmarl_train import BenchMARLTrainConfig
+
+    with pytest.raises(ValueError, match=message) as info:
+        BenchMARLTrainConfig(**{field: value})
+    assert repr(value) in str(info.value)
+
+
+def test_the_cli_refuses_a_bad_setting_with_one_line(tmp_path, capsys):
+    rc = main(["train", "--engine", "benchmarl", "--reward-scaling", "auto", "--out",
+               str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "reward_scaling must be one of" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("algorithm", ["mappo", "ippo"])
+def test_the_settings_reach_benchmarl(tmp_path, algorithm):
+    """Each setting of the recipe where BenchMARL and TorchRL read it: the reward scaler
+    among the env's transforms (with our gamma), the loss's advantage normalisation, the
+    gradient clip, MAPPO's critic (a value per UAV: BenchMARL's share_param_critic off);
+    and the other way round."""
+    require("benchmarl", "marl")
+    from agents.training.benchmarl_train import BenchMARLTrainConfig, build_experiment
+    from agents.training.torchrl_return_scaling import ReturnStdScaling
+
+    small = {"total_steps": 1024, "num_envs": 8, "train_batch_size": 1024,
+             "batch_size": 256, "net_arch": (16, 16), "algorithm": algorithm}
+    for i, (scaling, norm, clip, critic) in enumerate([("return_std", True, 0.5, "per_uav"),
+                                                       ("none", False, 0.0, "team")]):
+        config = BenchMARLTrainConfig(**small, gamma=0.97, reward_scaling=scaling,
+                                      normalize_advantage=norm, grad_clip=clip,
+                                      mappo_critic=critic)
+        (tmp_path / str(i)).mkdir()
+        experiment = build_experiment(config, tmp_path / str(i))
+        scalers = [t for t in experiment.collector.env.transform
+                   if isinstance(t, ReturnStdScaling)]
+        assert [s.gamma for s in scalers] == ([0.97] if scaling == "return_std" else [])
+        assert experiment.losses["uavs"].normalize_advantage is norm
+        assert experiment.config.clip_grad_norm
+        assert experiment.config.clip_grad_val == (clip or None)
+        if algorithm == "mappo":
+            assert experiment.algorithm.share_param_critic is (critic == "team")
+
+
+def test_the_reward_scaler_is_checkpointed_and_restored(trained, tmp_path):
+    """The scaler's statistics are in BenchMARL's checkpoint (the collector's env state)
+    and a resumed experiment starts from them."""
+    import torch
+
+    from agents.training.benchmarl_train import (
+        BenchMARLTrainConfig,
+        build_experiment,
+        last_checkpoint,
+    )
+    from agents.training.torchrl_return_scaling import ReturnStdScaling
+
+    ck = last_checkpoint(trained)
+    stats = torch.load(ck, weights_only=False)["collector"]["env_state_dict"][
+        "transforms.0.stats"]
+    assert stats[0] > 1000 and stats[2] > 0  # returns were counted
+    config = BenchMARLTrainConfig.from_json(json.loads((trained / "config.json").read_text()))
+    experiment = build_experiment(config, tmp_path, ck)
+    (scaler,) = [t for t in experiment.collector.env.transform
+                 if isinstance(t, ReturnStdScaling)]
+    assert torch.equal(scaler.stats, stats)

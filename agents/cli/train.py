@@ -44,7 +44,7 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
     namespace unless given too (so :func:`run` can refuse it for the other engine)."""
     from uav_timewindow_env.scenario import PRESETS
 
-    from ..training.benchmarl_train import ALGORITHMS
+    from ..training.benchmarl_train import ALGORITHMS, MAPPO_CRITICS
     from ..training.ppo import LR_SCHEDULES
     from ..training.rllib_ppo import REWARD_SCALINGS, ROUTES
 
@@ -62,7 +62,8 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
         differ = len({repr(v) for v in defaults.values()}) > 1
         add_flag(parser, name, first, text,
                  choices={"preset": PRESETS, "lr_schedule": LR_SCHEDULES, "route": ROUTES,
-                          "reward_scaling": REWARD_SCALINGS, "algorithm": ALGORITHMS},
+                          "reward_scaling": REWARD_SCALINGS, "algorithm": ALGORITHMS,
+                          "mappo_critic": MAPPO_CRITICS},
                  types={"num_env_runners": non_negative_int}, **TASK_FLAG,
                  note=f"{', '.join(owners)} only; " if only else "", suppress=only or differ,
                  shown=", ".join(f"{e} {show(v)}" for e, v in defaults.items())

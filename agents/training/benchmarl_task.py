@@ -5,8 +5,11 @@
 ``UAVTask.PAPER.get_task()`` (or ``get_task(config={...})``) is what BenchMARL's
 ``Experiment(task=...)`` takes; ``RANDOM`` is the same for the ``random`` preset. The
 task's config (:class:`UAVTaskConfig`, also what ``get_task()`` uses without a config;
-no YAML file is read) holds ``preset`` (the enum member's name by default) and
-``threads`` (numba threads of the batched kernels). The env is vectorised: BenchMARL's
+no YAML file is read) holds ``preset`` (the enum member's name by default),
+``threads`` (numba threads of the batched kernels) and ``reward_scaling``: ``return_std``
+(the default) adds :class:`~agents.training.torchrl_return_scaling.ReturnStdScaling`
+(discount ``gamma``) through ``get_env_transforms``, ``none`` hands the learner the raw
+rewards. The env is vectorised: BenchMARL's
 ``n_envs_per_worker`` is its ``batch_size`` (the number of scenarios ``B``), so
 BenchMARL wraps it in no ``SerialEnv``/``ParallelEnv``.
 
@@ -26,6 +29,7 @@ import torch
 from benchmarl.environments.common import Task, TaskClass
 from torchrl.data import Composite
 
+from .benchmarl_train import REWARD_SCALINGS
 from .torchrl_env import GROUP, UAVTorchRLEnv
 
 __all__ = ["UAVTask", "UAVTaskClass", "UAVTaskConfig"]
@@ -37,10 +41,23 @@ class UAVTaskConfig:
 
     :param preset: the scenario preset the env draws from (``paper``, ``random``).
     :param threads: numba threads of the batched kernels (1: the serial kernels).
+    :param reward_scaling: ``return_std`` (the rewards scaled by the running std of the
+        discounted return) or ``none``.
+    :param gamma: the discount of that return (the learner's).
     """
 
     preset: str = "paper"
     threads: int = 1
+    reward_scaling: str = "return_std"
+    gamma: float = 0.99
+
+    def __post_init__(self) -> None:
+        if self.reward_scaling not in REWARD_SCALINGS:
+            raise ValueError(f"reward_scaling must be one of {REWARD_SCALINGS}, got"
+                             f" {self.reward_scaling!r}")
+        if isinstance(self.gamma, bool) or not isinstance(self.gamma, (int, float)) or not (
+                0 < self.gamma <= 1):
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
 
 
 class UAVTaskClass(TaskClass):
@@ -54,6 +71,15 @@ class UAVTaskClass(TaskClass):
         config = UAVTaskConfig(**self.config)
         return lambda: UAVTorchRLEnv(num_envs, preset=config.preset, seed=seed,
                                      threads=config.threads, device=device)
+
+    def get_env_transforms(self, env) -> list:
+        """``[ReturnStdScaling(gamma)]`` with ``reward_scaling="return_std"``, else ``[]``."""
+        config = UAVTaskConfig(**self.config)
+        if config.reward_scaling == "none":
+            return []
+        from .torchrl_return_scaling import ReturnStdScaling
+
+        return [ReturnStdScaling(gamma=config.gamma)]
 
     def supports_continuous_actions(self) -> bool:
         return True

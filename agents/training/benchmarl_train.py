@@ -37,11 +37,17 @@ from typing import ClassVar
 
 from .ppo_settings import PPOSettings
 
-__all__ = ["ALGORITHMS", "BenchMARLTrainConfig", "last_checkpoint", "train_benchmarl"]
+__all__ = ["ALGORITHMS", "MAPPO_CRITICS", "REWARD_SCALINGS", "BenchMARLTrainConfig",
+           "build_experiment", "last_checkpoint", "train_benchmarl"]
 
 ALGORITHMS = ("mappo", "ippo", "masac")
 """``--algorithm``: BenchMARL's MAPPO (centralised critic), IPPO (a critic per UAV's own
 observation) and MASAC (off-policy, centralised Q critics)."""
+REWARD_SCALINGS = ("return_std", "none")
+"""``reward_scaling``: the rewards divided by the running std of the discounted return
+(:mod:`agents.training.torchrl_return_scaling`), or raw."""
+MAPPO_CRITICS = ("per_uav", "team")
+"""``mappo_critic``: a value per UAV of the joint observation, or one for the team."""
 
 
 @dataclass(frozen=True)
@@ -71,12 +77,27 @@ class BenchMARLTrainConfig(PPOSettings):
     :param checkpoint_every: agent-steps between BenchMARL checkpoints.
     :param torch_threads: ``torch.set_num_threads``.
     :param threads: numba threads of the batched kernels.
+    :param reward_scaling: return_std: each UAV's reward divided by the running std of its
+        discounted return, clipped to +-10, as SB3's VecNormalize (a TorchRL transform
+        saved in BenchMARL's checkpoints); none: the raw rewards (BenchMARL's way).
+    :param normalize_advantage: standardise the advantages of each minibatch in the PPO
+        loss, as SB3 (mappo, ippo; BenchMARL builds TorchRL's ClipPPOLoss without it).
+    :param grad_clip: the gradients' global-norm clip of each optimiser step (BenchMARL's
+        clip_grad_val, its default 5; SB3: 0.5; 0: none).
+    :param mappo_critic: per_uav: MAPPO's critic gives each UAV its own value of the joint
+        observation (one MLP per UAV, BenchMARL's share_param_critic off); team: one value
+        of the joint observation for all UAVs (BenchMARL's default, made for a team
+        reward; ours is per UAV). IPPO's critic is per UAV in any case.
     """
 
     algorithm: str = "mappo"
     num_envs: int = 128
     train_batch_size: int = 16_384
     threads: int = 1
+    reward_scaling: str = "return_std"
+    normalize_advantage: bool = True
+    grad_clip: float = 0.5
+    mappo_critic: str = "per_uav"
 
     resume_may_change: ClassVar[tuple[str, ...]] = ("total_steps", "checkpoint_every",
                                                     "torch_threads", "threads")
@@ -97,6 +118,17 @@ class BenchMARLTrainConfig(PPOSettings):
                              f" ({self.num_envs}), got {self.train_batch_size}")
         if self.batch_size > self.train_batch_size:
             raise ValueError(f"batch_size must be <= train_batch_size, got {self.batch_size}")
+        if self.reward_scaling not in REWARD_SCALINGS:
+            raise ValueError(f"reward_scaling must be one of {REWARD_SCALINGS}, got"
+                             f" {self.reward_scaling!r}")
+        if not isinstance(self.normalize_advantage, bool):
+            raise ValueError(f"normalize_advantage must be true or false, got"
+                             f" {self.normalize_advantage!r}")
+        self._check_number("grad_clip", lambda v: math.isfinite(v) and v >= 0,
+                           "a finite number >= 0")
+        if self.mappo_critic not in MAPPO_CRITICS:
+            raise ValueError(f"mappo_critic must be one of {MAPPO_CRITICS}, got"
+                             f" {self.mappo_critic!r}")
 
     def n_uavs(self) -> int:
         from uav_timewindow_env import make_config
@@ -118,6 +150,7 @@ class BenchMARLTrainConfig(PPOSettings):
         c.share_policy_params = True
         c.prefer_continuous_actions = True
         c.gamma, c.lr = self.gamma, self.learning_rate
+        c.clip_grad_norm, c.clip_grad_val = True, self.grad_clip or None
         iters = math.ceil(self.frames(self.total_steps) / per_iter)
         c.max_n_frames, c.max_n_iters = iters * per_iter, None
         c.on_policy_collected_frames_per_batch = c.off_policy_collected_frames_per_batch = (
@@ -150,7 +183,18 @@ class BenchMARLTrainConfig(PPOSettings):
         if self.algorithm != "masac":
             a.clip_epsilon, a.entropy_coef, a.lmbda = (self.clip_range, self.ent_coef,
                                                         self.gae_lambda)
+        if self.algorithm == "mappo":
+            a.share_param_critic = self.mappo_critic == "team"
         return a
+
+    def task(self):
+        """BenchMARL's task of ``preset`` with ``threads``, ``reward_scaling`` and
+        ``gamma`` (:class:`~agents.training.benchmarl_task.UAVTaskConfig`)."""
+        from .benchmarl_task import UAVTask
+
+        return UAVTask[self.preset.upper()].get_task({
+            "preset": self.preset, "threads": self.threads,
+            "reward_scaling": self.reward_scaling, "gamma": self.gamma})
 
     def model_config(self):
         """BenchMARL's ``MlpConfig`` of ``net_arch`` (tanh activations)."""
@@ -208,6 +252,27 @@ def _write_policy(experiment, config: BenchMARLTrainConfig, folder: Path) -> Non
     write_benchmarl_policy(folder, spec, _actor_network(experiment))
 
 
+def build_experiment(config: BenchMARLTrainConfig, save_folder: Path,
+                     restore_file: Path | None = None):
+    """BenchMARL's ``Experiment`` of ``config`` saving into ``save_folder`` (restored from
+    ``restore_file``), not yet run; torch on ``torch_threads`` threads. BenchMARL's
+    MAPPO and IPPO build TorchRL's ``ClipPPOLoss`` with ``normalize_advantage=False`` and
+    no setting for it, so ``normalize_advantage`` is set on the loss built here (it reads
+    the attribute on each minibatch)."""
+    import torch
+    from benchmarl.experiment import Experiment
+
+    torch.set_num_threads(config.torch_threads)
+    experiment = Experiment(
+        task=config.task(), algorithm_config=config.algorithm_config(),
+        model_config=config.model_config(), critic_model_config=config.model_config(),
+        seed=config.seed, config=config.experiment_config(save_folder, restore_file))
+    if config.algorithm != "masac":
+        for loss in experiment.losses.values():
+            loss.normalize_advantage = config.normalize_advantage
+    return experiment
+
+
 def train_benchmarl(config: BenchMARLTrainConfig, out: str | Path, *, resume: bool = False
                     ) -> Path:
     """Train (or, with ``resume``, continue) ``config.algorithm`` into ``out``; returns
@@ -219,23 +284,12 @@ def train_benchmarl(config: BenchMARLTrainConfig, out: str | Path, *, resume: bo
         field that changes the learning problem.
     :raises ImportError: BenchMARL or TorchRL is not installed.
     """
-    import torch
-    from benchmarl.experiment import Experiment
-
-    from .benchmarl_task import UAVTask
-
     out = Path(out)
     config.check_run_folder(out, resume, "benchmarl", "policy")
     restore = last_checkpoint(out) if resume else None
     config.write_config(out, "benchmarl")
     (out / "benchmarl").mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(config.torch_threads)
-    task = UAVTask[config.preset.upper()].get_task({"preset": config.preset,
-                                                     "threads": config.threads})
-    experiment = Experiment(
-        task=task, algorithm_config=config.algorithm_config(),
-        model_config=config.model_config(), critic_model_config=config.model_config(),
-        seed=config.seed, config=config.experiment_config(out / "benchmarl", restore))
+    experiment = build_experiment(config, out / "benchmarl", restore)
     experiment.run()
     _write_policy(experiment, config, out / "policy")
     return out

@@ -26,26 +26,11 @@ from typing import Any
 import numpy as np
 from ray.rllib.connectors.connector_v2 import ConnectorV2
 
+from .running_moments import EMPTY as _EMPTY
+from .running_moments import START as _START
+from .running_moments import combine
+
 __all__ = ["ReturnScaler", "combine"]
-
-_START = (1e-4, 0.0, 1.0)  # VecNormalize's RunningMeanStd(epsilon=1e-4): count, mean, var
-_EMPTY = (0.0, 0.0, 0.0)
-
-
-def combine(a: tuple[float, float, float],
-            b: tuple[float, float, float]) -> tuple[float, float, float]:
-    """``(count, mean, var)`` of two samples together (the parallel-variance formula, as
-    SB3's ``RunningMeanStd.update_from_moments``; var is the population variance)."""
-    (na, ma, va), (nb, mb, vb) = a, b
-    n = na + nb
-    if nb == 0:
-        return a
-    if na == 0:
-        return b
-    delta = mb - ma
-    mean = ma + delta * nb / n
-    m2 = va * na + vb * nb + delta * delta * na * nb / n
-    return n, mean, m2 / n
 
 
 class ReturnScaler(ConnectorV2):
