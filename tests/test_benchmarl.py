@@ -73,31 +73,42 @@ def test_ippo_and_masac_train_and_write_their_policy(tmp_path, algorithm):
 
 def test_the_agent_acts_as_benchmarl_policy(tmp_path):
     """The policy folder's network and BenchMARL's own deterministic policy give the same
-    actions on the same observations."""
+    actions on the same raw observations: BenchMARL's policy on the observations its
+    env's normaliser hands it, the agent on the raw ones through the frozen statistics
+    the folder holds (those the training ended with)."""
     require("benchmarl", "marl")
     import torch
-    from benchmarl.experiment import Experiment
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from agents.acting.benchmarl_folder import BenchMARLAgent
-    from agents.training.benchmarl_task import UAVTask
-    from agents.training.benchmarl_train import BenchMARLTrainConfig, _write_policy
+    from agents.training.benchmarl_train import (
+        BenchMARLTrainConfig,
+        _write_policy,
+        build_experiment,
+        env_transform,
+    )
+    from agents.training.torchrl_env import UAVTorchRLEnv
+    from agents.training.torchrl_obs_norm import ObservationMeanStd
 
     config = BenchMARLTrainConfig(total_steps=1024, num_envs=8, train_batch_size=1024,
                                   batch_size=256, n_epochs=1, net_arch=(16, 16))
     (tmp_path / "b").mkdir()
-    experiment = Experiment(
-        task=UAVTask.PAPER.get_task(), algorithm_config=config.algorithm_config(),
-        model_config=config.model_config(), critic_model_config=config.model_config(),
-        seed=0, config=config.experiment_config(tmp_path / "b"))
+    experiment = build_experiment(config, tmp_path / "b")
+    norm = env_transform(experiment, ObservationMeanStd)
     experiment.run()
-    _write_policy(experiment, config, tmp_path / "policy")
-    td = experiment.test_env.reset()
+    _write_policy(experiment, config, tmp_path / "policy", norm)
+    stored = json.loads((tmp_path / "policy" / "benchmarl_policy.json").read_text())[
+        "observation_normalization"]
+    assert stored["count"] > 100 and stored["mean"] == norm.mean.tolist()
+    td = UAVTorchRLEnv(5, seed=3).reset()
+    raw = td["uavs", "observation"].clone()
+    norm.frozen = True
+    td["uavs", "observation"] = norm.normalised(raw)
+    assert not torch.equal(td["uavs", "observation"], raw)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        want = experiment.policy(td.clone())["uavs", "action"].numpy()
-    obs = td["uavs", "observation"].numpy()
-    got = BenchMARLAgent.load(tmp_path).act_array(obs.reshape(-1, obs.shape[-1]))
-    np.testing.assert_allclose(got, want.reshape(-1, 3), rtol=0, atol=1e-6)
+        want = experiment.policy(td)["uavs", "action"].numpy()
+    got = BenchMARLAgent.load(tmp_path).act_array(raw.numpy().reshape(-1, raw.shape[-1]))
+    np.testing.assert_allclose(got, want.reshape(-1, 3), rtol=0, atol=1e-5)
 
 
 def _evaluate(folder, tmp_path, capsys):
@@ -211,11 +222,16 @@ def test_the_cli_refuses_a_bad_setting_with_one_line(tmp_path, capsys):
 @pytest.mark.parametrize("algorithm", ["mappo", "ippo"])
 def test_the_settings_reach_benchmarl(tmp_path, algorithm):
     """Each setting of the recipe where BenchMARL and TorchRL read it: the reward scaler
-    among the env's transforms (with our gamma), the loss's advantage normalisation, the
+    and the observation normaliser among the env's transforms (the scaler with our gamma), the loss's advantage normalisation, the
     gradient clip, MAPPO's critic (a value per UAV: BenchMARL's share_param_critic off);
     and the other way round."""
     require("benchmarl", "marl")
-    from agents.training.benchmarl_train import BenchMARLTrainConfig, build_experiment
+    from agents.training.benchmarl_train import (
+        BenchMARLTrainConfig,
+        build_experiment,
+        env_transform,
+    )
+    from agents.training.torchrl_obs_norm import ObservationMeanStd
     from agents.training.torchrl_return_scaling import ReturnStdScaling
 
     small = {"total_steps": 1024, "num_envs": 8, "train_batch_size": 1024,
@@ -224,12 +240,13 @@ def test_the_settings_reach_benchmarl(tmp_path, algorithm):
                                                        ("none", False, 0.0, "team")]):
         config = BenchMARLTrainConfig(**small, gamma=0.97, reward_scaling=scaling,
                                       normalize_advantage=norm, grad_clip=clip,
-                                      mappo_critic=critic)
+                                      mappo_critic=critic, normalize_observations=norm)
         (tmp_path / str(i)).mkdir()
         experiment = build_experiment(config, tmp_path / str(i))
         scalers = [t for t in experiment.collector.env.transform
                    if isinstance(t, ReturnStdScaling)]
         assert [s.gamma for s in scalers] == ([0.97] if scaling == "return_std" else [])
+        assert (env_transform(experiment, ObservationMeanStd) is not None) is norm
         assert experiment.losses["uavs"].normalize_advantage is norm
         assert experiment.config.clip_grad_norm
         assert experiment.config.clip_grad_val == (clip or None)
@@ -237,24 +254,29 @@ def test_the_settings_reach_benchmarl(tmp_path, algorithm):
             assert experiment.algorithm.share_param_critic is (critic == "team")
 
 
-def test_the_reward_scaler_is_checkpointed_and_restored(trained, tmp_path):
-    """The scaler's statistics are in BenchMARL's checkpoint (the collector's env state)
-    and a resumed experiment starts from them."""
+def test_the_normalisers_are_checkpointed_and_restored(trained, tmp_path):
+    """The reward scaler's and the observation normaliser's statistics are in BenchMARL's
+    checkpoint (the collector's env state) and a resumed experiment starts from them."""
     import torch
 
     from agents.training.benchmarl_train import (
         BenchMARLTrainConfig,
         build_experiment,
+        env_transform,
         last_checkpoint,
     )
+    from agents.training.torchrl_obs_norm import ObservationMeanStd
     from agents.training.torchrl_return_scaling import ReturnStdScaling
 
     ck = last_checkpoint(trained)
-    stats = torch.load(ck, weights_only=False)["collector"]["env_state_dict"][
-        "transforms.0.stats"]
-    assert stats[0] > 1000 and stats[2] > 0  # returns were counted
+    saved = torch.load(ck, weights_only=False)["collector"]["env_state_dict"]
+    assert set(saved) == {"transforms.0.count", "transforms.0.mean", "transforms.0.var",
+                          "transforms.1.stats"}
+    assert saved["transforms.1.stats"][0] > 1000 and saved["transforms.0.count"] > 1000
     config = BenchMARLTrainConfig.from_json(json.loads((trained / "config.json").read_text()))
     experiment = build_experiment(config, tmp_path, ck)
-    (scaler,) = [t for t in experiment.collector.env.transform
-                 if isinstance(t, ReturnStdScaling)]
-    assert torch.equal(scaler.stats, stats)
+    norm = env_transform(experiment, ObservationMeanStd)
+    scaler = env_transform(experiment, ReturnStdScaling)
+    assert torch.equal(scaler.stats, saved["transforms.1.stats"])
+    for key in ("count", "mean", "var"):
+        assert torch.equal(getattr(norm, key), saved[f"transforms.0.{key}"])

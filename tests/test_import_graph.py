@@ -30,6 +30,8 @@ OPTIONAL = {"agents.training.rllib_env": ("ray", "tree"),
             "agents.training.rllib_batched": ("ray", "tree"),
             "agents.training.rllib_reward_norm": ("ray", "tree"),
             "agents.training.torchrl_env": ("tensordict", "torchrl"),
+            "agents.training.torchrl_obs_norm": ("tensordict", "torchrl"),
+            "agents.training.torchrl_return_scaling": ("tensordict", "torchrl"),
             "agents.training.benchmarl_task": ("benchmarl", "tensordict", "torchrl")}
 
 

@@ -10,12 +10,16 @@ files, and :func:`load_benchmarl_policy` reads only those:
   ``ippo``, ``masac``), the preset, the observation and action sizes, the actor's MLP
   (``hidden``: layer sizes, ``activation``: ``tanh``, ``relu``...: BenchMARL's ``Mlp``
   with parameters shared by all UAVs) and its action distribution (``tanh_normal`` or
-  ``normal``, with BenchMARL's ``scale_mapping``);
+  ``normal``, with BenchMARL's ``scale_mapping``), and ``observation_normalization``:
+  ``null``, or the frozen statistics the policy's observations were normalised with in
+  training (``mean`` and ``var`` per entry, ``count``, ``clip``, ``epsilon``:
+  :mod:`agents.training.torchrl_obs_norm`), applied to each observation first;
 - ``benchmarl_policy.pt``: the MLP's ``state_dict()`` as a plain ``torch.nn.Sequential``
   of ``Linear`` and activation layers, read with ``torch.load(weights_only=True)`` (plain
   tensors only; anything else is refused).
 
-The agent's action is BenchMARL's deterministic one (its evaluation's): the MLP's output
+The agent's action is BenchMARL's deterministic one (its evaluation's): the observation
+normalised with the stored statistics, if any, then the MLP's output
 split into ``loc`` and ``scale`` by ``NormalParamExtractor``, then the distribution's
 ``deterministic_sample`` (``tanh_normal``: TorchRL's ``TanhNormal`` on ``[-1, 1]``;
 ``normal``: ``loc``, clipped into the box). Tested equal to BenchMARL's own policy.
@@ -28,6 +32,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +42,7 @@ from .base import PolicyAgent
 from .policy_folder import read_format_json, read_weights, write_atomic
 
 __all__ = ["ALGORITHMS", "FORMAT", "SPEC_FILE", "WEIGHTS_FILE", "BenchMARLAgent",
-           "load_benchmarl_policy", "policy_root", "write_benchmarl_policy"]
+           "load_benchmarl_policy", "normalise", "policy_root", "write_benchmarl_policy"]
 
 FORMAT = "uav-tw-benchmarl-policy/1"
 """The ``format`` entry of ``benchmarl_policy.json``."""
@@ -47,6 +52,13 @@ ALGORITHMS = ("mappo", "ippo", "masac")
 _ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "silu": "SiLU",
                 "leakyrelu": "LeakyReLU"}
 _DISTRIBUTIONS = ("tanh_normal", "normal")
+
+
+def normalise(obs, mean, var, clip: float, epsilon: float):
+    """``clip((obs - mean) / sqrt(var + epsilon), -clip, clip)`` (tensors or arrays): the
+    observation normalisation of training (:mod:`agents.training.torchrl_obs_norm`)."""
+    z = (obs - mean) / (var + epsilon) ** 0.5
+    return z.clip(-clip, clip)
 
 
 # --------------------------------------------------------------------------- writing
@@ -119,7 +131,36 @@ def _check_spec(spec: Any, path: Path) -> dict[str, Any]:
                          f" {spec.get('distribution')!r}")
     if not isinstance(spec.get("scale_mapping"), str):
         raise ValueError(f"{path}: scale_mapping must be a string")
+    _check_normalization(spec.get("observation_normalization"), spec["observation_size"],
+                         path)
     return spec
+
+
+def _check_normalization(norm: Any, size: int, path: Path) -> None:
+    """``None``, or the statistics of :meth:`ObservationMeanStd.state`: ``mean`` and
+    ``var`` (``>= 0``) of ``size`` finite numbers, ``count > 0``, ``clip > 0`` and
+    ``epsilon >= 0`` finite; else a ``ValueError`` naming the entry."""
+    if norm is None:
+        return
+    if not isinstance(norm, dict) or set(norm) != {"count", "mean", "var", "clip", "epsilon"}:
+        raise ValueError(f"{path}: observation_normalization must be null or hold count,"
+                         " mean, var, clip and epsilon")
+
+    def number(v) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    for key in ("mean", "var"):
+        v = norm[key]
+        if not (isinstance(v, list) and len(v) == size and all(number(x) for x in v)
+                and (key == "mean" or min(v) >= 0)):
+            raise ValueError(f"{path}: observation_normalization.{key} must be {size} finite"
+                             f" numbers{' >= 0' if key == 'var' else ''}")
+    for key, ok in (("count", lambda v: v > 0), ("clip", lambda v: v > 0),
+                    ("epsilon", lambda v: v >= 0)):
+        if not (number(norm[key]) and ok(norm[key])):
+            raise ValueError(f"{path}: observation_normalization.{key} must be a finite"
+                             f" number {'>= 0' if key == 'epsilon' else '> 0'},"
+                             f" got {norm[key]!r}")
 
 
 def _network(spec: dict[str, Any]):
@@ -178,6 +219,10 @@ class BenchMARLAgent(PolicyAgent):
         self.network = network
         self.extractor = NormalParamExtractor(scale_mapping=spec["scale_mapping"])
         self.obs_size = int(spec["observation_size"])
+        norm = spec.get("observation_normalization")
+        self.norm = None if norm is None else (
+            np.asarray(norm["mean"], dtype=np.float64), np.asarray(norm["var"], dtype=np.float64),
+            float(norm["clip"]), float(norm["epsilon"]))
 
     @classmethod
     def load(cls, path: str | Path) -> BenchMARLAgent:
@@ -190,9 +235,11 @@ class BenchMARLAgent(PolicyAgent):
         import torch
 
         self.check_size(obs.shape[-1])
+        obs = np.asarray(obs, dtype=np.float32)
+        if self.norm is not None:  # frozen: what the policy saw in training
+            obs = normalise(obs.astype(np.float64), *self.norm).astype(np.float32)
         with torch.no_grad():
-            loc, scale = self.extractor(self.network(torch.as_tensor(
-                np.asarray(obs, dtype=np.float32))))
+            loc, scale = self.extractor(self.network(torch.as_tensor(obs)))
             if self.spec["distribution"] == "tanh_normal":
                 from torchrl.modules import TanhNormal
 

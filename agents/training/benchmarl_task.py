@@ -9,9 +9,10 @@ no YAML file is read) holds ``preset`` (the enum member's name by default),
 ``threads`` (numba threads of the batched kernels) and ``reward_scaling``: ``return_std``
 (the default) adds :class:`~agents.training.torchrl_return_scaling.ReturnStdScaling`
 (discount ``gamma``) through ``get_env_transforms``, ``none`` hands the learner the raw
-rewards. The env is vectorised: BenchMARL's
-``n_envs_per_worker`` is its ``batch_size`` (the number of scenarios ``B``), so
-BenchMARL wraps it in no ``SerialEnv``/``ParallelEnv``.
+rewards; ``normalize_observations`` (default on) adds
+:class:`~agents.training.torchrl_obs_norm.ObservationMeanStd` before it. The env is
+vectorised: BenchMARL's ``n_envs_per_worker`` is its ``batch_size`` (the number of
+scenarios ``B``), so BenchMARL wraps it in no ``SerialEnv``/``ParallelEnv``.
 
 One group, ``"uavs"``; continuous actions only (``Box(-1, 1, (3,))`` per UAV); no
 global state (a centralised critic, MAPPO's, reads the group's observations); no action
@@ -44,12 +45,14 @@ class UAVTaskConfig:
     :param reward_scaling: ``return_std`` (the rewards scaled by the running std of the
         discounted return) or ``none``.
     :param gamma: the discount of that return (the learner's).
+    :param normalize_observations: normalise the observations by a running mean and std.
     """
 
     preset: str = "paper"
     threads: int = 1
     reward_scaling: str = "return_std"
     gamma: float = 0.99
+    normalize_observations: bool = True
 
     def __post_init__(self) -> None:
         if self.reward_scaling not in REWARD_SCALINGS:
@@ -58,6 +61,9 @@ class UAVTaskConfig:
         if isinstance(self.gamma, bool) or not isinstance(self.gamma, (int, float)) or not (
                 0 < self.gamma <= 1):
             raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
+        if not isinstance(self.normalize_observations, bool):
+            raise ValueError(f"normalize_observations must be true or false, got"
+                             f" {self.normalize_observations!r}")
 
 
 class UAVTaskClass(TaskClass):
@@ -73,13 +79,19 @@ class UAVTaskClass(TaskClass):
                                      threads=config.threads, device=device)
 
     def get_env_transforms(self, env) -> list:
-        """``[ReturnStdScaling(gamma)]`` with ``reward_scaling="return_std"``, else ``[]``."""
-        config = UAVTaskConfig(**self.config)
-        if config.reward_scaling == "none":
-            return []
+        """``ObservationMeanStd`` with ``normalize_observations``, then
+        ``ReturnStdScaling(gamma)`` with ``reward_scaling="return_std"``."""
+        from .torchrl_obs_norm import ObservationMeanStd
         from .torchrl_return_scaling import ReturnStdScaling
 
-        return [ReturnStdScaling(gamma=config.gamma)]
+        config = UAVTaskConfig(**self.config)
+        transforms = []
+        if config.normalize_observations:
+            size = int(env.full_observation_spec[GROUP, "observation"].shape[-1])
+            transforms.append(ObservationMeanStd(size))
+        if config.reward_scaling == "return_std":
+            transforms.append(ReturnStdScaling(gamma=config.gamma))
+        return transforms
 
     def supports_continuous_actions(self) -> bool:
         return True

@@ -38,7 +38,7 @@ from typing import ClassVar
 from .ppo_settings import PPOSettings
 
 __all__ = ["ALGORITHMS", "MAPPO_CRITICS", "REWARD_SCALINGS", "BenchMARLTrainConfig",
-           "build_experiment", "last_checkpoint", "train_benchmarl"]
+           "build_experiment", "env_transform", "last_checkpoint", "train_benchmarl"]
 
 ALGORITHMS = ("mappo", "ippo", "masac")
 """``--algorithm``: BenchMARL's MAPPO (centralised critic), IPPO (a critic per UAV's own
@@ -84,6 +84,9 @@ class BenchMARLTrainConfig(PPOSettings):
         loss, as SB3 (mappo, ippo; BenchMARL builds TorchRL's ClipPPOLoss without it).
     :param grad_clip: the gradients' global-norm clip of each optimiser step (BenchMARL's
         clip_grad_val, its default 5; SB3: 0.5; 0: none).
+    :param normalize_observations: observations through one running mean/std of all UAVs,
+        clipped to +-10, as SB3's VecNormalize (a TorchRL transform saved in BenchMARL's
+        checkpoints; the policy folder holds its statistics, applied frozen).
     :param mappo_critic: per_uav: MAPPO's critic gives each UAV its own value of the joint
         observation (one MLP per UAV, BenchMARL's share_param_critic off); team: one value
         of the joint observation for all UAVs (BenchMARL's default, made for a team
@@ -97,6 +100,7 @@ class BenchMARLTrainConfig(PPOSettings):
     reward_scaling: str = "return_std"
     normalize_advantage: bool = True
     grad_clip: float = 0.5
+    normalize_observations: bool = True
     mappo_critic: str = "per_uav"
 
     resume_may_change: ClassVar[tuple[str, ...]] = ("total_steps", "checkpoint_every",
@@ -121,9 +125,9 @@ class BenchMARLTrainConfig(PPOSettings):
         if self.reward_scaling not in REWARD_SCALINGS:
             raise ValueError(f"reward_scaling must be one of {REWARD_SCALINGS}, got"
                              f" {self.reward_scaling!r}")
-        if not isinstance(self.normalize_advantage, bool):
-            raise ValueError(f"normalize_advantage must be true or false, got"
-                             f" {self.normalize_advantage!r}")
+        for name in ("normalize_advantage", "normalize_observations"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         self._check_number("grad_clip", lambda v: math.isfinite(v) and v >= 0,
                            "a finite number >= 0")
         if self.mappo_critic not in MAPPO_CRITICS:
@@ -188,13 +192,15 @@ class BenchMARLTrainConfig(PPOSettings):
         return a
 
     def task(self):
-        """BenchMARL's task of ``preset`` with ``threads``, ``reward_scaling`` and
-        ``gamma`` (:class:`~agents.training.benchmarl_task.UAVTaskConfig`)."""
+        """BenchMARL's task of ``preset`` with ``threads``, ``reward_scaling``, ``gamma``
+        and ``normalize_observations``
+        (:class:`~agents.training.benchmarl_task.UAVTaskConfig`)."""
         from .benchmarl_task import UAVTask
 
         return UAVTask[self.preset.upper()].get_task({
             "preset": self.preset, "threads": self.threads,
-            "reward_scaling": self.reward_scaling, "gamma": self.gamma})
+            "reward_scaling": self.reward_scaling, "gamma": self.gamma,
+            "normalize_observations": self.normalize_observations})
 
     def model_config(self):
         """BenchMARL's ``MlpConfig`` of ``net_arch`` (tanh activations)."""
@@ -237,7 +243,17 @@ def _actor_network(experiment):
     return weights
 
 
-def _write_policy(experiment, config: BenchMARLTrainConfig, folder: Path) -> None:
+def env_transform(experiment, cls):
+    """The transform of class ``cls`` on the env of ``experiment``'s collector, or
+    ``None`` (ask before ``run()``: BenchMARL's ``close()`` drops the collector's env)."""
+    found = [t for t in experiment.collector.env.transform if isinstance(t, cls)]
+    return found[0] if found else None
+
+
+def _write_policy(experiment, config: BenchMARLTrainConfig, folder: Path,
+                  obs_norm=None) -> None:
+    """Write the policy folder of ``experiment``; ``obs_norm``: its
+    :class:`~agents.training.torchrl_obs_norm.ObservationMeanStd`, if any."""
     from ..acting.benchmarl_folder import write_benchmarl_policy
 
     algo = experiment.algorithm_config
@@ -248,6 +264,7 @@ def _write_policy(experiment, config: BenchMARLTrainConfig, folder: Path) -> Non
         "activation": "tanh",
         "distribution": "tanh_normal" if getattr(algo, "use_tanh_normal", True) else "normal",
         "scale_mapping": str(algo.scale_mapping),
+        "observation_normalization": None if obs_norm is None else obs_norm.state(),
     }
     write_benchmarl_policy(folder, spec, _actor_network(experiment))
 
@@ -290,7 +307,10 @@ def train_benchmarl(config: BenchMARLTrainConfig, out: str | Path, *, resume: bo
     config.write_config(out, "benchmarl")
     (out / "benchmarl").mkdir(parents=True, exist_ok=True)
     experiment = build_experiment(config, out / "benchmarl", restore)
+    from .torchrl_obs_norm import ObservationMeanStd
+
+    obs_norm = env_transform(experiment, ObservationMeanStd)
     experiment.run()
-    _write_policy(experiment, config, out / "policy")
+    _write_policy(experiment, config, out / "policy", obs_norm)
     return out
 
