@@ -211,6 +211,18 @@ def test_bad_settings_are_refused_by_name(field, value, message):
     assert repr(value) in str(info.value)
 
 
+def test_the_task_takes_the_reward_scalings_of_the_config():
+    require("benchmarl", "marl")
+    from agents.training.benchmarl_task import TASK_REWARD_SCALINGS, UAVTask
+    from agents.training.benchmarl_train import REWARD_SCALINGS
+
+    assert TASK_REWARD_SCALINGS == REWARD_SCALINGS
+    with pytest.raises(ValueError, match="reward_scaling must be one of"):
+        UAVTask.PAPER.get_task({"reward_scaling": "auto"})
+    with pytest.raises(ValueError, match="normalize_observations must be true or false"):
+        UAVTask.PAPER.get_task({"normalize_observations": "yes"})
+
+
 def test_the_cli_refuses_a_bad_setting_with_one_line(tmp_path, capsys):
     rc = main(["train", "--engine", "benchmarl", "--reward-scaling", "auto", "--out",
                str(tmp_path / "x")])
@@ -222,9 +234,9 @@ def test_the_cli_refuses_a_bad_setting_with_one_line(tmp_path, capsys):
 @pytest.mark.parametrize("algorithm", ["mappo", "ippo"])
 def test_the_settings_reach_benchmarl(tmp_path, algorithm):
     """Each setting of the recipe where BenchMARL and TorchRL read it: the reward scaler
-    and the observation normaliser among the env's transforms (the scaler with our gamma), the loss's advantage normalisation, the
-    gradient clip, MAPPO's critic (a value per UAV: BenchMARL's share_param_critic off);
-    and the other way round."""
+    and the observation normaliser among the env's transforms (the scaler with our
+    gamma), the loss's advantage normalisation, the gradient clip, MAPPO's critic (a
+    value per UAV: BenchMARL's share_param_critic off); and the other way round."""
     require("benchmarl", "marl")
     from agents.training.benchmarl_train import (
         BenchMARLTrainConfig,

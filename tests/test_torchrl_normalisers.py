@@ -149,5 +149,5 @@ def test_observations_are_normalised_by_their_running_mean_and_std():
     env.rollout(3, break_when_any_done=False)
     assert torch.equal(norm.mean, before)
     assert set(norm.state_dict()) == {"count", "mean", "var"}
-    with pytest.raises(ValueError, match="^clip must be > 0"):
+    with pytest.raises(ValueError, match=r"^clip must be > 0"):
         ObservationMeanStd(30, clip=0)

@@ -30,10 +30,13 @@ import torch
 from benchmarl.environments.common import Task, TaskClass
 from torchrl.data import Composite
 
-from .benchmarl_train import REWARD_SCALINGS
 from .torchrl_env import GROUP, UAVTorchRLEnv
 
-__all__ = ["UAVTask", "UAVTaskClass", "UAVTaskConfig"]
+__all__ = ["TASK_REWARD_SCALINGS", "UAVTask", "UAVTaskClass", "UAVTaskConfig"]
+
+TASK_REWARD_SCALINGS = ("return_std", "none")
+"""``UAVTaskConfig.reward_scaling`` (``BenchMARLTrainConfig.reward_scaling``'s choices too:
+tested equal; the config module imports no torch, so it cannot import this one)."""
 
 
 @dataclass(frozen=True)
@@ -55,8 +58,8 @@ class UAVTaskConfig:
     normalize_observations: bool = True
 
     def __post_init__(self) -> None:
-        if self.reward_scaling not in REWARD_SCALINGS:
-            raise ValueError(f"reward_scaling must be one of {REWARD_SCALINGS}, got"
+        if self.reward_scaling not in TASK_REWARD_SCALINGS:
+            raise ValueError(f"reward_scaling must be one of {TASK_REWARD_SCALINGS}, got"
                              f" {self.reward_scaling!r}")
         if isinstance(self.gamma, bool) or not isinstance(self.gamma, (int, float)) or not (
                 0 < self.gamma <= 1):
