@@ -169,6 +169,7 @@ def test_weights_that_are_a_pickle_payload_are_refused(trained, tmp_path, capsys
     ("benchmarl_policy.pt", "truncate"), ("benchmarl_policy.pt", "garbage"),
     ("benchmarl_policy.json", "truncate"), ("benchmarl_policy.json", "garbage"),
     ("benchmarl_policy.json", "hidden"), ("benchmarl_policy.json", "format"),
+    ("benchmarl_policy.json", "negative variance"), ("benchmarl_policy.json", "short mean"),
 ])
 def test_a_doctored_folder_is_refused_with_one_line(trained, tmp_path, capsys, name, damage):
     folder = _copy(trained, tmp_path)
@@ -183,6 +184,10 @@ def test_a_doctored_folder_is_refused_with_one_line(trained, tmp_path, capsys, n
         if damage == "hidden":
             spec["hidden"] = [16, 17]  # a network the weights do not fit
             path = folder / "policy" / "benchmarl_policy.pt"
+        elif damage == "negative variance":
+            spec["observation_normalization"]["var"][3] = -1.0
+        elif damage == "short mean":
+            spec["observation_normalization"]["mean"].pop()
         else:
             spec["format"] = "uav-tw-benchmarl-policy/0"
         (folder / "policy" / name).write_text(json.dumps(spec))
