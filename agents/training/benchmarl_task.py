@@ -5,10 +5,14 @@
 ``UAVTask.PAPER.get_task()`` (or ``get_task(config={...})``) is what BenchMARL's
 ``Experiment(task=...)`` takes; ``RANDOM`` is the same for the ``random`` preset. The
 task's config (:class:`UAVTaskConfig`, also what ``get_task()`` uses without a config;
-no YAML file is read) holds ``preset`` (the enum member's name by default) and
-``threads`` (numba threads of the batched kernels). The env is vectorised: BenchMARL's
-``n_envs_per_worker`` is its ``batch_size`` (the number of scenarios ``B``), so
-BenchMARL wraps it in no ``SerialEnv``/``ParallelEnv``.
+no YAML file is read) holds ``preset`` (the enum member's name by default),
+``threads`` (numba threads of the batched kernels) and ``reward_scaling``: ``return_std``
+(the default) adds :class:`~agents.training.torchrl_return_scaling.ReturnStdScaling`
+(discount ``gamma``) through ``get_env_transforms``, ``none`` hands the learner the raw
+rewards; ``normalize_observations`` (default on) adds
+:class:`~agents.training.torchrl_obs_norm.ObservationMeanStd` before it. The env is
+vectorised: BenchMARL's ``n_envs_per_worker`` is its ``batch_size`` (the number of
+scenarios ``B``), so BenchMARL wraps it in no ``SerialEnv``/``ParallelEnv``.
 
 One group, ``"uavs"``; continuous actions only (``Box(-1, 1, (3,))`` per UAV); no
 global state (a centralised critic, MAPPO's, reads the group's observations); no action
@@ -28,7 +32,11 @@ from torchrl.data import Composite
 
 from .torchrl_env import GROUP, UAVTorchRLEnv
 
-__all__ = ["UAVTask", "UAVTaskClass", "UAVTaskConfig"]
+__all__ = ["TASK_REWARD_SCALINGS", "UAVTask", "UAVTaskClass", "UAVTaskConfig"]
+
+TASK_REWARD_SCALINGS = ("return_std", "none")
+"""``UAVTaskConfig.reward_scaling`` (``BenchMARLTrainConfig.reward_scaling``'s choices too:
+tested equal; the config module imports no torch, so it cannot import this one)."""
 
 
 @dataclass(frozen=True)
@@ -37,10 +45,28 @@ class UAVTaskConfig:
 
     :param preset: the scenario preset the env draws from (``paper``, ``random``).
     :param threads: numba threads of the batched kernels (1: the serial kernels).
+    :param reward_scaling: ``return_std`` (the rewards scaled by the running std of the
+        discounted return) or ``none``.
+    :param gamma: the discount of that return (the learner's).
+    :param normalize_observations: normalise the observations by a running mean and std.
     """
 
     preset: str = "paper"
     threads: int = 1
+    reward_scaling: str = "return_std"
+    gamma: float = 0.99
+    normalize_observations: bool = True
+
+    def __post_init__(self) -> None:
+        if self.reward_scaling not in TASK_REWARD_SCALINGS:
+            raise ValueError(f"reward_scaling must be one of {TASK_REWARD_SCALINGS}, got"
+                             f" {self.reward_scaling!r}")
+        if isinstance(self.gamma, bool) or not isinstance(self.gamma, (int, float)) or not (
+                0 < self.gamma <= 1):
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
+        if not isinstance(self.normalize_observations, bool):
+            raise ValueError(f"normalize_observations must be true or false, got"
+                             f" {self.normalize_observations!r}")
 
 
 class UAVTaskClass(TaskClass):
@@ -54,6 +80,21 @@ class UAVTaskClass(TaskClass):
         config = UAVTaskConfig(**self.config)
         return lambda: UAVTorchRLEnv(num_envs, preset=config.preset, seed=seed,
                                      threads=config.threads, device=device)
+
+    def get_env_transforms(self, env) -> list:
+        """``ObservationMeanStd`` with ``normalize_observations``, then
+        ``ReturnStdScaling(gamma)`` with ``reward_scaling="return_std"``."""
+        from .torchrl_obs_norm import ObservationMeanStd
+        from .torchrl_return_scaling import ReturnStdScaling
+
+        config = UAVTaskConfig(**self.config)
+        transforms = []
+        if config.normalize_observations:
+            size = int(env.full_observation_spec[GROUP, "observation"].shape[-1])
+            transforms.append(ObservationMeanStd(size))
+        if config.reward_scaling == "return_std":
+            transforms.append(ReturnStdScaling(gamma=config.gamma))
+        return transforms
 
     def supports_continuous_actions(self) -> bool:
         return True
