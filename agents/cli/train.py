@@ -49,16 +49,20 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
     from ..training.rllib_ppo import REWARD_SCALINGS, ROUTES
 
     engines = _configs()
-    seen: dict[str, tuple[dict[str, object], str]] = {}
+    seen: dict[str, tuple[dict[str, object], dict[str, str]]] = {}
     for engine, cls in engines.items():
         helps = config_helps(cls)
         for f in dataclasses.fields(cls):
-            defaults, _ = seen.setdefault(f.name, ({}, helps.get(f.name, "")))
+            defaults, texts = seen.setdefault(f.name, ({}, {}))
             defaults[engine] = f.default
-    for name, (defaults, text) in seen.items():
+            texts[engine] = helps.get(f.name, "")
+    for name, (defaults, texts) in seen.items():
         owners = list(defaults)
         only = len(owners) != len(engines)
         first = defaults[owners[0]]
+        text = texts[owners[0]]
+        if only and len(set(texts.values())) > 1:  # a flag of some engines, each its own
+            text = "; ".join(f"{e}: {t}" for e, t in texts.items())
         differ = len({repr(v) for v in defaults.values()}) > 1
         add_flag(parser, name, first, text,
                  choices={"lr_schedule": LR_SCHEDULES, "route": ROUTES,
