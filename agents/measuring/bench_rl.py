@@ -15,20 +15,23 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from ..training.ppo_settings import PPOSettings
+
 __all__ = ["bench_rl", "bench_rllib"]
 
 
 def bench_rl(total_steps: int = 32_768, n_envs: int = 64, n_steps: int = 64,
              batch_size: int = 2048, seed: int = 0, supersuit: bool = True,
-             n_epochs: int = 5, net_arch: tuple[int, ...] = (128, 128),
+             n_epochs: int = 5, net_arch: tuple[int, ...] = PPOSettings.net_arch,
              ) -> dict[str, float | None]:
     """PPO training agent-steps/s through our adapter and through SuperSuit +
-    ``black_death_v3``, same env, same PPO as ``uav-tw train`` builds it: the trainer's
-    ``net_arch`` MLP (default ``(128, 128)``; SB3's own default is ``(64, 64)``, about
-    half the update's cost) behind ``VecNormalize`` (observations and rewards), ``n_envs``
-    scenarios of 4 UAVs each stepped ``n_steps`` a rollout, ``n_epochs`` passes in
-    minibatches of ``batch_size``, ``torch.set_num_threads(1)``; measured one after the
-    other in this process.
+    ``black_death_v3``, same env, with the network and normalisation ``uav-tw train``
+    builds: the ``net_arch`` MLP (default: the trainers' shared ``PPOSettings.net_arch``,
+    ``(128, 128)``; SB3's own default, ``(64, 64)``, costs about half the update) behind
+    ``VecNormalize`` (observations and rewards); SB3's step size and initial action
+    noise (neither changes the cost); ``n_envs`` scenarios of 4 UAVs each stepped
+    ``n_steps`` a rollout, ``n_epochs`` passes in minibatches of ``batch_size``,
+    ``torch.set_num_threads(1)``; measured one after the other in this process.
 
     :returns: ``{"ours": rate, "supersuit": rate or None when not installed or not
         asked for}``.
@@ -122,7 +125,8 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     rows: dict[tuple[str, int, int], dict[str, Any]] = {}
     try:
         t0 = time.perf_counter()
-        model = _sb3_model(n_envs, n_steps, batch_size, n_epochs, (128, 128), seed)
+        model = _sb3_model(n_envs, n_steps, batch_size, n_epochs, PPOSettings.net_arch,
+                           seed)
 
         def sb3_iteration() -> int:
             before = model.num_timesteps
