@@ -10,7 +10,8 @@ three data files, and :func:`load_rllib_policy` reads only those:
 - ``rllib_policy.json``: ``format`` (:data:`FORMAT`), the module class (RLlib's
   ``DefaultPPOTorchRLModule``, the only one accepted), the observation and action spaces
   (bounds, shape, dtype) and the model config (``fcnet_hiddens``, ``fcnet_activation``,
-  ``vf_share_layers``);
+  ``vf_share_layers`` and ``free_log_std``; a file without ``free_log_std``, written
+  before that setting, means false);
 - ``rllib_policy.pt``: the module's ``state_dict()``, read with
   ``torch.load(weights_only=True)`` (plain tensors only; anything else is refused);
 - ``rllib_obs_filter.npz``: the observation filter's running statistics (RLlib's
@@ -76,8 +77,8 @@ def write_rllib_policy(folder: Path, module, model_config: dict[str, Any],
 
     :param module: the trained ``DefaultPPOTorchRLModule`` (an env runner's copy, with the
         learner's weights).
-    :param model_config: its ``fcnet_hiddens``, ``fcnet_activation`` and
-        ``vf_share_layers``.
+    :param model_config: its ``fcnet_hiddens``, ``fcnet_activation``,
+        ``vf_share_layers`` and ``free_log_std`` (absent: false).
     :param running_stats: the observation filter's RLlib ``RunningStat`` (``None``: no
         filter; a stale ``rllib_obs_filter.npz`` is then removed).
     :param clip, demean, destd: the filter's settings.
@@ -92,7 +93,8 @@ def write_rllib_policy(folder: Path, module, model_config: dict[str, Any],
         "inference_only": bool(getattr(module, "inference_only", False)),
         "model_config": {"fcnet_hiddens": [int(h) for h in model_config["fcnet_hiddens"]],
                          "fcnet_activation": str(model_config["fcnet_activation"]),
-                         "vf_share_layers": bool(model_config["vf_share_layers"])},
+                         "vf_share_layers": bool(model_config["vf_share_layers"]),
+                         "free_log_std": bool(model_config.get("free_log_std", False))},
     }
     weights = {k: v.detach().cpu().clone() for k, v in module.state_dict().items()}
 
@@ -163,10 +165,10 @@ def _read_spec(root: Path) -> dict[str, Any]:
         raise ValueError(f"{path}: module_class must be {MODULE_CLASS!r}, got"
                          f" {spec.get('module_class')!r}")
     mc = spec.get("model_config")
-    if not isinstance(mc, dict) or set(mc) != {"fcnet_hiddens", "fcnet_activation",
-                                               "vf_share_layers"}:
+    required = {"fcnet_hiddens", "fcnet_activation", "vf_share_layers"}
+    if not isinstance(mc, dict) or not required <= set(mc) <= required | {"free_log_std"}:
         raise ValueError(f"{path}: model_config must hold fcnet_hiddens, fcnet_activation"
-                         " and vf_share_layers")
+                         " and vf_share_layers, and may hold free_log_std")
     hiddens = mc["fcnet_hiddens"]
     if not isinstance(hiddens, list) or not hiddens or any(
             isinstance(h, bool) or not isinstance(h, int) or not 1 <= h <= 65536
@@ -175,8 +177,10 @@ def _read_spec(root: Path) -> dict[str, Any]:
     if mc["fcnet_activation"] not in _ACTIVATIONS:
         raise ValueError(f"{path}: fcnet_activation must be one of {_ACTIVATIONS}, got"
                          f" {mc['fcnet_activation']!r}")
-    if not isinstance(mc["vf_share_layers"], bool):
-        raise ValueError(f"{path}: vf_share_layers must be true or false")
+    mc.setdefault("free_log_std", False)
+    for name in ("vf_share_layers", "free_log_std"):
+        if not isinstance(mc[name], bool):
+            raise ValueError(f"{path}: {name} must be true or false")
     if not isinstance(spec.get("inference_only"), bool):
         raise ValueError(f"{path}: inference_only must be true or false")
     spec["observation_space"] = _box(spec.get("observation_space"), "observation_space", path)

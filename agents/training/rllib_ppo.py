@@ -151,6 +151,16 @@ class RLlibTrainConfig(PPOSettings):
         action box before the env (on our [-1, 1] box: clipped).
     :param clip_actions: RLlib's clip_actions: the sample is clipped into the action box
         before the env (the env clips into [-1, 1] in any case).
+    :param free_log_std: the Gaussian's log standard deviation is one learned parameter
+        per action dimension, not an output of the policy network
+        (DefaultModelConfig.free_log_std; SB3's MlpPolicy: a parameter).
+    :param log_std_init: the starting value of the free log std (RLlib starts it at 0, a
+        standard deviation of 1 on the [-1, 1] action box; SB3's trainer at -0.5); only
+        with free_log_std.
+    :param ortho_init: initialise the MLPs as SB3's MlpPolicy does (orthogonal weights,
+        zero biases; gain sqrt(2) for hidden layers, 0.01 for the action mean, 1 for the
+        value) instead of torch's default uniform initialisation. Applied to a fresh run
+        only (a resumed one restores its weights).
     """
 
     train_batch_size: int = 16_384
@@ -166,6 +176,9 @@ class RLlibTrainConfig(PPOSettings):
     normalize_observations: bool = True
     normalize_actions: bool = True
     clip_actions: bool = False
+    free_log_std: bool = False
+    log_std_init: float = 0.0
+    ortho_init: bool = False
 
     def __post_init__(self) -> None:
         self._validate(("total_steps", "train_batch_size", "batch_size", "n_epochs",
@@ -183,13 +196,17 @@ class RLlibTrainConfig(PPOSettings):
             raise ValueError(f"reward_scaling={self.reward_scaling!r} needs route='batched',"
                              f" got route={self.route!r}")
         for name in ("use_kl_loss", "vf_share_layers", "normalize_observations",
-                     "normalize_actions", "clip_actions"):
+                     "normalize_actions", "clip_actions", "free_log_std", "ortho_init"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("kl_coeff", "grad_clip"):
             self._check_number(name, lambda v: math.isfinite(v) and v >= 0,
                                "a finite number >= 0")
         self._check_number("vf_clip_param", lambda v: v > 0, "a number > 0 (inf: no clipping)")
+        self._check_number("log_std_init", lambda s: -20 <= s <= 2, "a number in [-20, 2]")
+        if self.log_std_init != 0 and not self.free_log_std:
+            raise ValueError(f"log_std_init={self.log_std_init!r} sets the free log std"
+                             " parameter: it needs free_log_std=True")
 
     @property
     def module_id(self) -> str:
@@ -225,7 +242,8 @@ class RLlibTrainConfig(PPOSettings):
 
         module = RLModuleSpec(model_config={"fcnet_hiddens": [int(h) for h in self.net_arch],
                                             "fcnet_activation": "tanh",
-                                            "vf_share_layers": self.vf_share_layers})
+                                            "vf_share_layers": self.vf_share_layers,
+                                            "free_log_std": self.free_log_std})
         env_config = {"preset": self.preset,
                       # the shaping potentials paid with the learner's own discount
                       "reward": RewardWeights(shaping_gamma=self.gamma)}
@@ -277,6 +295,40 @@ class RLlibTrainConfig(PPOSettings):
                       grad_clip=self.grad_clip or None, grad_clip_by="global_norm")
             .debugging(seed=self.seed, log_level="ERROR")
         )
+
+
+def initialise_module(module, config: RLlibTrainConfig) -> None:
+    """Set a freshly built ``DefaultPPOTorchRLModule``'s starting weights in place, as
+    ``config`` asks: the free log std parameter to ``log_std_init`` (with
+    ``free_log_std``), and, with ``ortho_init``, every linear layer to SB3's orthogonal
+    initialisation (gain sqrt(2) in the encoders, 0.01 in the action head, 1 in the value
+    head; biases 0). Without either it changes nothing."""
+    import torch
+
+    with torch.no_grad():
+        if config.free_log_std:
+            module.pi.log_std.fill_(config.log_std_init)
+        if not config.ortho_init:
+            return
+        gains = (("encoder", math.sqrt(2.0)), ("pi", 0.01), ("vf", 1.0))
+        for part, gain in gains:
+            for layer in getattr(module, part).modules():
+                if isinstance(layer, torch.nn.Linear):
+                    torch.nn.init.orthogonal_(layer.weight, gain=gain)
+                    torch.nn.init.zeros_(layer.bias)
+
+
+def _initialise(algo, config: RLlibTrainConfig) -> None:
+    """Apply :func:`initialise_module` to the learner's module and send its weights to
+    every env runner (the local one included), so that the first sample already flies
+    them."""
+    if not (config.free_log_std or config.ortho_init):
+        return
+    module_id = config.module_id
+    algo.learner_group.foreach_learner(
+        lambda learner: initialise_module(learner.module[module_id], config))
+    algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group,
+                         inference_only=True, timeout_seconds=None)
 
 
 def require_rllib() -> None:
@@ -586,6 +638,8 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
             if resume:
                 algo.restore_from_path(str(last.resolve()))
                 state = json.loads((last / "progress.json").read_text())
+            else:
+                _initialise(algo, config)
             _train_loop(algo, config, out, state, progress)
             _save(algo, out / "checkpoint", state, config.module_id)
         finally:
