@@ -75,6 +75,7 @@ from ..acting.base import PolicyAgent
 from .ppo_settings import PPOSettings
 
 __all__ = [
+    "LEARNER_BATCHES",
     "MODULE_ID",
     "REWARD_SCALINGS",
     "ROUTES",
@@ -101,6 +102,11 @@ _FILTER_PATHS = (("env_runner", "env_to_module_connector", "SharedMeanStdFilter"
 ROUTES = ("batched", "pettingzoo")
 """``route``: the batched core through :class:`~agents.training.rllib_batched.BatchedEnvRunner`,
 or the PettingZoo env through RLlib's multi-agent env runner."""
+LEARNER_BATCHES = ("auto", "flights", "rllib")
+"""``learner_batch``: the train batch built by
+:class:`~agents.training.rllib_learner_batch.FlightsToTrainBatch` (batched route only) or by
+RLlib's default learner connector pipeline; ``auto`` is ``flights`` on the batched route and
+``rllib`` on the pettingzoo route."""
 REWARD_SCALINGS = ("auto", "none", "return_std")
 """``reward_scaling``: raw rewards, or divided by the running std of the discounted return
 (:mod:`agents.training.rllib_reward_norm`); ``auto`` is ``return_std`` on the batched route
@@ -157,6 +163,11 @@ class RLlibTrainConfig(PPOSettings):
     :param log_std_init: the starting value of the free log std (RLlib starts it at 0, a
         standard deviation of 1 on the [-1, 1] action box; SB3's trainer at -0.5); only
         with free_log_std.
+    :param learner_batch: how the learner turns the sampled episodes into its train batch:
+        flights, :class:`~agents.training.rllib_learner_batch.FlightsToTrainBatch` (the same
+        batch as RLlib's default pipeline, bit for bit, in a few array operations; batched
+        route only), or rllib, RLlib's default learner connector pipeline; auto: flights
+        on the batched route, rllib on pettingzoo (the stored config holds the one chosen).
     :param ortho_init: initialise the MLPs as SB3's MlpPolicy does (orthogonal weights,
         zero biases; gain sqrt(2) for hidden layers, 0.01 for the action mean, 1 for the
         value) instead of torch's default uniform initialisation. Applied to a fresh run
@@ -179,6 +190,7 @@ class RLlibTrainConfig(PPOSettings):
     free_log_std: bool = False
     log_std_init: float = 0.0
     ortho_init: bool = False
+    learner_batch: str = "auto"
 
     def __post_init__(self) -> None:
         self._validate(("total_steps", "train_batch_size", "batch_size", "n_epochs",
@@ -195,6 +207,15 @@ class RLlibTrainConfig(PPOSettings):
         if self.reward_scaling != "none" and self.route != "batched":
             raise ValueError(f"reward_scaling={self.reward_scaling!r} needs route='batched',"
                              f" got route={self.route!r}")
+        if self.learner_batch not in LEARNER_BATCHES:
+            raise ValueError(f"learner_batch must be one of {LEARNER_BATCHES}, got"
+                             f" {self.learner_batch!r}")
+        if self.learner_batch == "auto":
+            object.__setattr__(self, "learner_batch",
+                               "flights" if self.route == "batched" else "rllib")
+        if self.learner_batch == "flights" and self.route != "batched":
+            raise ValueError(f"learner_batch='flights' needs route='batched', got"
+                             f" route={self.route!r}")
         for name in ("use_kl_loss", "vf_share_layers", "normalize_observations",
                      "normalize_actions", "clip_actions", "free_log_std", "ortho_init"):
             if not isinstance(getattr(self, name), bool):
@@ -269,6 +290,13 @@ class RLlibTrainConfig(PPOSettings):
                              env_to_module_connector=connectors)
             )
             batch = self.train_batch_size
+            if self.learner_batch == "flights":
+                from .rllib_learner_batch import FlightsToTrainBatch
+
+                config = config.learners(
+                    learner_connector=functools.partial(FlightsToTrainBatch, gamma=self.gamma,
+                                                        lambda_=self.gae_lambda),
+                    add_default_connectors_to_learner_pipeline=False)
         else:
             from .rllib_env import exact_agent_ends, register
 
