@@ -154,6 +154,16 @@ def _rllib_tests_need_rllib(request) -> None:
         require("torch", "rllib")
 
 
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local Ray instance on two CPUs for the tests of one module (``rllib`` tests)."""
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
 @pytest.fixture(autouse=True)
 def _marl_tests_need_marl(request) -> None:
     """A test marked ``marl`` needs torchrl, tensordict and benchmarl (the ``marl`` extra),

@@ -14,8 +14,7 @@ import pytest
 from optional_deps import require
 
 try:
-    import ray
-    import ray.rllib
+    import ray.rllib  # noqa: F401
     import torch
 except ImportError:
     HAVE_RLLIB = False
@@ -57,13 +56,6 @@ TINY = ["--engine", "rllib", "--total-steps", "600", "--train-batch-size", "200"
 def _pushes(checkpoint) -> int:
     """Observations the saved observation filter has seen."""
     return int(load_filter_state(checkpoint)["shared"]["running_stats"][0]["num_pushes"])
-
-
-@pytest.fixture(scope="module")
-def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-    yield
-    ray.shutdown()
 
 
 def test_episode_end_rule():

@@ -17,15 +17,6 @@ pytestmark = pytest.mark.rllib
 from agents.cli import main  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    import ray
-
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-    yield
-    ray.shutdown()
-
-
 def _constant_policy(module, action) -> None:
     """The module's deterministic action is ``action`` whatever it observes."""
     import torch

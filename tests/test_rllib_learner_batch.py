@@ -16,15 +16,6 @@ import pytest
 pytestmark = pytest.mark.rllib
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    import ray
-
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-    yield
-    ray.shutdown()
-
-
 def _episodes_layout(rng, n_episodes):
     lengths = rng.integers(1, 40, n_episodes)
     n = int((lengths + 1).sum())
