@@ -30,7 +30,8 @@ def _runner(config) -> str:
 
 # flag, value, what RLlib's AlgorithmConfig holds then, the default's value
 SETTINGS = [
-    ("--learning-rate", "5e-05", lambda c: c.lr, 3e-4),
+    ("--learning-rate", "5e-05", lambda c: c.lr, 5e-4),
+    ("--n-epochs", "5", lambda c: c.num_epochs, 3),
     ("--gae-lambda", "1.0", lambda c: c.lambda_, 0.95),
     ("--use-kl-loss", None, lambda c: c.use_kl_loss, False),
     ("--kl-coeff", "0.5", lambda c: c.kl_coeff, 0.2),
@@ -44,14 +45,19 @@ SETTINGS = [
     ("--clip-actions", None, lambda c: c.clip_actions, False),
     ("--num-envs-per-env-runner", "16", lambda c: c.num_envs_per_env_runner, 64),
     ("--route", "pettingzoo", _runner, "BatchedEnvRunner"),
+    ("--free-log-std", None, lambda c: c.rl_module_spec.model_config["free_log_std"], False),
+    ("--learner-batch", "rllib",
+     lambda c: (c.add_default_connectors_to_learner_pipeline, c._learner_connector is None),
+     (False, False)),
 ]
-CHANGED = {"--learning-rate": 5e-5, "--gae-lambda": 1.0, "--use-kl-loss": True,
+CHANGED = {"--learning-rate": 5e-5, "--n-epochs": 5, "--gae-lambda": 1.0, "--use-kl-loss": True,
            "--kl-coeff": 0.5, "--vf-clip-param": 10.0,
            "--grad-clip": (None, "global_norm"), "--vf-share-layers": True,
            "--reward-scaling": ["SharedMeanStdFilter"],
            "--normalize-observations": ["ReturnScaler"], "--normalize-actions": False,
            "--clip-actions": True, "--num-envs-per-env-runner": 16,
-           "--route": "MultiAgentEnvRunner"}
+           "--route": "MultiAgentEnvRunner", "--free-log-std": True,
+           "--learner-batch": (True, True)}
 
 
 def _captured(monkeypatch, tmp_path, extra):
@@ -75,6 +81,19 @@ def test_each_ablation_flag_reaches_rllibs_config(monkeypatch, tmp_path, flag, v
     assert read(_captured(monkeypatch, tmp_path, []).algorithm_config()) == default
     given = [flag] if value is None else [flag, value]  # a field False by default: a switch
     assert read(_captured(monkeypatch, tmp_path, given).algorithm_config()) == CHANGED[flag]
+
+
+def test_the_initialisation_flags_and_step_budget_reach_the_run(monkeypatch, tmp_path):
+    """``ortho_init``, ``free_log_std`` and ``log_std_init`` act on the built module
+    (:func:`agents.training.rllib_ppo.initialise_module`, tests/test_rllib_init.py), so
+    here they are checked on the run's config, with the default budget."""
+    config = _captured(monkeypatch, tmp_path, [])
+    assert (config.ortho_init, config.free_log_std, config.log_std_init) == (True, False, 0.0)
+    assert config.total_steps == 3_000_000
+    config = _captured(monkeypatch, tmp_path, ["--ortho-init", "false", "--free-log-std",
+                                               "--log-std-init", "-0.3"])
+    assert (config.ortho_init, config.free_log_std, config.log_std_init) == (False, True, -0.3)
+    assert config.algorithm_config().rl_module_spec.model_config["free_log_std"] is True
 
 
 def test_bad_settings_are_refused_with_one_line(capsys):

@@ -68,7 +68,7 @@ def test_without_the_settings_the_module_keeps_rllibs_initialisation():
 
     module = _module(False)
     before = _weights(module)
-    initialise_module(module, RLlibTrainConfig())
+    initialise_module(module, RLlibTrainConfig(ortho_init=False))
     after = _weights(module)
     assert before.keys() == after.keys()
     assert all(np.array_equal(before[k], after[k]) for k in before)
@@ -126,8 +126,8 @@ def test_a_free_log_std_policy_is_kept_and_flown_from_its_data_files(tmp_path):
 
     ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
     try:
-        for name, flags in [("free", ["--free-log-std", "--log-std-init", "-0.5",
-                                      "--ortho-init"]), ("net", [])]:
+        for name, flags in [("free", ["--free-log-std", "--log-std-init", "-0.5"]),
+                            ("net", ["--ortho-init", "false"])]:
             assert main(["train", *TINY, *flags, "--out", str(tmp_path / name)]) == 0
     finally:
         ray.shutdown()

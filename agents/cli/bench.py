@@ -61,9 +61,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     rl.add_argument("--batch-size", type=positive_int, default=2048,
                     help="PPO minibatch (agent-steps), both engines; at most"
                          " n-envs x n-steps x 4")
-    rl.add_argument("--n-epochs", type=positive_int, default=5,
-                    help="PPO passes over each iteration's batch, both engines (5: RLlib's"
-                         " training default; uav-tw train's SB3 default is 3)")
+    rl.add_argument("--n-epochs", type=positive_int, default=3,
+                    help="PPO passes over each iteration's batch, both engines (default"
+                         " %(default)s: uav-tw train's on both)")
     rl.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
                     help="sb3: our adapter next to SuperSuit; rllib: RLlib PPO with"
                          " --env-runners next to our adapter (the rllib extra)")

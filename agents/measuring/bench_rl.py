@@ -22,7 +22,7 @@ __all__ = ["bench_rl", "bench_rllib"]
 
 def bench_rl(total_steps: int = 32_768, n_envs: int = 64, n_steps: int = 64,
              batch_size: int = 2048, seed: int = 0, supersuit: bool = True,
-             n_epochs: int = 5, net_arch: tuple[int, ...] = PPOSettings.net_arch,
+             n_epochs: int = 3, net_arch: tuple[int, ...] = PPOSettings.net_arch,
              ) -> dict[str, float | None]:
     """PPO training agent-steps/s through our adapter and through SuperSuit +
     ``black_death_v3``, same env, with the network and normalisation ``uav-tw train``
@@ -80,7 +80,7 @@ def _sb3_model(n_envs: int, n_steps: int, batch_size: int, n_epochs: int,
 def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
                 batch_size: int = 2048, seed: int = 0, ray_address: str | None = None,
                 envs_per_runner: tuple[int, ...] = (64,), n_envs: int = 64,
-                n_steps: int = 64, n_epochs: int = 5, rounds: int = 3,
+                n_steps: int = 64, n_epochs: int = 3, rounds: int = 3,
                 setups: tuple[tuple[str, int, int], ...] | None = None,
                 routes: tuple[str, ...] = ("batched", "pettingzoo"),
                 ) -> dict[tuple[str, int, int], dict[str, float]]:

@@ -15,10 +15,11 @@ Every row trains into ``OUT/<row>/`` and evaluates into ``OUT/<row>/eval_<seed>/
 whose training finished (``checkpoint/`` written) is not trained again, so a stopped
 ablation goes on where it stopped (a row stopped half-way resumes from its last
 checkpoint). The defaults are the SB3 recipe (no KL loss, no value clipping, gradient
-clipping at 0.5, rewards scaled by the return's std, 64 scenarios a runner); each variant
-moves one setting back to RLlib's own default (``rllib_defaults``: all of those at once,
-the ``--engine rllib`` defaults before 2026-12-22), as docs/training.md's "What made the
-window learnable" did for SB3.
+clipping at 0.5, rewards scaled by the return's std, SB3's orthogonal initialisation, 3
+epochs at lr 5e-4, 64 scenarios a runner); each variant moves one setting back to RLlib's
+own default or to an earlier default of ours (``rllib_defaults``: RLlib's own values of
+all of them at once), as docs/training.md's "What made the window learnable" did for
+SB3.
 """
 
 from __future__ import annotations
@@ -53,12 +54,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "no_reward_scaling_rllib": {"reward_scaling": "none"},
     "clip_actions": {"normalize_actions": False, "clip_actions": True},
     "scenarios_16": {"num_envs_per_env_runner": 16},  # slower sampling (docs/cluster.md)
-    # the SB3 trainer's defaults since 2026-12-22 (fewer epochs, a larger step): would
-    # halve RLlib's update time if RLlib learned with them
-    "sb3_epochs_3_lr_5e-4": {"n_epochs": 3, "learning_rate": 5e-4},
-    "epochs_3": {"n_epochs": 3},
+    "rllib_init": {"ortho_init": False},  # torch's default initialisation, RLlib's
+    "free_log_std": {"free_log_std": True, "log_std_init": -0.5},  # SB3's parameterisation
+    "sb3_policy": {"free_log_std": True, "log_std_init": -0.5, "ortho_init": True},
+    # the defaults before 2026-12-24: 5 epochs at lr 3e-4 over 5M, RLlib's initialisation
+    "epochs_5_lr_3e-4_rllib_init": {"n_epochs": 5, "learning_rate": 3e-4,
+                                    "ortho_init": False},
+    "epochs_5": {"n_epochs": 5},
     "rllib_defaults": {"use_kl_loss": True, "vf_clip_param": 10.0, "grad_clip": 0.0,
-                       "reward_scaling": "none", "num_envs_per_env_runner": 16},
+                       "reward_scaling": "none", "num_envs_per_env_runner": 16,
+                       "n_epochs": 5, "learning_rate": 5e-5, "gae_lambda": 1.0,
+                       "ortho_init": False},
 }
 
 
@@ -68,7 +74,7 @@ def _last_return(run: Path) -> float:
     return float(rows[-1]["episode_return_mean"]) if rows else float("nan")
 
 
-def run_ablation(out: str | Path, total_steps: int = 5_000_000, seed: int = 0,
+def run_ablation(out: str | Path, total_steps: int = 3_000_000, seed: int = 0,
                  eval_seeds: tuple[int, ...] = (TUNING_SEED,), episodes: int = 100,
                  rows: tuple[str, ...] | None = None, workers: int | None = None,
                  progress: bool = True, base=None) -> list[dict[str, Any]]:
@@ -154,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
                     " evaluate on the tuning seed, write ablation.md")
     parser.add_argument("--out", type=Path, default=Path("runs/rllib_ablation"),
                         help="output folder (resumed)")
-    parser.add_argument("--steps", type=int, default=5_000_000,
+    parser.add_argument("--steps", type=int, default=3_000_000,
                         help="agent-steps per row (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="training (tuning) seed")
     parser.add_argument("--eval-seeds", default=str(TUNING_SEED),

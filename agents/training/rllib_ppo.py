@@ -42,11 +42,15 @@ checkpoint (restored by ``resume``) and :class:`RLlibAgent` applies it frozen.
 ``vf_share_layers``, ``reward_scaling`` (``return_std``: rewards divided by the running std
 of the discounted return, as ``VecNormalize``; :mod:`agents.training.rllib_reward_norm`, a
 connector whose state RLlib checkpoints and ``resume`` restores; batched route only),
-``normalize_observations``, ``normalize_actions`` and ``clip_actions``. The defaults
-are the SB3 recipe where the two differ (no KL loss, no value clipping, gradient clipping
-at 0.5, rewards scaled by the return's std on the batched route), with which RLlib's PPO
-arrives on time as SB3's does (docs/cluster.md) and with RLlib's own values of which it
-did not; ``agents/measuring/rllib_ablation.py`` moves each back alone. No held-out evaluation during
+``normalize_observations``, ``normalize_actions``, ``clip_actions``, the policy's
+initialisation (``ortho_init``) and its log std (``free_log_std``, ``log_std_init``). The
+defaults are the SB3 trainer's recipe where the two differ (no KL loss, no value
+clipping, gradient clipping at 0.5, rewards scaled by the return's std on the batched
+route, SB3's orthogonal initialisation, 3 epochs at lr 5e-4 over 3M agent-steps), with
+which RLlib's PPO arrives on time as SB3's does (docs/cluster.md) and with RLlib's own
+values of which it did not; ``agents/measuring/rllib_ablation.py`` moves each back alone.
+On the batched route the learner's train batch is built by
+:class:`~agents.training.rllib_learner_batch.FlightsToTrainBatch` (``learner_batch``). No held-out evaluation during
 training (use ``uav-tw evaluate --agents rllib=DIR``). ``train_batch_size``,
 ``total_steps`` and ``checkpoint_every`` count agent-steps (UAV-steps), as SB3 does. Runs
 are seeded (``config.debugging(seed=...)``), but RLlib does not promise bit-identical
@@ -118,13 +122,15 @@ class RLlibTrainConfig(PPOSettings):
     """Everything that defines an RLlib training run (``uav-tw train --engine rllib``).
 
     :param preset: scenario preset the training scenarios are drawn from.
-    :param total_steps: agent-steps to train for (at least; whole iterations are run).
+    :param total_steps: agent-steps to train for (at least; whole iterations are run);
+        3M, as the SB3 trainer.
     :param train_batch_size: agent-steps (UAV-steps) sampled per training iteration (the
         pettingzoo route samples train_batch_size / UAVs env steps, each serving every UAV
         still flying).
     :param batch_size: minibatch size of the PPO update (agent-steps).
-    :param n_epochs: passes over each iteration's batch.
-    :param learning_rate: Adam step size (RLlib's default: 5e-5).
+    :param n_epochs: passes over each iteration's batch (3, as the SB3 trainer; 5 was
+        needed before ortho_init).
+    :param learning_rate: Adam step size (RLlib's default: 5e-5; the SB3 trainer's 5e-4).
     :param gamma: discount factor.
     :param gae_lambda: GAE lambda (RLlib's default: 1.0).
     :param clip_range: PPO clipping.
@@ -169,11 +175,18 @@ class RLlibTrainConfig(PPOSettings):
         route only), or rllib, RLlib's default learner connector pipeline; auto: flights
         on the batched route, rllib on pettingzoo (the stored config holds the one chosen).
     :param ortho_init: initialise the MLPs as SB3's MlpPolicy does (orthogonal weights,
-        zero biases; gain sqrt(2) for hidden layers, 0.01 for the action mean, 1 for the
-        value) instead of torch's default uniform initialisation. Applied to a fresh run
-        only (a resumed one restores its weights).
+        zero biases; gain sqrt(2) for hidden layers, 0.01 for the policy head, 1 for the
+        value) instead of torch's default uniform initialisation (RLlib's). Applied to a
+        fresh run only (a resumed one restores its weights). With RLlib's initialisation
+        the network's log-std outputs start at random per-state values and 3 epochs at
+        lr 5e-4 never learned the window (0% on time); with this one they start near 0
+        (a standard deviation of 1 everywhere) and the action means near 0
+        (docs/cluster.md).
     """
 
+    total_steps: int = 3_000_000
+    n_epochs: int = 3
+    learning_rate: float = 5e-4
     train_batch_size: int = 16_384
     num_env_runners: int = 0
     num_envs_per_env_runner: int = 64
@@ -189,7 +202,7 @@ class RLlibTrainConfig(PPOSettings):
     clip_actions: bool = False
     free_log_std: bool = False
     log_std_init: float = 0.0
-    ortho_init: bool = False
+    ortho_init: bool = True
     learner_batch: str = "auto"
 
     def __post_init__(self) -> None:
