@@ -46,7 +46,7 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
 
     from ..training.benchmarl_train import ALGORITHMS, MAPPO_CRITICS
     from ..training.ppo import LR_SCHEDULES
-    from ..training.rllib_ppo import REWARD_SCALINGS, ROUTES
+    from ..training.rllib_ppo import LEARNER_BATCHES, REWARD_SCALINGS, ROUTES
 
     engines = _configs()
     seen: dict[str, tuple[dict[str, object], dict[str, str]]] = {}
@@ -67,7 +67,7 @@ def add_train_flags(parser: argparse.ArgumentParser) -> None:
         add_flag(parser, name, first, text,
                  choices={"lr_schedule": LR_SCHEDULES, "route": ROUTES,
                           "reward_scaling": REWARD_SCALINGS, "algorithm": ALGORITHMS,
-                          "mappo_critic": MAPPO_CRITICS},
+                          "mappo_critic": MAPPO_CRITICS, "learner_batch": LEARNER_BATCHES},
                  types={"num_env_runners": non_negative_int,
                         "preset": (training_task, "{" + ",".join((*PRESETS, "mixture")) + "}")},
                  **TASK_FLAG,
