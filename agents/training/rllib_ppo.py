@@ -51,8 +51,9 @@ which RLlib's PPO arrives on time as SB3's does (docs/cluster.md) and with RLlib
 values of which it did not; ``agents/measuring/rllib_ablation.py`` moves each back alone.
 On the batched route the learner's train batch is built by
 :class:`~agents.training.rllib_learner_batch.FlightsToTrainBatch` (``learner_batch``).
-No held-out evaluation during training (use ``uav-tw evaluate --agents rllib=DIR``). ``train_batch_size``,
-``total_steps`` and ``checkpoint_every`` count agent-steps (UAV-steps), as SB3 does. Runs
+No held-out evaluation during training (use ``uav-tw evaluate --agents rllib=DIR``).
+``train_batch_size``, ``total_steps`` and ``checkpoint_every`` count agent-steps
+(UAV-steps), as SB3 does. Runs
 are seeded (``config.debugging(seed=...)``), but RLlib does not promise bit-identical
 results with remote env runners.
 
