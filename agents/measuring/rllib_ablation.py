@@ -55,8 +55,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "clip_actions": {"normalize_actions": False, "clip_actions": True},
     "scenarios_16": {"num_envs_per_env_runner": 16},  # slower sampling (docs/cluster.md)
     "rllib_init": {"ortho_init": False},  # torch's default initialisation, RLlib's
-    "free_log_std": {"free_log_std": True, "log_std_init": -0.5},  # SB3's parameterisation
-    "sb3_policy": {"free_log_std": True, "log_std_init": -0.5, "ortho_init": True},
+    # SB3's policy as it is: a free log std starting at -0.5, and its initialisation
+    "free_log_std": {"free_log_std": True, "log_std_init": -0.5},
+    # the other fix alone: SB3's free log std with RLlib's initialisation
+    "free_log_std_rllib_init": {"free_log_std": True, "log_std_init": -0.5,
+                                "ortho_init": False},
     # the defaults before 2026-12-24: 5 epochs at lr 3e-4 over 5M, RLlib's initialisation
     "epochs_5_lr_3e-4_rllib_init": {"n_epochs": 5, "learning_rate": 3e-4,
                                     "ortho_init": False},
