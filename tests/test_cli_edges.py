@@ -101,6 +101,20 @@ def test_resume_names_the_unknown_and_the_missing_fields(tmp_path, capsys):
                             "'net_arch'", "another version")
 
 
+def test_an_older_run_lacking_an_added_field_resumes_with_its_old_value(tmp_path, capsys):
+    """A config stored before ``log_std_init`` existed reads with the value that run was
+    trained with (SB3's 0), so the refusal names the flag that resumes it, and with that
+    flag the config is the stored one."""
+    stored = {k: v for k, v in _stored_sb3_config().items() if k != "log_std_init"}
+    assert TrainConfig.from_json(stored).log_std_init == 0.0
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.json").write_text(json.dumps(stored))
+    rc, err = run_cli(["train", "--resume", "--total-steps", "8", "--out", str(out)], capsys)
+    assert_one_line_refusal(rc, err, "'log_std_init': (0.0, -0.5)", "may change")
+    TrainConfig(log_std_init=0.0).check_run_folder(out, True, "sb3", "model.zip")
+
+
 def test_from_json_refuses_what_is_not_a_config():
     with pytest.raises(ValueError, match="expected a JSON object of settings, got list"):
         TrainConfig.from_json([])

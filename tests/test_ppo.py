@@ -297,9 +297,13 @@ def test_shared_train_flags_take_each_engines_default():
         config = check(parser.parse_args(["--engine", engine]))
         assert isinstance(config, cls)
         assert {k: getattr(config, k) for k in differ} == {k: defaults[k] for k in differ}
-        flag = "--" + differ[0].replace("_", "-")
-        given = check(parser.parse_args(["--engine", engine, flag, "7"]))
-        assert getattr(given, differ[0]) == 7
+        name = differ[0]
+        # a value each engine takes (RLlib's log_std_init sets its free log std)
+        value, extra = {"log_std_init": ("-1.0", {"rllib": ["--free-log-std"]})}.get(
+            name, ("7", {}))
+        given = check(parser.parse_args(["--engine", engine, "--" + name.replace("_", "-"),
+                                         value, *extra.get(engine, [])]))
+        assert getattr(given, name) == float(value)
 
 
 @pytest.mark.parametrize(

@@ -96,6 +96,27 @@ def test_the_initialisation_flags_and_step_budget_reach_the_run(monkeypatch, tmp
     assert config.algorithm_config().rl_module_spec.model_config["free_log_std"] is True
 
 
+def test_a_run_from_before_the_initialisation_settings_resumes(tmp_path):
+    """An RLlib run stored before ``free_log_std``, ``log_std_init``, ``ortho_init`` and
+    ``learner_batch`` reads with RLlib's initialisation and pipeline (how it was
+    trained); it resumes given ``--ortho-init false``, on either learner batch (the same
+    batch), and the refusal without it names the setting."""
+    from agents.training.rllib_ppo import RLlibTrainConfig
+
+    old = RLlibTrainConfig(ortho_init=False).to_json()
+    for name in ("free_log_std", "log_std_init", "ortho_init", "learner_batch"):
+        del old[name]
+    (tmp_path / "config.json").write_text(json.dumps({"engine": "rllib", **old}))
+    stored = RLlibTrainConfig.from_json(old)
+    assert (stored.ortho_init, stored.free_log_std, stored.learner_batch) == (
+        False, False, "rllib")
+    for batch in ("flights", "rllib"):
+        RLlibTrainConfig(ortho_init=False, learner_batch=batch).check_run_folder(
+            tmp_path, True, "rllib", "checkpoint")
+    with pytest.raises(ValueError, match=r"'ortho_init': \(False, True\)"):
+        RLlibTrainConfig().check_run_folder(tmp_path, True, "rllib", "checkpoint")
+
+
 def test_bad_settings_are_refused_with_one_line(capsys):
     for args, text in [(["--vf-clip-param", "0"], "vf_clip_param must be a number > 0"),
                        (["--grad-clip", "-1"], "grad_clip must be a finite number >= 0"),

@@ -47,8 +47,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 from ..acting.episodes import fly_policy_episodes, held_out_scenarios, summarise
@@ -118,6 +120,8 @@ class TrainConfig(PPOSettings):
     checkpoint_minutes: float = 3.0
 
     trains_mixtures: ClassVar[bool] = True
+    #: runs trained before 2026-12-22 had no log_std_init: SB3's own 0
+    added_fields: ClassVar[Mapping[str, Any]] = MappingProxyType({"log_std_init": 0.0})
     resume_may_change: ClassVar[tuple[str, ...]] = (
         "total_steps", "n_steps", "batch_size", "n_epochs", "learning_rate", "lr_schedule",
         "gae_lambda", "clip_range", "ent_coef", "eval_every", "checkpoint_every",

@@ -5,8 +5,10 @@ defaults, their validation and the JSON form stored in ``config.json``."""
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 __all__ = ["PPOSettings"]
@@ -28,6 +30,12 @@ class PPOSettings:
     """
 
     resume_may_change: ClassVar[tuple[str, ...]] = ("total_steps",)
+    #: fields added after runs of this config were first written, each with the value
+    #: such a run was trained with: :meth:`from_json` fills them into a stored config
+    #: that lacks them, so ``--resume`` continues an older run (a field whose old value
+    #: differs from today's default must then be given as a flag, which the refusal
+    #: names)
+    added_fields: ClassVar[Mapping[str, Any]] = MappingProxyType({})
     #: whether ``preset`` may name a mixture of tasks (:mod:`agents.training.mixture`)
     trains_mixtures: ClassVar[bool] = False
 
@@ -99,12 +107,14 @@ class PPOSettings:
         """The config stored by :meth:`to_json` (an ``"engine"`` key is ignored).
 
         :raises ValueError: ``d`` is not a JSON object holding exactly this class's fields
-            (an unknown one comes from another version, a missing one from an older one),
-            each of its field's JSON type; or a value out of range (named).
+            (an unknown one comes from another version, a missing one, not in
+            :attr:`added_fields`, from an older one), each of its field's JSON type; or a
+            value out of range (named).
         """
         if not isinstance(d, dict):
             raise ValueError(f"expected a JSON object of settings, got {type(d).__name__}")
         d = {k: v for k, v in d.items() if k != "engine"}
+        d = {**cls.added_fields, **d}
         types = {f.name: type(f.default) for f in fields(cls)}
         unknown, missing = sorted(set(d) - set(types)), sorted(set(types) - set(d))
         parts = [f"unknown field(s) {unknown}"] if unknown else []

@@ -70,9 +70,11 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from types import MappingProxyType
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -184,6 +186,14 @@ class RLlibTrainConfig(PPOSettings):
         (a standard deviation of 1 everywhere) and the action means near 0
         (docs/cluster.md).
     """
+
+    #: the batch is RLlib's either way (``learner_batch``), so a resume may switch it
+    resume_may_change: ClassVar[tuple[str, ...]] = ("total_steps", "learner_batch")
+    #: runs trained before 2026-12-24 had none of these: RLlib's initialisation and its
+    #: default learner pipeline
+    added_fields: ClassVar[Mapping[str, Any]] = MappingProxyType(
+        {"free_log_std": False, "log_std_init": 0.0, "ortho_init": False,
+         "learner_batch": "rllib"})
 
     total_steps: int = 3_000_000
     n_epochs: int = 3
