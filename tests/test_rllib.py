@@ -123,6 +123,24 @@ def test_rllib_samples_short_episodes_with_mixed_ends(local_ray):
     assert result["env_runners"]["num_episodes"] >= 10
 
 
+def test_a_run_stopped_before_its_first_checkpoint_resumes_from_scratch(tmp_path, local_ray,
+                                                                        capsys):
+    """As the SB3 trainer: ``--resume`` on a folder with a config and no checkpoint yet
+    (stopped in its first iterations) trains from the beginning, logging each iteration
+    once."""
+    out = tmp_path / "rl"
+    assert main(["train", *TINY, "--out", str(out)]) == 0
+    for part in ("checkpoints", "checkpoint"):  # what a stop before the first leaves
+        shutil.rmtree(out / part)
+    capsys.readouterr()
+    assert main(["train", *TINY, "--out", str(out), "--resume"]) == 0
+    assert f"no checkpoint in {out / 'checkpoints'} yet: training {out} from scratch" in (
+        capsys.readouterr().err)
+    rows = (out / "progress.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == list(range(1, len(rows) + 1))
+    assert int(rows[-1].split(",")[1]) >= 600 and (out / "checkpoint").is_dir()
+
+
 def test_train_writes_checkpoint_resume_and_evaluate_loads_it(tmp_path, local_ray, capsys):
     out = tmp_path / "rl"
     assert main(["train", *TINY, "--out", str(out)]) == 0
@@ -185,6 +203,7 @@ def test_train_writes_checkpoint_resume_and_evaluate_loads_it(tmp_path, local_ra
 
 
 def test_resume_refuses_other_config_and_empty_folder(tmp_path, local_ray):
+    """(A folder with a config but no checkpoint trains from scratch: the test above.)"""
     with pytest.raises(FileNotFoundError, match="nothing to resume"):
         train_rllib(RLlibTrainConfig(), tmp_path / "empty", resume=True)
     out = tmp_path / "rl"
@@ -193,8 +212,6 @@ def test_resume_refuses_other_config_and_empty_folder(tmp_path, local_ray):
                                                  **RLlibTrainConfig().to_json()}))
     with pytest.raises(ValueError, match="differs"):
         train_rllib(RLlibTrainConfig(seed=5), out, resume=True)
-    with pytest.raises(FileNotFoundError, match="no checkpoint"):
-        train_rllib(RLlibTrainConfig(), out, resume=True)
     sb3 = tmp_path / "sb3"
     sb3.mkdir()
     (sb3 / "config.json").write_text(json.dumps(RLlibTrainConfig().to_json()))  # no engine

@@ -649,7 +649,8 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
     """Train (or, with ``resume``, continue) RLlib PPO into ``out``; returns ``out``.
 
     :raises FileExistsError: ``out`` already holds a run and ``resume`` is not set.
-    :raises FileNotFoundError: ``resume`` on a folder with no checkpoint.
+    :raises FileNotFoundError: ``resume`` on a folder with no ``config.json``. A run
+        stopped before its first checkpoint trains from scratch on ``resume``.
     :raises ValueError: ``resume`` with a config that differs from the stored one in
         anything but ``total_steps``.
     :raises ImportError: RLlib is not installed.
@@ -670,10 +671,11 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
                 " PettingZoo env, its train_batch_size counting env steps), which this"
                 " version cannot continue; train into another --out")
     config.check_run_folder(out, resume, "rllib", "checkpoint")
-    if resume:
-        last = _last_checkpoint(out)
-        if last is None:
-            raise FileNotFoundError(f"--resume {out}: no checkpoint in {out / 'checkpoints'}")
+    last = _last_checkpoint(out) if resume else None
+    if resume and last is None:  # stopped before its first checkpoint, as SB3's trainer
+        print(f"no checkpoint in {out / 'checkpoints'} yet: training {out} from scratch",
+              file=sys.stderr)
+    if last is not None:
         if config.normalize_observations and filter_dir(last) is None:
             raise ValueError(
                 f"--resume {out}: its checkpoint {last.name} has no observation filter (trained"
@@ -687,7 +689,7 @@ def train_rllib(config: RLlibTrainConfig, out: str | Path, *, resume: bool = Fal
         algo = config.algorithm_config().build_algo()
         try:
             state = {"agent_steps": 0, "env_steps": 0, "iterations": 0}
-            if resume:
+            if last is not None:
                 algo.restore_from_path(str(last.resolve()))
                 state = json.loads((last / "progress.json").read_text())
             else:
