@@ -80,9 +80,9 @@ def freeze_heap() -> None:
     permanent generation (``gc.freeze``), so that its full collections stop walking
     them: the torch, Ray and RLlib objects of an env runner's process (about half a
     million in the driver) are alive for the whole run. Measured on 2026-12-24, the
-    full collections that the per-flight episodes set off took about 30% of a 64-scenario
-    ``sample()`` (216 ms against 150 ms frozen). Cyclic garbage among the frozen objects
-    is never collected."""
+    full collections that the per-flight episodes set off took about 30% of a
+    64-scenario ``sample()`` of 16,384 agent-steps (0.213 s against 0.150 s frozen,
+    docs/cluster.md). Cyclic garbage among the frozen objects is never collected."""
     import gc
 
     gc.collect()

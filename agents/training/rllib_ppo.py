@@ -380,7 +380,7 @@ def _initialise(algo, config: RLlibTrainConfig) -> None:
     algo.learner_group.foreach_learner(
         lambda learner: initialise_module(learner.module[module_id], config))
     algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group,
-                         inference_only=True, timeout_seconds=None)
+                                       inference_only=True, timeout_seconds=None)
 
 
 def require_rllib() -> None:
