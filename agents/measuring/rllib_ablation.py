@@ -18,8 +18,8 @@ checkpoint). The defaults are the SB3 recipe (no KL loss, no value clipping, gra
 clipping at 0.5, rewards scaled by the return's std, SB3's orthogonal initialisation, 3
 epochs at lr 5e-4, 64 scenarios a runner); each variant moves one setting back to RLlib's
 own default or to an earlier default of ours (``rllib_defaults``: RLlib's own values of
-all of them at once), as docs/training.md's "What made the window learnable" did for
-SB3.
+all of them at once, but 5 epochs where RLlib's 30 would take ten times the update), as
+docs/training.md's "What made the window learnable" did for SB3.
 """
 
 from __future__ import annotations
@@ -64,6 +64,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "epochs_5_lr_3e-4_rllib_init": {"n_epochs": 5, "learning_rate": 3e-4,
                                     "ortho_init": False},
     "epochs_5": {"n_epochs": 5},
+    # RLlib's values of every setting above (5 epochs, not RLlib's 30)
     "rllib_defaults": {"use_kl_loss": True, "vf_clip_param": 10.0, "grad_clip": 0.0,
                        "reward_scaling": "none", "num_envs_per_env_runner": 16,
                        "n_epochs": 5, "learning_rate": 5e-5, "gae_lambda": 1.0,
