@@ -60,7 +60,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # the other fix alone: SB3's free log std with RLlib's initialisation
     "free_log_std_rllib_init": {"free_log_std": True, "log_std_init": -0.5,
                                 "ortho_init": False},
-    # the defaults before 2026-12-24: 5 epochs at lr 3e-4 over 5M, RLlib's initialisation
+    # the defaults before 2026-12-24 (5 epochs at lr 3e-4, RLlib's initialisation; they
+    # trained 5M agent-steps, the row trains --steps like every row)
     "epochs_5_lr_3e-4_rllib_init": {"n_epochs": 5, "learning_rate": 3e-4,
                                     "ortho_init": False},
     "epochs_5": {"n_epochs": 5},
