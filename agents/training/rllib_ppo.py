@@ -222,24 +222,10 @@ class RLlibTrainConfig(PPOSettings):
                        ("num_env_runners", "seed"))
         if self.route not in ROUTES:
             raise ValueError(f"route must be one of {ROUTES}, got {self.route!r}")
-        if self.reward_scaling not in REWARD_SCALINGS:
-            raise ValueError(f"reward_scaling must be one of {REWARD_SCALINGS}, got"
-                             f" {self.reward_scaling!r}")
-        if self.reward_scaling == "auto":
-            object.__setattr__(self, "reward_scaling",
-                               "return_std" if self.route == "batched" else "none")
-        if self.reward_scaling != "none" and self.route != "batched":
-            raise ValueError(f"reward_scaling={self.reward_scaling!r} needs route='batched',"
-                             f" got route={self.route!r}")
-        if self.learner_batch not in LEARNER_BATCHES:
-            raise ValueError(f"learner_batch must be one of {LEARNER_BATCHES}, got"
-                             f" {self.learner_batch!r}")
-        if self.learner_batch == "auto":
-            object.__setattr__(self, "learner_batch",
-                               "flights" if self.route == "batched" else "rllib")
-        if self.learner_batch == "flights" and self.route != "batched":
-            raise ValueError(f"learner_batch='flights' needs route='batched', got"
-                             f" route={self.route!r}")
+        self._route_choice("reward_scaling", REWARD_SCALINGS, batched="return_std",
+                           pettingzoo="none")
+        self._route_choice("learner_batch", LEARNER_BATCHES, batched="flights",
+                           pettingzoo="rllib")
         for name in ("use_kl_loss", "vf_share_layers", "normalize_observations",
                      "normalize_actions", "clip_actions", "free_log_std", "ortho_init"):
             if not isinstance(getattr(self, name), bool):
@@ -252,6 +238,25 @@ class RLlibTrainConfig(PPOSettings):
         if self.log_std_init != 0 and not self.free_log_std:
             raise ValueError(f"log_std_init={self.log_std_init!r} sets the free log std"
                              " parameter: it needs free_log_std=True")
+
+    def _route_choice(self, name: str, choices: tuple[str, ...], *, batched: str,
+                      pettingzoo: str) -> None:
+        """Check the field ``name``, a choice whose meaning depends on the route: one of
+        ``choices``; ``auto`` becomes ``batched`` on the batched route and ``pettingzoo``
+        on the pettingzoo route (stored so); any value but ``pettingzoo`` needs the
+        batched route.
+
+        :raises ValueError: naming the field and its value.
+        """
+        value = getattr(self, name)
+        if value not in choices:
+            raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+        if value == "auto":
+            value = batched if self.route == "batched" else pettingzoo
+            object.__setattr__(self, name, value)
+        if value != pettingzoo and self.route != "batched":
+            raise ValueError(f"{name}={value!r} needs route='batched', got"
+                             f" route={self.route!r}")
 
     @property
     def module_id(self) -> str:
