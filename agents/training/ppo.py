@@ -136,7 +136,7 @@ class TrainConfig(PPOSettings):
             raise ValueError(f"batch_size must be >= 2 for SB3, got {self.batch_size}")
         self._check_number("checkpoint_minutes", lambda m: 0 < m < math.inf,
                            "a finite number > 0")
-        self._check_number("log_std_init", lambda s: -20 <= s <= 2, "a number in [-20, 2]")
+        self._check_log_std_init()
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got"
                              f" {self.lr_schedule!r}")

@@ -97,6 +97,11 @@ class PPOSettings:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not ok(v):
             raise ValueError(f"{name} must be {want}, got {v!r}")
 
+    def _check_log_std_init(self) -> None:
+        """Raise ``ValueError`` unless the field ``log_std_init`` (of the configs that have
+        one: SB3's and RLlib's) is a number in [-20, 2]."""
+        self._check_number("log_std_init", lambda s: -20 <= s <= 2, "a number in [-20, 2]")
+
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["net_arch"] = list(self.net_arch)

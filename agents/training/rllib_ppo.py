@@ -234,7 +234,7 @@ class RLlibTrainConfig(PPOSettings):
             self._check_number(name, lambda v: math.isfinite(v) and v >= 0,
                                "a finite number >= 0")
         self._check_number("vf_clip_param", lambda v: v > 0, "a number > 0 (inf: no clipping)")
-        self._check_number("log_std_init", lambda s: -20 <= s <= 2, "a number in [-20, 2]")
+        self._check_log_std_init()
         if self.log_std_init != 0 and not self.free_log_std:
             raise ValueError(f"log_std_init={self.log_std_init!r} sets the free log std"
                              " parameter: it needs free_log_std=True")
