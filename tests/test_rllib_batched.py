@@ -227,3 +227,21 @@ def test_the_reward_scaler_survives_resume(tmp_path, local_ray):
     more = progress["agent_steps"]
     assert progress["wall_seconds"] > 0
     assert _scaler_count(out / "checkpoint") == pytest.approx(1e-4 + more)
+
+
+def test_bench_rllib_rows_count_learner_samples_and_flying_uav_steps(local_ray):
+    """``bench rl --engine rllib``'s rows: the adapter's samples include its idle slots
+    (a fresh policy's UAVs end at different steps), so its flying UAV-steps are fewer
+    than its samples; RLlib's samples are all flying UAV-steps; the table gives both
+    ratios."""
+    from agents.measuring.bench_rl import bench_rllib
+    from agents.measuring.bench_tables import format_rllib_report
+
+    rows = bench_rllib(total_steps=1024, setups=(("batched", 0, 2),), n_envs=2,
+                       n_steps=64, batch_size=256, n_epochs=1, rounds=2)
+    sb3, rl = rows[("sb3", 0, 2)], rows[("batched", 0, 2)]
+    assert 0 < sb3["live_share"] < 1 and sb3["live_rate"] < sb3["rate"]
+    assert rl["live_share"] == 1 and rl["live_rate"] == rl["rate"]
+    report = format_rllib_report(rows)
+    assert "x in learner samples," in report and "x in flying UAV-steps" in report
+    assert f"{sb3['live_share']:.0%}" in report

@@ -49,6 +49,8 @@ SETTINGS = [
     ("--learner-batch", "rllib",
      lambda c: (c.add_default_connectors_to_learner_pipeline, c._learner_connector is None),
      (False, False)),
+    ("--bootstrap-rows", "false",
+     lambda c: c._learner_connector.keywords["bootstrap_rows"], True),
 ]
 CHANGED = {"--learning-rate": 5e-5, "--n-epochs": 5, "--gae-lambda": 1.0, "--use-kl-loss": True,
            "--kl-coeff": 0.5, "--vf-clip-param": 10.0,
@@ -57,7 +59,7 @@ CHANGED = {"--learning-rate": 5e-5, "--n-epochs": 5, "--gae-lambda": 1.0, "--use
            "--normalize-observations": ["ReturnScaler"], "--normalize-actions": False,
            "--clip-actions": True, "--num-envs-per-env-runner": 16,
            "--route": "MultiAgentEnvRunner", "--free-log-std": True,
-           "--learner-batch": (True, True)}
+           "--learner-batch": (True, True), "--bootstrap-rows": False}
 
 
 def _captured(monkeypatch, tmp_path, extra):
@@ -89,7 +91,7 @@ def test_the_initialisation_flags_and_step_budget_reach_the_run(monkeypatch, tmp
     here they are checked on the run's config, with the default budget."""
     config = _captured(monkeypatch, tmp_path, [])
     assert (config.ortho_init, config.free_log_std, config.log_std_init) == (True, False, 0.0)
-    assert config.total_steps == 3_000_000
+    assert config.total_steps == 2_200_000
     config = _captured(monkeypatch, tmp_path, ["--ortho-init", "false", "--free-log-std",
                                                "--log-std-init", "-0.3"])
     assert (config.ortho_init, config.free_log_std, config.log_std_init) == (False, True, -0.3)

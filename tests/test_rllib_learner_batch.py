@@ -105,11 +105,41 @@ def test_the_flights_batch_is_rllibs_default_pipelines_batch(local_ray, max_step
             for column in want:
                 assert got[column].dtype == want[column].dtype, column
                 assert torch.equal(got[column], want[column]), column
+            _check_without_bootstrap_rows(learner, episodes, want, config)
     finally:
         algo.stop()
     # chunks (neither flag) always; terminations, and env truncations when cut short
     assert (False, False) in kinds and (True, False) in kinds
     assert ((False, True) in kinds) == bool(max_steps)
+
+
+def _check_without_bootstrap_rows(learner, episodes, want, config) -> None:
+    """``bootstrap_rows=False``: RLlib's batch ``want`` without its phantom rows and its
+    loss mask, the same value targets on the real rows, and the advantages (targets
+    minus the module's values) standardised over the real rows only."""
+    import torch
+    from ray.rllib.core.columns import Columns
+    from ray.rllib.evaluation.postprocessing import Postprocessing
+
+    from agents.training.rllib_learner_batch import FlightsToTrainBatch
+
+    got = FlightsToTrainBatch(gamma=config.gamma, lambda_=config.gae_lambda,
+                              bootstrap_rows=False)(
+        rl_module=learner.module, batch={}, episodes=episodes,
+        shared_data={})["default_policy"]
+    real = want[Columns.LOSS_MASK]
+    assert int(real.sum()) == sum(len(e) for e in episodes) < len(real)
+    assert list(got) == [c for c in want if c != Columns.LOSS_MASK]
+    adv = Postprocessing.ADVANTAGES
+    for column in got:
+        assert got[column].dtype == want[column].dtype, column
+        if column != adv:
+            assert torch.equal(got[column], want[column][real]), column
+    with torch.no_grad():
+        values = learner.module["default_policy"].compute_values(want).numpy()[real.numpy()]
+    raw = want[Postprocessing.VALUE_TARGETS].numpy()[real.numpy()] - values
+    np.testing.assert_allclose(got[adv].numpy(), (raw - raw.mean()) / raw.std(),
+                               rtol=1e-5, atol=1e-6)
 
 
 def test_learner_batch_defaults_and_refusals():
@@ -127,6 +157,12 @@ def test_learner_batch_defaults_and_refusals():
         RLlibTrainConfig(route="pettingzoo", learner_batch="flights")
     with pytest.raises(ValueError, match="learner_batch must be one of"):
         RLlibTrainConfig(learner_batch="fast")
+    with pytest.raises(ValueError, match="bootstrap_rows=False needs learner_batch='flights'"):
+        RLlibTrainConfig(learner_batch="rllib", bootstrap_rows=False)
+    with pytest.raises(ValueError, match="bootstrap_rows must be true or false"):
+        RLlibTrainConfig(bootstrap_rows="no")
+    partial = RLlibTrainConfig(bootstrap_rows=False).algorithm_config()._learner_connector
+    assert partial.keywords["bootstrap_rows"] is False
 
 
 def test_episode_metrics_are_those_of_every_flight_and_the_heap_is_frozen(local_ray):

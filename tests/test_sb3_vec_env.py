@@ -68,6 +68,26 @@ def test_a_crashed_uav_ends_then_idles_with_zero_observation_and_reward():
     assert not done[1:].any() and obs[1:].any(axis=1).all()
 
 
+def test_live_steps_counts_flying_uavs_not_idle_slots():
+    """UAV 0 crashes, then idles: from then on each step adds 3 live steps, not 4; over
+    the run, live_steps is the samples SB3 counts minus the idle ones."""
+    env = UAVVecEnv(1, seed=2)
+    env.reset()
+    act = np.zeros((4, 3))
+    act[0] = [0.0, -1.0, 1.0]
+    samples = idle = 0
+    for step in range(1, 30):
+        before = env.live_steps
+        _, _, _, infos = env.step(act)
+        samples += 4
+        idle += sum(1 for i in infos if i.get("idle"))
+        if step == 1:
+            assert env.live_steps == 4
+        if infos[0].get("idle"):
+            assert env.live_steps - before == 3
+    assert idle > 0 and env.live_steps == samples - idle
+
+
 def test_seed_gives_identical_rollouts():
     def rollout(seed):
         env = UAVVecEnv(3, seed=123)

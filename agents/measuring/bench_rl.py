@@ -100,8 +100,20 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     :param setups: the ``(route, runners, envs)`` triples to time; default: every route
         of ``routes`` with every runner count of ``runners`` and every count of
         ``envs_per_runner``.
+    **Two rates.** ``rate`` counts the samples each learner trains on per second: SB3's
+    timesteps, which include the adapter's idle slots (a UAV that has ended, waiting for
+    the others of its scenario, :mod:`agents.training.sb3_vec_env`), and RLlib's agent
+    steps, which do not. ``live_rate`` counts only the steps of UAVs still flying (what
+    the PettingZoo env and RLlib call agent-steps), so it compares the experience each
+    gathers. The idle share depends on the policy: about 40% of the adapter's samples
+    are idle in the first 100,000 steps of a fresh policy and 16% over a default
+    3M-step SB3 training (seed 0, measured 2026-12-24), so ``live_rate`` from a fresh
+    policy favours RLlib more than a whole training does (docs/cluster.md).
+
     :returns: per row, keyed ``("sb3", 0, n_envs)`` for the adapter and ``(route,
-        runners, envs)`` for RLlib: ``{"rate": agent-steps/s over the timed iterations,
+        runners, envs)`` for RLlib: ``{"rate": learner samples/s over the timed
+        iterations, "live_rate": UAV-steps of flying UAVs/s, "live_share": their share
+        of the samples,
         "low"/"high": the slowest and fastest round's rate, "startup": seconds to build
         the row (RLlib: its env runners included), "ray_init": seconds to start or join
         Ray (the first RLlib row only; 0 elsewhere)}``.
@@ -128,10 +140,12 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
         model = _sb3_model(n_envs, n_steps, batch_size, n_epochs, PPOSettings.net_arch,
                            seed)
 
-        def sb3_iteration() -> int:
-            before = model.num_timesteps
+        adapter = model.get_env().venv  # the UAVVecEnv under VecNormalize
+
+        def sb3_iteration() -> tuple[int, int]:
+            before, live = model.num_timesteps, adapter.live_steps
             model.learn(iteration, reset_num_timesteps=False)
-            return model.num_timesteps - before
+            return model.num_timesteps - before, adapter.live_steps - live
 
         rows[("sb3", 0, n_envs)] = {"train": sb3_iteration,
                                     "startup": time.perf_counter() - t0, "ray_init": 0.0}
@@ -143,19 +157,23 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
             algo = config.algorithm_config().build_algo()
             rows[(route, n, envs)] = {"algo": algo, "startup": time.perf_counter() - t0,
                                       "ray_init": ray_init,
-                                      "train": lambda a=algo: _agent_steps(a.train())}
+                                      "train": lambda a=algo: (_agent_steps(a.train()),) * 2}
             ray_init = 0.0
         for row in rows.values():  # warm-up: first-call costs stay out of the rates
             row["train"]()
-            row["steps"], row["seconds"], row["rounds"] = 0, 0.0, []
+            row["steps"], row["live"], row["seconds"], row["rounds"] = 0, 0, 0.0, []
         share = max(1, total_steps // rounds)
         for _ in range(rounds):
             for row in rows.values():
-                steps, t0 = 0, time.perf_counter()
+                steps = live = 0
+                t0 = time.perf_counter()
                 while steps < share:
-                    steps += row["train"]()
+                    samples, flown = row["train"]()
+                    steps += samples
+                    live += flown
                 seconds = time.perf_counter() - t0
                 row["steps"] += steps
+                row["live"] += live
                 row["seconds"] += seconds
                 row["rounds"].append(steps / seconds)
     finally:
@@ -164,6 +182,7 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
                 row["algo"].stop()
         if started:
             ray.shutdown()
-    return {key: {"rate": r["steps"] / r["seconds"], "low": min(r["rounds"]),
+    return {key: {"rate": r["steps"] / r["seconds"], "live_rate": r["live"] / r["seconds"],
+                  "live_share": r["live"] / r["steps"], "low": min(r["rounds"]),
                   "high": max(r["rounds"]), "startup": r["startup"],
                   "ray_init": r["ray_init"]} for key, r in rows.items()}

@@ -27,26 +27,30 @@ def format_rl_report(rates: dict[str, float | None]) -> str:
 def format_rllib_report(results: dict[tuple[str, int, int], dict[str, Any]]) -> str:
     """Our adapter (the ``("sb3", 0, n_envs)`` row) and RLlib PPO with each (route, env
     runners, scenarios per runner) of ``results`` (from
-    :func:`~agents.measuring.bench_rl.bench_rllib`): each row's rate over its timed
-    rounds, its slowest and fastest round, its start-up, then each RLlib rate against the
-    adapter's."""
-    lines = ["| route | PPO agent-steps/s | slowest - fastest round | start-up (s) |",
-             "|---|---:|---:|---:|"]
+    :func:`~agents.measuring.bench_rl.bench_rllib`): each row's learner samples/s over
+    its timed rounds, its slowest and fastest round, its UAV-steps of flying UAVs/s and
+    their share of the samples (SB3's samples include the adapter's idle slots, RLlib's
+    do not), its start-up, then each RLlib row against the adapter in both rates."""
+    lines = ["| route | learner samples/s | slowest - fastest round | flying UAV-steps/s"
+             " | flying share | start-up (s) |",
+             "|---|---:|---:|---:|---:|---:|"]
     ours = None
     for (route, n, envs), r in results.items():
         if route == "sb3":
-            ours = r["rate"]
+            ours = r
             name = f"SB3 through our UAVVecEnv adapter ({envs} scenarios)"
         else:
             name = f"RLlib {route}, {n} env runner(s) x {envs} scenario(s)"
         extra = f" (+ {r['ray_init']:.1f} s Ray start)" if r["ray_init"] else ""
         lines.append(f"| {name} | {r['rate']:,.0f} | {r['low']:,.0f} - {r['high']:,.0f} |"
+                     f" {r['live_rate']:,.0f} | {r['live_share']:.0%} |"
                      f" {r['startup']:.1f}{extra} |")
     lines.append("")
     for (route, n, envs), r in results.items():
         if route != "sb3" and ours:
             lines.append(f"RLlib {route} with {n} env runner(s) x {envs} scenario(s) /"
-                         f" adapter = {r['rate'] / ours:.2f}x")
+                         f" adapter = {r['rate'] / ours['rate']:.2f}x in learner samples,"
+                         f" {r['live_rate'] / ours['live_rate']:.2f}x in flying UAV-steps")
     return "\n".join(lines)
 
 

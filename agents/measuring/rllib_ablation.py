@@ -65,6 +65,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "epochs_5_lr_3e-4_rllib_init": {"n_epochs": 5, "learning_rate": 3e-4,
                                     "ortho_init": False},
     "epochs_5": {"n_epochs": 5},
+    # the train batch without RLlib's phantom rows, advantages standardised over the
+    # agent-steps only (3% faster an iteration; learned worse, docs/cluster.md)
+    "no_bootstrap_rows": {"bootstrap_rows": False},
     # RLlib's values of every setting above (5 epochs, not RLlib's 30)
     "rllib_defaults": {"use_kl_loss": True, "vf_clip_param": 10.0, "grad_clip": 0.0,
                        "reward_scaling": "none", "num_envs_per_env_runner": 16,

@@ -72,7 +72,9 @@ class TrainConfig(PPOSettings):
         task) or two or more tasks separated by commas (``paper,swarm8``) train one
         generalist on all of them (:mod:`agents.training.mixture`: observations padded
         to the largest task's size; the evaluations fly each task and average).
-    :param total_steps: SB3 timesteps (agent-steps) to train for.
+    :param total_steps: SB3 timesteps to train for: one per UAV slot per step, the idle
+        slots of UAVs that have ended included (the 3M default holds 2.50-2.58M steps of
+        flying UAVs, training seeds 0-2).
     :param n_scenarios: scenarios stepped together (``B``; slots = ``B x U``).
     :param n_steps: rollout length per slot between updates.
     :param batch_size: minibatch size of the PPO update.

@@ -32,6 +32,17 @@ steps, ``k + 1`` rows:
 
 It leaves the episodes as they are (RLlib's first piece appends the phantom step to
 them in place), so the learner counts ``k`` env steps an episode, not ``k + 1``.
+
+**Without the phantom rows** (``bootstrap_rows=False``, RLlib's ``bootstrap_rows``
+setting of ``uav-tw train --engine rllib``): the values, targets and advantages are
+computed as above over all rows, then the batch keeps only the ``k`` real rows of each
+episode, with no ``loss_mask`` (every row counts), and the advantages are standardised
+over those rows only. RLlib's phantom rows are masked out of the loss but still go
+through every minibatch's forward and backward pass (one row an episode: about 5% of
+the rows at the defaults, so 26 minibatches of 2,048 an iteration instead of 24), and
+their advantages enter the standardisation, although a phantom row's advantage reaches
+into the next episode's first row (:func:`value_targets`). The loss of every
+minibatch is then the mean over 2,048 agent-steps, as SB3's.
 """
 
 from __future__ import annotations
@@ -102,13 +113,17 @@ class FlightsToTrainBatch(ConnectorV2):
 
     :param gamma, lambda_: the discount and the GAE lambda, as RLlib's
         ``GeneralAdvantageEstimation`` takes them.
+    :param bootstrap_rows: keep RLlib's phantom row after every episode (RLlib's batch,
+        bit for bit); False: only the agent-steps (module docstring).
     """
 
     def __init__(self, input_observation_space=None, input_action_space=None, *,
-                 gamma: float, lambda_: float, **kwargs) -> None:
+                 gamma: float, lambda_: float, bootstrap_rows: bool = True,
+                 **kwargs) -> None:
         super().__init__(input_observation_space, input_action_space, **kwargs)
         self.gamma = float(gamma)
         self.lambda_ = float(lambda_)
+        self.bootstrap_rows = bool(bootstrap_rows)
         self._to_tensor = NumpyToTensor(as_learner_connector=True)
 
     def __call__(self, *, rl_module, batch: dict[str, Any], episodes: list,
@@ -149,20 +164,32 @@ class FlightsToTrainBatch(ConnectorV2):
             out[column] = repeated(np.concatenate(
                 [_rows(e.extra_model_outputs[column]) for e in episodes]))
         module_id = DEFAULT_MODULE_ID
-        tensors = self._to_tensor(rl_module=rl_module, batch={module_id: out},
-                                  episodes=episodes)
-        batch[module_id] = tensors[module_id]
+        module = rl_module[module_id]
+        if self.bootstrap_rows:
+            tensors = self._to_tensor(rl_module=rl_module, batch={module_id: out},
+                                      episodes=episodes)
+            batch[module_id] = tensors[module_id]
+            values = batch[module_id]
+        else:  # the values of every row, then the batch of the real rows only
+            values = self._to_tensor(rl_module=rl_module, episodes=episodes, batch={
+                module_id: {Columns.OBS: out[Columns.OBS]}})[module_id]
 
         # GeneralAdvantageEstimation's computation over the whole batch at once
-        module = rl_module[module_id]
-        values = convert_to_numpy(module.compute_values(batch[module_id]))
+        values = convert_to_numpy(module.compute_values(values))
         targets = value_targets(values, out[Columns.REWARDS], out[Columns.TERMINATEDS],
                                 out[Columns.TRUNCATEDS], lengths, self.gamma, self.lambda_)
         advantages = targets - values
+        if not self.bootstrap_rows:
+            del out[Columns.LOSS_MASK]
+            out = {column: value[real] for column, value in out.items()}
+            targets, advantages = targets[real], advantages[real]
         advantages = (advantages - advantages.mean()) / max(1e-4, advantages.std())
-        gae = self._to_tensor(rl_module=rl_module, batch={module_id: {
-            Postprocessing.ADVANTAGES: advantages, Postprocessing.VALUE_TARGETS: targets}},
-            episodes=episodes)
+        gae = {Postprocessing.ADVANTAGES: advantages, Postprocessing.VALUE_TARGETS: targets}
+        if not self.bootstrap_rows:
+            batch[module_id] = self._to_tensor(rl_module=rl_module, episodes=episodes,
+                                               batch={module_id: {**out, **gae}})[module_id]
+            return batch
+        gae = self._to_tensor(rl_module=rl_module, batch={module_id: gae}, episodes=episodes)
         batch[module_id].update(gae[module_id])
         if shared_data is not None:
             shared_data["_added_loss_mask_for_valid_episode_ts"] = True

@@ -46,14 +46,18 @@ connector whose state RLlib checkpoints and ``resume`` restores; batched route o
 initialisation (``ortho_init``) and its log std (``free_log_std``, ``log_std_init``). The
 defaults are the SB3 trainer's recipe where the two differ (no KL loss, no value
 clipping, gradient clipping at 0.5, rewards scaled by the return's std on the batched
-route, SB3's orthogonal initialisation, 3 epochs at lr 5e-4 over 3M agent-steps), with
+route, SB3's orthogonal initialisation, 3 epochs at lr 5e-4 over 2.2M agent-steps), with
 which RLlib's PPO arrives on time as SB3's does (docs/cluster.md) and with RLlib's own
 values of which it did not; ``agents/measuring/rllib_ablation.py`` moves each back alone.
 On the batched route the learner's train batch is built by
 :class:`~agents.training.rllib_learner_batch.FlightsToTrainBatch` (``learner_batch``).
 No held-out evaluation during training (use ``uav-tw evaluate --agents rllib=DIR``).
-``train_batch_size``, ``total_steps`` and ``checkpoint_every`` count agent-steps
-(UAV-steps), as SB3 does. Runs
+``train_batch_size``, ``total_steps`` and ``checkpoint_every`` count agent-steps: steps
+of UAVs still flying. SB3's timesteps also count the adapter's idle slots (UAVs that have
+ended, waiting for their scenario's others), so the SB3 trainer's default 3M timesteps
+hold 2.50-2.58M agent-steps (training seeds 0-2, measured 2026-12-24), 83-86% of them.
+RLlib's default of 2.2M is where its on-time success on the tuning seed levels off
+(docs/cluster.md). Runs
 are seeded (``config.debugging(seed=...)``), but RLlib does not promise bit-identical
 results with remote env runners.
 
@@ -125,8 +129,10 @@ class RLlibTrainConfig(PPOSettings):
     """Everything that defines an RLlib training run (``uav-tw train --engine rllib``).
 
     :param preset: scenario preset the training scenarios are drawn from.
-    :param total_steps: agent-steps to train for (at least; whole iterations are run);
-        3M, as the SB3 trainer.
+    :param total_steps: agent-steps (steps of flying UAVs) to train for (at least; whole
+        iterations are run); 2.2M, where the on-time success on the tuning seed levels off
+        for training seeds 0 and 1 (docs/cluster.md; the SB3 trainer's 3M timesteps hold
+        2.50-2.58M agent-steps once its idle slots are left out, module docstring).
     :param train_batch_size: agent-steps (UAV-steps) sampled per training iteration (the
         pettingzoo route samples train_batch_size / UAVs env steps, each serving every UAV
         still flying).
@@ -177,6 +183,11 @@ class RLlibTrainConfig(PPOSettings):
         batch as RLlib's default pipeline, bit for bit, in a few array operations; batched
         route only), or rllib, RLlib's default learner connector pipeline; auto: flights
         on the batched route, rllib on pettingzoo (the stored config holds the one chosen).
+    :param bootstrap_rows: the train batch keeps RLlib's phantom row after every episode
+        (one extra step for the value bootstrap, masked out of the loss: RLlib's batch);
+        False: the batch holds only the agent-steps, the advantages standardised over
+        them (:class:`~agents.training.rllib_learner_batch.FlightsToTrainBatch`; needs
+        ``learner_batch="flights"``).
     :param ortho_init: initialise the MLPs as SB3's MlpPolicy does (orthogonal weights,
         zero biases; gain sqrt(2) for hidden layers, 0.01 for the policy head, 1 for the
         value) instead of torch's default uniform initialisation (RLlib's). Applied to a
@@ -193,9 +204,9 @@ class RLlibTrainConfig(PPOSettings):
     #: default learner pipeline
     added_fields: ClassVar[Mapping[str, Any]] = MappingProxyType(
         {"free_log_std": False, "log_std_init": 0.0, "ortho_init": False,
-         "learner_batch": "rllib"})
+         "learner_batch": "rllib", "bootstrap_rows": True})
 
-    total_steps: int = 3_000_000
+    total_steps: int = 2_200_000
     n_epochs: int = 3
     learning_rate: float = 5e-4
     train_batch_size: int = 16_384
@@ -215,6 +226,7 @@ class RLlibTrainConfig(PPOSettings):
     log_std_init: float = 0.0
     ortho_init: bool = True
     learner_batch: str = "auto"
+    bootstrap_rows: bool = True
 
     def __post_init__(self) -> None:
         self._validate(("total_steps", "train_batch_size", "batch_size", "n_epochs",
@@ -227,7 +239,8 @@ class RLlibTrainConfig(PPOSettings):
         self._route_choice("learner_batch", LEARNER_BATCHES, batched="flights",
                            pettingzoo="rllib")
         for name in ("use_kl_loss", "vf_share_layers", "normalize_observations",
-                     "normalize_actions", "clip_actions", "free_log_std", "ortho_init"):
+                     "normalize_actions", "clip_actions", "free_log_std", "ortho_init",
+                     "bootstrap_rows"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         for name in ("kl_coeff", "grad_clip"):
@@ -235,6 +248,9 @@ class RLlibTrainConfig(PPOSettings):
                                "a finite number >= 0")
         self._check_number("vf_clip_param", lambda v: v > 0, "a number > 0 (inf: no clipping)")
         self._check_log_std_init()
+        if not self.bootstrap_rows and self.learner_batch != "flights":
+            raise ValueError(f"bootstrap_rows=False needs learner_batch='flights', got"
+                             f" learner_batch={self.learner_batch!r}")
         if self.log_std_init != 0 and not self.free_log_std:
             raise ValueError(f"log_std_init={self.log_std_init!r} sets the free log std"
                              " parameter: it needs free_log_std=True")
@@ -324,7 +340,8 @@ class RLlibTrainConfig(PPOSettings):
 
                 config = config.learners(
                     learner_connector=functools.partial(FlightsToTrainBatch, gamma=self.gamma,
-                                                        lambda_=self.gae_lambda),
+                                                        lambda_=self.gae_lambda,
+                                                        bootstrap_rows=self.bootstrap_rows),
                     add_default_connectors_to_learner_pipeline=False)
         else:
             from .rllib_env import exact_agent_ends, register

@@ -101,6 +101,10 @@ class UAVVecEnv(_BatchedSlots):
     :param threads: numba threads of the batched kernels (``BatchedEnv(threads=...)``);
         ``None``: the process default, 1 unless asked otherwise (the trainer's own
         processes already use the cores).
+
+    ``live_steps`` counts the slot-steps of UAVs still flying since construction (the
+    agent-steps the PettingZoo env and RLlib count); SB3's ``num_timesteps`` also counts
+    the idle slots, so it is ``live_steps`` plus the idle samples.
     """
 
     def __init__(
@@ -132,6 +136,7 @@ class UAVVecEnv(_BatchedSlots):
         self._lengths = np.zeros(n, dtype=np.int64)
         self._parts = np.zeros((n, len(self.batch.reward_parts)))
         self._start = time.perf_counter()
+        self.live_steps = 0
 
     def _draw(self, k: int):
         return [self.config.sample(self.rng) for _ in range(k)]
@@ -233,6 +238,7 @@ class UAVVecEnv(_BatchedSlots):
         rewards = out.reward.reshape(n).astype(np.float32)
         ended = (out.terminated | out.truncated).reshape(n)
         dones = ended | ~active
+        self.live_steps += int(np.count_nonzero(active))
         self._returns += rewards
         self._lengths += active
         names = self.batch.reward_parts
