@@ -105,10 +105,11 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     the others of its scenario, :mod:`agents.training.sb3_vec_env`), and RLlib's agent
     steps, which do not. ``live_rate`` counts only the steps of UAVs still flying (what
     the PettingZoo env and RLlib call agent-steps), so it compares the experience each
-    gathers. The idle share depends on the policy: about 40% of the adapter's samples
-    are idle in the first 100,000 steps of a fresh policy and 16% over a default
-    3M-step SB3 training (seed 0, measured 2026-12-24), so ``live_rate`` from a fresh
-    policy favours RLlib more than a whole training does (docs/cluster.md).
+    gathers. The idle share depends on the policy: 45% of the adapter's samples were
+    idle in the bench's first 100,000 steps of a fresh policy and 14-17% over a default
+    3M-step SB3 training (training seeds 0-2, measured 2026-12-24), so ``live_rate``
+    from a fresh policy favours RLlib more than a whole training does
+    (docs/cluster.md).
 
     :returns: per row, keyed ``("sb3", 0, n_envs)`` for the adapter and ``(route,
         runners, envs)`` for RLlib: ``{"rate": learner samples/s over the timed
