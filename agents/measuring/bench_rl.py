@@ -84,7 +84,7 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
                 setups: tuple[tuple[str, int, int], ...] | None = None,
                 routes: tuple[str, ...] = ("batched", "pettingzoo"),
                 ) -> dict[tuple[str, int, int], dict[str, float]]:
-    """RLlib PPO training agent-steps/s (one shared policy, observations and rewards
+    """RLlib PPO training rates (one shared policy, observations and rewards
     normalised as the trainer's defaults do) for each ``(route, remote env runners,
     scenarios per env runner)`` setup, **interleaved** with our SB3 adapter's row (the
     PPO of :func:`bench_rl`, ``n_envs`` scenarios x ``n_steps``): every row is built
@@ -97,9 +97,6 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     ``batch_size``, ``n_epochs``, the default ``(128, 128)`` MLP,
     ``torch.set_num_threads(1)``.
 
-    :param setups: the ``(route, runners, envs)`` triples to time; default: every route
-        of ``routes`` with every runner count of ``runners`` and every count of
-        ``envs_per_runner``.
     **Two rates.** ``rate`` counts the samples each learner trains on per second: SB3's
     timesteps, which include the adapter's idle slots (a UAV that has ended, waiting for
     the others of its scenario, :mod:`agents.training.sb3_vec_env`), and RLlib's agent
@@ -111,6 +108,9 @@ def bench_rllib(total_steps: int = 32_768, runners: tuple[int, ...] = (0, 2),
     from a fresh policy favours RLlib more than a whole training does
     (docs/cluster.md).
 
+    :param setups: the ``(route, runners, envs)`` triples to time; default: every route
+        of ``routes`` with every runner count of ``runners`` and every count of
+        ``envs_per_runner``.
     :returns: per row, keyed ``("sb3", 0, n_envs)`` for the adapter and ``(route,
         runners, envs)`` for RLlib: ``{"rate": learner samples/s over the timed
         iterations, "live_rate": UAV-steps of flying UAVs/s, "live_share": their share

@@ -33,8 +33,8 @@ steps, ``k + 1`` rows:
 It leaves the episodes as they are (RLlib's first piece appends the phantom step to
 them in place), so the learner counts ``k`` env steps an episode, not ``k + 1``.
 
-**Without the phantom rows** (``bootstrap_rows=False``, RLlib's ``bootstrap_rows``
-setting of ``uav-tw train --engine rllib``): the values, targets and advantages are
+**Without the phantom rows** (``bootstrap_rows=False``, ``uav-tw train --engine rllib
+--bootstrap-rows false``): the values, targets and advantages are
 computed as above over all rows, then the batch keeps only the ``k`` real rows of each
 episode, with no ``loss_mask`` (every row counts), and the advantages are standardised
 over those rows only. RLlib's phantom rows are masked out of the loss but still go
@@ -42,7 +42,9 @@ through every minibatch's forward and backward pass (one row an episode: about 5
 the rows at the defaults, so 26 minibatches of 2,048 an iteration instead of 24), and
 their advantages enter the standardisation, although a phantom row's advantage reaches
 into the next episode's first row (:func:`value_targets`). The loss of every
-minibatch is then the mean over 2,048 agent-steps, as SB3's.
+minibatch is then the mean over 2,048 agent-steps, as SB3's. Measured on 2026-12-24 it
+takes 3% off an iteration but learned worse than RLlib's batch (docs/cluster.md), so it
+is not the default.
 """
 
 from __future__ import annotations
