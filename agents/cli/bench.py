@@ -59,14 +59,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     help="SB3 rollout steps; RLlib samples the same n-envs x n-steps x 4"
                          " agent-steps an iteration")
     rl.add_argument("--batch-size", type=positive_int, default=2048,
-                    help="PPO minibatch (agent-steps), both engines; at most"
+                    help="PPO minibatch (learner samples), both engines; at most"
                          " n-envs x n-steps x 4")
     rl.add_argument("--n-epochs", type=positive_int, default=3,
                     help="PPO passes over each iteration's batch, both engines (default"
                          " %(default)s: uav-tw train's on both)")
     rl.add_argument("--engine", choices=("sb3", "rllib"), default="sb3",
                     help="sb3: our adapter next to SuperSuit; rllib: RLlib PPO with"
-                         " --env-runners next to our adapter (the rllib extra)")
+                         " --env-runners next to our adapter (the rllib extra), in"
+                         " learner samples/s and flying UAV-steps/s (SB3's samples"
+                         " include idle slots)")
     rl.add_argument("--env-runners", type=runner_counts, default=(0, 2), metavar="N,N",
                     help="rllib: comma-separated remote env runner counts")
     rl.add_argument("--envs-per-runner", type=positive_ints, default=(64,), metavar="N,N",
