@@ -99,19 +99,20 @@ def test_the_initialisation_flags_and_step_budget_reach_the_run(monkeypatch, tmp
 
 
 def test_a_run_from_before_the_initialisation_settings_resumes(tmp_path):
-    """An RLlib run stored before ``free_log_std``, ``log_std_init``, ``ortho_init`` and
-    ``learner_batch`` reads with RLlib's initialisation and pipeline (how it was
-    trained); it resumes given ``--ortho-init false``, on either learner batch (the same
+    """An RLlib run stored before ``free_log_std``, ``log_std_init``, ``ortho_init``,
+    ``learner_batch`` and ``bootstrap_rows`` reads with RLlib's initialisation, pipeline
+    and batch (how it was trained); it resumes given ``--ortho-init false``, on either learner batch (the same
     batch), and the refusal without it names the setting."""
     from agents.training.rllib_ppo import RLlibTrainConfig
 
     old = RLlibTrainConfig(ortho_init=False).to_json()
-    for name in ("free_log_std", "log_std_init", "ortho_init", "learner_batch"):
+    for name in ("free_log_std", "log_std_init", "ortho_init", "learner_batch",
+                 "bootstrap_rows"):
         del old[name]
     (tmp_path / "config.json").write_text(json.dumps({"engine": "rllib", **old}))
     stored = RLlibTrainConfig.from_json(old)
-    assert (stored.ortho_init, stored.free_log_std, stored.learner_batch) == (
-        False, False, "rllib")
+    assert (stored.ortho_init, stored.free_log_std, stored.learner_batch,
+            stored.bootstrap_rows) == (False, False, "rllib", True)
     for batch in ("flights", "rllib"):
         RLlibTrainConfig(ortho_init=False, learner_batch=batch).check_run_folder(
             tmp_path, True, "rllib", "checkpoint")

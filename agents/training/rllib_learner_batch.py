@@ -171,13 +171,13 @@ class FlightsToTrainBatch(ConnectorV2):
             tensors = self._to_tensor(rl_module=rl_module, batch={module_id: out},
                                       episodes=episodes)
             batch[module_id] = tensors[module_id]
-            values = batch[module_id]
+            value_inputs = batch[module_id]
         else:  # the values of every row, then the batch of the real rows only
-            values = self._to_tensor(rl_module=rl_module, episodes=episodes, batch={
+            value_inputs = self._to_tensor(rl_module=rl_module, episodes=episodes, batch={
                 module_id: {Columns.OBS: out[Columns.OBS]}})[module_id]
 
         # GeneralAdvantageEstimation's computation over the whole batch at once
-        values = convert_to_numpy(module.compute_values(values))
+        values = convert_to_numpy(module.compute_values(value_inputs))
         targets = value_targets(values, out[Columns.REWARDS], out[Columns.TERMINATEDS],
                                 out[Columns.TRUNCATEDS], lengths, self.gamma, self.lambda_)
         advantages = targets - values
