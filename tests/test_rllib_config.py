@@ -101,8 +101,8 @@ def test_the_initialisation_flags_and_step_budget_reach_the_run(monkeypatch, tmp
 def test_a_run_from_before_the_initialisation_settings_resumes(tmp_path):
     """An RLlib run stored before ``free_log_std``, ``log_std_init``, ``ortho_init``,
     ``learner_batch`` and ``bootstrap_rows`` reads with RLlib's initialisation, pipeline
-    and batch (how it was trained); it resumes given ``--ortho-init false``, on either learner batch (the same
-    batch), and the refusal without it names the setting."""
+    and batch (how it was trained); it resumes given ``--ortho-init false``, on either
+    learner batch (the same batch), and the refusal without it names the setting."""
     from agents.training.rllib_ppo import RLlibTrainConfig
 
     old = RLlibTrainConfig(ortho_init=False).to_json()
